@@ -1,0 +1,470 @@
+//! The interpolation operator: all target positions × samples, built once
+//! per sample set, applied to every pixel.
+//!
+//! For linear, natural-neighbour and local-gradient cubic interpolation the
+//! operator is one sparse matrix W and a pixel is `W · s`. For the global
+//! (scipy) gradients the operator is `W_v · s + W_g · A⁻¹ B s`, with A
+//! factorised once (envelope Cholesky): still linear, not one sparse matrix.
+
+use rayon::prelude::*;
+
+use super::clough_tocher::{self, GlobalGradientSystem};
+use super::sparse::{reverse_cuthill_mckee, Csr, EnvelopeCholesky};
+use super::triangulation::{Location, SampleTriangulation};
+use super::{GradientEstimator, Interpolation};
+use crate::PlanError;
+
+/// What to do with targets outside the convex hull of the samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OutsideHull {
+    /// Refuse to build the operator, naming the targets (the default: plans
+    /// carry border samples so that nothing is extrapolated).
+    #[default]
+    Error,
+    /// Copy the value of the nearest sample.
+    Nearest,
+}
+
+/// Post-processing of reconstructed values, per pixel and channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ValueClamp {
+    /// Keep the interpolant's values, overshoot included.
+    None,
+    /// Clamp into [min(0, min sample), max sample] of the pixel's channel:
+    /// removes cubic undershoot below zero and overshoot above the measured
+    /// peak; measured values are unchanged.
+    #[default]
+    SampleRange,
+}
+
+struct GlobalPart {
+    /// B (2N × N): right-hand side of the gradient system.
+    rhs: Csr,
+    factor: EnvelopeCholesky,
+    /// Weights of each target on the 2N gradient unknowns.
+    gradient_weights: Csr,
+}
+
+/// A compiled interpolation operator.
+pub struct InterpolationOperator {
+    pub interpolation: Interpolation,
+    n_samples: usize,
+    n_targets: usize,
+    /// Direct weights on the samples (targets × samples).
+    direct: Csr,
+    direct_f32: Vec<f32>,
+    global: Option<GlobalPart>,
+    pub clamp: ValueClamp,
+}
+
+impl InterpolationOperator {
+    /// Compiles the operator for sample positions and target positions.
+    /// A target on a sample gets exactly that sample's value.
+    pub fn build(
+        samples: &[[f64; 2]],
+        targets: &[[f64; 2]],
+        interpolation: Interpolation,
+        outside: OutsideHull,
+    ) -> Result<Self, PlanError> {
+        let tri = SampleTriangulation::new(samples)?;
+        let n = tri.len();
+        let local = match interpolation {
+            Interpolation::Cubic(GradientEstimator::Local) => Some(clough_tocher::local_gradients(&tri)),
+            _ => None,
+        };
+        let is_global = interpolation == Interpolation::Cubic(GradientEstimator::Global);
+        let g_params: Vec<[f64; 3]> = match interpolation {
+            Interpolation::Cubic(_) => (0..tri.triangles.len())
+                .map(|t| clough_tocher::cross_direction_parameters(&tri, t))
+                .collect(),
+            _ => Vec::new(),
+        };
+
+        let mut outside_targets = Vec::new();
+        let rows: Vec<(Vec<(usize, f64)>, Vec<(usize, f64)>)> = targets
+            .iter()
+            .enumerate()
+            .map(|(ti, &q)| {
+                let mut direct = Vec::new();
+                let mut grad = Vec::new();
+                match tri.locate(q) {
+                    Location::Vertex(i) => direct.push((i, 1.0)),
+                    Location::Outside => match outside {
+                        OutsideHull::Nearest => direct.push((tri.nearest_sample(q), 1.0)),
+                        OutsideHull::Error => outside_targets.push(ti),
+                    },
+                    Location::Triangle(t, b) => {
+                        let v = tri.triangles[t];
+                        match interpolation {
+                            Interpolation::Linear => direct.extend((0..3).map(|k| (v[k], b[k]))),
+                            Interpolation::Natural => direct.extend(tri.natural_neighbor_weights(q)),
+                            Interpolation::Cubic(_) => {
+                                let p = v.map(|i| tri.points[i]);
+                                let w = clough_tocher::element_weights(p, g_params[t], b);
+                                for k in 0..3 {
+                                    direct.push((v[k], w[k]));
+                                    let (wx, wy) = (w[3 + 2 * k], w[4 + 2 * k]);
+                                    if let Some(stencils) = &local {
+                                        for &(j, sx, sy) in &stencils[v[k]].terms {
+                                            direct.push((j, wx * sx + wy * sy));
+                                        }
+                                    } else {
+                                        grad.push((2 * v[k], wx));
+                                        grad.push((2 * v[k] + 1, wy));
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+                (direct, grad)
+            })
+            .collect();
+        if !outside_targets.is_empty() {
+            let first: Vec<String> = outside_targets
+                .iter()
+                .take(5)
+                .map(|&t| format!("({}, {})", targets[t][0], targets[t][1]))
+                .collect();
+            return Err(PlanError::Interpolation(format!(
+                "{} target position(s) lie outside the convex hull of the {} samples, e.g. (x, y) = {}; \
+                 add border samples to the plan or allow nearest-sample extrapolation",
+                outside_targets.len(),
+                n,
+                first.join(", ")
+            )));
+        }
+        let (direct_rows, grad_rows): (Vec<_>, Vec<_>) = rows.into_iter().unzip();
+        let direct = Csr::from_rows(n, direct_rows);
+        let global = if is_global {
+            let sys = GlobalGradientSystem::new(&tri);
+            // Order the 2N unknowns vertex by vertex in RCM order of the triangulation.
+            let vertex_order = reverse_cuthill_mckee(&tri.vertex_neighbors);
+            let perm: Vec<usize> = vertex_order.iter().flat_map(|&v| [2 * v, 2 * v + 1]).collect();
+            let factor = EnvelopeCholesky::factor(2 * n, &sys.a_lower, perm)?;
+            Some(GlobalPart {
+                rhs: Csr::from_rows(n, sys.b_rows),
+                factor,
+                gradient_weights: Csr::from_rows(2 * n, grad_rows),
+            })
+        } else {
+            None
+        };
+        let direct_f32 = direct.vals.iter().map(|&v| v as f32).collect();
+        Ok(Self {
+            interpolation,
+            n_samples: n,
+            n_targets: targets.len(),
+            direct,
+            direct_f32,
+            global,
+            clamp: ValueClamp::default(),
+        })
+    }
+
+    /// The operator for a full `n_light × n_view` HU image from samples at
+    /// HU positions `(light, view)`; targets in row-major HU order. The image
+    /// coordinates are x = view index, y = light index (SPEC §7).
+    pub fn for_hu_grid(
+        n_light: usize,
+        n_view: usize,
+        pairs: &[(usize, usize)],
+        interpolation: Interpolation,
+        outside: OutsideHull,
+    ) -> Result<Self, PlanError> {
+        for (k, &(l, v)) in pairs.iter().enumerate() {
+            if l >= n_light || v >= n_view {
+                return Err(PlanError::InvalidPlan(format!(
+                    "sample {k} is pair (light {l}, view {v}), outside the {n_light}×{n_view} HU image"
+                )));
+            }
+        }
+        let samples: Vec<[f64; 2]> = pairs.iter().map(|&(l, v)| [v as f64, l as f64]).collect();
+        let targets: Vec<[f64; 2]> = (0..n_light)
+            .flat_map(|l| (0..n_view).map(move |v| [v as f64, l as f64]))
+            .collect();
+        Self::build(&samples, &targets, interpolation, outside)
+    }
+
+    pub fn with_clamp(mut self, clamp: ValueClamp) -> Self {
+        self.clamp = clamp;
+        self
+    }
+
+    pub fn n_samples(&self) -> usize {
+        self.n_samples
+    }
+
+    pub fn n_targets(&self) -> usize {
+        self.n_targets
+    }
+
+    /// Non-zeros of the direct sparse part (targets × samples).
+    pub fn nnz(&self) -> usize {
+        self.direct.nnz()
+    }
+
+    /// Whether the operator is one sparse matrix (no gradient solve).
+    pub fn is_single_sparse_matrix(&self) -> bool {
+        self.global.is_none()
+    }
+
+    /// The direct sparse part's row `t`: (sample indices, weights). For the
+    /// single-matrix schemes this is the whole operator row.
+    pub fn row(&self, t: usize) -> (&[u32], &[f64]) {
+        self.direct.row(t)
+    }
+
+    /// Reconstructs one pixel in double precision: `samples` holds
+    /// n_samples × ch interleaved values, `out` n_targets × ch.
+    pub fn apply_f64(&self, samples: &[f64], ch: usize, out: &mut [f64]) {
+        assert_eq!(samples.len(), self.n_samples * ch, "sample vector length");
+        assert_eq!(out.len(), self.n_targets * ch, "output vector length");
+        self.direct.mul_interleaved(samples, ch, out);
+        if let Some(g) = &self.global {
+            let mut grads = vec![0.0; 2 * self.n_samples * ch];
+            let mut scratch = vec![0.0; grads.len()];
+            g.rhs.mul_interleaved(samples, ch, &mut grads);
+            g.factor.solve_interleaved(&mut grads, ch, &mut scratch);
+            let mut extra = vec![0.0; out.len()];
+            g.gradient_weights.mul_interleaved(&grads, ch, &mut extra);
+            for (o, e) in out.iter_mut().zip(extra) {
+                *o += e;
+            }
+        }
+        self.clamp_pixel_f64(samples, ch, out);
+    }
+
+    fn clamp_pixel_f64(&self, samples: &[f64], ch: usize, out: &mut [f64]) {
+        if self.clamp == ValueClamp::None {
+            return;
+        }
+        for c in 0..ch {
+            let (lo, hi) = channel_range(samples.iter().skip(c).step_by(ch).copied());
+            for o in out.iter_mut().skip(c).step_by(ch) {
+                *o = o.clamp(lo, hi);
+            }
+        }
+    }
+
+    /// Reconstructs a tile: `input` is pixels × n_samples × ch (pixel-major,
+    /// channels interleaved), `output` pixels × n_targets × ch. Pixels run
+    /// in parallel on the current rayon pool.
+    pub fn apply_tile(&self, input: &[f32], ch: usize, output: &mut [f32]) -> Result<(), PlanError> {
+        let (ins, outs) = (self.n_samples * ch, self.n_targets * ch);
+        if ins == 0 || input.len() % ins != 0 || output.len() != input.len() / ins * outs {
+            return Err(PlanError::SizeMismatch(format!(
+                "tile of {} input values with {} samples × {ch} channels and {} output values for {} targets",
+                input.len(),
+                self.n_samples,
+                output.len(),
+                self.n_targets
+            )));
+        }
+        if self.global.is_some() {
+            output
+                .par_chunks_mut(outs)
+                .zip(input.par_chunks(ins))
+                .for_each(|(out, inp)| {
+                    let s: Vec<f64> = inp.iter().map(|&v| v as f64).collect();
+                    let mut o = vec![0.0; outs];
+                    self.apply_f64(&s, ch, &mut o);
+                    for (d, v) in out.iter_mut().zip(o) {
+                        *d = v as f32;
+                    }
+                });
+            return Ok(());
+        }
+        output
+            .par_chunks_mut(outs)
+            .zip(input.par_chunks(ins))
+            .for_each(|(out, inp)| self.apply_pixel_f32(inp, ch, out));
+        Ok(())
+    }
+
+    fn apply_pixel_f32(&self, inp: &[f32], ch: usize, out: &mut [f32]) {
+        let d = &self.direct;
+        if ch == 3 {
+            // The common RGB case, unrolled.
+            for t in 0..self.n_targets {
+                let (a, b) = (d.row_ptr[t], d.row_ptr[t + 1]);
+                let (mut r, mut g, mut bl) = (0f32, 0f32, 0f32);
+                for k in a..b {
+                    let s = d.cols[k] as usize * 3;
+                    let w = self.direct_f32[k];
+                    r += w * inp[s];
+                    g += w * inp[s + 1];
+                    bl += w * inp[s + 2];
+                }
+                out[t * 3] = r;
+                out[t * 3 + 1] = g;
+                out[t * 3 + 2] = bl;
+            }
+        } else {
+            for t in 0..self.n_targets {
+                let o = &mut out[t * ch..(t + 1) * ch];
+                o.fill(0.0);
+                for k in d.row_ptr[t]..d.row_ptr[t + 1] {
+                    let s = d.cols[k] as usize * ch;
+                    let w = self.direct_f32[k];
+                    for c in 0..ch {
+                        o[c] += w * inp[s + c];
+                    }
+                }
+            }
+        }
+        if self.clamp == ValueClamp::SampleRange {
+            for c in 0..ch {
+                let (lo, hi) = channel_range(inp.iter().skip(c).step_by(ch).map(|&v| v as f64));
+                let (lo, hi) = (lo as f32, hi as f32);
+                for o in out.iter_mut().skip(c).step_by(ch) {
+                    *o = o.clamp(lo, hi);
+                }
+            }
+        }
+    }
+}
+
+/// [min(0, min), max] of a channel's samples.
+fn channel_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (0.0f64, f64::NEG_INFINITY);
+    for v in values {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    (lo, hi.max(lo))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lattice(n: usize, step: usize) -> Vec<(usize, usize)> {
+        let mut pairs = vec![];
+        for l in 0..n {
+            for v in 0..n {
+                let border = l == 0 || v == 0 || l == n - 1 || v == n - 1;
+                if border || (l % step == 0 && v % step == 0) {
+                    pairs.push((l, v));
+                }
+            }
+        }
+        pairs
+    }
+
+    fn all_schemes() -> [Interpolation; 4] {
+        [
+            Interpolation::Linear,
+            Interpolation::Natural,
+            Interpolation::Cubic(GradientEstimator::Local),
+            Interpolation::Cubic(GradientEstimator::Global),
+        ]
+    }
+
+    #[test]
+    fn every_pair_reproduces_the_input_exactly() {
+        let n = 9;
+        let pairs: Vec<_> = (0..n).flat_map(|l| (0..n).map(move |v| (l, v))).collect();
+        let vals: Vec<f32> = (0..n * n * 3).map(|i| ((i * 7919) % 101) as f32 * 0.37 - 3.0).collect();
+        for m in all_schemes() {
+            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let mut out = vec![0.0; vals.len()];
+            op.apply_tile(&vals, 3, &mut out).unwrap();
+            assert_eq!(out, vals, "{m}");
+        }
+    }
+
+    #[test]
+    fn measured_samples_are_returned_exactly_and_linear_data_is_reproduced() {
+        let n = 17;
+        let pairs = lattice(n, 4);
+        let f = |l: usize, v: usize| 0.25 + 0.125 * l as f64 - 0.0625 * v as f64;
+        let s: Vec<f64> = pairs.iter().map(|&(l, v)| f(l, v)).collect();
+        for m in all_schemes() {
+            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error)
+                .unwrap()
+                .with_clamp(ValueClamp::None);
+            let mut out = vec![0.0; n * n];
+            op.apply_f64(&s, 1, &mut out);
+            for &(l, v) in &pairs {
+                assert_eq!(out[l * n + v], f(l, v), "{m} sample ({l},{v})");
+            }
+            for l in 0..n {
+                for v in 0..n {
+                    assert!((out[l * n + v] - f(l, v)).abs() < 1e-9, "{m} reproduces planes at ({l},{v})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn f32_tile_path_matches_f64_path() {
+        let n = 21;
+        let pairs = lattice(n, 3);
+        let s64: Vec<f64> = (0..pairs.len() * 3).map(|i| ((i * 37) % 17) as f64 / 7.0).collect();
+        let s32: Vec<f32> = s64.iter().map(|&v| v as f32).collect();
+        for m in all_schemes() {
+            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let mut o64 = vec![0.0; n * n * 3];
+            let mut o32 = vec![0.0f32; n * n * 3];
+            op.apply_f64(&s64, 3, &mut o64);
+            op.apply_tile(&s32, 3, &mut o32).unwrap();
+            for (a, b) in o64.iter().zip(&o32) {
+                assert!((a - *b as f64).abs() < 1e-5, "{m}");
+            }
+        }
+    }
+
+    #[test]
+    fn targets_outside_the_hull_are_an_error_or_nearest() {
+        let n = 9;
+        let pairs: Vec<_> = lattice(n, 2).into_iter().filter(|&(l, _)| l > 0).collect();
+        let e = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Error)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("9 target position(s) lie outside"), "{e}");
+        let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Nearest).unwrap();
+        let s: Vec<f64> = pairs.iter().map(|&(l, v)| (l * 10 + v) as f64).collect();
+        let mut out = vec![0.0; n * n];
+        op.apply_f64(&s, 1, &mut out);
+        assert_eq!(out[8], 18.0, "(light 0, view 8) copies (light 1, view 8)");
+    }
+
+    #[test]
+    fn sample_range_clamp_bounds_overshoot_next_to_a_spike() {
+        let n = 21;
+        let pairs = lattice(n, 2);
+        // A single sharp spike among zeros: cubic rings around it.
+        let s: Vec<f64> = pairs.iter().map(|&(l, v)| if (l, v) == (10, 10) { 1e4 } else { 0.0 }).collect();
+        for m in all_schemes() {
+            let raw = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error)
+                .unwrap()
+                .with_clamp(ValueClamp::None);
+            let mut out = vec![0.0; n * n];
+            raw.apply_f64(&s, 1, &mut out);
+            assert!(out.iter().all(|v| v.is_finite()));
+            let clamped = raw.with_clamp(ValueClamp::SampleRange);
+            clamped.apply_f64(&s, 1, &mut out);
+            assert!(out.iter().all(|&v| (0.0..=1e4).contains(&v)), "{m}");
+            assert_eq!(out[10 * n + 10], 1e4);
+        }
+    }
+
+    #[test]
+    fn wrong_tile_sizes_are_errors() {
+        let op = InterpolationOperator::for_hu_grid(5, 5, &lattice(5, 2), Interpolation::Linear, OutsideHull::Error)
+            .unwrap();
+        let mut out = vec![0.0; 25 * 3];
+        assert!(op.apply_tile(&[0.0; 10], 3, &mut out).is_err());
+    }
+
+    #[test]
+    fn pairs_outside_the_image_are_errors() {
+        let e = InterpolationOperator::for_hu_grid(5, 5, &[(0, 0), (5, 0), (0, 4)], Interpolation::Linear, OutsideHull::Error)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("sample 1 is pair (light 5, view 0)"), "{e}");
+    }
+}

@@ -1,0 +1,34 @@
+//! `planner`: the numeric core of sparse BTF sampling and reconstruction.
+//!
+//! * [`layout`]: direction layouts (UBO2003 built in, any list of (θ, φ));
+//! * [`abrdf`]: HU ABRDF images and the HU↔AU resampling;
+//! * [`interp`]: Delaunay triangulation of sample positions and the
+//!   interpolation operators (Clough–Tocher cubic, linear, natural neighbour);
+//! * [`plan`]: the sampling plan as data.
+//!
+//! This crate knows nothing about files, networks or storage.
+
+pub mod abrdf;
+pub mod interp;
+pub mod layout;
+pub mod plan;
+
+pub use abrdf::{AbrdfImage, AuGrid};
+pub use interp::{GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
+pub use layout::{Direction, Layout};
+pub use plan::SamplingPlan;
+
+/// Errors of the numeric core; each message names the offending item.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error("invalid layout: {0}")]
+    InvalidLayout(String),
+    #[error("size mismatch: {0}")]
+    SizeMismatch(String),
+    #[error("interpolation: {0}")]
+    Interpolation(String),
+    #[error("invalid plan: {0}")]
+    InvalidPlan(String),
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
+}

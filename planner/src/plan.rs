@@ -1,0 +1,229 @@
+//! The sampling plan as data (SPEC §6): which (light, view) HU index pairs
+//! are measured, which are mandatory, and what produced them.
+
+use std::collections::BTreeSet;
+
+use serde::{Deserialize, Serialize};
+
+use crate::layout::{Direction, Layout};
+use crate::PlanError;
+
+/// The version written into every plan.
+pub const PLANNER_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// A layout in a plan: a built-in name or an explicit direction list.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum LayoutSpec {
+    Named(String),
+    Explicit { name: String, directions: Vec<Direction> },
+}
+
+impl LayoutSpec {
+    pub fn resolve(&self) -> Result<Layout, PlanError> {
+        match self {
+            LayoutSpec::Named(n) => Layout::by_name(n),
+            LayoutSpec::Explicit { name, directions } => Layout::from_directions(name, directions.clone()),
+        }
+    }
+
+    pub fn of(layout: &Layout) -> Self {
+        if layout.name == "ubo2003" && *layout == Layout::ubo2003() {
+            LayoutSpec::Named(layout.name.clone())
+        } else {
+            LayoutSpec::Explicit {
+                name: layout.name.clone(),
+                directions: layout.directions.clone(),
+            }
+        }
+    }
+}
+
+/// A sampling plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SamplingPlan {
+    pub layout: LayoutSpec,
+    /// Measured pairs `[light, view]`, 0-based HU indices, sorted.
+    pub pairs: Vec<[usize; 2]>,
+    /// The subset of `pairs` that every plan of this layout must hold
+    /// (the border samples).
+    #[serde(default)]
+    pub mandatory: Vec<[usize; 2]>,
+    #[serde(default)]
+    pub specular_preinterpolation: bool,
+    /// How the plan was made (strategy name, thresholds, …).
+    #[serde(default)]
+    pub parameters: serde_json::Value,
+    #[serde(default)]
+    pub planner_version: String,
+}
+
+impl SamplingPlan {
+    /// Parses and validates a plan from JSON text.
+    pub fn from_json(text: &str) -> Result<Self, PlanError> {
+        let plan: SamplingPlan =
+            serde_json::from_str(text).map_err(|e| PlanError::InvalidPlan(format!("plan JSON does not parse: {e}")))?;
+        plan.validate()?;
+        Ok(plan)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a plan always serialises") + "\n"
+    }
+
+    /// Checks indices against the layout and rejects duplicates, naming the pair.
+    pub fn validate(&self) -> Result<Layout, PlanError> {
+        let layout = self.layout.resolve()?;
+        let n = layout.len();
+        let mut seen = BTreeSet::new();
+        for (k, p) in self.pairs.iter().enumerate() {
+            if p[0] >= n || p[1] >= n {
+                return Err(PlanError::InvalidPlan(format!(
+                    "pair {k} = [{}, {}] is outside the {n}-direction layout {:?}",
+                    p[0], p[1], layout.name
+                )));
+            }
+            if !seen.insert(*p) {
+                return Err(PlanError::InvalidPlan(format!("pair [{}, {}] is listed twice", p[0], p[1])));
+            }
+        }
+        for p in &self.mandatory {
+            if !seen.contains(p) {
+                return Err(PlanError::InvalidPlan(format!(
+                    "mandatory pair [{}, {}] is not among the plan's pairs",
+                    p[0], p[1]
+                )));
+            }
+        }
+        Ok(layout)
+    }
+
+    /// Pairs as (light, view) tuples.
+    pub fn pair_tuples(&self) -> Vec<(usize, usize)> {
+        self.pairs.iter().map(|p| (p[0], p[1])).collect()
+    }
+
+    /// A plan holding every pair of the layout.
+    pub fn all_pairs(layout: &Layout) -> Self {
+        let n = layout.len();
+        let pairs = (0..n).flat_map(|l| (0..n).map(move |v| [l, v])).collect();
+        Self::from_parts(layout, pairs, border_samples(n, n, 40), serde_json::json!({"strategy": "all"}))
+    }
+
+    /// A regular lattice on the HU image plus the border samples, with about
+    /// `target` pairs in all: the reference any smarter plan must beat.
+    pub fn uniform(layout: &Layout, target: usize) -> Self {
+        let n = layout.len();
+        let border = border_samples(n, n, 40);
+        let mut best: Option<BTreeSet<[usize; 2]>> = None;
+        for k in 2..=n {
+            let axis: Vec<usize> = (0..k)
+                .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
+                .collect();
+            let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+            for &l in &axis {
+                for &v in &axis {
+                    set.insert([l, v]);
+                }
+            }
+            let better = match &best {
+                None => true,
+                Some(b) => set.len().abs_diff(target) < b.len().abs_diff(target),
+            };
+            if better {
+                best = Some(set);
+            }
+        }
+        let pairs = best.expect("n >= 1").into_iter().collect();
+        Self::from_parts(
+            layout,
+            pairs,
+            border,
+            serde_json::json!({"strategy": "uniform", "target_samples": target}),
+        )
+    }
+
+    fn from_parts(layout: &Layout, mut pairs: Vec<[usize; 2]>, mandatory: Vec<[usize; 2]>, parameters: serde_json::Value) -> Self {
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut mandatory: Vec<[usize; 2]> = mandatory.into_iter().filter(|m| pairs.binary_search(m).is_ok()).collect();
+        mandatory.sort_unstable();
+        Self {
+            layout: LayoutSpec::of(layout),
+            pairs,
+            mandatory,
+            specular_preinterpolation: false,
+            parameters,
+            planner_version: PLANNER_VERSION.to_string(),
+        }
+    }
+}
+
+/// `count` samples evenly spaced around the border of an `n_light × n_view`
+/// HU image, the four corners included (so the convex hull covers the whole
+/// image and nothing is extrapolated). Returns `[light, view]` pairs.
+pub fn border_samples(n_light: usize, n_view: usize, count: usize) -> Vec<[usize; 2]> {
+    if n_light == 0 || n_view == 0 {
+        return Vec::new();
+    }
+    let per_side = (count / 4).max(1);
+    let (hl, hv) = ((n_light - 1) as f64, (n_view - 1) as f64);
+    let mut set = BTreeSet::new();
+    for i in 0..per_side {
+        let t = i as f64 / per_side as f64;
+        let v = (t * hv).round() as usize;
+        let l = (t * hl).round() as usize;
+        set.insert([0, v]); // top edge, left to right
+        set.insert([l, n_view - 1]); // right edge, top to bottom
+        set.insert([n_light - 1, n_view - 1 - v]); // bottom edge, right to left
+        set.insert([n_light - 1 - l, 0]); // left edge, bottom to top
+    }
+    set.into_iter().collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ubo2003_border_has_40_samples_with_corners() {
+        let b = border_samples(81, 81, 40);
+        assert_eq!(b.len(), 40);
+        for c in [[0, 0], [0, 80], [80, 0], [80, 80]] {
+            assert!(b.contains(&c));
+        }
+        assert!(b.iter().all(|p| p[0] == 0 || p[1] == 0 || p[0] == 80 || p[1] == 80));
+        assert!(b.contains(&[0, 8]) && b.contains(&[72, 0]));
+    }
+
+    #[test]
+    fn uniform_plan_is_near_target_and_keeps_the_border() {
+        let l = Layout::ubo2003();
+        let p = SamplingPlan::uniform(&l, 1500);
+        assert!(p.pairs.len().abs_diff(1500) < 100, "{}", p.pairs.len());
+        assert_eq!(p.mandatory.len(), 40);
+        p.validate().unwrap();
+    }
+
+    #[test]
+    fn plan_json_round_trips_and_minimal_plans_parse() {
+        let p = SamplingPlan::uniform(&Layout::ubo2003(), 300);
+        assert_eq!(SamplingPlan::from_json(&p.to_json()).unwrap(), p);
+        let minimal = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [80, 3]]}"#).unwrap();
+        assert_eq!(minimal.pair_tuples(), vec![(0, 0), (80, 3)]);
+    }
+
+    #[test]
+    fn bad_plans_name_the_pair() {
+        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [81, 3]]}"#).unwrap_err();
+        assert!(e.to_string().contains("pair 1 = [81, 3]"), "{e}");
+        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2], [1, 2]]}"#).unwrap_err();
+        assert!(e.to_string().contains("[1, 2] is listed twice"), "{e}");
+        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2]], "mandatory": [[0, 0]]}"#)
+            .unwrap_err();
+        assert!(e.to_string().contains("mandatory pair [0, 0]"), "{e}");
+        let e = SamplingPlan::from_json(r#"{"layout": "nope", "pairs": []}"#).unwrap_err();
+        assert!(e.to_string().contains("unknown layout"), "{e}");
+        assert!(SamplingPlan::from_json("{").is_err());
+    }
+}
