@@ -1,0 +1,23 @@
+//! `btfio`: BTF archives in and out, shared by the CLI, the coordinator and
+//! the workers.
+//!
+//! * [`archive`]: reading UBO2003-named image archives (JPEG or EXR, zip or
+//!   folder) lazily, image by image or tile by tile;
+//! * [`writer`]: writing full BTFs (EXR folder, EXR zip, JPEG zip);
+//! * [`codec`]: JPEG/EXR ↔ linear RGB `f32`;
+//! * [`tile`]: pixel rectangles and pixel-major sample buffers;
+//! * [`synth`]: the built-in procedural material.
+
+pub mod archive;
+pub mod codec;
+pub mod error;
+pub mod naming;
+pub mod synth;
+pub mod tile;
+pub mod writer;
+
+pub use archive::{BtfArchive, ImageFormat};
+pub use codec::RgbImage;
+pub use error::{BtfError, Result};
+pub use tile::{Rect, TileSamples};
+pub use writer::{write_btf, ArchiveForm, WriteStats};

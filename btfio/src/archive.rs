@@ -1,0 +1,397 @@
+//! BTF image archives: one image per (light, view) pair, named as UBO2003
+//! (`tv…_pv…/tl… pl… tv… pv….jpg|exr`), in a zip file or a folder.
+//!
+//! Opening indexes the entry names only (no image is decoded); images are
+//! decoded on demand, so a tile can be read without the whole BTF in memory.
+//! An optional `layout.json` entry (written by this project for layouts
+//! other than UBO2003) names the direction list.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{Read, Seek, SeekFrom};
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use planner::Layout;
+use rayon::prelude::*;
+use tracing::debug;
+
+use crate::codec::{self, RgbImage};
+use crate::error::{BtfError, Result};
+use crate::naming::{pair_entry_name, parse_pair_name};
+use crate::tile::{Rect, TileSamples};
+
+/// The file in an archive that carries a non-default layout.
+pub const LAYOUT_ENTRY: &str = "layout.json";
+
+/// Image encoding of an entry, from its extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImageFormat {
+    /// 8-bit sRGB, decoded to linear.
+    Jpeg,
+    /// Linear floating point.
+    Exr,
+}
+
+impl ImageFormat {
+    fn from_name(name: &str) -> Option<Self> {
+        let ext = name.rsplit_once('.')?.1.to_ascii_lowercase();
+        match ext.as_str() {
+            "jpg" | "jpeg" => Some(Self::Jpeg),
+            "exr" => Some(Self::Exr),
+            _ => None,
+        }
+    }
+
+    pub fn extension(&self) -> &'static str {
+        match self {
+            Self::Jpeg => "jpg",
+            Self::Exr => "exr",
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Entry {
+    name: String,
+    zip_index: usize,
+    format: ImageFormat,
+}
+
+/// A cloneable positional reader over one open file, so that each thread
+/// can hold its own cheap clone of the parsed zip directory.
+#[derive(Clone)]
+struct SharedFile {
+    file: Arc<File>,
+    pos: u64,
+    len: u64,
+}
+
+impl Read for SharedFile {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.file.read_at(buf, self.pos)?;
+        self.pos += n as u64;
+        Ok(n)
+    }
+}
+
+impl Seek for SharedFile {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        let new = match to {
+            SeekFrom::Start(p) => p as i128,
+            SeekFrom::End(d) => self.len as i128 + d as i128,
+            SeekFrom::Current(d) => self.pos as i128 + d as i128,
+        };
+        if new < 0 {
+            return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "seek before start"));
+        }
+        self.pos = new as u64;
+        Ok(self.pos)
+    }
+}
+
+enum Container {
+    Zip(Mutex<Vec<zip::ZipArchive<SharedFile>>>, zip::ZipArchive<SharedFile>),
+    Folder(PathBuf),
+}
+
+/// An opened BTF image archive.
+pub struct BtfArchive {
+    path: PathBuf,
+    layout: Layout,
+    container: Container,
+    entries: HashMap<(usize, usize), Entry>,
+    width: usize,
+    height: usize,
+}
+
+impl std::fmt::Debug for BtfArchive {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BtfArchive")
+            .field("path", &self.path)
+            .field("layout", &self.layout.name)
+            .field("images", &self.entries.len())
+            .field("size", &(self.width, self.height))
+            .finish()
+    }
+}
+
+impl BtfArchive {
+    /// Opens a zip file or folder. The layout is `layout` if given, else the
+    /// archive's `layout.json`, else UBO2003.
+    pub fn open(path: impl AsRef<Path>, layout: Option<Layout>) -> Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        let meta = std::fs::metadata(&path).map_err(|e| BtfError::Open {
+            path: path.clone(),
+            source: e,
+        })?;
+        let (container, names) = if meta.is_dir() {
+            let mut names = Vec::new();
+            list_folder(&path, &path, &mut names)?;
+            names.sort();
+            let names = names.into_iter().enumerate().map(|(i, n)| (n, i)).collect();
+            (Container::Folder(path.clone()), names)
+        } else {
+            let file = File::open(&path).map_err(|e| BtfError::Open {
+                path: path.clone(),
+                source: e,
+            })?;
+            let reader = SharedFile {
+                file: Arc::new(file),
+                pos: 0,
+                len: meta.len(),
+            };
+            let zip = zip::ZipArchive::new(reader).map_err(|e| BtfError::NotAnArchive {
+                path: path.clone(),
+                reason: format!("neither a folder nor a readable zip file ({e})"),
+            })?;
+            let names: Vec<(String, usize)> = (0..zip.len())
+                .filter_map(|i| zip.name_for_index(i).map(|n| (n.to_string(), i)))
+                .collect();
+            (Container::Zip(Mutex::new(Vec::new()), zip), names)
+        };
+        let mut archive = BtfArchive {
+            path: path.clone(),
+            layout: Layout::ubo2003(),
+            container,
+            entries: HashMap::new(),
+            width: 0,
+            height: 0,
+        };
+        archive.layout = match layout {
+            Some(l) => l,
+            None => match names.iter().find(|(n, _)| n == LAYOUT_ENTRY || n.ends_with("/layout.json")) {
+                Some((name, idx)) => {
+                    let bytes = archive.read_entry(name, *idx)?;
+                    serde_json::from_slice::<Layout>(&bytes)
+                        .map_err(|e| e.to_string())
+                        .and_then(|l| Layout::from_directions(&l.name, l.directions).map_err(|e| e.to_string()))
+                        .map_err(|reason| BtfError::Unreadable {
+                            archive: path.clone(),
+                            entry: name.clone(),
+                            reason: format!("layout file: {reason}"),
+                        })?
+                }
+                None => Layout::ubo2003(),
+            },
+        };
+        archive.index(names)?;
+        Ok(archive)
+    }
+
+    fn index(&mut self, names: Vec<(String, usize)>) -> Result<()> {
+        for (name, idx) in names {
+            let Some(format) = ImageFormat::from_name(&name) else {
+                debug!(entry = %name, "not an image entry, ignored");
+                continue;
+            };
+            let parsed = parse_pair_name(&name).map_err(|reason| BtfError::BadName {
+                archive: self.path.clone(),
+                entry: name.clone(),
+                reason,
+            })?;
+            let find = |t: u32, p: u32| {
+                self.layout.find(t as f64, p as f64).ok_or_else(|| BtfError::LayoutMismatch {
+                    archive: self.path.clone(),
+                    entry: name.clone(),
+                    theta: t as f64,
+                    phi: p as f64,
+                    layout: self.layout.name.clone(),
+                })
+            };
+            let light = find(parsed.theta_light, parsed.phi_light)?;
+            let view = find(parsed.theta_view, parsed.phi_view)?;
+            let entry = Entry {
+                name: name.clone(),
+                zip_index: idx,
+                format,
+            };
+            if let Some(prev) = self.entries.insert((light, view), entry) {
+                return Err(BtfError::Duplicate {
+                    archive: self.path.clone(),
+                    first: prev.name,
+                    second: name,
+                    light,
+                    view,
+                });
+            }
+        }
+        let Some(first) = self.entries.keys().min().copied() else {
+            return Err(BtfError::NotAnArchive {
+                path: self.path.clone(),
+                reason: "it holds no .jpg or .exr image named like 'tv000_pv000/tl000 pl000 tv000 pv000.jpg'".into(),
+            });
+        };
+        let entry = self.entries[&first].clone();
+        let bytes = self.read_entry(&entry.name, entry.zip_index)?;
+        let size = match entry.format {
+            ImageFormat::Jpeg => codec::jpeg_size(&bytes),
+            ImageFormat::Exr => codec::exr_size(&bytes),
+        };
+        (self.width, self.height) = size.map_err(|reason| BtfError::Unreadable {
+            archive: self.path.clone(),
+            entry: entry.name.clone(),
+            reason,
+        })?;
+        Ok(())
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// (width, height) in pixels, from the first image's header.
+    pub fn image_size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// Number of images found.
+    pub fn image_count(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// The format of the archive's images (of its first image).
+    pub fn format(&self) -> ImageFormat {
+        let first = self.entries.keys().min().expect("an opened archive has images");
+        self.entries[first].format
+    }
+
+    pub fn has_pair(&self, light: usize, view: usize) -> bool {
+        self.entries.contains_key(&(light, view))
+    }
+
+    /// Errors naming the first missing pair (with its expected entry name).
+    pub fn require_pairs(&self, pairs: &[(usize, usize)]) -> Result<()> {
+        for &(l, v) in pairs {
+            if !self.has_pair(l, v) {
+                return Err(self.missing(l, v));
+            }
+        }
+        Ok(())
+    }
+
+    fn missing(&self, light: usize, view: usize) -> BtfError {
+        let expected = if light < self.layout.len() && view < self.layout.len() {
+            pair_entry_name(&self.layout, light, view, self.format().extension())
+        } else {
+            format!("(pair outside the {}-direction layout)", self.layout.len())
+        };
+        BtfError::Missing {
+            archive: self.path.clone(),
+            light,
+            view,
+            expected,
+        }
+    }
+
+    fn read_entry(&self, name: &str, idx: usize) -> Result<Vec<u8>> {
+        let unreadable = |reason: String| BtfError::Unreadable {
+            archive: self.path.clone(),
+            entry: name.to_string(),
+            reason,
+        };
+        match &self.container {
+            Container::Folder(root) => std::fs::read(root.join(name)).map_err(|e| unreadable(e.to_string())),
+            Container::Zip(pool, template) => {
+                let mut zip = pool
+                    .lock()
+                    .map_err(|_| unreadable("zip reader pool poisoned".into()))?
+                    .pop()
+                    .unwrap_or_else(|| template.clone());
+                let result = (|| {
+                    let mut f = zip.by_index(idx).map_err(|e| unreadable(e.to_string()))?;
+                    let size = f.size();
+                    if size > (1 << 31) {
+                        return Err(unreadable(format!("entry claims {size} bytes, over the 2 GiB limit")));
+                    }
+                    let mut bytes = Vec::with_capacity(size as usize);
+                    f.read_to_end(&mut bytes).map_err(|e| unreadable(e.to_string()))?;
+                    Ok(bytes)
+                })();
+                if let Ok(mut p) = pool.lock() {
+                    p.push(zip);
+                }
+                result
+            }
+        }
+    }
+
+    /// Decodes the image of pair (light, view) to linear RGB, checking its
+    /// size and that every value is finite.
+    pub fn read_image(&self, light: usize, view: usize) -> Result<RgbImage> {
+        let entry = self.entries.get(&(light, view)).ok_or_else(|| self.missing(light, view))?;
+        let bytes = self.read_entry(&entry.name, entry.zip_index)?;
+        let decoded = match entry.format {
+            ImageFormat::Jpeg => codec::decode_jpeg(&bytes),
+            ImageFormat::Exr => codec::decode_exr(&bytes),
+        }
+        .map_err(|reason| BtfError::Unreadable {
+            archive: self.path.clone(),
+            entry: entry.name.clone(),
+            reason,
+        })?;
+        if (decoded.width, decoded.height) != (self.width, self.height) {
+            return Err(BtfError::WrongSize {
+                archive: self.path.clone(),
+                entry: entry.name.clone(),
+                got_w: decoded.width,
+                got_h: decoded.height,
+                want_w: self.width,
+                want_h: self.height,
+            });
+        }
+        if let Some(i) = decoded.data.iter().position(|v| !v.is_finite()) {
+            let px = i / 3;
+            return Err(BtfError::NonFinite {
+                archive: self.path.clone(),
+                entry: entry.name.clone(),
+                x: px % self.width,
+                y: px / self.width,
+                channel: i % 3,
+                value: decoded.data[i],
+            });
+        }
+        Ok(decoded)
+    }
+
+    /// Reads the pixels of `rect` for the given pairs (in order), decoding
+    /// images in parallel. Memory: the tile plus one image per thread.
+    pub fn read_tile(&self, pairs: &[(usize, usize)], rect: Rect) -> Result<TileSamples> {
+        rect.check_within(self.width, self.height)?;
+        self.require_pairs(pairs)?;
+        let crops: Vec<Vec<f32>> = pairs
+            .par_iter()
+            .map(|&(l, v)| self.read_image(l, v).map(|img| rect.crop(&img)))
+            .collect::<Result<_>>()?;
+        Ok(TileSamples::from_pair_crops(rect, &crops))
+    }
+}
+
+fn list_folder(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
+    let rd = std::fs::read_dir(dir).map_err(|e| BtfError::Open {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
+    for item in rd {
+        let item = item.map_err(|e| BtfError::Open {
+            path: dir.to_path_buf(),
+            source: e,
+        })?;
+        let p = item.path();
+        let ft = item.file_type().map_err(|e| BtfError::Open {
+            path: p.clone(),
+            source: e,
+        })?;
+        if ft.is_dir() {
+            list_folder(root, &p, out)?;
+        } else if let Ok(rel) = p.strip_prefix(root) {
+            out.push(rel.to_string_lossy().replace('\\', "/"));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,233 @@
+//! Image codecs: 8-bit sRGB JPEG and half-float EXR, to and from linear RGB
+//! `f32` (row-major, row 0 = top, channels interleaved).
+
+use std::io::Cursor;
+
+use exr::prelude::*;
+
+/// A decoded linear RGB image.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbImage {
+    pub width: usize,
+    pub height: usize,
+    /// `width × height × 3`, row-major.
+    pub data: Vec<f32>,
+}
+
+/// Images larger than this (pixels) are refused before anything is
+/// allocated: a corrupt header must not take the machine down.
+pub const MAX_PIXELS: usize = 1 << 28;
+
+/// The largest finite half-float value.
+pub const HALF_MAX: f32 = 65504.0;
+
+fn srgb_to_linear_lut() -> &'static [f32; 256] {
+    static LUT: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    LUT.get_or_init(|| {
+        let mut t = [0.0; 256];
+        for (i, v) in t.iter_mut().enumerate() {
+            *v = srgb_to_linear(i as f32 / 255.0);
+        }
+        t
+    })
+}
+
+/// The sRGB electro-optical transfer function (IEC 61966-2-1).
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Inverse of [`srgb_to_linear`].
+pub fn linear_to_srgb(l: f32) -> f32 {
+    if l <= 0.0031308 {
+        12.92 * l
+    } else {
+        1.055 * l.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Width and height from a JPEG header, without decoding the image.
+pub fn jpeg_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
+    let mut dec = jpeg_decoder::Decoder::new(Cursor::new(bytes));
+    dec.read_info().map_err(|e| format!("JPEG header: {e}"))?;
+    let info = dec.info().ok_or("JPEG without frame header")?;
+    Ok((info.width as usize, info.height as usize))
+}
+
+/// Decodes an 8-bit sRGB JPEG (RGB or greyscale) to linear RGB.
+pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
+    let (w, h) = jpeg_size(bytes)?;
+    if w * h > MAX_PIXELS {
+        return Err(format!("JPEG claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"));
+    }
+    let mut dec = jpeg_decoder::Decoder::new(Cursor::new(bytes));
+    let pixels = dec.decode().map_err(|e| format!("JPEG data: {e}"))?;
+    let info = dec.info().ok_or("JPEG without frame header")?;
+    let lut = srgb_to_linear_lut();
+    let data: Vec<f32> = match info.pixel_format {
+        jpeg_decoder::PixelFormat::RGB24 => pixels.iter().map(|&b| lut[b as usize]).collect(),
+        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&b| [lut[b as usize]; 3]).collect(),
+        other => return Err(format!("unsupported JPEG pixel format {other:?} (need 8-bit RGB or greyscale)")),
+    };
+    if data.len() != w * h * 3 {
+        return Err(format!("JPEG decoded to {} values, expected {}", data.len(), w * h * 3));
+    }
+    Ok(RgbImage {
+        width: w,
+        height: h,
+        data,
+    })
+}
+
+/// Encodes linear RGB as an 8-bit sRGB JPEG after scaling by `exposure`
+/// and clipping to [0, 1].
+pub fn encode_jpeg(img: &RgbImage, exposure: f32, quality: u8) -> std::result::Result<Vec<u8>, String> {
+    let bytes: Vec<u8> = img
+        .data
+        .iter()
+        .map(|&v| (255.0 * linear_to_srgb((v * exposure).clamp(0.0, 1.0))).round() as u8)
+        .collect();
+    let mut out = Vec::new();
+    let mut enc = jpeg_encoder::Encoder::new(&mut out, quality);
+    enc.set_sampling_factor(jpeg_encoder::SamplingFactor::R_4_4_4);
+    let (w, h) = (
+        u16::try_from(img.width).map_err(|_| "JPEG width over 65535")?,
+        u16::try_from(img.height).map_err(|_| "JPEG height over 65535")?,
+    );
+    enc.encode(&bytes, w, h, jpeg_encoder::ColorType::Rgb)
+        .map_err(|e| format!("JPEG encoding: {e}"))?;
+    Ok(out)
+}
+
+/// Width and height of an EXR's first layer, from its header.
+pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(|e| format!("EXR header: {e}"))?;
+    let header = meta.headers.first().ok_or("EXR without layers")?;
+    Ok((header.layer_size.width(), header.layer_size.height()))
+}
+
+/// Decodes the first RGB layer of an EXR (any sample type) to `f32`.
+pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
+    let (w, h) = exr_size(bytes)?;
+    if w * h > MAX_PIXELS {
+        return Err(format!("EXR claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"));
+    }
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgb_channels(
+            |size, _| (size.width(), vec![0f32; size.width() * size.height() * 3]),
+            |(width, buf): &mut (usize, Vec<f32>), pos, (r, g, b): (f32, f32, f32)| {
+                let i = (pos.y() * *width + pos.x()) * 3;
+                buf[i] = r;
+                buf[i + 1] = g;
+                buf[i + 2] = b;
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .non_parallel()
+        .from_buffered(Cursor::new(bytes))
+        .map_err(|e| format!("EXR data: {e}"))?;
+    let layer = image.layer_data;
+    Ok(RgbImage {
+        width: layer.size.width(),
+        height: layer.size.height(),
+        data: layer.channel_data.pixels.1,
+    })
+}
+
+/// Encodes linear RGB as a half-float, ZIP-compressed scanline EXR.
+/// Values beyond the half-float range are clamped to ±65504 (NaN to 0);
+/// returns the bytes and how many values were clamped.
+pub fn encode_exr_half(img: &RgbImage) -> std::result::Result<(Vec<u8>, usize), String> {
+    let mut clamped = 0usize;
+    let halves: Vec<f16> = img
+        .data
+        .iter()
+        .map(|&v| {
+            if v.is_nan() {
+                clamped += 1;
+                f16::ZERO
+            } else if v.abs() > HALF_MAX {
+                clamped += 1;
+                f16::from_f32(v.clamp(-HALF_MAX, HALF_MAX))
+            } else {
+                f16::from_f32(v)
+            }
+        })
+        .collect();
+    let width = img.width;
+    let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
+        let i = (pos.y() * width + pos.x()) * 3;
+        (halves[i], halves[i + 1], halves[i + 2])
+    });
+    let layer = Layer::new((img.width, img.height), LayerAttributes::default(), Encoding::SMALL_LOSSLESS, channels);
+    let mut out = Cursor::new(Vec::new());
+    Image::from_layer(layer)
+        .write()
+        .non_parallel()
+        .to_buffered(&mut out)
+        .map_err(|e| format!("EXR encoding: {e}"))?;
+    Ok((out.into_inner(), clamped))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gradient(w: usize, h: usize) -> RgbImage {
+        let data = (0..w * h * 3).map(|i| (i % 97) as f32 / 96.0).collect();
+        RgbImage { width: w, height: h, data }
+    }
+
+    #[test]
+    fn exr_round_trip_is_exact_for_half_values_and_clamps_beyond_half() {
+        let mut img = gradient(7, 5);
+        img.data[0] = 1e6;
+        img.data[1] = -1e6;
+        let (bytes, clamped) = encode_exr_half(&img).unwrap();
+        assert_eq!(clamped, 2);
+        assert_eq!(exr_size(&bytes).unwrap(), (7, 5));
+        let back = decode_exr(&bytes).unwrap();
+        assert_eq!(back.data[0], 65504.0);
+        assert_eq!(back.data[1], -65504.0);
+        for (a, b) in img.data.iter().zip(&back.data).skip(2) {
+            assert!((a - b).abs() <= a.abs() * 1e-3);
+        }
+    }
+
+    #[test]
+    fn jpeg_round_trip_is_close() {
+        let img = gradient(16, 8);
+        let bytes = encode_jpeg(&img, 1.0, 100).unwrap();
+        assert_eq!(jpeg_size(&bytes).unwrap(), (16, 8));
+        let back = decode_jpeg(&bytes).unwrap();
+        let worst = img
+            .data
+            .iter()
+            .zip(&back.data)
+            .map(|(a, b)| (linear_to_srgb(*a) - linear_to_srgb(*b)).abs())
+            .fold(0.0, f32::max);
+        assert!(worst < 0.06, "{worst}");
+    }
+
+    #[test]
+    fn srgb_curve_is_inverse() {
+        for i in 0..=255 {
+            let c = i as f32 / 255.0;
+            assert!((linear_to_srgb(srgb_to_linear(c)) - c).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn garbage_is_an_error_not_a_panic() {
+        assert!(decode_jpeg(b"not a jpeg").is_err());
+        assert!(decode_exr(b"not an exr").is_err());
+        assert!(decode_exr(&[0x76, 0x2f, 0x31, 0x01, 2, 0, 0, 0]).is_err());
+    }
+}

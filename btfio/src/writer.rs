@@ -1,0 +1,129 @@
+//! Writing BTFs: the EXR-folder form (one half-float EXR per pair, UBO
+//! naming, `layout.json` beside), EXR or JPEG zips (for the synthetic
+//! material). Files are written to a temporary name and renamed, so an
+//! interrupted write never leaves a torn image under a real name.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use planner::Layout;
+use rayon::prelude::*;
+
+use crate::archive::{ImageFormat, LAYOUT_ENTRY};
+use crate::codec::{self, RgbImage};
+use crate::error::{BtfError, Result};
+use crate::naming::pair_entry_name;
+
+/// What a write did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WriteStats {
+    pub images: usize,
+    /// Values beyond the half-float range (or NaN) that were clamped.
+    pub clamped_values: usize,
+}
+
+/// Output forms of a full BTF.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArchiveForm {
+    ExrFolder,
+    ExrZip,
+    /// 8-bit sRGB JPEG zip (like UBO2003) at the given exposure.
+    JpegZip { exposure: f32, quality: u8 },
+}
+
+fn write_err(path: &Path, reason: impl std::fmt::Display) -> BtfError {
+    BtfError::Write {
+        path: path.to_path_buf(),
+        reason: reason.to_string(),
+    }
+}
+
+fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
+    }
+    let tmp: PathBuf = path.with_extension("partial");
+    std::fs::write(&tmp, bytes).map_err(|e| write_err(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| write_err(path, e))
+}
+
+fn layout_json(layout: &Layout) -> Vec<u8> {
+    serde_json::to_vec_pretty(layout).expect("layouts serialise")
+}
+
+/// Writes a full BTF. `image(light, view)` produces each pair's image; it
+/// is called in parallel for the folder form, view by view for zips.
+pub fn write_btf(
+    out: &Path,
+    layout: &Layout,
+    form: ArchiveForm,
+    image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
+) -> Result<WriteStats> {
+    let n = layout.len();
+    let encode = |l: usize, v: usize| -> Result<(String, Vec<u8>, usize)> {
+        let img = image(l, v)?;
+        let (ext, bytes, clamped) = match form {
+            ArchiveForm::ExrFolder | ArchiveForm::ExrZip => {
+                let (b, c) = codec::encode_exr_half(&img).map_err(|e| write_err(out, e))?;
+                (ImageFormat::Exr.extension(), b, c)
+            }
+            ArchiveForm::JpegZip { exposure, quality } => {
+                let b = codec::encode_jpeg(&img, exposure, quality).map_err(|e| write_err(out, e))?;
+                (ImageFormat::Jpeg.extension(), b, 0)
+            }
+        };
+        Ok((pair_entry_name(layout, l, v, ext), bytes, clamped))
+    };
+    let mut stats = WriteStats::default();
+    match form {
+        ArchiveForm::ExrFolder => {
+            std::fs::create_dir_all(out).map_err(|e| write_err(out, e))?;
+            atomic_write(&out.join(LAYOUT_ENTRY), &layout_json(layout))?;
+            let clamped: usize = (0..n * n)
+                .into_par_iter()
+                .map(|i| {
+                    let (v, l) = (i / n, i % n);
+                    let (name, bytes, c) = encode(l, v)?;
+                    atomic_write(&out.join(name), &bytes)?;
+                    Ok(c)
+                })
+                .collect::<Result<Vec<usize>>>()?
+                .into_iter()
+                .sum();
+            stats.images = n * n;
+            stats.clamped_values = clamped;
+        }
+        ArchiveForm::ExrZip | ArchiveForm::JpegZip { .. } => {
+            if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+                std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
+            }
+            let tmp = out.with_extension("partial");
+            let file = std::fs::File::create(&tmp).map_err(|e| write_err(&tmp, e))?;
+            let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(file));
+            // Images are already compressed: store them.
+            let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+            zip.start_file(LAYOUT_ENTRY, opts).map_err(|e| write_err(&tmp, e))?;
+            zip.write_all(&layout_json(layout)).map_err(|e| write_err(&tmp, e))?;
+            for v in 0..n {
+                let batch: Vec<(String, Vec<u8>, usize)> =
+                    (0..n).into_par_iter().map(|l| encode(l, v)).collect::<Result<_>>()?;
+                for (name, bytes, c) in batch {
+                    zip.start_file(name, opts).map_err(|e| write_err(&tmp, e))?;
+                    zip.write_all(&bytes).map_err(|e| write_err(&tmp, e))?;
+                    stats.images += 1;
+                    stats.clamped_values += c;
+                }
+            }
+            zip.finish().map_err(|e| write_err(&tmp, e))?;
+            std::fs::rename(&tmp, out).map_err(|e| write_err(out, e))?;
+        }
+    }
+    if stats.clamped_values > 0 {
+        tracing::warn!(
+            clamped = stats.clamped_values,
+            path = %out.display(),
+            "values beyond the half-float range (±65504) or NaN were clamped when writing EXR"
+        );
+    }
+    Ok(stats)
+}
