@@ -298,6 +298,48 @@ impl GlobalGradientSystem {
     }
 }
 
+/// Vertex gradients of `ch` interleaved value channels (`values`: n × ch),
+/// as `[∂x, ∂y]` per vertex and channel (n × ch). For inspection and for
+/// the reference tests; reconstruction uses the compiled operator.
+pub fn estimate_gradients(
+    tri: &SampleTriangulation,
+    estimator: super::GradientEstimator,
+    values: &[f64],
+    ch: usize,
+) -> Result<Vec<[f64; 2]>, crate::PlanError> {
+    let n = tri.len();
+    let mut out = vec![[0.0; 2]; n * ch];
+    match estimator {
+        super::GradientEstimator::Local => {
+            for (i, st) in local_gradients(tri).iter().enumerate() {
+                for &(j, wx, wy) in &st.terms {
+                    for c in 0..ch {
+                        out[i * ch + c][0] += wx * values[j * ch + c];
+                        out[i * ch + c][1] += wy * values[j * ch + c];
+                    }
+                }
+            }
+        }
+        super::GradientEstimator::Global => {
+            let sys = GlobalGradientSystem::new(tri);
+            let order = super::sparse::reverse_cuthill_mckee(&tri.vertex_neighbors);
+            let perm = order.iter().flat_map(|&v| [2 * v, 2 * v + 1]).collect();
+            let factor = super::sparse::EnvelopeCholesky::factor(2 * n, &sys.a_lower, perm)?;
+            let rhs = super::sparse::Csr::from_rows(n, sys.b_rows);
+            let mut g = vec![0.0; 2 * n * ch];
+            let mut scratch = vec![0.0; g.len()];
+            rhs.mul_interleaved(values, ch, &mut g);
+            factor.solve_interleaved(&mut g, ch, &mut scratch);
+            for i in 0..n {
+                for c in 0..ch {
+                    out[i * ch + c] = [g[(2 * i) * ch + c], g[(2 * i + 1) * ch + c]];
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
