@@ -84,7 +84,10 @@ impl Seek for SharedFile {
             SeekFrom::Current(d) => self.pos as i128 + d as i128,
         };
         if new < 0 {
-            return Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "seek before start"));
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                "seek before start",
+            ));
         }
         self.pos = new as u64;
         Ok(self.pos)
@@ -92,7 +95,10 @@ impl Seek for SharedFile {
 }
 
 enum Container {
-    Zip(Mutex<Vec<zip::ZipArchive<SharedFile>>>, zip::ZipArchive<SharedFile>),
+    Zip(
+        Mutex<Vec<zip::ZipArchive<SharedFile>>>,
+        zip::ZipArchive<SharedFile>,
+    ),
     Folder(PathBuf),
 }
 
@@ -161,12 +167,18 @@ impl BtfArchive {
         };
         archive.layout = match layout {
             Some(l) => l,
-            None => match names.iter().find(|(n, _)| n == LAYOUT_ENTRY || n.ends_with("/layout.json")) {
+            None => match names
+                .iter()
+                .find(|(n, _)| n == LAYOUT_ENTRY || n.ends_with("/layout.json"))
+            {
                 Some((name, idx)) => {
                     let bytes = archive.read_entry(name, *idx)?;
                     serde_json::from_slice::<Layout>(&bytes)
                         .map_err(|e| e.to_string())
-                        .and_then(|l| Layout::from_directions(&l.name, l.directions).map_err(|e| e.to_string()))
+                        .and_then(|l| {
+                            Layout::from_directions(&l.name, l.directions)
+                                .map_err(|e| e.to_string())
+                        })
                         .map_err(|reason| BtfError::Unreadable {
                             archive: path.clone(),
                             entry: name.clone(),
@@ -192,13 +204,15 @@ impl BtfArchive {
                 reason,
             })?;
             let find = |t: u32, p: u32| {
-                self.layout.find(t as f64, p as f64).ok_or_else(|| BtfError::LayoutMismatch {
-                    archive: self.path.clone(),
-                    entry: name.clone(),
-                    theta: t as f64,
-                    phi: p as f64,
-                    layout: self.layout.name.clone(),
-                })
+                self.layout
+                    .find(t as f64, p as f64)
+                    .ok_or_else(|| BtfError::LayoutMismatch {
+                        archive: self.path.clone(),
+                        entry: name.clone(),
+                        theta: t as f64,
+                        phi: p as f64,
+                        layout: self.layout.name.clone(),
+                    })
             };
             let light = find(parsed.theta_light, parsed.phi_light)?;
             let view = find(parsed.theta_view, parsed.phi_view)?;
@@ -257,7 +271,11 @@ impl BtfArchive {
 
     /// The format of the archive's images (of its first image).
     pub fn format(&self) -> ImageFormat {
-        let first = self.entries.keys().min().expect("an opened archive has images");
+        let first = self
+            .entries
+            .keys()
+            .min()
+            .expect("an opened archive has images");
         self.entries[first].format
     }
 
@@ -296,7 +314,9 @@ impl BtfArchive {
             reason,
         };
         match &self.container {
-            Container::Folder(root) => std::fs::read(root.join(name)).map_err(|e| unreadable(e.to_string())),
+            Container::Folder(root) => {
+                std::fs::read(root.join(name)).map_err(|e| unreadable(e.to_string()))
+            }
             Container::Zip(pool, template) => {
                 let mut zip = pool
                     .lock()
@@ -307,10 +327,13 @@ impl BtfArchive {
                     let mut f = zip.by_index(idx).map_err(|e| unreadable(e.to_string()))?;
                     let size = f.size();
                     if size > (1 << 31) {
-                        return Err(unreadable(format!("entry claims {size} bytes, over the 2 GiB limit")));
+                        return Err(unreadable(format!(
+                            "entry claims {size} bytes, over the 2 GiB limit"
+                        )));
                     }
                     let mut bytes = Vec::with_capacity(size as usize);
-                    f.read_to_end(&mut bytes).map_err(|e| unreadable(e.to_string()))?;
+                    f.read_to_end(&mut bytes)
+                        .map_err(|e| unreadable(e.to_string()))?;
                     Ok(bytes)
                 })();
                 if let Ok(mut p) = pool.lock() {
@@ -324,7 +347,10 @@ impl BtfArchive {
     /// Decodes the image of pair (light, view) to linear RGB, checking its
     /// size and that every value is finite.
     pub fn read_image(&self, light: usize, view: usize) -> Result<RgbImage> {
-        let entry = self.entries.get(&(light, view)).ok_or_else(|| self.missing(light, view))?;
+        let entry = self
+            .entries
+            .get(&(light, view))
+            .ok_or_else(|| self.missing(light, view))?;
         let bytes = self.read_entry(&entry.name, entry.zip_index)?;
         let decoded = match entry.format {
             ImageFormat::Jpeg => codec::decode_jpeg(&bytes),

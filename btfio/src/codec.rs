@@ -62,7 +62,9 @@ pub fn jpeg_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
 pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let (w, h) = jpeg_size(bytes)?;
     if w * h > MAX_PIXELS {
-        return Err(format!("JPEG claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"));
+        return Err(format!(
+            "JPEG claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"
+        ));
     }
     let mut dec = jpeg_decoder::Decoder::new(Cursor::new(bytes));
     let pixels = dec.decode().map_err(|e| format!("JPEG data: {e}"))?;
@@ -70,11 +72,21 @@ pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let lut = srgb_to_linear_lut();
     let data: Vec<f32> = match info.pixel_format {
         jpeg_decoder::PixelFormat::RGB24 => pixels.iter().map(|&b| lut[b as usize]).collect(),
-        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&b| [lut[b as usize]; 3]).collect(),
-        other => return Err(format!("unsupported JPEG pixel format {other:?} (need 8-bit RGB or greyscale)")),
+        jpeg_decoder::PixelFormat::L8 => {
+            pixels.iter().flat_map(|&b| [lut[b as usize]; 3]).collect()
+        }
+        other => {
+            return Err(format!(
+                "unsupported JPEG pixel format {other:?} (need 8-bit RGB or greyscale)"
+            ))
+        }
     };
     if data.len() != w * h * 3 {
-        return Err(format!("JPEG decoded to {} values, expected {}", data.len(), w * h * 3));
+        return Err(format!(
+            "JPEG decoded to {} values, expected {}",
+            data.len(),
+            w * h * 3
+        ));
     }
     Ok(RgbImage {
         width: w,
@@ -85,7 +97,11 @@ pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
 
 /// Encodes linear RGB as an 8-bit sRGB JPEG after scaling by `exposure`
 /// and clipping to [0, 1].
-pub fn encode_jpeg(img: &RgbImage, exposure: f32, quality: u8) -> std::result::Result<Vec<u8>, String> {
+pub fn encode_jpeg(
+    img: &RgbImage,
+    exposure: f32,
+    quality: u8,
+) -> std::result::Result<Vec<u8>, String> {
     let bytes: Vec<u8> = img
         .data
         .iter()
@@ -105,7 +121,8 @@ pub fn encode_jpeg(img: &RgbImage, exposure: f32, quality: u8) -> std::result::R
 
 /// Width and height of an EXR's first layer, from its header.
 pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
-    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(|e| format!("EXR header: {e}"))?;
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
+        .map_err(|e| format!("EXR header: {e}"))?;
     let header = meta.headers.first().ok_or("EXR without layers")?;
     Ok((header.layer_size.width(), header.layer_size.height()))
 }
@@ -114,7 +131,9 @@ pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
 pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let (w, h) = exr_size(bytes)?;
     if w * h > MAX_PIXELS {
-        return Err(format!("EXR claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"));
+        return Err(format!(
+            "EXR claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"
+        ));
     }
     let image = read()
         .no_deep_data()
@@ -166,7 +185,12 @@ pub fn encode_exr_half(img: &RgbImage) -> std::result::Result<(Vec<u8>, usize), 
         let i = (pos.y() * width + pos.x()) * 3;
         (halves[i], halves[i + 1], halves[i + 2])
     });
-    let layer = Layer::new((img.width, img.height), LayerAttributes::default(), Encoding::SMALL_LOSSLESS, channels);
+    let layer = Layer::new(
+        (img.width, img.height),
+        LayerAttributes::default(),
+        Encoding::SMALL_LOSSLESS,
+        channels,
+    );
     let mut out = Cursor::new(Vec::new());
     Image::from_layer(layer)
         .write()
@@ -182,7 +206,11 @@ mod tests {
 
     fn gradient(w: usize, h: usize) -> RgbImage {
         let data = (0..w * h * 3).map(|i| (i % 97) as f32 / 96.0).collect();
-        RgbImage { width: w, height: h, data }
+        RgbImage {
+            width: w,
+            height: h,
+            data,
+        }
     }
 
     #[test]

@@ -8,6 +8,9 @@
 //! * [`tile`]: pixel rectangles and pixel-major sample buffers;
 //! * [`synth`]: the built-in procedural material.
 
+// Numeric kernels index several arrays in step; index loops read clearer there.
+#![allow(clippy::needless_range_loop)]
+
 pub mod archive;
 pub mod codec;
 pub mod error;

@@ -16,16 +16,25 @@ pub struct PairName {
 /// informational) of an image entry; `Err` says what is wrong.
 pub fn parse_pair_name(entry: &str) -> Result<PairName, String> {
     let file = entry.rsplit(['/', '\\']).next().unwrap_or(entry);
-    let stem = file.rsplit_once('.').map(|(s, _)| s).ok_or("no file extension")?;
+    let stem = file
+        .rsplit_once('.')
+        .map(|(s, _)| s)
+        .ok_or("no file extension")?;
     let parts: Vec<&str> = stem.split(' ').collect();
     if parts.len() != 4 {
-        return Err(format!("expected 4 space-separated fields 'tlTTT plPPP tvTTT pvPPP', found {}", parts.len()));
+        return Err(format!(
+            "expected 4 space-separated fields 'tlTTT plPPP tvTTT pvPPP', found {}",
+            parts.len()
+        ));
     }
     let mut vals = [0u32; 4];
     for (k, (part, prefix)) in parts.iter().zip(["tl", "pl", "tv", "pv"]).enumerate() {
-        let digits = part
-            .strip_prefix(prefix)
-            .ok_or_else(|| format!("field {} is {part:?}, expected it to start with {prefix:?}", k + 1))?;
+        let digits = part.strip_prefix(prefix).ok_or_else(|| {
+            format!(
+                "field {} is {part:?}, expected it to start with {prefix:?}",
+                k + 1
+            )
+        })?;
         if digits.is_empty() || digits.len() > 3 || !digits.bytes().all(|b| b.is_ascii_digit()) {
             return Err(format!("field {part:?} needs 1-3 digits after {prefix:?}"));
         }
@@ -63,14 +72,23 @@ mod tests {
         let name = pair_entry_name(&l, 38, 80, "jpg");
         assert_eq!(name, "tv075_pv345/tl060 pl018 tv075 pv345.jpg");
         let p = parse_pair_name(&name).unwrap();
-        assert_eq!((p.theta_light, p.phi_light, p.theta_view, p.phi_view), (60, 18, 75, 345));
+        assert_eq!(
+            (p.theta_light, p.phi_light, p.theta_view, p.phi_view),
+            (60, 18, 75, 345)
+        );
     }
 
     #[test]
     fn bad_names_say_why() {
-        assert!(parse_pair_name("tl060 pl018 tv075.jpg").unwrap_err().contains("4 space-separated"));
-        assert!(parse_pair_name("tl060 px018 tv075 pv345.jpg").unwrap_err().contains("\"pl\""));
-        assert!(parse_pair_name("tl060 pl01a tv075 pv345.jpg").unwrap_err().contains("digits"));
+        assert!(parse_pair_name("tl060 pl018 tv075.jpg")
+            .unwrap_err()
+            .contains("4 space-separated"));
+        assert!(parse_pair_name("tl060 px018 tv075 pv345.jpg")
+            .unwrap_err()
+            .contains("\"pl\""));
+        assert!(parse_pair_name("tl060 pl01a tv075 pv345.jpg")
+            .unwrap_err()
+            .contains("digits"));
         assert!(parse_pair_name("noext").is_err());
     }
 }

@@ -77,7 +77,7 @@ impl SyntheticBtf {
         let mut rng = params.seed ^ 0x5DEE_CE66_D1CE_4E5B;
         let waves: Vec<Wave> = (0..6)
             .map(|i| {
-                let f = 1 + (i / 2) as i32;
+                let f = 1 + i / 2;
                 let kx = (f as f64) * if splitmix(&mut rng) < 0.5 { 1.0 } else { -1.0 };
                 let ky = (1 + (splitmix(&mut rng) * 3.0) as i32 - i % 2) as f64;
                 Wave {
@@ -100,7 +100,10 @@ impl SyntheticBtf {
         let grad = |x: f64, y: f64| -> (f64, f64) {
             let mut g = (0.0, 0.0);
             for w in &waves {
-                let c = (std::f64::consts::TAU * (w.kx * x + w.ky * y) + w.phase).cos() * w.amp * scale * std::f64::consts::TAU;
+                let c = (std::f64::consts::TAU * (w.kx * x + w.ky * y) + w.phase).cos()
+                    * w.amp
+                    * scale
+                    * std::f64::consts::TAU;
                 g.0 += c * w.kx;
                 g.1 += c * w.ky;
             }
@@ -110,7 +113,10 @@ impl SyntheticBtf {
         let n = params.size;
         let pos = |p: usize| -> (f64, f64) {
             let (r, c) = (p / n, p % n);
-            (-0.5 + (c as f64 + 0.5) / n as f64, 0.5 - (r as f64 + 0.5) / n as f64)
+            (
+                -0.5 + (c as f64 + 0.5) / n as f64,
+                0.5 - (r as f64 + 0.5) / n as f64,
+            )
         };
         let texels: Vec<Texel> = (0..n * n)
             .map(|p| {
@@ -121,7 +127,11 @@ impl SyntheticBtf {
                 // Smooth material mask: glossy on the upper part of the relief.
                 let glossy = (0.5 + 4.0 * h).clamp(0.0, 1.0);
                 let stripe = 0.5 + 0.5 * (std::f64::consts::TAU * 4.0 * (x + y)).sin();
-                let base = [0.25 + 0.35 * hue, 0.12 + 0.1 * stripe, 0.08 + 0.25 * (1.0 - hue)];
+                let base = [
+                    0.25 + 0.35 * hue,
+                    0.12 + 0.1 * stripe,
+                    0.08 + 0.25 * (1.0 - hue),
+                ];
                 Texel {
                     normal: [-gx / len, -gy / len, 1.0 / len],
                     glossy,
@@ -260,7 +270,13 @@ mod tests {
 
     #[test]
     fn specular_configuration_is_brighter_than_off_specular() {
-        let s = SyntheticBtf::new(SynthParams { size: 8, ..Default::default() }, Layout::ubo2003());
+        let s = SyntheticBtf::new(
+            SynthParams {
+                size: 8,
+                ..Default::default()
+            },
+            Layout::ubo2003(),
+        );
         let l = Layout::ubo2003();
         // Light at (45°, 0°), view at the mirror direction (45°, 180°) vs (45°, 0°) (retro).
         let light = l.find(45.0, 0.0).unwrap();
@@ -272,9 +288,22 @@ mod tests {
 
     #[test]
     fn low_light_casts_shadows() {
-        let s = SyntheticBtf::new(SynthParams { size: 16, relief: 0.2, ..Default::default() }, Layout::ubo2003());
+        let s = SyntheticBtf::new(
+            SynthParams {
+                size: 16,
+                relief: 0.2,
+                ..Default::default()
+            },
+            Layout::ubo2003(),
+        );
         let low = s.layout.find(75.0, 0.0).unwrap();
-        assert!(s.visibility[low].iter().any(|&v| v < 0.5), "some texels are shadowed at θ = 75°");
-        assert!(s.visibility[0].iter().all(|&v| v == 1.0), "none from the pole");
+        assert!(
+            s.visibility[low].iter().any(|&v| v < 0.5),
+            "some texels are shadowed at θ = 75°"
+        );
+        assert!(
+            s.visibility[0].iter().all(|&v| v == 1.0),
+            "none from the pole"
+        );
     }
 }

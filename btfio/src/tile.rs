@@ -18,13 +18,22 @@ pub struct Rect {
 
 impl std::fmt::Display for Rect {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "(x {}, y {}, {}×{} px)", self.x, self.y, self.width, self.height)
+        write!(
+            f,
+            "(x {}, y {}, {}×{} px)",
+            self.x, self.y, self.width, self.height
+        )
     }
 }
 
 impl Rect {
     pub fn full(width: usize, height: usize) -> Self {
-        Self { x: 0, y: 0, width, height }
+        Self {
+            x: 0,
+            y: 0,
+            width,
+            height,
+        }
     }
 
     pub fn pixels(&self) -> usize {
@@ -97,7 +106,11 @@ impl TileSamples {
                 data[dst..dst + 3].copy_from_slice(&crop[p * 3..p * 3 + 3]);
             }
         }
-        Self { rect, n_samples: n, data }
+        Self {
+            rect,
+            n_samples: n,
+            data,
+        }
     }
 
     /// The values of sample `s` as a rect-sized RGB crop.
@@ -120,23 +133,70 @@ mod tests {
         let g = Rect::grid(70, 33, 16);
         assert_eq!(g.len(), 5 * 3);
         assert_eq!(g.iter().map(Rect::pixels).sum::<usize>(), 70 * 33);
-        assert_eq!(g.last().unwrap(), &Rect { x: 64, y: 32, width: 6, height: 1 });
+        assert_eq!(
+            g.last().unwrap(),
+            &Rect {
+                x: 64,
+                y: 32,
+                width: 6,
+                height: 1
+            }
+        );
     }
 
     #[test]
     fn out_of_bounds_tiles_are_errors() {
-        assert!(Rect { x: 10, y: 0, width: 7, height: 1 }.check_within(16, 16).is_err());
-        assert!(Rect { x: usize::MAX, y: 0, width: 7, height: 1 }.check_within(16, 16).is_err());
-        assert!(Rect { x: 0, y: 0, width: 0, height: 1 }.check_within(16, 16).is_err());
-        assert!(Rect { x: 9, y: 15, width: 7, height: 1 }.check_within(16, 16).is_ok());
+        assert!(Rect {
+            x: 10,
+            y: 0,
+            width: 7,
+            height: 1
+        }
+        .check_within(16, 16)
+        .is_err());
+        assert!(Rect {
+            x: usize::MAX,
+            y: 0,
+            width: 7,
+            height: 1
+        }
+        .check_within(16, 16)
+        .is_err());
+        assert!(Rect {
+            x: 0,
+            y: 0,
+            width: 0,
+            height: 1
+        }
+        .check_within(16, 16)
+        .is_err());
+        assert!(Rect {
+            x: 9,
+            y: 15,
+            width: 7,
+            height: 1
+        }
+        .check_within(16, 16)
+        .is_ok());
     }
 
     #[test]
     fn transposition_round_trips() {
-        let rect = Rect { x: 0, y: 0, width: 2, height: 2 };
-        let crops: Vec<Vec<f32>> = (0..3).map(|s| (0..12).map(|i| (s * 100 + i) as f32).collect()).collect();
+        let rect = Rect {
+            x: 0,
+            y: 0,
+            width: 2,
+            height: 2,
+        };
+        let crops: Vec<Vec<f32>> = (0..3)
+            .map(|s| (0..12).map(|i| (s * 100 + i) as f32).collect())
+            .collect();
         let t = TileSamples::from_pair_crops(rect, &crops);
-        assert_eq!(t.data[(3 * 3 + 2) * 3 + 1], 210.0, "pixel 3, sample 2, green");
+        assert_eq!(
+            t.data[(3 * 3 + 2) * 3 + 1],
+            210.0,
+            "pixel 3, sample 2, green"
+        );
         for s in 0..3 {
             assert_eq!(t.sample_crop(s), crops[s]);
         }

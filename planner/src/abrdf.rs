@@ -26,7 +26,11 @@ impl AbrdfImage {
                 values.len()
             )));
         }
-        Ok(Self { n_light, n_view, values })
+        Ok(Self {
+            n_light,
+            n_view,
+            values,
+        })
     }
 
     pub fn from_fn(n_light: usize, n_view: usize, f: impl Fn(usize, usize) -> f64) -> Self {
@@ -36,7 +40,11 @@ impl AbrdfImage {
                 values.push(f(l, v));
             }
         }
-        Self { n_light, n_view, values }
+        Self {
+            n_light,
+            n_view,
+            values,
+        }
     }
 
     pub fn get(&self, light: usize, view: usize) -> f64 {
@@ -87,7 +95,10 @@ impl AuGrid {
         let mut from_hu = Vec::with_capacity(rings.len() * n_az);
         let mut snap = Vec::with_capacity(rings.len() * n_az);
         for ring in rings {
-            let az: Vec<f64> = ring.indices().map(|i| layout.directions[i].phi_deg).collect();
+            let az: Vec<f64> = ring
+                .indices()
+                .map(|i| layout.directions[i].phi_deg)
+                .collect();
             for k in 0..n_az {
                 let phi = 360.0 * k as f64 / n_az as f64;
                 let (j0, j1, w1) = periodic_bracket(&az, phi);
@@ -100,7 +111,14 @@ impl AuGrid {
             }
         }
         let au_az: Vec<f64> = (0..n_az).map(|k| 360.0 * k as f64 / n_az as f64).collect();
-        let mut to_hu = vec![Lerp { i0: 0, i1: 0, w1: 0.0 }; layout.len()];
+        let mut to_hu = vec![
+            Lerp {
+                i0: 0,
+                i1: 0,
+                w1: 0.0
+            };
+            layout.len()
+        ];
         for (r, ring) in rings.iter().enumerate() {
             for i in ring.indices() {
                 let (k0, k1, w1) = periodic_bracket(&au_az, layout.directions[i].phi_deg);
@@ -182,7 +200,8 @@ fn periodic_bracket(az: &[f64], phi: f64) -> (usize, usize, f64) {
 fn nearest_azimuth(az: &[f64], phi: f64) -> usize {
     let mut best = 0;
     for j in 1..az.len() {
-        if crate::layout::azimuth_difference_deg(az[j], phi) < crate::layout::azimuth_difference_deg(az[best], phi) - 1e-9
+        if crate::layout::azimuth_difference_deg(az[j], phi)
+            < crate::layout::azimuth_difference_deg(az[best], phi) - 1e-9
         {
             best = j;
         }
@@ -236,7 +255,9 @@ mod tests {
     fn au_round_trip_is_exact_where_rings_are_subsets_of_au() {
         let layout = Layout::ubo2003();
         let g = AuGrid::new(&layout).unwrap();
-        let hu = ubo_function(&layout, |ti, pi, tv, pv| ti * 0.1 + pi.sin() + tv * pv.cos());
+        let hu = ubo_function(&layout, |ti, pi, tv, pv| {
+            ti * 0.1 + pi.sin() + tv * pv.cos()
+        });
         let back = g.au_to_hu(&g.hu_to_au(&hu), 81);
         // Every UBO2003 azimuth except the 45° ring (20° steps) and 60° ring (18°) is on the 15° AU grid.
         let on_grid = |i: usize| {
@@ -267,7 +288,10 @@ mod tests {
     fn au_needs_rings() {
         let l = Layout::from_directions(
             "x",
-            vec![crate::layout::Direction::new(30.0, 90.0), crate::layout::Direction::new(30.0, 0.0)],
+            vec![
+                crate::layout::Direction::new(30.0, 90.0),
+                crate::layout::Direction::new(30.0, 0.0),
+            ],
         )
         .unwrap();
         assert!(AuGrid::new(&l).is_err());

@@ -68,8 +68,18 @@ impl Layout {
     /// 1, 6, 12, 18, 20, 24 azimuths evenly spaced from φ = 0, spiralling
     /// from the pole down (SPEC §2).
     pub fn ubo2003() -> Self {
-        Self::from_ring_spec("ubo2003", &[(0.0, 1), (15.0, 6), (30.0, 12), (45.0, 18), (60.0, 20), (75.0, 24)])
-            .expect("the built-in UBO2003 ring spec is valid")
+        Self::from_ring_spec(
+            "ubo2003",
+            &[
+                (0.0, 1),
+                (15.0, 6),
+                (30.0, 12),
+                (45.0, 18),
+                (60.0, 20),
+                (75.0, 24),
+            ],
+        )
+        .expect("the built-in UBO2003 ring spec is valid")
     }
 
     /// A layout of elevation rings, each `(θ, n)` holding `n` azimuths
@@ -78,7 +88,9 @@ impl Layout {
         let mut dirs = Vec::new();
         for &(theta, n) in rings {
             if n == 0 {
-                return Err(PlanError::InvalidLayout(format!("ring θ={theta}° has no directions")));
+                return Err(PlanError::InvalidLayout(format!(
+                    "ring θ={theta}° has no directions"
+                )));
             }
             for k in 0..n {
                 dirs.push(Direction::new(theta, 360.0 * k as f64 / n as f64));
@@ -91,10 +103,15 @@ impl Layout {
     /// directions come grouped by elevation with ascending azimuth.
     pub fn from_directions(name: &str, directions: Vec<Direction>) -> Result<Self, PlanError> {
         if directions.is_empty() {
-            return Err(PlanError::InvalidLayout("a layout needs at least one direction".into()));
+            return Err(PlanError::InvalidLayout(
+                "a layout needs at least one direction".into(),
+            ));
         }
         for (i, d) in directions.iter().enumerate() {
-            if !d.theta_deg.is_finite() || !d.phi_deg.is_finite() || !(0.0..=90.0).contains(&d.theta_deg) {
+            if !d.theta_deg.is_finite()
+                || !d.phi_deg.is_finite()
+                || !(0.0..=90.0).contains(&d.theta_deg)
+            {
                 return Err(PlanError::InvalidLayout(format!(
                     "direction {i} has θ={}°, φ={}°: θ must be finite and in [0, 90]",
                     d.theta_deg, d.phi_deg
@@ -143,7 +160,8 @@ impl Layout {
     pub fn find(&self, theta_deg: f64, phi_deg: f64) -> Option<usize> {
         self.directions.iter().position(|d| {
             (d.theta_deg - theta_deg).abs() <= ANGLE_TOLERANCE_DEG
-                && (d.theta_deg.abs() < 1e-9 || azimuth_difference_deg(d.phi_deg, phi_deg) <= ANGLE_TOLERANCE_DEG)
+                && (d.theta_deg.abs() < 1e-9
+                    || azimuth_difference_deg(d.phi_deg, phi_deg) <= ANGLE_TOLERANCE_DEG)
         })
     }
 }
@@ -173,7 +191,10 @@ fn detect_rings(dirs: &[Direction]) -> Option<Vec<Ring>> {
                 r.len += 1;
             }
             _ => {
-                if rings.iter().any(|r| (r.theta_deg - d.theta_deg).abs() < 1e-9) {
+                if rings
+                    .iter()
+                    .any(|r| (r.theta_deg - d.theta_deg).abs() < 1e-9)
+                {
                     return None; // an elevation appears in two separate groups
                 }
                 rings.push(Ring {
@@ -196,7 +217,10 @@ mod tests {
         let l = Layout::ubo2003();
         assert_eq!(l.len(), 81);
         let rings = l.rings.as_ref().unwrap();
-        assert_eq!(rings.iter().map(|r| r.len).collect::<Vec<_>>(), vec![1, 6, 12, 18, 20, 24]);
+        assert_eq!(
+            rings.iter().map(|r| r.len).collect::<Vec<_>>(),
+            vec![1, 6, 12, 18, 20, 24]
+        );
         assert_eq!(l.directions[0], Direction::new(0.0, 0.0));
         assert_eq!(l.directions[1], Direction::new(15.0, 0.0));
         assert_eq!(l.directions[2], Direction::new(15.0, 60.0));
@@ -209,7 +233,11 @@ mod tests {
     fn find_matches_rounded_angles() {
         let l = Layout::ubo2003();
         assert_eq!(l.find(60.0, 18.0), Some(38));
-        assert_eq!(l.find(0.0, 123.0), Some(0), "azimuth is meaningless at the pole");
+        assert_eq!(
+            l.find(0.0, 123.0),
+            Some(0),
+            "azimuth is meaningless at the pole"
+        );
         assert_eq!(l.find(60.0, 17.0), None);
         assert_eq!(l.find(75.0, 360.0), Some(57), "φ = 360 is φ = 0");
     }
@@ -218,7 +246,11 @@ mod tests {
     fn unordered_directions_have_no_rings() {
         let l = Layout::from_directions(
             "x",
-            vec![Direction::new(30.0, 90.0), Direction::new(30.0, 0.0), Direction::new(0.0, 0.0)],
+            vec![
+                Direction::new(30.0, 90.0),
+                Direction::new(30.0, 0.0),
+                Direction::new(0.0, 0.0),
+            ],
         )
         .unwrap();
         assert!(l.rings.is_none());

@@ -8,13 +8,18 @@
 //!
 //! This crate knows nothing about files, networks or storage.
 
+// Numeric kernels index several arrays in step; index loops read clearer there.
+#![allow(clippy::needless_range_loop)]
+
 pub mod abrdf;
 pub mod interp;
 pub mod layout;
 pub mod plan;
 
 pub use abrdf::{AbrdfImage, AuGrid};
-pub use interp::{GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
+pub use interp::{
+    GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp,
+};
 pub use layout::{Direction, Layout};
 pub use plan::SamplingPlan;
 

@@ -16,14 +16,19 @@ pub const PLANNER_VERSION: &str = env!("CARGO_PKG_VERSION");
 #[serde(untagged)]
 pub enum LayoutSpec {
     Named(String),
-    Explicit { name: String, directions: Vec<Direction> },
+    Explicit {
+        name: String,
+        directions: Vec<Direction>,
+    },
 }
 
 impl LayoutSpec {
     pub fn resolve(&self) -> Result<Layout, PlanError> {
         match self {
             LayoutSpec::Named(n) => Layout::by_name(n),
-            LayoutSpec::Explicit { name, directions } => Layout::from_directions(name, directions.clone()),
+            LayoutSpec::Explicit { name, directions } => {
+                Layout::from_directions(name, directions.clone())
+            }
         }
     }
 
@@ -61,8 +66,8 @@ pub struct SamplingPlan {
 impl SamplingPlan {
     /// Parses and validates a plan from JSON text.
     pub fn from_json(text: &str) -> Result<Self, PlanError> {
-        let plan: SamplingPlan =
-            serde_json::from_str(text).map_err(|e| PlanError::InvalidPlan(format!("plan JSON does not parse: {e}")))?;
+        let plan: SamplingPlan = serde_json::from_str(text)
+            .map_err(|e| PlanError::InvalidPlan(format!("plan JSON does not parse: {e}")))?;
         plan.validate()?;
         Ok(plan)
     }
@@ -84,7 +89,10 @@ impl SamplingPlan {
                 )));
             }
             if !seen.insert(*p) {
-                return Err(PlanError::InvalidPlan(format!("pair [{}, {}] is listed twice", p[0], p[1])));
+                return Err(PlanError::InvalidPlan(format!(
+                    "pair [{}, {}] is listed twice",
+                    p[0], p[1]
+                )));
             }
         }
         for p in &self.mandatory {
@@ -107,7 +115,12 @@ impl SamplingPlan {
     pub fn all_pairs(layout: &Layout) -> Self {
         let n = layout.len();
         let pairs = (0..n).flat_map(|l| (0..n).map(move |v| [l, v])).collect();
-        Self::from_parts(layout, pairs, border_samples(n, n, 40), serde_json::json!({"strategy": "all"}))
+        Self::from_parts(
+            layout,
+            pairs,
+            border_samples(n, n, 40),
+            serde_json::json!({"strategy": "all"}),
+        )
     }
 
     /// A regular lattice on the HU image plus the border samples, with about
@@ -143,10 +156,18 @@ impl SamplingPlan {
         )
     }
 
-    fn from_parts(layout: &Layout, mut pairs: Vec<[usize; 2]>, mandatory: Vec<[usize; 2]>, parameters: serde_json::Value) -> Self {
+    fn from_parts(
+        layout: &Layout,
+        mut pairs: Vec<[usize; 2]>,
+        mandatory: Vec<[usize; 2]>,
+        parameters: serde_json::Value,
+    ) -> Self {
         pairs.sort_unstable();
         pairs.dedup();
-        let mut mandatory: Vec<[usize; 2]> = mandatory.into_iter().filter(|m| pairs.binary_search(m).is_ok()).collect();
+        let mut mandatory: Vec<[usize; 2]> = mandatory
+            .into_iter()
+            .filter(|m| pairs.binary_search(m).is_ok())
+            .collect();
         mandatory.sort_unstable();
         Self {
             layout: LayoutSpec::of(layout),
@@ -192,7 +213,9 @@ mod tests {
         for c in [[0, 0], [0, 80], [80, 0], [80, 80]] {
             assert!(b.contains(&c));
         }
-        assert!(b.iter().all(|p| p[0] == 0 || p[1] == 0 || p[0] == 80 || p[1] == 80));
+        assert!(b
+            .iter()
+            .all(|p| p[0] == 0 || p[1] == 0 || p[0] == 80 || p[1] == 80));
         assert!(b.contains(&[0, 8]) && b.contains(&[72, 0]));
     }
 
@@ -209,18 +232,24 @@ mod tests {
     fn plan_json_round_trips_and_minimal_plans_parse() {
         let p = SamplingPlan::uniform(&Layout::ubo2003(), 300);
         assert_eq!(SamplingPlan::from_json(&p.to_json()).unwrap(), p);
-        let minimal = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [80, 3]]}"#).unwrap();
+        let minimal =
+            SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [80, 3]]}"#)
+                .unwrap();
         assert_eq!(minimal.pair_tuples(), vec![(0, 0), (80, 3)]);
     }
 
     #[test]
     fn bad_plans_name_the_pair() {
-        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [81, 3]]}"#).unwrap_err();
-        assert!(e.to_string().contains("pair 1 = [81, 3]"), "{e}");
-        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2], [1, 2]]}"#).unwrap_err();
-        assert!(e.to_string().contains("[1, 2] is listed twice"), "{e}");
-        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2]], "mandatory": [[0, 0]]}"#)
+        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [81, 3]]}"#)
             .unwrap_err();
+        assert!(e.to_string().contains("pair 1 = [81, 3]"), "{e}");
+        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2], [1, 2]]}"#)
+            .unwrap_err();
+        assert!(e.to_string().contains("[1, 2] is listed twice"), "{e}");
+        let e = SamplingPlan::from_json(
+            r#"{"layout": "ubo2003", "pairs": [[1, 2]], "mandatory": [[0, 0]]}"#,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("mandatory pair [0, 0]"), "{e}");
         let e = SamplingPlan::from_json(r#"{"layout": "nope", "pairs": []}"#).unwrap_err();
         assert!(e.to_string().contains("unknown layout"), "{e}");

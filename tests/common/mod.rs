@@ -18,7 +18,11 @@ pub fn shared_data() -> PathBuf {
 
 pub fn shared_file(name: &str) -> PathBuf {
     let p = shared_data().join(name);
-    assert!(p.exists(), "test data {} is missing (set BTF_SHARED_DATA)", p.display());
+    assert!(
+        p.exists(),
+        "test data {} is missing (set BTF_SHARED_DATA)",
+        p.display()
+    );
     p
 }
 
@@ -59,7 +63,10 @@ pub struct Rng(pub u64);
 
 impl Rng {
     pub fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
 }

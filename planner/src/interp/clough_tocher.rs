@@ -25,7 +25,9 @@ use super::triangulation::SampleTriangulation;
 pub fn cross_direction_parameters(tri: &SampleTriangulation, t: usize) -> [f64; 3] {
     let mut g = [-0.5; 3];
     for (k, gk) in g.iter_mut().enumerate() {
-        let Some(nb) = tri.neighbors[t][k] else { continue };
+        let Some(nb) = tri.neighbors[t][k] else {
+            continue;
+        };
         let c = tri.barycentric(t, tri.centroid(nb));
         *gk = match k {
             0 => (2.0 * c[2] + c[1] - 1.0) / (2.0 - 3.0 * c[2] - 3.0 * c[1]),
@@ -66,11 +68,14 @@ pub fn evaluate(p: [[f64; 2]; 3], g: [f64; 3], b: [f64; 3], f: [f64; 3], df: [[f
 
     // C1 across each edge: the derivative towards the neighbour's centroid
     // is linear along the edge.
-    let c0111 = (g[0] * (-c0300 + 3.0 * c0210 - 3.0 * c0120 + c0030) + (-c0300 + 2.0 * c0210 - c0120 + c0021 + c0201))
+    let c0111 = (g[0] * (-c0300 + 3.0 * c0210 - 3.0 * c0120 + c0030)
+        + (-c0300 + 2.0 * c0210 - c0120 + c0021 + c0201))
         / 2.0;
-    let c1011 = (g[1] * (-c0030 + 3.0 * c1020 - 3.0 * c2010 + c3000) + (-c0030 + 2.0 * c1020 - c2010 + c2001 + c0021))
+    let c1011 = (g[1] * (-c0030 + 3.0 * c1020 - 3.0 * c2010 + c3000)
+        + (-c0030 + 2.0 * c1020 - c2010 + c2001 + c0021))
         / 2.0;
-    let c1101 = (g[2] * (-c3000 + 3.0 * c2100 - 3.0 * c1200 + c0300) + (-c3000 + 2.0 * c2100 - c1200 + c2001 + c0201))
+    let c1101 = (g[2] * (-c3000 + 3.0 * c2100 - 3.0 * c1200 + c0300)
+        + (-c3000 + 2.0 * c2100 - c1200 + c2001 + c0201))
         / 2.0;
 
     let c1002 = (c1101 + c1011 + c2001) / 3.0;
@@ -348,9 +353,13 @@ mod tests {
         let mut pts = vec![];
         let mut s = 12345u64;
         for _ in 0..60 {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let x = (s >> 11) as f64 / (1u64 << 53) as f64;
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let y = (s >> 11) as f64 / (1u64 << 53) as f64;
             pts.push([x * 10.0, y * 10.0]);
         }
@@ -374,7 +383,9 @@ mod tests {
         let lin = w[0] * f[0]
             + w[1] * f[1]
             + w[2] * f[2]
-            + (0..3).map(|k| w[3 + 2 * k] * df[k][0] + w[4 + 2 * k] * df[k][1]).sum::<f64>();
+            + (0..3)
+                .map(|k| w[3 + 2 * k] * df[k][0] + w[4 + 2 * k] * df[k][1])
+                .sum::<f64>();
         assert!((lin - evaluate(p, g, b, f, df)).abs() < 1e-12);
     }
 
@@ -399,13 +410,25 @@ mod tests {
     #[test]
     fn local_gradients_are_exact_for_quadratics() {
         let t = tri();
-        let quad = |q: [f64; 2]| 1.0 + 0.3 * q[0] - 0.2 * q[1] + 0.05 * q[0] * q[0] - 0.02 * q[0] * q[1];
+        let quad =
+            |q: [f64; 2]| 1.0 + 0.3 * q[0] - 0.2 * q[1] + 0.05 * q[0] * q[0] - 0.02 * q[0] * q[1];
         let grads = local_gradients(&t);
         for (i, st) in grads.iter().enumerate() {
-            let gx: f64 = st.terms.iter().map(|&(j, wx, _)| wx * quad(t.points[j])).sum();
-            let gy: f64 = st.terms.iter().map(|&(j, _, wy)| wy * quad(t.points[j])).sum();
+            let gx: f64 = st
+                .terms
+                .iter()
+                .map(|&(j, wx, _)| wx * quad(t.points[j]))
+                .sum();
+            let gy: f64 = st
+                .terms
+                .iter()
+                .map(|&(j, _, wy)| wy * quad(t.points[j]))
+                .sum();
             let p = t.points[i];
-            assert!((gx - (0.3 + 0.1 * p[0] - 0.02 * p[1])).abs() < 1e-9, "vertex {i}");
+            assert!(
+                (gx - (0.3 + 0.1 * p[0] - 0.02 * p[1])).abs() < 1e-9,
+                "vertex {i}"
+            );
             assert!((gy - (-0.2 - 0.02 * p[0])).abs() < 1e-9, "vertex {i}");
         }
     }

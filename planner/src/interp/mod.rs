@@ -42,7 +42,8 @@ impl Interpolation {
     /// behind the choice of gradient estimator).
     pub const CUBIC: Interpolation = Interpolation::Cubic(GradientEstimator::Local);
 
-    pub const ALL_NAMES: &'static [&'static str] = &["cubic", "cubic-local", "cubic-global", "linear", "natural"];
+    pub const ALL_NAMES: &'static [&'static str] =
+        &["cubic", "cubic-local", "cubic-global", "linear", "natural"];
 }
 
 impl fmt::Display for Interpolation {

@@ -69,7 +69,9 @@ impl InterpolationOperator {
         let tri = SampleTriangulation::new(samples)?;
         let n = tri.len();
         let local = match interpolation {
-            Interpolation::Cubic(GradientEstimator::Local) => Some(clough_tocher::local_gradients(&tri)),
+            Interpolation::Cubic(GradientEstimator::Local) => {
+                Some(clough_tocher::local_gradients(&tri))
+            }
             _ => None,
         };
         let is_global = interpolation == Interpolation::Cubic(GradientEstimator::Global);
@@ -81,7 +83,7 @@ impl InterpolationOperator {
         };
 
         let mut outside_targets = Vec::new();
-        let rows: Vec<(Vec<(usize, f64)>, Vec<(usize, f64)>)> = targets
+        let rows: Vec<(SparseRow, SparseRow)> = targets
             .iter()
             .enumerate()
             .map(|(ti, &q)| {
@@ -97,7 +99,9 @@ impl InterpolationOperator {
                         let v = tri.triangles[t];
                         match interpolation {
                             Interpolation::Linear => direct.extend((0..3).map(|k| (v[k], b[k]))),
-                            Interpolation::Natural => direct.extend(tri.natural_neighbor_weights(q)),
+                            Interpolation::Natural => {
+                                direct.extend(tri.natural_neighbor_weights(q))
+                            }
                             Interpolation::Cubic(_) => {
                                 let p = v.map(|i| tri.points[i]);
                                 let w = clough_tocher::element_weights(p, g_params[t], b);
@@ -140,7 +144,10 @@ impl InterpolationOperator {
             let sys = GlobalGradientSystem::new(&tri);
             // Order the 2N unknowns vertex by vertex in RCM order of the triangulation.
             let vertex_order = reverse_cuthill_mckee(&tri.vertex_neighbors);
-            let perm: Vec<usize> = vertex_order.iter().flat_map(|&v| [2 * v, 2 * v + 1]).collect();
+            let perm: Vec<usize> = vertex_order
+                .iter()
+                .flat_map(|&v| [2 * v, 2 * v + 1])
+                .collect();
             let factor = EnvelopeCholesky::factor(2 * n, &sys.a_lower, perm)?;
             Some(GlobalPart {
                 rhs: Csr::from_rows(n, sys.b_rows),
@@ -250,7 +257,12 @@ impl InterpolationOperator {
     /// Reconstructs a tile: `input` is pixels × n_samples × ch (pixel-major,
     /// channels interleaved), `output` pixels × n_targets × ch. Pixels run
     /// in parallel on the current rayon pool.
-    pub fn apply_tile(&self, input: &[f32], ch: usize, output: &mut [f32]) -> Result<(), PlanError> {
+    pub fn apply_tile(
+        &self,
+        input: &[f32],
+        ch: usize,
+        output: &mut [f32],
+    ) -> Result<(), PlanError> {
         let (ins, outs) = (self.n_samples * ch, self.n_targets * ch);
         if ins == 0 || input.len() % ins != 0 || output.len() != input.len() / ins * outs {
             return Err(PlanError::SizeMismatch(format!(
@@ -261,66 +273,190 @@ impl InterpolationOperator {
                 self.n_targets
             )));
         }
-        if self.global.is_some() {
-            output
-                .par_chunks_mut(outs)
-                .zip(input.par_chunks(ins))
-                .for_each(|(out, inp)| {
-                    let s: Vec<f64> = inp.iter().map(|&v| v as f64).collect();
-                    let mut o = vec![0.0; outs];
-                    self.apply_f64(&s, ch, &mut o);
-                    for (d, v) in out.iter_mut().zip(o) {
-                        *d = v as f32;
-                    }
-                });
-            return Ok(());
-        }
+        let block_in = ins * PIXEL_BLOCK;
+        let block_out = outs * PIXEL_BLOCK;
         output
-            .par_chunks_mut(outs)
-            .zip(input.par_chunks(ins))
-            .for_each(|(out, inp)| self.apply_pixel_f32(inp, ch, out));
+            .par_chunks_mut(block_out)
+            .zip(input.par_chunks(block_in))
+            .for_each_init(Vec::new, |scratch, (out, inp)| {
+                let nb = inp.len() / ins;
+                if self.global.is_some() {
+                    self.apply_block_global(inp, nb, ch, out);
+                } else if ch == 3 && nb == PIXEL_BLOCK {
+                    self.apply_block_rgb(inp, out, scratch);
+                } else {
+                    for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
+                        self.apply_pixel_f32(i, ch, o);
+                    }
+                }
+                if self.clamp == ValueClamp::SampleRange {
+                    for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
+                        clamp_pixel(i, ch, o);
+                    }
+                }
+            });
         Ok(())
+    }
+
+    /// Eight RGB pixels at once: each operator weight is loaded once and
+    /// applied to 24 lanes (8 pixels × 3 channels) that the compiler
+    /// vectorises; AVX2 is used when the processor has it.
+    fn apply_block_rgb(&self, inp: &[f32], out: &mut [f32], xs: &mut Vec<[f32; RGB_LANES]>) {
+        let ns = self.n_samples;
+        xs.resize(ns, [0f32; RGB_LANES]);
+        for b in 0..PIXEL_BLOCK {
+            for (s, x) in xs.iter_mut().enumerate() {
+                let i = (b * ns + s) * 3;
+                x[b * 3..b * 3 + 3].copy_from_slice(&inp[i..i + 3]);
+            }
+        }
+        let d = &self.direct;
+        let nt = self.n_targets;
+        let mut acc = [0f32; RGB_LANES];
+        #[cfg(target_arch = "x86_64")]
+        let avx = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
+        for t in 0..nt {
+            let (a, b) = (d.row_ptr[t], d.row_ptr[t + 1]);
+            let (cols, weights) = (&d.cols[a..b], &self.direct_f32[a..b]);
+            #[cfg(target_arch = "x86_64")]
+            if avx {
+                // SAFETY: AVX2 and FMA are present (checked above); every column index
+                // is < n_samples = xs.len() by construction of the operator.
+                unsafe { row_rgb_avx2(cols, weights, xs, &mut acc) };
+            } else {
+                row_rgb_generic(cols, weights, xs, &mut acc);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            row_rgb_generic(cols, weights, xs, &mut acc);
+            for b in 0..PIXEL_BLOCK {
+                let o = (b * nt + t) * 3;
+                out[o..o + 3].copy_from_slice(&acc[b * 3..b * 3 + 3]);
+            }
+        }
+    }
+
+    /// A block of pixels through the global-gradient operator in double
+    /// precision: one gradient solve for all of the block's channels.
+    fn apply_block_global(&self, inp: &[f32], nb: usize, ch: usize, out: &mut [f32]) {
+        let g = self.global.as_ref().expect("global operator");
+        let (ns, nt, lanes) = (self.n_samples, self.n_targets, nb * ch);
+        let mut xs = vec![0f64; ns * lanes];
+        for b in 0..nb {
+            for s in 0..ns {
+                for c in 0..ch {
+                    xs[s * lanes + b * ch + c] = inp[(b * ns + s) * ch + c] as f64;
+                }
+            }
+        }
+        let mut grads = vec![0.0; 2 * ns * lanes];
+        let mut scratch = vec![0.0; grads.len()];
+        g.rhs.mul_interleaved(&xs, lanes, &mut grads);
+        g.factor.solve_interleaved(&mut grads, lanes, &mut scratch);
+        let mut direct = vec![0.0; nt * lanes];
+        let mut extra = vec![0.0; nt * lanes];
+        self.direct.mul_interleaved(&xs, lanes, &mut direct);
+        g.gradient_weights
+            .mul_interleaved(&grads, lanes, &mut extra);
+        for t in 0..nt {
+            for b in 0..nb {
+                for c in 0..ch {
+                    let i = t * lanes + b * ch + c;
+                    out[(b * nt + t) * ch + c] = (direct[i] + extra[i]) as f32;
+                }
+            }
+        }
     }
 
     fn apply_pixel_f32(&self, inp: &[f32], ch: usize, out: &mut [f32]) {
         let d = &self.direct;
-        if ch == 3 {
-            // The common RGB case, unrolled.
-            for t in 0..self.n_targets {
-                let (a, b) = (d.row_ptr[t], d.row_ptr[t + 1]);
-                let (mut r, mut g, mut bl) = (0f32, 0f32, 0f32);
-                for k in a..b {
-                    let s = d.cols[k] as usize * 3;
-                    let w = self.direct_f32[k];
-                    r += w * inp[s];
-                    g += w * inp[s + 1];
-                    bl += w * inp[s + 2];
-                }
-                out[t * 3] = r;
-                out[t * 3 + 1] = g;
-                out[t * 3 + 2] = bl;
-            }
-        } else {
-            for t in 0..self.n_targets {
-                let o = &mut out[t * ch..(t + 1) * ch];
-                o.fill(0.0);
-                for k in d.row_ptr[t]..d.row_ptr[t + 1] {
-                    let s = d.cols[k] as usize * ch;
-                    let w = self.direct_f32[k];
-                    for c in 0..ch {
-                        o[c] += w * inp[s + c];
-                    }
+        for t in 0..self.n_targets {
+            let o = &mut out[t * ch..(t + 1) * ch];
+            o.fill(0.0);
+            for k in d.row_ptr[t]..d.row_ptr[t + 1] {
+                let s = d.cols[k] as usize * ch;
+                let w = self.direct_f32[k];
+                for c in 0..ch {
+                    o[c] += w * inp[s + c];
                 }
             }
         }
-        if self.clamp == ValueClamp::SampleRange {
-            for c in 0..ch {
-                let (lo, hi) = channel_range(inp.iter().skip(c).step_by(ch).map(|&v| v as f64));
-                let (lo, hi) = (lo as f32, hi as f32);
-                for o in out.iter_mut().skip(c).step_by(ch) {
-                    *o = o.clamp(lo, hi);
-                }
+    }
+}
+
+/// One operator row under construction: (column, weight) terms.
+type SparseRow = Vec<(usize, f64)>;
+
+/// Pixels per block in the tile kernels.
+const PIXEL_BLOCK: usize = 8;
+const RGB_LANES: usize = 3 * PIXEL_BLOCK;
+
+/// One operator row applied to a block: acc = Σ w · xs[col].
+fn row_rgb_generic(
+    cols: &[u32],
+    weights: &[f32],
+    xs: &[[f32; RGB_LANES]],
+    acc: &mut [f32; RGB_LANES],
+) {
+    *acc = [0.0; RGB_LANES];
+    for (&c, &w) in cols.iter().zip(weights) {
+        for (a, x) in acc.iter_mut().zip(&xs[c as usize]) {
+            *a += w * x;
+        }
+    }
+}
+
+/// [`row_rgb_generic`] with three 8-wide AVX2 fused multiply-adds per weight.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn row_rgb_avx2(
+    cols: &[u32],
+    weights: &[f32],
+    xs: &[[f32; RGB_LANES]],
+    acc: &mut [f32; RGB_LANES],
+) {
+    use std::arch::x86_64::*;
+    let (mut a0, mut a1, mut a2) = (
+        _mm256_setzero_ps(),
+        _mm256_setzero_ps(),
+        _mm256_setzero_ps(),
+    );
+    for (&c, &w) in cols.iter().zip(weights) {
+        let x = xs.get_unchecked(c as usize).as_ptr();
+        let wv = _mm256_set1_ps(w);
+        a0 = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x), a0);
+        a1 = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x.add(8)), a1);
+        a2 = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x.add(16)), a2);
+    }
+    let p = acc.as_mut_ptr();
+    _mm256_storeu_ps(p, a0);
+    _mm256_storeu_ps(p.add(8), a1);
+    _mm256_storeu_ps(p.add(16), a2);
+}
+
+fn clamp_pixel(inp: &[f32], ch: usize, out: &mut [f32]) {
+    if ch == 3 {
+        let (mut lo, mut hi) = ([0f32; 3], [f32::NEG_INFINITY; 3]);
+        for x in inp.chunks_exact(3) {
+            for c in 0..3 {
+                lo[c] = lo[c].min(x[c]);
+                hi[c] = hi[c].max(x[c]);
             }
+        }
+        for c in 0..3 {
+            hi[c] = hi[c].max(lo[c]);
+        }
+        for o in out.chunks_exact_mut(3) {
+            for c in 0..3 {
+                o[c] = o[c].clamp(lo[c], hi[c]);
+            }
+        }
+        return;
+    }
+    for c in 0..ch {
+        let (lo, hi) = channel_range(inp.iter().skip(c).step_by(ch).map(|&v| v as f64));
+        let (lo, hi) = (lo as f32, hi as f32);
+        for o in out.iter_mut().skip(c).step_by(ch) {
+            *o = o.clamp(lo, hi);
         }
     }
 }
@@ -365,9 +501,12 @@ mod tests {
     fn every_pair_reproduces_the_input_exactly() {
         let n = 9;
         let pairs: Vec<_> = (0..n).flat_map(|l| (0..n).map(move |v| (l, v))).collect();
-        let vals: Vec<f32> = (0..n * n * 3).map(|i| ((i * 7919) % 101) as f32 * 0.37 - 3.0).collect();
+        let vals: Vec<f32> = (0..n * n * 3)
+            .map(|i| ((i * 7919) % 101) as f32 * 0.37 - 3.0)
+            .collect();
         for m in all_schemes() {
-            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let op =
+                InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
             let mut out = vec![0.0; vals.len()];
             op.apply_tile(&vals, 3, &mut out).unwrap();
             assert_eq!(out, vals, "{m}");
@@ -391,7 +530,10 @@ mod tests {
             }
             for l in 0..n {
                 for v in 0..n {
-                    assert!((out[l * n + v] - f(l, v)).abs() < 1e-9, "{m} reproduces planes at ({l},{v})");
+                    assert!(
+                        (out[l * n + v] - f(l, v)).abs() < 1e-9,
+                        "{m} reproduces planes at ({l},{v})"
+                    );
                 }
             }
         }
@@ -401,10 +543,13 @@ mod tests {
     fn f32_tile_path_matches_f64_path() {
         let n = 21;
         let pairs = lattice(n, 3);
-        let s64: Vec<f64> = (0..pairs.len() * 3).map(|i| ((i * 37) % 17) as f64 / 7.0).collect();
+        let s64: Vec<f64> = (0..pairs.len() * 3)
+            .map(|i| ((i * 37) % 17) as f64 / 7.0)
+            .collect();
         let s32: Vec<f32> = s64.iter().map(|&v| v as f32).collect();
         for m in all_schemes() {
-            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let op =
+                InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
             let mut o64 = vec![0.0; n * n * 3];
             let mut o32 = vec![0.0f32; n * n * 3];
             op.apply_f64(&s64, 3, &mut o64);
@@ -416,15 +561,56 @@ mod tests {
     }
 
     #[test]
+    fn blocked_tile_kernel_matches_per_pixel_reference() {
+        let n = 15;
+        let pairs = lattice(n, 3);
+        let pixels = 19; // two full blocks of 8 and a remainder of 3
+        let ns = pairs.len();
+        let input: Vec<f32> = (0..pixels * ns * 3)
+            .map(|i| ((i * 7919) % 1009) as f32 / 97.0)
+            .collect();
+        for m in all_schemes() {
+            let op =
+                InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let mut out = vec![0.0f32; pixels * n * n * 3];
+            op.apply_tile(&input, 3, &mut out).unwrap();
+            for p in 0..pixels {
+                let s: Vec<f64> = input[p * ns * 3..(p + 1) * ns * 3]
+                    .iter()
+                    .map(|&v| v as f64)
+                    .collect();
+                let mut o = vec![0.0; n * n * 3];
+                op.apply_f64(&s, 3, &mut o);
+                for (a, b) in o.iter().zip(&out[p * n * n * 3..(p + 1) * n * n * 3]) {
+                    assert!((a - *b as f64).abs() < 1e-4, "{m} pixel {p}: {a} vs {b}");
+                }
+            }
+        }
+    }
+
+    #[test]
     fn targets_outside_the_hull_are_an_error_or_nearest() {
         let n = 9;
         let pairs: Vec<_> = lattice(n, 2).into_iter().filter(|&(l, _)| l > 0).collect();
-        let e = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Error)
-            .err()
-            .unwrap()
-            .to_string();
+        let e = InterpolationOperator::for_hu_grid(
+            n,
+            n,
+            &pairs,
+            Interpolation::CUBIC,
+            OutsideHull::Error,
+        )
+        .err()
+        .unwrap()
+        .to_string();
         assert!(e.contains("9 target position(s) lie outside"), "{e}");
-        let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Nearest).unwrap();
+        let op = InterpolationOperator::for_hu_grid(
+            n,
+            n,
+            &pairs,
+            Interpolation::CUBIC,
+            OutsideHull::Nearest,
+        )
+        .unwrap();
         let s: Vec<f64> = pairs.iter().map(|&(l, v)| (l * 10 + v) as f64).collect();
         let mut out = vec![0.0; n * n];
         op.apply_f64(&s, 1, &mut out);
@@ -436,7 +622,10 @@ mod tests {
         let n = 21;
         let pairs = lattice(n, 2);
         // A single sharp spike among zeros: cubic rings around it.
-        let s: Vec<f64> = pairs.iter().map(|&(l, v)| if (l, v) == (10, 10) { 1e4 } else { 0.0 }).collect();
+        let s: Vec<f64> = pairs
+            .iter()
+            .map(|&(l, v)| if (l, v) == (10, 10) { 1e4 } else { 0.0 })
+            .collect();
         for m in all_schemes() {
             let raw = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error)
                 .unwrap()
@@ -453,18 +642,30 @@ mod tests {
 
     #[test]
     fn wrong_tile_sizes_are_errors() {
-        let op = InterpolationOperator::for_hu_grid(5, 5, &lattice(5, 2), Interpolation::Linear, OutsideHull::Error)
-            .unwrap();
+        let op = InterpolationOperator::for_hu_grid(
+            5,
+            5,
+            &lattice(5, 2),
+            Interpolation::Linear,
+            OutsideHull::Error,
+        )
+        .unwrap();
         let mut out = vec![0.0; 25 * 3];
         assert!(op.apply_tile(&[0.0; 10], 3, &mut out).is_err());
     }
 
     #[test]
     fn pairs_outside_the_image_are_errors() {
-        let e = InterpolationOperator::for_hu_grid(5, 5, &[(0, 0), (5, 0), (0, 4)], Interpolation::Linear, OutsideHull::Error)
-            .err()
-            .unwrap()
-            .to_string();
+        let e = InterpolationOperator::for_hu_grid(
+            5,
+            5,
+            &[(0, 0), (5, 0), (0, 4)],
+            Interpolation::Linear,
+            OutsideHull::Error,
+        )
+        .err()
+        .unwrap()
+        .to_string();
         assert!(e.contains("sample 1 is pair (light 5, view 0)"), "{e}");
     }
 }

@@ -49,7 +49,9 @@ impl SampleTriangulation {
         }
         for (i, p) in points.iter().enumerate() {
             if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(PlanError::Interpolation(format!("sample {i} has a non-finite position {p:?}")));
+                return Err(PlanError::Interpolation(format!(
+                    "sample {i} has a non-finite position {p:?}"
+                )));
             }
         }
         let mut order: Vec<usize> = (0..points.len()).collect();
@@ -87,8 +89,14 @@ impl SampleTriangulation {
             let mut nb = [None; 3];
             for edge in face.adjacent_edges() {
                 let [a, b] = edge.vertices().map(|v| v.fix().index());
-                let k = (0..3).find(|&k| verts[k] != a && verts[k] != b).expect("edge of the face");
-                nb[k] = edge.rev().face().as_inner().and_then(|f| face_to_triangle[f.fix().index()]);
+                let k = (0..3)
+                    .find(|&k| verts[k] != a && verts[k] != b)
+                    .expect("edge of the face");
+                nb[k] = edge
+                    .rev()
+                    .face()
+                    .as_inner()
+                    .and_then(|f| face_to_triangle[f.fix().index()]);
             }
             neighbors.push(nb);
         }
@@ -129,15 +137,17 @@ impl SampleTriangulation {
             }
             PositionInTriangulation::OnEdge(e) => {
                 let edge = self.spade.directed_edge(e);
-                let face = edge.face().as_inner().or_else(|| edge.rev().face().as_inner());
+                let face = edge
+                    .face()
+                    .as_inner()
+                    .or_else(|| edge.rev().face().as_inner());
                 match face.and_then(|f| self.face_to_triangle[f.fix().index()]) {
                     Some(t) => Location::Triangle(t, self.barycentric(t, q)),
                     None => Location::Outside,
                 }
             }
-            PositionInTriangulation::OutsideOfConvexHull(_) | PositionInTriangulation::NoTriangulation => {
-                Location::Outside
-            }
+            PositionInTriangulation::OutsideOfConvexHull(_)
+            | PositionInTriangulation::NoTriangulation => Location::Outside,
         }
     }
 
@@ -153,7 +163,9 @@ impl SampleTriangulation {
     /// Sibson natural-neighbour weights of `q` (empty outside the hull).
     pub fn natural_neighbor_weights(&self, q: [f64; 2]) -> Vec<(usize, f64)> {
         let mut out = Vec::new();
-        self.spade.natural_neighbor().get_weights(Point2::new(q[0], q[1]), &mut out);
+        self.spade
+            .natural_neighbor()
+            .get_weights(Point2::new(q[0], q[1]), &mut out);
         out.into_iter().map(|(v, w)| (v.index(), w)).collect()
     }
 
@@ -178,10 +190,19 @@ mod tests {
 
     #[test]
     fn unit_square_triangulates_into_two_triangles() {
-        let t = SampleTriangulation::new(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]).unwrap();
+        let t =
+            SampleTriangulation::new(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]).unwrap();
         assert_eq!(t.triangles.len(), 2);
-        assert_eq!(t.neighbors.iter().flatten().flatten().count(), 2, "one shared edge, seen from both sides");
-        assert_eq!(t.vertex_neighbors.iter().map(Vec::len).sum::<usize>(), 10, "5 edges");
+        assert_eq!(
+            t.neighbors.iter().flatten().flatten().count(),
+            2,
+            "one shared edge, seen from both sides"
+        );
+        assert_eq!(
+            t.vertex_neighbors.iter().map(Vec::len).sum::<usize>(),
+            10,
+            "5 edges"
+        );
         assert_eq!(t.locate([0.0, 1.0]), Location::Vertex(3));
         assert_eq!(t.locate([2.0, 1.0]), Location::Outside);
         match t.locate([0.25, 0.5]) {
@@ -197,7 +218,10 @@ mod tests {
 
     #[test]
     fn degenerate_sample_sets_are_clear_errors() {
-        let e = SampleTriangulation::new(&[[0.0, 0.0], [1.0, 0.0]]).err().unwrap().to_string();
+        let e = SampleTriangulation::new(&[[0.0, 0.0], [1.0, 0.0]])
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("at least 3"), "{e}");
         let e = SampleTriangulation::new(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.0, 3.0]])
             .err()

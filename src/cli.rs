@@ -1,0 +1,195 @@
+//! Command-line definitions (clap).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "btf",
+    version,
+    about = "Material-based sparse BTF sampling and reconstruction",
+    long_about = "Material-based sparse BTF sampling and reconstruction.\n\n\
+        The workflow: measure a few slices, plan a sparse set of (light, view) pairs (`btf plan`), \
+        measure them, and reconstruct every missing image per pixel (`btf reconstruct`). \
+        `btf demo` runs the whole chain on a built-in synthetic material."
+)]
+pub struct Cli {
+    /// Log progress and timings (or set BTF_LOG=debug).
+    #[arg(long, short, global = true)]
+    pub verbose: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run the whole chain on the built-in synthetic material: synthesise a full BTF,
+    /// plan, pick the planned images, reconstruct, and report the error against the truth.
+    Demo(DemoArgs),
+    /// Write the built-in procedural BTF (height-field relief, GGX specular + diffuse,
+    /// cast shadows) as an archive in UBO2003 naming.
+    Synth(SynthArgs),
+    /// Make a sampling plan (JSON): which (light, view) pairs to measure.
+    Plan(PlanArgs),
+    /// Reconstruct the full BTF from the planned images of an archive (EXR-folder output).
+    Reconstruct(ReconstructArgs),
+    /// Describe an archive: format, layout, image size, value range.
+    Info(InfoArgs),
+    /// Measure operator build time, reconstruction throughput and error for each
+    /// interpolation, beside scipy's CloughTocher2DInterpolator in the same run.
+    Bench(BenchArgs),
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OutputForm {
+    /// One half-float EXR per pair in a zip.
+    ExrZip,
+    /// One half-float EXR per pair in a folder.
+    ExrFolder,
+    /// 8-bit sRGB JPEGs in a zip, like the UBO2003 archives.
+    JpegZip,
+}
+
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Archive to write (a .zip file, or a folder for exr-folder).
+    #[arg(long, short)]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub material: MaterialArgs,
+    #[arg(long, value_enum, default_value_t = OutputForm::ExrZip)]
+    pub form: OutputForm,
+    /// Exposure for JPEG output; default: 0.92 / (99.5th percentile), as the shared data.
+    #[arg(long)]
+    pub exposure: Option<f32>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct MaterialArgs {
+    /// Image size in pixels (one seamless period).
+    #[arg(long, default_value_t = 32)]
+    pub size: usize,
+    /// Seed of the procedural relief and colours.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Strategy {
+    /// A regular lattice on the HU image plus the 40 border samples.
+    Uniform,
+    /// Every pair (reconstruction returns the input exactly).
+    All,
+}
+
+#[derive(Args, Debug)]
+pub struct PlanArgs {
+    /// Archive whose layout the plan is for (default: the UBO2003 layout).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    /// Built-in layout name, when no --input is given.
+    #[arg(long, default_value = "ubo2003")]
+    pub layout: String,
+    #[arg(long, value_enum, default_value_t = Strategy::Uniform)]
+    pub strategy: Strategy,
+    /// About how many pairs the plan holds (uniform strategy).
+    #[arg(long, default_value_t = 1500)]
+    pub samples: usize,
+    /// Plan file to write.
+    #[arg(long, short)]
+    pub output: PathBuf,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct InterpolationArgs {
+    /// cubic (= cubic-local: Clough–Tocher C1 with least-squares vertex gradients, one sparse
+    /// operator), cubic-global (Clough–Tocher with scipy's global gradients, solved exactly),
+    /// linear (barycentric) or natural (Sibson natural neighbour).
+    #[arg(long, default_value = "cubic")]
+    pub interpolation: String,
+    /// Targets outside the samples' convex hull: error, or nearest (copy the nearest sample).
+    #[arg(long, default_value = "error")]
+    pub outside: String,
+    /// Clamp reconstructed values to the pixel's sample range (sample-range) or keep them (none).
+    #[arg(long, default_value = "sample-range")]
+    pub clamp: String,
+    /// Tile size in pixels (tiles are the unit of work).
+    #[arg(long, default_value_t = 64)]
+    pub tile: usize,
+    /// Largest in-memory output, in GiB.
+    #[arg(long, default_value_t = 12.0)]
+    pub max_memory_gib: f64,
+}
+
+#[derive(Args, Debug)]
+pub struct ReconstructArgs {
+    /// Archive with (at least) the planned images: UBO2003 JPEG zip, EXR zip or EXR folder.
+    #[arg(long, short)]
+    pub input: PathBuf,
+    /// Plan JSON: {"layout": "ubo2003", "pairs": [[light, view], ...]}.
+    #[arg(long, short)]
+    pub plan: PathBuf,
+    /// Output folder (one half-float EXR per pair, UBO naming).
+    #[arg(long, short)]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub interp: InterpolationArgs,
+    /// A full archive to compare the reconstruction with (prints RMSE and PSNR).
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    pub archive: PathBuf,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Working folder for the synthetic archive, plan and reconstruction.
+    #[arg(long, default_value = "btf-demo")]
+    pub workdir: PathBuf,
+    #[command(flatten)]
+    pub material: MaterialArgs,
+    /// Pairs in the plan.
+    #[arg(long, default_value_t = 1500)]
+    pub samples: usize,
+    #[command(flatten)]
+    pub interp: InterpolationArgs,
+    /// Print the summary as one JSON line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// Full archive to benchmark on (default: the synthetic material).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    #[command(flatten)]
+    pub material: MaterialArgs,
+    /// Pairs in the (uniform) plan.
+    #[arg(long, default_value_t = 1500)]
+    pub samples: usize,
+    /// Interpolations to measure, comma-separated.
+    #[arg(long, default_value = "linear,natural,cubic-local,cubic-global")]
+    pub interpolations: String,
+    /// Repeat each kernel run until at least this many seconds have passed.
+    #[arg(long, default_value_t = 1.0)]
+    pub min_seconds: f64,
+    /// Python with numpy + scipy for the reference timing (default: .venv/bin/python if present).
+    #[arg(long)]
+    pub python: Option<PathBuf>,
+    /// Pixels given to scipy (it is slow; its rate is per pixel).
+    #[arg(long, default_value_t = 64)]
+    pub scipy_pixels: usize,
+    /// Skip the scipy reference.
+    #[arg(long)]
+    pub no_scipy: bool,
+    /// Print the results as one JSON line at the end.
+    #[arg(long)]
+    pub json: bool,
+}

@@ -1,0 +1,95 @@
+//! `btf demo`: the whole chain on the built-in material, end to end
+//! through the real archive reader and writer.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use btfio::{write_btf, ArchiveForm, BtfArchive};
+use planner::SamplingPlan;
+
+use crate::cli::DemoArgs;
+use crate::full_btf::{compare, FullBtf};
+use crate::reconstruct::reconstruct_archive;
+
+pub fn run(args: DemoArgs) -> Result<()> {
+    let opts = args.interp.options()?;
+    std::fs::create_dir_all(&args.workdir)
+        .with_context(|| format!("creating {}", args.workdir.display()))?;
+    let synth = super::synth::material(&args.material)?;
+    let t = Instant::now();
+    let truth = FullBtf::from_synth(&synth)?;
+    let archive_path = args.workdir.join("synthetic.exr.zip");
+    write_btf(&archive_path, &synth.layout, ArchiveForm::ExrZip, |l, v| {
+        Ok(truth.image(l, v))
+    })?;
+    let t_synth = t.elapsed().as_secs_f64();
+    eprintln!(
+        "1/4 synthesised {}×{} px material → {}",
+        synth.size(),
+        synth.size(),
+        archive_path.display()
+    );
+
+    let plan = SamplingPlan::uniform(&synth.layout, args.samples);
+    let plan_path = args.workdir.join("plan.json");
+    std::fs::write(&plan_path, plan.to_json())?;
+    eprintln!(
+        "2/4 planned {} of {} pairs → {}",
+        plan.pairs.len(),
+        truth.n_pairs(),
+        plan_path.display()
+    );
+
+    let archive = BtfArchive::open(&archive_path, None)?;
+    let t = Instant::now();
+    let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
+    let t_rec = t.elapsed().as_secs_f64();
+    let out_dir = args.workdir.join("reconstructed");
+    write_btf(&out_dir, &out.layout, ArchiveForm::ExrFolder, |l, v| {
+        Ok(out.image(l, v))
+    })?;
+    eprintln!(
+        "3/4 reconstructed with {} → {}",
+        opts.interpolation,
+        out_dir.display()
+    );
+
+    // Compare what was written (read back through the reader) with the truth.
+    let written = FullBtf::load(&BtfArchive::open(&out_dir, None)?, opts.memory_limit)?;
+    let e = compare(&truth, &written, &plan.pair_tuples())?;
+    eprintln!("4/4 compared with the synthetic truth");
+    let summary = serde_json::json!({
+        "material": {"size": synth.size(), "seed": args.material.seed},
+        "samples": plan.pairs.len(),
+        "pairs": truth.n_pairs(),
+        "interpolation": opts.interpolation.to_string(),
+        "error": e,
+        "timing": {
+            "synthesise_s": t_synth,
+            "reconstruct_s": t_rec,
+            "operator_build_s": timings.operator_build_s,
+            "interpolate_s": timings.interpolate_s,
+            "pixels_per_s": timings.pixels as f64 / timings.interpolate_s.max(1e-9),
+        },
+        "output": out_dir,
+    });
+    if args.json {
+        println!("{summary}");
+    } else {
+        println!(
+            "demo: {} of {} pairs measured ({:.1} %), {} reconstruction: RMSE {:.5} (relative {:.4}), PSNR {:.2} dB; \
+             {:.0} px/s, operator built in {:.3} s; output in {}",
+            plan.pairs.len(),
+            truth.n_pairs(),
+            100.0 * plan.pairs.len() as f64 / truth.n_pairs() as f64,
+            opts.interpolation,
+            e.rmse,
+            e.relative_rmse,
+            e.psnr_db,
+            timings.pixels as f64 / timings.interpolate_s.max(1e-9),
+            timings.operator_build_s,
+            out_dir.display()
+        );
+    }
+    Ok(())
+}

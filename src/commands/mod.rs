@@ -1,0 +1,59 @@
+//! One module per subcommand.
+
+mod bench;
+mod demo;
+mod info;
+mod plan;
+mod reconstruct;
+mod synth;
+
+use anyhow::{anyhow, Result};
+use planner::{Interpolation, OutsideHull, ValueClamp};
+
+use crate::cli::{Cli, Command, InterpolationArgs};
+use crate::reconstruct::ReconstructOptions;
+
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo(a) => demo::run(a),
+        Command::Synth(a) => synth::run(a),
+        Command::Plan(a) => plan::run(a),
+        Command::Reconstruct(a) => reconstruct::run(a),
+        Command::Info(a) => info::run(a),
+        Command::Bench(a) => bench::run(a),
+    }
+}
+
+impl InterpolationArgs {
+    pub fn options(&self) -> Result<ReconstructOptions> {
+        let interpolation: Interpolation = self.interpolation.parse()?;
+        let outside = match self.outside.as_str() {
+            "error" => OutsideHull::Error,
+            "nearest" => OutsideHull::Nearest,
+            o => return Err(anyhow!("--outside {o:?}: choose error or nearest")),
+        };
+        let clamp = match self.clamp.as_str() {
+            "sample-range" => ValueClamp::SampleRange,
+            "none" => ValueClamp::None,
+            o => return Err(anyhow!("--clamp {o:?}: choose sample-range or none")),
+        };
+        if self.tile == 0 {
+            return Err(anyhow!("--tile must be at least 1 pixel"));
+        }
+        if !self.max_memory_gib.is_finite() || self.max_memory_gib <= 0.0 {
+            return Err(anyhow!("--max-memory-gib must be positive"));
+        }
+        Ok(ReconstructOptions {
+            interpolation,
+            tile: self.tile,
+            outside,
+            clamp,
+            memory_limit: (self.max_memory_gib * (1u64 << 30) as f64) as u64,
+        })
+    }
+}
+
+/// A progress bar on stderr (hidden when stderr is not a terminal).
+pub fn progress_bar() -> indicatif::ProgressBar {
+    indicatif::ProgressBar::new(0)
+}

@@ -1,0 +1,66 @@
+//! `btf reconstruct`: planned images + plan → full BTF (EXR folder).
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use btfio::{write_btf, ArchiveForm, BtfArchive};
+use planner::SamplingPlan;
+
+use crate::cli::ReconstructArgs;
+use crate::full_btf::{compare, FullBtf};
+use crate::reconstruct::reconstruct_archive;
+
+pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading plan {}", path.display()))?;
+    SamplingPlan::from_json(&text).with_context(|| format!("plan {}", path.display()))
+}
+
+pub fn run(args: ReconstructArgs) -> Result<()> {
+    let opts = args.interp.options()?;
+    let plan = read_plan(&args.plan)?;
+    let archive = BtfArchive::open(&args.input, None)?;
+    let t = Instant::now();
+    let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
+    let t_rec = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let stats = write_btf(&args.output, &out.layout, ArchiveForm::ExrFolder, |l, v| {
+        Ok(out.image(l, v))
+    })?;
+    let t_write = t.elapsed().as_secs_f64();
+    println!(
+        "reconstructed {} pairs × {} px from {} measured pairs with {} in {:.2} s \
+         (operator {:.3} s, reading {:.2} s, interpolation {:.2} s = {:.0} px/s); wrote {} EXR images to {} in {:.2} s",
+        out.n_pairs(),
+        out.pixels(),
+        plan.pairs.len(),
+        opts.interpolation,
+        t_rec,
+        timings.operator_build_s,
+        timings.read_s,
+        timings.interpolate_s,
+        timings.pixels as f64 / timings.interpolate_s.max(1e-9),
+        stats.images,
+        args.output.display(),
+        t_write
+    );
+    if stats.clamped_values > 0 {
+        println!(
+            "warning: {} values beyond the half-float range were clamped",
+            stats.clamped_values
+        );
+    }
+    if let Some(r) = &args.reference {
+        let reference = FullBtf::load(&BtfArchive::open(r, None)?, opts.memory_limit)?;
+        let e = compare(&reference, &out, &plan.pair_tuples())?;
+        println!(
+            "error against {}: RMSE {:.5} (unmeasured pairs {:.5}), relative {:.4}, PSNR {:.2} dB",
+            r.display(),
+            e.rmse,
+            e.rmse_unmeasured,
+            e.relative_rmse,
+            e.psnr_db
+        );
+    }
+    Ok(())
+}

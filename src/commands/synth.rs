@@ -1,0 +1,73 @@
+//! `btf synth`: write the procedural BTF.
+
+use anyhow::{Context, Result};
+use btfio::synth::{SynthParams, SyntheticBtf};
+use btfio::{write_btf, ArchiveForm};
+use planner::Layout;
+
+use crate::cli::{MaterialArgs, OutputForm, SynthArgs};
+
+pub fn material(args: &MaterialArgs) -> Result<SyntheticBtf> {
+    anyhow::ensure!(
+        (2..=4096).contains(&args.size),
+        "--size {} is out of range (2..4096 px)",
+        args.size
+    );
+    Ok(SyntheticBtf::new(
+        SynthParams {
+            size: args.size,
+            seed: args.seed,
+            ..Default::default()
+        },
+        Layout::ubo2003(),
+    ))
+}
+
+/// The exposure rule of the shared data: 0.92 / (99.5th percentile of all values).
+pub fn auto_exposure(values: &[f32]) -> f32 {
+    let mut v: Vec<f32> = values.iter().step_by(3).copied().collect();
+    if v.is_empty() {
+        return 1.0;
+    }
+    let k = ((v.len() as f64 * 0.995) as usize).min(v.len() - 1);
+    let p = *v.select_nth_unstable_by(k, f32::total_cmp).1;
+    if p > 0.0 {
+        0.92 / p
+    } else {
+        1.0
+    }
+}
+
+pub fn run(args: SynthArgs) -> Result<()> {
+    let synth = material(&args.material)?;
+    let form = match args.form {
+        OutputForm::ExrZip => ArchiveForm::ExrZip,
+        OutputForm::ExrFolder => ArchiveForm::ExrFolder,
+        OutputForm::JpegZip => {
+            let exposure = match args.exposure {
+                Some(e) => e,
+                None => {
+                    let full = crate::full_btf::FullBtf::from_synth(&synth)?;
+                    auto_exposure(&full.data)
+                }
+            };
+            ArchiveForm::JpegZip {
+                exposure,
+                quality: 92,
+            }
+        }
+    };
+    let stats = write_btf(&args.output, &synth.layout, form, |l, v| {
+        Ok(synth.image(l, v))
+    })
+    .with_context(|| format!("writing {}", args.output.display()))?;
+    println!(
+        "wrote {} images ({}×{} px, layout {}) to {}",
+        stats.images,
+        synth.size(),
+        synth.size(),
+        synth.layout.name,
+        args.output.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,8 @@
+//! The `btf` command line: it wires the steps together (planner → btfio →
+//! reconstruction) so each can run from one command. The numeric core is
+//! the `planner` crate, archive input/output is `btfio`.
+
+pub mod cli;
+pub mod commands;
+pub mod full_btf;
+pub mod reconstruct;

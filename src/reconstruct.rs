@@ -1,0 +1,136 @@
+//! Single-process reconstruction: sparse measured images + plan → full BTF,
+//! tile by tile, each tile a parallel sparse product.
+
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use btfio::{BtfArchive, Rect, TileSamples};
+use indicatif::{ProgressBar, ProgressStyle};
+use planner::{
+    Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp,
+};
+
+use crate::full_btf::FullBtf;
+
+#[derive(Debug, Clone)]
+pub struct ReconstructOptions {
+    pub interpolation: Interpolation,
+    pub tile: usize,
+    pub outside: OutsideHull,
+    pub clamp: ValueClamp,
+    pub memory_limit: u64,
+}
+
+impl Default for ReconstructOptions {
+    fn default() -> Self {
+        Self {
+            interpolation: Interpolation::CUBIC,
+            tile: 64,
+            outside: OutsideHull::Error,
+            clamp: ValueClamp::SampleRange,
+            memory_limit: crate::full_btf::DEFAULT_MEMORY_LIMIT,
+        }
+    }
+}
+
+/// Timings of a reconstruction, in seconds.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct ReconstructTimings {
+    pub operator_build_s: f64,
+    pub read_s: f64,
+    pub interpolate_s: f64,
+    pub pixels: usize,
+}
+
+/// Checks that a plan fits a layout and returns its pairs.
+pub fn plan_pairs_for(plan: &SamplingPlan, layout: &Layout) -> Result<Vec<(usize, usize)>> {
+    let plan_layout = plan.validate()?;
+    if plan_layout.directions != layout.directions {
+        bail!(
+            "the plan is for layout {:?} ({} directions) but the archive has layout {:?} ({} directions)",
+            plan_layout.name,
+            plan_layout.len(),
+            layout.name,
+            layout.len()
+        );
+    }
+    if plan.specular_preinterpolation {
+        bail!(
+            "this plan asks for specular pre-interpolation, which this version of btf cannot apply"
+        );
+    }
+    Ok(plan.pair_tuples())
+}
+
+/// Compiles the plan's operator for a layout.
+pub fn compile(
+    plan_pairs: &[(usize, usize)],
+    layout: &Layout,
+    opts: &ReconstructOptions,
+) -> Result<InterpolationOperator> {
+    let n = layout.len();
+    Ok(
+        InterpolationOperator::for_hu_grid(n, n, plan_pairs, opts.interpolation, opts.outside)
+            .context("compiling the interpolation operator")?
+            .with_clamp(opts.clamp),
+    )
+}
+
+/// Reconstructs every pair of every pixel from a source of tile samples.
+pub fn reconstruct_with(
+    layout: &Layout,
+    size: (usize, usize),
+    pairs: &[(usize, usize)],
+    opts: &ReconstructOptions,
+    progress: &ProgressBar,
+    mut read_tile: impl FnMut(Rect) -> Result<TileSamples>,
+) -> Result<(FullBtf, ReconstructTimings)> {
+    let mut timings = ReconstructTimings::default();
+    let t0 = Instant::now();
+    let op = compile(pairs, layout, opts)?;
+    timings.operator_build_s = t0.elapsed().as_secs_f64();
+    let mut out = FullBtf::zeros(layout.clone(), size.0, size.1, opts.memory_limit)?;
+    let tiles = Rect::grid(size.0, size.1, opts.tile);
+    progress.set_length(tiles.len() as u64);
+    progress.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} tiles, {elapsed} (eta {eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    progress.set_message("reconstructing");
+    let np = out.n_pairs();
+    for rect in tiles {
+        let t = Instant::now();
+        let samples = read_tile(rect)?;
+        timings.read_s += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let mut values = vec![0.0f32; rect.pixels() * np * 3];
+        op.apply_tile(&samples.data, 3, &mut values)
+            .with_context(|| format!("tile {rect}"))?;
+        out.scatter_tile(rect, &values);
+        timings.interpolate_s += t.elapsed().as_secs_f64();
+        timings.pixels += rect.pixels();
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    Ok((out, timings))
+}
+
+/// Reconstructs from an archive holding (at least) the planned images.
+pub fn reconstruct_archive(
+    archive: &BtfArchive,
+    plan: &SamplingPlan,
+    opts: &ReconstructOptions,
+    progress: &ProgressBar,
+) -> Result<(FullBtf, ReconstructTimings)> {
+    let pairs = plan_pairs_for(plan, archive.layout())?;
+    archive.require_pairs(&pairs)?;
+    reconstruct_with(
+        archive.layout(),
+        archive.image_size(),
+        &pairs,
+        opts,
+        progress,
+        |rect| Ok(archive.read_tile(&pairs, rect)?),
+    )
+}
