@@ -39,6 +39,8 @@ pub struct ReconstructTimings {
     pub operator_build_s: f64,
     pub read_s: f64,
     pub interpolate_s: f64,
+    /// Copying tile results into the full BTF.
+    pub assemble_s: f64,
     pub pixels: usize,
 }
 
@@ -107,8 +109,10 @@ pub fn reconstruct_with(
         let mut values = vec![0.0f32; rect.pixels() * np * 3];
         op.apply_tile(&samples.data, 3, &mut values)
             .with_context(|| format!("tile {rect}"))?;
-        out.scatter_tile(rect, &values);
         timings.interpolate_s += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        out.scatter_tile(rect, &values);
+        timings.assemble_s += t.elapsed().as_secs_f64();
         timings.pixels += rect.pixels();
         progress.inc(1);
     }
