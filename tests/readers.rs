@@ -35,10 +35,15 @@ fn raw_exr_f32(img: &RgbImage) -> Vec<u8> {
         (data[i], data[i + 1], data[i + 2])
     });
     let mut out = std::io::Cursor::new(Vec::new());
-    Image::from_layer(Layer::new((img.width, img.height), LayerAttributes::default(), Encoding::UNCOMPRESSED, channels))
-        .write()
-        .to_buffered(&mut out)
-        .unwrap();
+    Image::from_layer(Layer::new(
+        (img.width, img.height),
+        LayerAttributes::default(),
+        Encoding::UNCOMPRESSED,
+        channels,
+    ))
+    .write()
+    .to_buffered(&mut out)
+    .unwrap();
     out.into_inner()
 }
 
@@ -66,8 +71,13 @@ fn shared_jpeg_archive_opens_and_decodes_srgb_to_linear() {
     let img = a.read_image(40, 70).unwrap();
     assert!(img.data.iter().all(|v| (0.0..=1.0).contains(v)));
     // 8-bit sRGB decodes to the 256 linear levels only.
-    let levels: Vec<f32> = (0..=255).map(|i| btfio::codec::srgb_to_linear(i as f32 / 255.0)).collect();
-    assert!(img.data.iter().all(|v| levels.iter().any(|l| (l - v).abs() < 1e-6)));
+    let levels: Vec<f32> = (0..=255)
+        .map(|i| btfio::codec::srgb_to_linear(i as f32 / 255.0))
+        .collect();
+    assert!(img
+        .data
+        .iter()
+        .all(|v| levels.iter().any(|l| (l - v).abs() < 1e-6)));
 }
 
 #[test]
@@ -82,7 +92,12 @@ fn shared_exr_archive_is_hdr() {
     // The specular configuration light (45°, 0°), view (45°, 180°) exceeds 1 (HDR).
     let l = a.layout().find(45.0, 0.0).unwrap();
     let v = a.layout().find(45.0, 180.0).unwrap();
-    let peak = a.read_image(l, v).unwrap().data.into_iter().fold(0.0f32, f32::max);
+    let peak = a
+        .read_image(l, v)
+        .unwrap()
+        .data
+        .into_iter()
+        .fold(0.0f32, f32::max);
     assert!(peak > 1.0, "peak {peak}");
 }
 
@@ -90,20 +105,48 @@ fn shared_exr_archive_is_hdr() {
 fn tiles_equal_crops_of_whole_images() {
     let a = BtfArchive::open(shared_file("leather-dark-32.ubo2003.zip"), None).unwrap();
     let pairs = [(0, 0), (10, 50), (80, 80)];
-    let rect = Rect { x: 5, y: 20, width: 9, height: 7 };
+    let rect = Rect {
+        x: 5,
+        y: 20,
+        width: 9,
+        height: 7,
+    };
     let t = a.read_tile(&pairs, rect).unwrap();
     for (s, &(l, v)) in pairs.iter().enumerate() {
         assert_eq!(t.sample_crop(s), rect.crop(&a.read_image(l, v).unwrap()));
     }
-    let e = a.read_tile(&pairs, Rect { x: 30, y: 0, width: 9, height: 7 }).unwrap_err().to_string();
-    assert!(e.contains("(x 30, y 0, 9×7 px) does not fit the 32×32"), "{e}");
+    let e = a
+        .read_tile(
+            &pairs,
+            Rect {
+                x: 30,
+                y: 0,
+                width: 9,
+                height: 7,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("(x 30, y 0, 9×7 px) does not fit the 32×32"),
+        "{e}"
+    );
 }
 
 #[test]
 fn exr_folder_and_zip_round_trip_through_writer_and_reader() {
     let dir = tempfile::tempdir().unwrap();
-    let s = SyntheticBtf::new(SynthParams { size: 6, ..Default::default() }, Layout::ubo2003());
-    for (form, name) in [(ArchiveForm::ExrFolder, "folder"), (ArchiveForm::ExrZip, "a.zip")] {
+    let s = SyntheticBtf::new(
+        SynthParams {
+            size: 6,
+            ..Default::default()
+        },
+        Layout::ubo2003(),
+    );
+    for (form, name) in [
+        (ArchiveForm::ExrFolder, "folder"),
+        (ArchiveForm::ExrZip, "a.zip"),
+    ] {
         let path = dir.path().join(name);
         let stats = write_btf(&path, &s.layout, form, |l, v| Ok(s.image(l, v))).unwrap();
         assert_eq!(stats.images, 6561);
@@ -113,7 +156,10 @@ fn exr_folder_and_zip_round_trip_through_writer_and_reader() {
             let want = s.image(l, v);
             let got = a.read_image(l, v).unwrap();
             for (x, y) in want.data.iter().zip(&got.data) {
-                assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-7, "{name} ({l},{v}): {x} vs {y}");
+                assert!(
+                    (x - y).abs() <= x.abs() * 1e-3 + 1e-7,
+                    "{name} ({l},{v}): {x} vs {y}"
+                );
             }
         }
     }
@@ -122,10 +168,24 @@ fn exr_folder_and_zip_round_trip_through_writer_and_reader() {
 #[test]
 fn jpeg_zip_written_by_synth_reads_back() {
     let dir = tempfile::tempdir().unwrap();
-    let s = SyntheticBtf::new(SynthParams { size: 8, ..Default::default() }, Layout::ubo2003());
+    let s = SyntheticBtf::new(
+        SynthParams {
+            size: 8,
+            ..Default::default()
+        },
+        Layout::ubo2003(),
+    );
     let path = dir.path().join("j.zip");
-    write_btf(&path, &s.layout, ArchiveForm::JpegZip { exposure: 0.5, quality: 95 }, |l, v| Ok(s.image(l, v)))
-        .unwrap();
+    write_btf(
+        &path,
+        &s.layout,
+        ArchiveForm::JpegZip {
+            exposure: 0.5,
+            quality: 95,
+        },
+        |l, v| Ok(s.image(l, v)),
+    )
+    .unwrap();
     let a = BtfArchive::open(&path, None).unwrap();
     assert_eq!(a.format(), btfio::ImageFormat::Jpeg);
     assert_eq!(a.image_size(), (8, 8));
@@ -137,7 +197,10 @@ fn a_layout_other_than_ubo2003_round_trips_via_layout_json() {
     let dir = tempfile::tempdir().unwrap();
     let layout = Layout::from_ring_spec("small", &[(0.0, 1), (40.0, 4), (70.0, 8)]).unwrap();
     let path = dir.path().join("small");
-    write_btf(&path, &layout, ArchiveForm::ExrFolder, |l, v| Ok(image(2, 2, |i| (l * 13 + v + i) as f32))).unwrap();
+    write_btf(&path, &layout, ArchiveForm::ExrFolder, |l, v| {
+        Ok(image(2, 2, |i| (l * 13 + v + i) as f32))
+    })
+    .unwrap();
     let a = BtfArchive::open(&path, None).unwrap();
     assert_eq!(a.layout(), &layout);
     assert_eq!(a.image_count(), 13 * 13);
@@ -153,21 +216,48 @@ fn malformed_archives_name_the_entry() {
 
     // A name that does not parse.
     let p = d.join("badname.zip");
-    write_zip(&p, &[(name0, good.clone()), ("tv000_pv000/tl000 pl000 tv000.exr", good.clone())]);
+    write_zip(
+        &p,
+        &[
+            (name0, good.clone()),
+            ("tv000_pv000/tl000 pl000 tv000.exr", good.clone()),
+        ],
+    );
     let e = open_err(&p);
-    assert!(e.contains("\"tv000_pv000/tl000 pl000 tv000.exr\"") && e.contains("does not parse"), "{e}");
+    assert!(
+        e.contains("\"tv000_pv000/tl000 pl000 tv000.exr\"") && e.contains("does not parse"),
+        "{e}"
+    );
 
     // A direction that is not in the layout.
     let p = d.join("layout.zip");
-    write_zip(&p, &[(name0, good.clone()), ("x/tl010 pl000 tv000 pv000.exr", good.clone())]);
+    write_zip(
+        &p,
+        &[
+            (name0, good.clone()),
+            ("x/tl010 pl000 tv000 pv000.exr", good.clone()),
+        ],
+    );
     let e = open_err(&p);
-    assert!(e.contains("θ=10°, φ=0°") && e.contains("not in layout \"ubo2003\""), "{e}");
+    assert!(
+        e.contains("θ=10°, φ=0°") && e.contains("not in layout \"ubo2003\""),
+        "{e}"
+    );
 
     // Two images of one pair.
     let p = d.join("dup.zip");
-    write_zip(&p, &[(name0, good.clone()), ("other/tl000 pl000 tv000 pv000.exr", good.clone())]);
+    write_zip(
+        &p,
+        &[
+            (name0, good.clone()),
+            ("other/tl000 pl000 tv000 pv000.exr", good.clone()),
+        ],
+    );
     let e = open_err(&p);
-    assert!(e.contains("both the image of pair (light 0, view 0)"), "{e}");
+    assert!(
+        e.contains("both the image of pair (light 0, view 0)"),
+        "{e}"
+    );
 
     // No images at all; not a zip.
     let p = d.join("empty.zip");
@@ -199,12 +289,16 @@ fn malformed_archives_name_the_entry() {
     let e = a.read_image(1, 0).unwrap_err().to_string();
     assert!(e.contains(n1) && e.contains("5×4 px, expected 4×4"), "{e}");
     let e = a.read_image(2, 0).unwrap_err().to_string();
-    assert!(e.contains(n2) && e.contains("pixel (x 1, y 1) channel 2 is NaN"), "{e}");
+    assert!(
+        e.contains(n2) && e.contains("pixel (x 1, y 1) channel 2 is NaN"),
+        "{e}"
+    );
     let e = a.read_image(3, 0).unwrap_err().to_string();
     assert!(e.contains(n3) && e.contains("cannot read"), "{e}");
     let e = a.read_image(4, 0).unwrap_err().to_string();
     assert!(
-        e.contains("missing image for pair (light 4, view 0)") && e.contains("tl015 pl180 tv000 pv000"),
+        e.contains("missing image for pair (light 4, view 0)")
+            && e.contains("tl015 pl180 tv000 pv000"),
         "{e}"
     );
 }
@@ -224,7 +318,11 @@ fn negative_values_are_kept_and_infinite_ones_refused() {
         ],
     );
     let a = BtfArchive::open(&p, None).unwrap();
-    assert_eq!(a.read_image(0, 0).unwrap().data, neg.data, "negative values are data, kept as they are");
+    assert_eq!(
+        a.read_image(0, 0).unwrap().data,
+        neg.data,
+        "negative values are data, kept as they are"
+    );
     let e = a.read_image(1, 0).unwrap_err().to_string();
     assert!(e.contains("pixel (x 1, y 0) channel 0 is inf"), "{e}");
     // The writer clamps values beyond the half-float range and counts them.
