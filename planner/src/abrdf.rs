@@ -83,15 +83,31 @@ pub struct AuGrid {
 }
 
 impl AuGrid {
-    /// Builds the AU grid of a layout organised in elevation rings.
+    /// Builds the AU grid of a layout organised in elevation rings, with as
+    /// many azimuths per ring as the layout's largest ring.
     pub fn new(layout: &Layout) -> Result<Self, PlanError> {
+        let n_az = layout
+            .rings
+            .as_ref()
+            .and_then(|r| r.iter().map(|r| r.len).max())
+            .unwrap_or(1);
+        Self::with_azimuths(layout, n_az)
+    }
+
+    /// Builds the AU grid with `n_az` azimuths per ring (the slice planner
+    /// always works on 24, i.e. 15° steps).
+    pub fn with_azimuths(layout: &Layout, n_az: usize) -> Result<Self, PlanError> {
         let rings = layout.rings.as_ref().ok_or_else(|| {
             PlanError::InvalidLayout(format!(
                 "layout {:?} is not organised in elevation rings with ascending azimuths, so it has no AU form",
                 layout.name
             ))
         })?;
-        let n_az = rings.iter().map(|r| r.len).max().unwrap_or(1);
+        if n_az == 0 {
+            return Err(PlanError::InvalidArgument(
+                "an AU grid needs at least one azimuth".into(),
+            ));
+        }
         let mut from_hu = Vec::with_capacity(rings.len() * n_az);
         let mut snap = Vec::with_capacity(rings.len() * n_az);
         for ring in rings {
@@ -169,6 +185,13 @@ impl AuGrid {
 
     /// Resamples an AU image back onto the HU directions (periodic linear
     /// interpolation in azimuth from the AU ring).
+    /// The ring index of an elevation, if the layout has that ring.
+    pub fn ring_of(&self, theta_deg: f64) -> Option<usize> {
+        self.thetas
+            .iter()
+            .position(|t| (t - theta_deg).abs() < 1e-6)
+    }
+
     pub fn au_to_hu(&self, au: &AbrdfImage, n_hu: usize) -> AbrdfImage {
         AbrdfImage::from_fn(n_hu, n_hu, |l, v| {
             let (ll, lv) = (self.to_hu[l], self.to_hu[v]);

@@ -15,6 +15,7 @@ pub mod abrdf;
 pub mod interp;
 pub mod layout;
 pub mod plan;
+pub mod sampling;
 
 pub use abrdf::{AbrdfImage, AuGrid};
 pub use interp::{
@@ -22,6 +23,7 @@ pub use interp::{
 };
 pub use layout::{Direction, Layout};
 pub use plan::SamplingPlan;
+pub use sampling::{plan_from_slices, Method, PlanReport, PlannerConfig, SliceSet};
 
 /// Errors of the numeric core; each message names the offending item.
 #[derive(Debug, thiserror::Error)]

@@ -56,6 +56,10 @@ pub struct SamplingPlan {
     pub mandatory: Vec<[usize; 2]>,
     #[serde(default)]
     pub specular_preinterpolation: bool,
+    /// Ring indices whose specular lines are pre-interpolated (all rings
+    /// when empty and `specular_preinterpolation` is set).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub specular_rings: Vec<usize>,
     /// How the plan was made (strategy name, thresholds, …).
     #[serde(default)]
     pub parameters: serde_json::Value,
@@ -95,6 +99,13 @@ impl SamplingPlan {
                 )));
             }
         }
+        let rings = layout.rings.as_ref().map_or(0, Vec::len);
+        if let Some(r) = self.specular_rings.iter().find(|&&r| r >= rings) {
+            return Err(PlanError::InvalidPlan(format!(
+                "specular ring {r} does not exist: layout {:?} has {rings} rings",
+                layout.name
+            )));
+        }
         for p in &self.mandatory {
             if !seen.contains(p) {
                 return Err(PlanError::InvalidPlan(format!(
@@ -123,37 +134,75 @@ impl SamplingPlan {
         )
     }
 
-    /// A regular lattice on the HU image plus the border samples, with about
-    /// `target` pairs in all: the reference any smarter plan must beat.
+    /// A regular lattice on the HU image plus the border samples, with
+    /// exactly `target` pairs (clamped to the layout): the largest k×k
+    /// lattice that fits, completed by farthest-point samples (each new
+    /// pair where the distance to the nearest pair is largest). This is the
+    /// reference any smarter plan must beat at the same count.
     pub fn uniform(layout: &Layout, target: usize) -> Self {
         let n = layout.len();
         let border = border_samples(n, n, 40);
-        let mut best: Option<BTreeSet<[usize; 2]>> = None;
-        for k in 2..=n {
+        let target = target.clamp(border.len().min(n * n), n * n);
+        let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+        for k in (2..=n).rev() {
             let axis: Vec<usize> = (0..k)
                 .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
                 .collect();
-            let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+            let mut s: BTreeSet<[usize; 2]> = border.iter().copied().collect();
             for &l in &axis {
                 for &v in &axis {
-                    set.insert([l, v]);
+                    s.insert([l, v]);
                 }
             }
-            let better = match &best {
-                None => true,
-                Some(b) => set.len().abs_diff(target) < b.len().abs_diff(target),
-            };
-            if better {
-                best = Some(set);
+            if s.len() <= target {
+                set = s;
+                break;
             }
         }
-        let pairs = best.expect("n >= 1").into_iter().collect();
+        let mut dist: Vec<f64> = (0..n * n)
+            .map(|t| {
+                set.iter()
+                    .map(|p| {
+                        (p[0] as f64 - (t / n) as f64).powi(2)
+                            + (p[1] as f64 - (t % n) as f64).powi(2)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        while set.len() < target {
+            let t = (0..n * n).fold(0, |b, t| if dist[t] > dist[b] { t } else { b });
+            let p = [t / n, t % n];
+            set.insert(p);
+            for (u, d) in dist.iter_mut().enumerate() {
+                let e =
+                    (p[0] as f64 - (u / n) as f64).powi(2) + (p[1] as f64 - (u % n) as f64).powi(2);
+                *d = d.min(e);
+            }
+        }
+        let pairs = set.into_iter().collect();
         Self::from_parts(
             layout,
             pairs,
             border,
             serde_json::json!({"strategy": "uniform", "target_samples": target}),
         )
+    }
+
+    /// The virtual samples of the specular pre-interpolation this plan asks
+    /// for (empty when it asks for none), as (pair, weights on `pairs`).
+    pub fn virtual_samples(&self, layout: &Layout) -> Vec<((usize, usize), Vec<(usize, f64)>)> {
+        if !self.specular_preinterpolation {
+            return Vec::new();
+        }
+        let rings: Vec<usize> = if self.specular_rings.is_empty() {
+            (0..layout.rings.as_ref().map_or(0, Vec::len)).collect()
+        } else {
+            self.specular_rings.clone()
+        };
+        crate::sampling::specular::virtual_specular_samples(layout, &self.pair_tuples(), &rings)
+            .into_iter()
+            .map(|v| (v.pair, v.weights))
+            .collect()
     }
 
     fn from_parts(
@@ -174,6 +223,7 @@ impl SamplingPlan {
             pairs,
             mandatory,
             specular_preinterpolation: false,
+            specular_rings: Vec::new(),
             parameters,
             planner_version: PLANNER_VERSION.to_string(),
         }
@@ -223,7 +273,8 @@ mod tests {
     fn uniform_plan_is_near_target_and_keeps_the_border() {
         let l = Layout::ubo2003();
         let p = SamplingPlan::uniform(&l, 1500);
-        assert!(p.pairs.len().abs_diff(1500) < 100, "{}", p.pairs.len());
+        assert_eq!(p.pairs.len(), 1500);
+        assert_eq!(SamplingPlan::uniform(&l, 777).pairs.len(), 777);
         assert_eq!(p.mandatory.len(), 40);
         p.validate().unwrap();
     }

@@ -193,6 +193,66 @@ impl InterpolationOperator {
         Self::build(&samples, &targets, interpolation, outside)
     }
 
+    /// Like [`Self::for_hu_grid`], with extra *virtual* samples at HU pairs
+    /// whose values are fixed linear combinations of the measured samples
+    /// (`(pair, [(measured index, weight)])`, e.g. the specular
+    /// pre-interpolation). The operator is compiled on the enlarged set and
+    /// the virtual columns folded back, so it still takes only the measured
+    /// samples.
+    pub fn for_hu_grid_with_virtual(
+        n_light: usize,
+        n_view: usize,
+        pairs: &[(usize, usize)],
+        virtuals: &[((usize, usize), Vec<(usize, f64)>)],
+        interpolation: Interpolation,
+        outside: OutsideHull,
+    ) -> Result<Self, PlanError> {
+        if virtuals.is_empty() {
+            return Self::for_hu_grid(n_light, n_view, pairs, interpolation, outside);
+        }
+        for (k, (_, w)) in virtuals.iter().enumerate() {
+            if let Some(&(j, _)) = w.iter().find(|&&(j, _)| j >= pairs.len()) {
+                return Err(PlanError::InvalidArgument(format!(
+                    "virtual sample {k} refers to measured sample {j} of {}",
+                    pairs.len()
+                )));
+            }
+        }
+        let mut all: Vec<(usize, usize)> = pairs.to_vec();
+        all.extend(virtuals.iter().map(|(p, _)| *p));
+        let op = Self::for_hu_grid(n_light, n_view, &all, interpolation, outside)?;
+        let weights: Vec<&[(usize, f64)]> = virtuals.iter().map(|(_, w)| w.as_slice()).collect();
+        Ok(op.fold_virtual(pairs.len(), &weights))
+    }
+
+    fn fold_virtual(mut self, n_real: usize, virtuals: &[&[(usize, f64)]]) -> Self {
+        let fold = |m: &Csr| {
+            Csr::from_rows(
+                n_real,
+                (0..m.n_rows()).map(|r| {
+                    let (cols, vals) = m.row(r);
+                    let mut row = Vec::with_capacity(cols.len() + 2);
+                    for (&c, &w) in cols.iter().zip(vals) {
+                        let c = c as usize;
+                        if c < n_real {
+                            row.push((c, w));
+                        } else {
+                            row.extend(virtuals[c - n_real].iter().map(|&(j, wj)| (j, w * wj)));
+                        }
+                    }
+                    row
+                }),
+            )
+        };
+        self.direct = fold(&self.direct);
+        if let Some(g) = &mut self.global {
+            g.rhs = fold(&g.rhs);
+        }
+        self.direct_f32 = self.direct.vals.iter().map(|&v| v as f32).collect();
+        self.n_samples = n_real;
+        self
+    }
+
     pub fn with_clamp(mut self, clamp: ValueClamp) -> Self {
         self.clamp = clamp;
         self
@@ -229,7 +289,7 @@ impl InterpolationOperator {
         assert_eq!(out.len(), self.n_targets * ch, "output vector length");
         self.direct.mul_interleaved(samples, ch, out);
         if let Some(g) = &self.global {
-            let mut grads = vec![0.0; 2 * self.n_samples * ch];
+            let mut grads = vec![0.0; g.rhs.n_rows() * ch];
             let mut scratch = vec![0.0; grads.len()];
             g.rhs.mul_interleaved(samples, ch, &mut grads);
             g.factor.solve_interleaved(&mut grads, ch, &mut scratch);
@@ -348,7 +408,7 @@ impl InterpolationOperator {
                 }
             }
         }
-        let mut grads = vec![0.0; 2 * ns * lanes];
+        let mut grads = vec![0.0; g.rhs.n_rows() * lanes];
         let mut scratch = vec![0.0; grads.len()];
         g.rhs.mul_interleaved(&xs, lanes, &mut grads);
         g.factor.solve_interleaved(&mut grads, lanes, &mut scratch);
@@ -638,6 +698,48 @@ mod tests {
             assert!(out.iter().all(|&v| (0.0..=1e4).contains(&v)), "{m}");
             assert_eq!(out[10 * n + 10], 1e4);
         }
+    }
+
+    #[test]
+    fn virtual_samples_fold_into_the_measured_ones() {
+        let n = 9;
+        let pairs = lattice(n, 4);
+        // A virtual sample at (2, 2) = mean of samples at (0, 0) and (4, 4).
+        let i00 = pairs.iter().position(|&p| p == (0, 0)).unwrap();
+        let i44 = pairs.iter().position(|&p| p == (4, 4)).unwrap();
+        let virtuals = vec![((2, 2), vec![(i00, 0.5), (i44, 0.5)])];
+        let s: Vec<f64> = pairs.iter().map(|&(l, v)| (l * 10 + v) as f64).collect();
+        for m in all_schemes() {
+            let op = InterpolationOperator::for_hu_grid_with_virtual(
+                n,
+                n,
+                &pairs,
+                &virtuals,
+                m,
+                OutsideHull::Error,
+            )
+            .unwrap()
+            .with_clamp(ValueClamp::None);
+            assert_eq!(op.n_samples(), pairs.len());
+            let mut out = vec![0.0; n * n];
+            op.apply_f64(&s, 1, &mut out);
+            assert!(
+                (out[2 * n + 2] - 22.0).abs() < 1e-12,
+                "{m}: virtual value {}",
+                out[2 * n + 2]
+            );
+            assert_eq!(out[4 * n + 4], 44.0);
+        }
+        let bad = vec![((2, 2), vec![(999, 1.0)])];
+        assert!(InterpolationOperator::for_hu_grid_with_virtual(
+            n,
+            n,
+            &pairs,
+            &bad,
+            Interpolation::Linear,
+            OutsideHull::Error
+        )
+        .is_err());
     }
 
     #[test]

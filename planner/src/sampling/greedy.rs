@@ -1,0 +1,114 @@
+//! Error-driven greedy placement: starting from a seed set, repeatedly add
+//! the HU positions where the reconstruction of a reference ABRDF is worst.
+//!
+//! With the true mean ABRDF as reference this is the quality *ceiling* a
+//! single global plan can reach (SPEC §11); with the approximate ABRDF from
+//! the slices it is the placement step of the `hybrid` planner. Positions
+//! are added in batches (1/20 of the budget), at most one per 3×3 index
+//! neighbourhood per batch, and the operator is recompiled between batches.
+
+use std::collections::BTreeSet;
+
+use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
+use crate::PlanError;
+
+/// A reference to place samples against: `n × n × ch` values, HU order.
+pub struct Reference<'a> {
+    pub n: usize,
+    pub ch: usize,
+    pub values: &'a [f64],
+}
+
+impl Reference<'_> {
+    /// Per-position squared error (summed over channels) of reconstructing
+    /// the reference from `pairs`.
+    pub fn error_map(
+        &self,
+        pairs: &[[usize; 2]],
+        interp: Interpolation,
+    ) -> Result<Vec<f64>, PlanError> {
+        let tuples: Vec<(usize, usize)> = pairs.iter().map(|p| (p[0], p[1])).collect();
+        let op = InterpolationOperator::for_hu_grid(
+            self.n,
+            self.n,
+            &tuples,
+            interp,
+            OutsideHull::Nearest,
+        )?
+        .with_clamp(ValueClamp::SampleRange);
+        let ch = self.ch;
+        let s: Vec<f64> = pairs
+            .iter()
+            .flat_map(|p| (0..ch).map(move |c| (p[0] * self.n + p[1]) * ch + c))
+            .map(|i| self.values[i])
+            .collect();
+        let mut out = vec![0.0; self.n * self.n * ch];
+        op.apply_f64(&s, ch, &mut out);
+        Ok((0..self.n * self.n)
+            .map(|t| {
+                (0..ch)
+                    .map(|c| (out[t * ch + c] - self.values[t * ch + c]).powi(2))
+                    .sum()
+            })
+            .collect())
+    }
+
+    /// Summed squared error of the reconstruction from `pairs`.
+    pub fn error(&self, pairs: &[[usize; 2]], interp: Interpolation) -> Result<f64, PlanError> {
+        Ok(self.error_map(pairs, interp)?.iter().sum())
+    }
+}
+
+/// Grows `seed` to `count` pairs by greedy error-driven placement.
+pub fn greedy_fill(
+    seed: &[[usize; 2]],
+    count: usize,
+    reference: &Reference,
+    interp: Interpolation,
+) -> Result<Vec<[usize; 2]>, PlanError> {
+    let n = reference.n;
+    let mut set: BTreeSet<[usize; 2]> = seed.iter().copied().collect();
+    let count = count.min(n * n);
+    let batch = (count / 20).max(1);
+    while set.len() < count {
+        let pairs: Vec<[usize; 2]> = set.iter().copied().collect();
+        let err = reference.error_map(&pairs, interp)?;
+        let mut order: Vec<usize> = (0..n * n).filter(|&t| err[t] > 0.0).collect();
+        if order.is_empty() {
+            break; // the reference is reproduced exactly
+        }
+        order.sort_by(|&a, &b| err[b].total_cmp(&err[a]).then(a.cmp(&b)));
+        let mut blocked: BTreeSet<[usize; 2]> = BTreeSet::new();
+        let mut added = 0;
+        let want = batch.min(count - set.len());
+        for &t in &order {
+            let p = [t / n, t % n];
+            if set.contains(&p) || blocked.contains(&p) {
+                continue;
+            }
+            set.insert(p);
+            added += 1;
+            for dl in -1i64..=1 {
+                for dv in -1i64..=1 {
+                    let (a, b) = (p[0] as i64 + dl, p[1] as i64 + dv);
+                    if a >= 0 && b >= 0 && (a as usize) < n && (b as usize) < n {
+                        blocked.insert([a as usize, b as usize]);
+                    }
+                }
+            }
+            if added == want {
+                break;
+            }
+        }
+        if added == 0 {
+            // Every remaining error position is next to one just added: take them in order.
+            for &t in &order {
+                if set.len() >= count {
+                    break;
+                }
+                set.insert([t / n, t % n]);
+            }
+        }
+    }
+    Ok(set.into_iter().collect())
+}

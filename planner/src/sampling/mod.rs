@@ -1,0 +1,381 @@
+//! The planner: from measured slices to a material-dependent sparse
+//! sampling plan (SPEC §4–6).
+//!
+//! Two methods, both from the same slices and approximate ABRDF:
+//! * `paper` — the method as published: candidates from slice extrema,
+//!   contrast-modulated τ1/τ2 filtering, union and snap to HU, 40 border
+//!   samples, Robinson–Ren refinement, specular pre-interpolation flag.
+//! * `hybrid` (default) — the paper's analysis decides *how many* samples
+//!   the material needs (the filtered candidate count) and which rings have
+//!   sharp highlights; placement then departs from the paper where SPEC §11
+//!   measured it falls short: specular pairs of narrow rings are measured
+//!   with their 8 HU index-grid neighbours, half of the budget is a regular
+//!   lattice (coverage where the product model is wrong), and the rest is
+//!   placed greedily where the approximate ABRDF is reconstructed worst,
+//!   with the interpolation that will be used.
+
+pub mod approx;
+pub mod candidates;
+pub mod greedy;
+pub mod refine;
+pub mod slices;
+pub mod specular;
+
+use std::collections::BTreeSet;
+use std::fmt;
+use std::str::FromStr;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::interp::Interpolation;
+use crate::layout::{Direction, Layout};
+use crate::plan::{border_samples, LayoutSpec, SamplingPlan, PLANNER_VERSION};
+use crate::PlanError;
+use approx::{approximate, contrast_at, slices_at, ApproxAbrdf};
+pub use slices::SliceSet;
+
+/// Planning method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    Paper,
+    Hybrid,
+}
+
+impl FromStr for Method {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, PlanError> {
+        match s {
+            "paper" => Ok(Method::Paper),
+            "hybrid" => Ok(Method::Hybrid),
+            o => Err(PlanError::InvalidArgument(format!(
+                "unknown planning method {o:?}: choose paper or hybrid"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Method::Paper => "paper",
+            Method::Hybrid => "hybrid",
+        })
+    }
+}
+
+/// Planner parameters (all recorded in the plan).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlannerConfig {
+    pub method: Method,
+    /// Minimum angular distance between redundant samples (degrees).
+    pub tau1_deg: f64,
+    /// Minimum reflectance difference between redundant samples, on a
+    /// 0–255 scale spanning the approximate ABRDF's dynamic range.
+    pub tau2: f64,
+    /// Trial positions per sample in the Robinson–Ren refinement (paper).
+    pub refine_m: usize,
+    /// Aim for about this many pairs (scales τ1 and τ2 for `paper`; the
+    /// budget for `hybrid`).
+    pub target_samples: Option<usize>,
+    /// Interpolation the plan is placed for (hybrid) and recorded for.
+    pub interpolation: Interpolation,
+    /// Share of the hybrid budget laid out as a regular lattice.
+    pub lattice_fraction: f64,
+    /// Border samples.
+    pub border: usize,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::Hybrid,
+            tau1_deg: 15.0,
+            tau2: 5.0,
+            refine_m: 10,
+            target_samples: None,
+            interpolation: Interpolation::CUBIC,
+            lattice_fraction: 0.5,
+            border: 40,
+        }
+    }
+}
+
+/// What the planner did, step by step.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PlanReport {
+    /// (step, seconds).
+    pub timings: Vec<(String, f64)>,
+    pub candidates: usize,
+    pub after_filter: usize,
+    pub threshold_scale: f64,
+    /// (θ of ring, diagonal-peak FWHM in degrees, narrow).
+    pub ring_peaks: Vec<(f64, f64, bool)>,
+    pub refinement: Option<(f64, f64, usize)>,
+    pub pairs: usize,
+}
+
+/// Threshold modulation by contrast: `m = clamp(sqrt(c_max / c), 1, 4)`.
+/// The highest-contrast elevation pair keeps τ1, τ2; lower contrast widens
+/// both (fewer samples), up to 4× at a quarter... sixteenth of the contrast.
+pub fn contrast_modulation(contrast: f64, max_contrast: f64) -> f64 {
+    if max_contrast <= 0.0 {
+        return 4.0;
+    }
+    (max_contrast / contrast.max(max_contrast * 1e-12))
+        .sqrt()
+        .clamp(1.0, 4.0)
+}
+
+struct Candidate {
+    /// AU light and view indices.
+    au: (usize, usize),
+    value: f64,
+    /// Modulation of the thresholds at its elevation pair.
+    modulation: f64,
+}
+
+fn au_direction(grid_thetas: &[f64], n_az: usize, au: usize) -> Direction {
+    Direction::new(
+        grid_thetas[au / n_az],
+        360.0 * (au % n_az) as f64 / n_az as f64,
+    )
+}
+
+/// Steps 4 (candidates) of the paper for every elevation-pair block.
+fn all_candidates(slices: &SliceSet, approx: &ApproxAbrdf) -> Vec<Candidate> {
+    let grid = &approx.grid;
+    let nr = grid.thetas.len();
+    let n = grid.len();
+    let contrasts: Vec<f64> = (0..nr * nr)
+        .map(|i| contrast_at(slices, grid.thetas[i / nr], grid.thetas[i % nr]))
+        .collect();
+    let cmax = contrasts.iter().fold(0.0f64, |a, &b| a.max(b));
+    let mut out = Vec::new();
+    for r in 0..nr {
+        for q in 0..nr {
+            let (a, d) = slices_at(slices, grid.thetas[r], grid.thetas[q]);
+            let ca = candidates::profile_candidates(&a);
+            let cd = candidates::profile_candidates(&d);
+            let m = contrast_modulation(contrasts[r * nr + q], cmax);
+            for (ia, ib) in candidates::block_candidates(&ca, &cd) {
+                let au = (r * grid.n_az + ia, q * grid.n_az + ib);
+                out.push(Candidate {
+                    au,
+                    value: approx.au.values[au.0 * n + au.1],
+                    modulation: m,
+                });
+            }
+        }
+    }
+    // Strongest reflectance first, then index order: deterministic.
+    out.sort_by(|x, y| y.value.total_cmp(&x.value).then(x.au.cmp(&y.au)));
+    out
+}
+
+/// Step 5: sequential τ1/τ2 filtering with thresholds scaled by `scale`.
+fn filter(
+    cands: &[Candidate],
+    approx: &ApproxAbrdf,
+    cfg: &PlannerConfig,
+    scale: f64,
+) -> Vec<(usize, usize)> {
+    let grid = &approx.grid;
+    let (lo, hi) = approx
+        .au
+        .values
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+    let to255 = if hi > lo { 255.0 / (hi - lo) } else { 0.0 };
+    let units: Vec<[f64; 3]> = (0..grid.len())
+        .map(|i| au_direction(&grid.thetas, grid.n_az, i).unit_vector())
+        .collect();
+    let angle = |a: usize, b: usize| {
+        let (u, v) = (units[a], units[b]);
+        (u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees()
+    };
+    let mut selected: Vec<&Candidate> = Vec::new();
+    for c in cands {
+        let (t1, t2) = (
+            cfg.tau1_deg * scale * c.modulation,
+            cfg.tau2 * scale * c.modulation,
+        );
+        let redundant = selected.iter().any(|s| {
+            let dist = angle(c.au.0, s.au.0).max(angle(c.au.1, s.au.1));
+            dist < t1 && (c.value - s.value).abs() * to255 < t2
+        });
+        if !redundant {
+            selected.push(c);
+        }
+    }
+    selected.iter().map(|c| c.au).collect()
+}
+
+/// Step 6: snap AU pairs to HU, de-duplicate, add the border.
+fn snap_union(
+    au_pairs: &[(usize, usize)],
+    approx: &ApproxAbrdf,
+    n: usize,
+    border: &[[usize; 2]],
+) -> Vec<[usize; 2]> {
+    let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+    for &(a, b) in au_pairs {
+        set.insert([approx.grid.snap_to_hu(a), approx.grid.snap_to_hu(b)]);
+    }
+    debug_assert!(set.iter().all(|p| p[0] < n && p[1] < n));
+    set.into_iter().collect()
+}
+
+/// A regular k×k lattice on the HU image with about `count` points.
+pub fn lattice(n: usize, count: usize) -> Vec<[usize; 2]> {
+    let k = ((count as f64).sqrt().round() as usize).clamp(2, n);
+    let axis: Vec<usize> = (0..k)
+        .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
+        .collect();
+    let mut out: Vec<[usize; 2]> = axis
+        .iter()
+        .flat_map(|&l| axis.iter().map(move |&v| [l, v]))
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// Plans from measured (or cut) slices.
+pub fn plan_from_slices(
+    slices: &SliceSet,
+    layout: &Layout,
+    cfg: &PlannerConfig,
+) -> Result<(SamplingPlan, PlanReport), PlanError> {
+    let n = layout.len();
+    let mut report = PlanReport::default();
+    let mut clock = Instant::now();
+    let mut lap = |report: &mut PlanReport, name: &str| {
+        report
+            .timings
+            .push((name.to_string(), clock.elapsed().as_secs_f64()));
+        clock = Instant::now();
+    };
+    let approx = approximate(slices, layout)?;
+    lap(&mut report, "slice interpolation + product model");
+    let cands = all_candidates(slices, &approx);
+    report.candidates = cands.len();
+    lap(&mut report, "candidates");
+    let border = border_samples(n, n, cfg.border);
+    let mandatory: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+
+    // Threshold scale: 1, or searched so that the paper's plan has about the target count.
+    let count_at =
+        |scale: f64| snap_union(&filter(&cands, &approx, cfg, scale), &approx, n, &border).len();
+    let mut scale = 1.0;
+    if let (Method::Paper, Some(target)) = (cfg.method, cfg.target_samples) {
+        let (mut lo, mut hi) = (1.0f64 / 64.0, 64.0f64);
+        let mut best = (count_at(1.0).abs_diff(target), 1.0);
+        for _ in 0..30 {
+            let mid = (lo * hi).sqrt();
+            let c = count_at(mid);
+            if c.abs_diff(target) < best.0 {
+                best = (c.abs_diff(target), mid);
+            }
+            if c > target {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        scale = best.1;
+    }
+    report.threshold_scale = scale;
+    let filtered = filter(&cands, &approx, cfg, scale);
+    report.after_filter = filtered.len();
+    let union = snap_union(&filtered, &approx, n, &border);
+    lap(&mut report, "filtering + union/snap/border");
+
+    report.ring_peaks = specular::ring_peaks(slices, layout);
+    let narrow: Vec<usize> = report
+        .ring_peaks
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.2)
+        .map(|(i, _)| i)
+        .collect();
+    lap(&mut report, "specular detection");
+
+    let pairs = match cfg.method {
+        Method::Paper => {
+            let r = refine::robinson_ren(&union, &mandatory, &approx.hu, cfg.refine_m)?;
+            report.refinement = Some((r.error_before, r.error_after, r.moved));
+            lap(&mut report, "Robinson–Ren refinement");
+            r.pairs
+        }
+        Method::Hybrid => {
+            let budget = cfg
+                .target_samples
+                .unwrap_or(union.len())
+                .clamp(border.len().max(3), n * n);
+            let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
+            let hood = specular::specular_neighbourhoods(layout, &narrow);
+            if hood.len() + seed.len() <= budget / 2 {
+                seed.extend(hood);
+            } else {
+                // Too many to afford the neighbourhoods: the specular pairs alone.
+                let lines = specular::specular_lines(layout);
+                seed.extend(
+                    narrow
+                        .iter()
+                        .flat_map(|&r| lines[r].iter().map(|&(l, v)| [l, v])),
+                );
+            }
+            let lattice_count =
+                ((budget as f64 * cfg.lattice_fraction) as usize).saturating_sub(seed.len());
+            if lattice_count > 0 {
+                seed.extend(lattice(n, lattice_count));
+            }
+            let seed: Vec<[usize; 2]> = seed.into_iter().take(budget.max(border.len())).collect();
+            lap(
+                &mut report,
+                "hybrid seed (border, specular neighbourhoods, lattice)",
+            );
+            let reference = greedy::Reference {
+                n,
+                ch: 1,
+                values: &approx.hu.values,
+            };
+            let pairs = greedy::greedy_fill(&seed, budget, &reference, cfg.interpolation)?;
+            lap(&mut report, "greedy placement on the approximate ABRDF");
+            pairs
+        }
+    };
+    report.pairs = pairs.len();
+    let mandatory: Vec<[usize; 2]> = border
+        .into_iter()
+        .filter(|b| pairs.binary_search(b).is_ok())
+        .collect();
+    let plan = SamplingPlan {
+        layout: LayoutSpec::of(layout),
+        pairs,
+        mandatory,
+        specular_preinterpolation: !narrow.is_empty(),
+        specular_rings: narrow,
+        parameters: serde_json::json!({
+            "strategy": cfg.method.to_string(),
+            "tau1_deg": cfg.tau1_deg,
+            "tau2_of_255": cfg.tau2,
+            "threshold_scale": scale,
+            "refine_m": cfg.refine_m,
+            "target_samples": cfg.target_samples,
+            "interpolation": cfg.interpolation.to_string(),
+            "lattice_fraction": cfg.lattice_fraction,
+            "contrast_modulation": "clamp(sqrt(c_max / c), 1, 4)",
+            "narrow_fwhm_deg": specular::NARROW_FWHM_DEG,
+            "ring_peak_fwhm_deg": report.ring_peaks.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),
+        }),
+        planner_version: PLANNER_VERSION.to_string(),
+    };
+    plan.validate()?;
+    Ok((plan, report))
+}
