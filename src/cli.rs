@@ -30,7 +30,9 @@ pub enum Command {
     /// Write the built-in procedural BTF (height-field relief, GGX specular + diffuse,
     /// cast shadows) as an archive in UBO2003 naming.
     Synth(SynthArgs),
-    /// Make a sampling plan (JSON): which (light, view) pairs to measure.
+    /// List the direction pairs a rig measures first: the axial and diagonal slices.
+    SliceDirections(SliceDirectionsArgs),
+    /// Make a sampling plan (JSON) from slices: which (light, view) pairs to measure.
     Plan(PlanArgs),
     /// Reconstruct the full BTF from the planned images of an archive (EXR-folder output).
     Reconstruct(ReconstructArgs),
@@ -77,6 +79,13 @@ pub struct MaterialArgs {
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Strategy {
+    /// Material-based (default): the paper's slice analysis sets the sample count and finds
+    /// sharp highlights; placement = specular neighbourhoods + lattice + greedy on the
+    /// approximate ABRDF.
+    Hybrid,
+    /// The paper's method as published: slice candidates, τ1/τ2 filtering, border,
+    /// Robinson–Ren refinement.
+    Paper,
     /// A regular lattice on the HU image plus the 40 border samples.
     Uniform,
     /// Every pair (reconstruction returns the input exactly).
@@ -85,20 +94,60 @@ pub enum Strategy {
 
 #[derive(Args, Debug)]
 pub struct PlanArgs {
-    /// Archive whose layout the plan is for (default: the UBO2003 layout).
-    #[arg(long)]
+    /// A full archive: the slices are cut out of its mean ABRDF (simulated measurement),
+    /// and with --verbose the plan is judged on it against a lattice and a ceiling.
+    #[arg(long, short, conflicts_with = "slices")]
     pub input: Option<PathBuf>,
-    /// Built-in layout name, when no --input is given.
+    /// A slice archive (measured slice images, named as `btf slice-directions` lists).
+    #[arg(long)]
+    pub slices: Option<PathBuf>,
+    /// Layout to plan for when the layout does not come from --input.
     #[arg(long, default_value = "ubo2003")]
     pub layout: String,
-    #[arg(long, value_enum, default_value_t = Strategy::Uniform)]
+    #[arg(long, value_enum, default_value_t = Strategy::Hybrid)]
     pub strategy: Strategy,
-    /// About how many pairs the plan holds (uniform strategy).
-    #[arg(long, default_value_t = 1500)]
-    pub samples: usize,
+    /// About how many pairs the plan should hold (scales τ1 and τ2 for `paper`; the budget
+    /// for `hybrid`; required for `uniform`, default 1500 there).
+    #[arg(long, alias = "samples")]
+    pub target_samples: Option<usize>,
+    /// τ1: minimum angular distance between redundant samples, degrees.
+    #[arg(long, default_value_t = 15.0)]
+    pub tau1: f64,
+    /// τ2: minimum reflectance difference between redundant samples, of 255 (of the
+    /// approximate ABRDF's dynamic range).
+    #[arg(long, default_value_t = 5.0)]
+    pub tau2: f64,
+    /// Robinson–Ren refinement: trial positions per sample (0 = no refinement).
+    #[arg(long, default_value_t = 10)]
+    pub refine_m: usize,
+    /// Share of the hybrid budget laid out as a regular lattice.
+    #[arg(long, default_value_t = 0.5)]
+    pub lattice_fraction: f64,
+    /// Hybrid: cap on any elevation-pair block's sample density, in multiples of a uniform
+    /// plan's (0 = no cap).
+    #[arg(long, default_value_t = 1.5)]
+    pub max_block_density: f64,
+    /// Interpolation the plan is placed for (hybrid) and judged with first (--verbose).
+    #[arg(long, default_value = "cubic")]
+    pub interpolation: String,
     /// Plan file to write.
     #[arg(long, short)]
     pub output: PathBuf,
+    /// Also write the planner's report (step timings, counts, quality) as JSON.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ListFormat {
+    Csv,
+    Json,
+}
+
+#[derive(Args, Debug)]
+pub struct SliceDirectionsArgs {
+    #[arg(long, value_enum, default_value_t = ListFormat::Csv)]
+    pub format: ListFormat,
 }
 
 #[derive(Args, Debug, Clone)]

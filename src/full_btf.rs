@@ -124,6 +124,25 @@ impl FullBtf {
         }
     }
 
+    /// Mean and standard deviation over pixels of the Rec. 709 luminance,
+    /// per pair (HU order).
+    pub fn luminance_stats(&self) -> (Vec<f64>, Vec<f64>) {
+        let px = self.pixels();
+        self.data
+            .par_chunks(px * 3)
+            .map(|img| {
+                let (mut s, mut s2) = (0.0f64, 0.0f64);
+                for p in img.chunks_exact(3) {
+                    let y = 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
+                    s += y;
+                    s2 += y * y;
+                }
+                let m = s / px as f64;
+                (m, (s2 / px as f64 - m * m).max(0.0).sqrt())
+            })
+            .unzip()
+    }
+
     /// The mean ABRDF (average over pixels), per channel: `n × n × 3`.
     pub fn mean_abrdf(&self) -> Vec<f64> {
         let px = self.pixels();
@@ -154,11 +173,7 @@ pub struct BtfError {
     pub max_abs: f64,
 }
 
-pub fn compare(
-    reference: &FullBtf,
-    test: &FullBtf,
-    measured: &[(usize, usize)],
-) -> Result<BtfError> {
+pub fn compare(reference: &FullBtf, test: &FullBtf, measured: &[(usize, usize)]) -> Result<BtfError> {
     if reference.layout.len() != test.layout.len() || reference.pixels() != test.pixels() {
         bail!("the two BTFs differ in layout or image size");
     }

@@ -4,5 +4,6 @@
 
 pub mod cli;
 pub mod commands;
+pub mod evaluate;
 pub mod full_btf;
 pub mod reconstruct;

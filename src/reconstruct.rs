@@ -6,9 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use btfio::{BtfArchive, Rect, TileSamples};
 use indicatif::{ProgressBar, ProgressStyle};
-use planner::{
-    Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp,
-};
+use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
 
 use crate::full_btf::FullBtf;
 
@@ -56,40 +54,38 @@ pub fn plan_pairs_for(plan: &SamplingPlan, layout: &Layout) -> Result<Vec<(usize
             layout.len()
         );
     }
-    if plan.specular_preinterpolation {
-        bail!(
-            "this plan asks for specular pre-interpolation, which this version of btf cannot apply"
-        );
-    }
     Ok(plan.pair_tuples())
 }
 
-/// Compiles the plan's operator for a layout.
-pub fn compile(
-    plan_pairs: &[(usize, usize)],
-    layout: &Layout,
-    opts: &ReconstructOptions,
-) -> Result<InterpolationOperator> {
+/// Compiles the plan's operator for a layout, with the plan's specular
+/// pre-interpolation (virtual samples folded into the operator).
+pub fn compile(plan: &SamplingPlan, layout: &Layout, opts: &ReconstructOptions) -> Result<InterpolationOperator> {
     let n = layout.len();
-    Ok(
-        InterpolationOperator::for_hu_grid(n, n, plan_pairs, opts.interpolation, opts.outside)
-            .context("compiling the interpolation operator")?
-            .with_clamp(opts.clamp),
+    let virtuals = plan.virtual_samples(layout);
+    Ok(InterpolationOperator::for_hu_grid_with_virtual(
+        n,
+        n,
+        &plan.pair_tuples(),
+        &virtuals,
+        opts.interpolation,
+        opts.outside,
     )
+    .context("compiling the interpolation operator")?
+    .with_clamp(opts.clamp))
 }
 
 /// Reconstructs every pair of every pixel from a source of tile samples.
 pub fn reconstruct_with(
     layout: &Layout,
     size: (usize, usize),
-    pairs: &[(usize, usize)],
+    plan: &SamplingPlan,
     opts: &ReconstructOptions,
     progress: &ProgressBar,
     mut read_tile: impl FnMut(Rect) -> Result<TileSamples>,
 ) -> Result<(FullBtf, ReconstructTimings)> {
     let mut timings = ReconstructTimings::default();
     let t0 = Instant::now();
-    let op = compile(pairs, layout, opts)?;
+    let op = compile(plan, layout, opts)?;
     timings.operator_build_s = t0.elapsed().as_secs_f64();
     let mut out = FullBtf::zeros(layout.clone(), size.0, size.1, opts.memory_limit)?;
     let tiles = Rect::grid(size.0, size.1, opts.tile);
@@ -129,12 +125,7 @@ pub fn reconstruct_archive(
 ) -> Result<(FullBtf, ReconstructTimings)> {
     let pairs = plan_pairs_for(plan, archive.layout())?;
     archive.require_pairs(&pairs)?;
-    reconstruct_with(
-        archive.layout(),
-        archive.image_size(),
-        &pairs,
-        opts,
-        progress,
-        |rect| Ok(archive.read_tile(&pairs, rect)?),
-    )
+    reconstruct_with(archive.layout(), archive.image_size(), plan, opts, progress, |rect| {
+        Ok(archive.read_tile(&pairs, rect)?)
+    })
 }

@@ -107,32 +107,15 @@ fn only_planned_images_are_needed_and_a_missing_one_is_named() {
         let mut z = zip::ZipWriter::new(std::fs::File::create(&sparse).unwrap());
         for &[l, v] in &small.pairs {
             let name = btfio::naming::pair_entry_name(&layout, l, v, "exr");
-            z.start_file(name, zip::write::SimpleFileOptions::default())
-                .unwrap();
+            z.start_file(name, zip::write::SimpleFileOptions::default()).unwrap();
             z.write_all(&btfio::codec::encode_exr_half(&s.image(l, v)).unwrap().0)
                 .unwrap();
         }
         z.finish().unwrap();
     }
     let out = dir.path().join("out");
-    ok(&[
-        "reconstruct",
-        "-i",
-        p(&sparse),
-        "-p",
-        p(&small_path),
-        "-o",
-        p(&out),
-    ]);
-    let e = fails(&[
-        "reconstruct",
-        "-i",
-        p(&sparse),
-        "-p",
-        p(&big_path),
-        "-o",
-        p(&out),
-    ]);
+    ok(&["reconstruct", "-i", p(&sparse), "-p", p(&small_path), "-o", p(&out)]);
+    let e = fails(&["reconstruct", "-i", p(&sparse), "-p", p(&big_path), "-o", p(&out)]);
     assert!(e.contains("missing image for pair (light"), "{e}");
     assert!(e.contains("expected entry \"tv"), "{e}");
 }
@@ -148,15 +131,7 @@ fn plans_without_border_samples_need_an_explicit_extrapolation() {
     let plan_path = dir.path().join("plan.json");
     std::fs::write(&plan_path, plan.to_json()).unwrap();
     let out = dir.path().join("out");
-    let e = fails(&[
-        "reconstruct",
-        "-i",
-        p(&input),
-        "-p",
-        p(&plan_path),
-        "-o",
-        p(&out),
-    ]);
+    let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan_path), "-o", p(&out)]);
     assert!(e.contains("outside the convex hull"), "{e}");
     ok(&[
         "reconstruct",
@@ -194,50 +169,14 @@ fn bad_options_and_plans_are_clear_errors() {
         e.contains("unknown interpolation \"quintic\"") && e.contains("cubic-global"),
         "{e}"
     );
-    std::fs::write(
-        &plan,
-        r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 0], [1, 1]]}"#,
-    )
-    .unwrap();
-    let e = fails(&[
-        "reconstruct",
-        "-i",
-        p(&input),
-        "-p",
-        p(&plan),
-        "-o",
-        p(&out),
-    ]);
+    std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 0], [1, 1]]}"#).unwrap();
+    let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)]);
     assert!(e.contains("[0, 0] is listed twice"), "{e}");
-    std::fs::write(
-        &plan,
-        r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 80], [80, 0]"#,
-    )
-    .unwrap();
-    let e = fails(&[
-        "reconstruct",
-        "-i",
-        p(&input),
-        "-p",
-        p(&plan),
-        "-o",
-        p(&out),
-    ]);
+    std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 80], [80, 0]"#).unwrap();
+    let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)]);
     assert!(e.contains("does not parse"), "{e}");
-    std::fs::write(
-        &plan,
-        r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 1], [0, 2]]}"#,
-    )
-    .unwrap();
-    let e = fails(&[
-        "reconstruct",
-        "-i",
-        p(&input),
-        "-p",
-        p(&plan),
-        "-o",
-        p(&out),
-    ]);
+    std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 1], [0, 2]]}"#).unwrap();
+    let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)]);
     assert!(e.contains("collinear"), "{e}");
     let e = fails(&[
         "reconstruct",
@@ -253,11 +192,7 @@ fn bad_options_and_plans_are_clear_errors() {
 
 #[test]
 fn info_describes_the_shared_archives() {
-    let out = ok(&[
-        "info",
-        "--json",
-        p(&common::shared_file("leather-dark-32.ubo2003.zip")),
-    ]);
+    let out = ok(&["info", "--json", p(&common::shared_file("leather-dark-32.ubo2003.zip"))]);
     let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     assert_eq!(v["format"], "jpeg");
     assert_eq!(v["directions"], 81);

@@ -74,10 +74,7 @@ fn shared_jpeg_archive_opens_and_decodes_srgb_to_linear() {
     let levels: Vec<f32> = (0..=255)
         .map(|i| btfio::codec::srgb_to_linear(i as f32 / 255.0))
         .collect();
-    assert!(img
-        .data
-        .iter()
-        .all(|v| levels.iter().any(|l| (l - v).abs() < 1e-6)));
+    assert!(img.data.iter().all(|v| levels.iter().any(|l| (l - v).abs() < 1e-6)));
 }
 
 #[test]
@@ -92,12 +89,7 @@ fn shared_exr_archive_is_hdr() {
     // The specular configuration light (45°, 0°), view (45°, 180°) exceeds 1 (HDR).
     let l = a.layout().find(45.0, 0.0).unwrap();
     let v = a.layout().find(45.0, 180.0).unwrap();
-    let peak = a
-        .read_image(l, v)
-        .unwrap()
-        .data
-        .into_iter()
-        .fold(0.0f32, f32::max);
+    let peak = a.read_image(l, v).unwrap().data.into_iter().fold(0.0f32, f32::max);
     assert!(peak > 1.0, "peak {peak}");
 }
 
@@ -127,10 +119,7 @@ fn tiles_equal_crops_of_whole_images() {
         )
         .unwrap_err()
         .to_string();
-    assert!(
-        e.contains("(x 30, y 0, 9×7 px) does not fit the 32×32"),
-        "{e}"
-    );
+    assert!(e.contains("(x 30, y 0, 9×7 px) does not fit the 32×32"), "{e}");
 }
 
 #[test]
@@ -143,10 +132,7 @@ fn exr_folder_and_zip_round_trip_through_writer_and_reader() {
         },
         Layout::ubo2003(),
     );
-    for (form, name) in [
-        (ArchiveForm::ExrFolder, "folder"),
-        (ArchiveForm::ExrZip, "a.zip"),
-    ] {
+    for (form, name) in [(ArchiveForm::ExrFolder, "folder"), (ArchiveForm::ExrZip, "a.zip")] {
         let path = dir.path().join(name);
         let stats = write_btf(&path, &s.layout, form, |l, v| Ok(s.image(l, v))).unwrap();
         assert_eq!(stats.images, 6561);
@@ -156,10 +142,7 @@ fn exr_folder_and_zip_round_trip_through_writer_and_reader() {
             let want = s.image(l, v);
             let got = a.read_image(l, v).unwrap();
             for (x, y) in want.data.iter().zip(&got.data) {
-                assert!(
-                    (x - y).abs() <= x.abs() * 1e-3 + 1e-7,
-                    "{name} ({l},{v}): {x} vs {y}"
-                );
+                assert!((x - y).abs() <= x.abs() * 1e-3 + 1e-7, "{name} ({l},{v}): {x} vs {y}");
             }
         }
     }
@@ -233,10 +216,7 @@ fn malformed_archives_name_the_entry() {
     let p = d.join("layout.zip");
     write_zip(
         &p,
-        &[
-            (name0, good.clone()),
-            ("x/tl010 pl000 tv000 pv000.exr", good.clone()),
-        ],
+        &[(name0, good.clone()), ("x/tl010 pl000 tv000 pv000.exr", good.clone())],
     );
     let e = open_err(&p);
     assert!(
@@ -254,10 +234,7 @@ fn malformed_archives_name_the_entry() {
         ],
     );
     let e = open_err(&p);
-    assert!(
-        e.contains("both the image of pair (light 0, view 0)"),
-        "{e}"
-    );
+    assert!(e.contains("both the image of pair (light 0, view 0)"), "{e}");
 
     // No images at all; not a zip.
     let p = d.join("empty.zip");
@@ -289,16 +266,12 @@ fn malformed_archives_name_the_entry() {
     let e = a.read_image(1, 0).unwrap_err().to_string();
     assert!(e.contains(n1) && e.contains("5×4 px, expected 4×4"), "{e}");
     let e = a.read_image(2, 0).unwrap_err().to_string();
-    assert!(
-        e.contains(n2) && e.contains("pixel (x 1, y 1) channel 2 is NaN"),
-        "{e}"
-    );
+    assert!(e.contains(n2) && e.contains("pixel (x 1, y 1) channel 2 is NaN"), "{e}");
     let e = a.read_image(3, 0).unwrap_err().to_string();
     assert!(e.contains(n3) && e.contains("cannot read"), "{e}");
     let e = a.read_image(4, 0).unwrap_err().to_string();
     assert!(
-        e.contains("missing image for pair (light 4, view 0)")
-            && e.contains("tl015 pl180 tv000 pv000"),
+        e.contains("missing image for pair (light 4, view 0)") && e.contains("tl015 pl180 tv000 pv000"),
         "{e}"
     );
 }

@@ -9,10 +9,7 @@ mod common;
 use common::{run_python, shared_file, Rng};
 use planner::interp::clough_tocher::estimate_gradients;
 use planner::interp::triangulation::SampleTriangulation;
-use planner::{
-    GradientEstimator, Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan,
-    ValueClamp,
-};
+use planner::{GradientEstimator, Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
 use serde_json::{json, Value};
 
 struct Case {
@@ -31,17 +28,9 @@ fn run_case(case: &Case) -> Value {
             .with_clamp(ValueClamp::None)
     };
     let mut rust_global = vec![0.0; case.queries.len() * case.ch];
-    build(Interpolation::Cubic(GradientEstimator::Global)).apply_f64(
-        &case.values,
-        case.ch,
-        &mut rust_global,
-    );
+    build(Interpolation::Cubic(GradientEstimator::Global)).apply_f64(&case.values, case.ch, &mut rust_global);
     let mut rust_local = vec![0.0; case.queries.len() * case.ch];
-    build(Interpolation::Cubic(GradientEstimator::Local)).apply_f64(
-        &case.values,
-        case.ch,
-        &mut rust_local,
-    );
+    build(Interpolation::Cubic(GradientEstimator::Local)).apply_f64(&case.values, case.ch, &mut rust_local);
     let rows = |v: &[f64]| v.chunks(case.ch).map(|c| c.to_vec()).collect::<Vec<_>>();
     let grads = |e| {
         estimate_gradients(&tri, e, &case.values, case.ch)
@@ -73,8 +62,7 @@ fn run_case(case: &Case) -> Value {
 }
 
 fn f(v: &Value, k: &str) -> f64 {
-    v[k].as_f64()
-        .unwrap_or_else(|| panic!("{k} missing in {v}"))
+    v[k].as_f64().unwrap_or_else(|| panic!("{k} missing in {v}"))
 }
 
 fn assert_matches_scipy(s: &Value) {
@@ -89,10 +77,7 @@ fn assert_matches_scipy(s: &Value) {
         f(s, "global_gradient_max_abs") <= 1e-6 * f(s, "global_gradient_scale"),
         "gradients {s}"
     );
-    assert!(
-        f(s, "global_value_max_abs") <= 1e-6 * range,
-        "global values {s}"
-    );
+    assert!(f(s, "global_value_max_abs") <= 1e-6 * range, "global values {s}");
     // The element alone (same gradients injected into scipy): round-off only.
     assert!(f(s, "element_value_max_abs") <= 1e-9 * range, "element {s}");
 }
@@ -100,9 +85,7 @@ fn assert_matches_scipy(s: &Value) {
 #[test]
 fn random_scattered_points_match_scipy() {
     let mut rng = Rng(7);
-    let points: Vec<[f64; 2]> = (0..300)
-        .map(|_| [rng.next() * 10.0, rng.next() * 10.0])
-        .collect();
+    let points: Vec<[f64; 2]> = (0..300).map(|_| [rng.next() * 10.0, rng.next() * 10.0]).collect();
     let ch = 3;
     let values: Vec<f64> = points
         .iter()
@@ -114,9 +97,7 @@ fn random_scattered_points_match_scipy() {
             ]
         })
         .collect();
-    let queries: Vec<[f64; 2]> = (0..2000)
-        .map(|_| [rng.next() * 10.0, rng.next() * 10.0])
-        .collect();
+    let queries: Vec<[f64; 2]> = (0..2000).map(|_| [rng.next() * 10.0, rng.next() * 10.0]).collect();
     let s = run_case(&Case {
         points,
         values,
@@ -139,14 +120,7 @@ fn realistic_plan_with_shared_mean_abrdf_matches_scipy() {
             let img = archive.read_image(l, v).unwrap();
             let px = (img.width * img.height) as f64;
             for c in 0..3 {
-                mean[(l * n + v) * 3 + c] = img
-                    .data
-                    .iter()
-                    .skip(c)
-                    .step_by(3)
-                    .map(|&x| x as f64)
-                    .sum::<f64>()
-                    / px;
+                mean[(l * n + v) * 3 + c] = img.data.iter().skip(c).step_by(3).map(|&x| x as f64).sum::<f64>() / px;
             }
         }
     }
@@ -169,9 +143,7 @@ fn realistic_plan_with_shared_mean_abrdf_matches_scipy() {
         .flat_map(|p| (0..3).map(move |c| (p[0] * n + p[1]) * 3 + c))
         .map(|i| mean[i])
         .collect();
-    let queries: Vec<[f64; 2]> = (0..n)
-        .flat_map(|l| (0..n).map(move |v| [v as f64, l as f64]))
-        .collect();
+    let queries: Vec<[f64; 2]> = (0..n).flat_map(|l| (0..n).map(move |v| [v as f64, l as f64])).collect();
     let s = run_case(&Case {
         points,
         values,

@@ -95,10 +95,7 @@ impl Seek for SharedFile {
 }
 
 enum Container {
-    Zip(
-        Mutex<Vec<zip::ZipArchive<SharedFile>>>,
-        zip::ZipArchive<SharedFile>,
-    ),
+    Zip(Mutex<Vec<zip::ZipArchive<SharedFile>>>, zip::ZipArchive<SharedFile>),
     Folder(PathBuf),
 }
 
@@ -175,10 +172,7 @@ impl BtfArchive {
                     let bytes = archive.read_entry(name, *idx)?;
                     serde_json::from_slice::<Layout>(&bytes)
                         .map_err(|e| e.to_string())
-                        .and_then(|l| {
-                            Layout::from_directions(&l.name, l.directions)
-                                .map_err(|e| e.to_string())
-                        })
+                        .and_then(|l| Layout::from_directions(&l.name, l.directions).map_err(|e| e.to_string()))
                         .map_err(|reason| BtfError::Unreadable {
                             archive: path.clone(),
                             entry: name.clone(),
@@ -195,7 +189,9 @@ impl BtfArchive {
     fn index(&mut self, names: Vec<(String, usize)>) -> Result<()> {
         for (name, idx) in names {
             let Some(format) = ImageFormat::from_name(&name) else {
-                debug!(entry = %name, "not an image entry, ignored");
+                if !name.ends_with('/') {
+                    debug!(entry = %name, "not an image entry, ignored");
+                }
                 continue;
             };
             let parsed = parse_pair_name(&name).map_err(|reason| BtfError::BadName {
@@ -271,11 +267,7 @@ impl BtfArchive {
 
     /// The format of the archive's images (of its first image).
     pub fn format(&self) -> ImageFormat {
-        let first = self
-            .entries
-            .keys()
-            .min()
-            .expect("an opened archive has images");
+        let first = self.entries.keys().min().expect("an opened archive has images");
         self.entries[first].format
     }
 
@@ -314,9 +306,7 @@ impl BtfArchive {
             reason,
         };
         match &self.container {
-            Container::Folder(root) => {
-                std::fs::read(root.join(name)).map_err(|e| unreadable(e.to_string()))
-            }
+            Container::Folder(root) => std::fs::read(root.join(name)).map_err(|e| unreadable(e.to_string())),
             Container::Zip(pool, template) => {
                 let mut zip = pool
                     .lock()
@@ -327,13 +317,10 @@ impl BtfArchive {
                     let mut f = zip.by_index(idx).map_err(|e| unreadable(e.to_string()))?;
                     let size = f.size();
                     if size > (1 << 31) {
-                        return Err(unreadable(format!(
-                            "entry claims {size} bytes, over the 2 GiB limit"
-                        )));
+                        return Err(unreadable(format!("entry claims {size} bytes, over the 2 GiB limit")));
                     }
                     let mut bytes = Vec::with_capacity(size as usize);
-                    f.read_to_end(&mut bytes)
-                        .map_err(|e| unreadable(e.to_string()))?;
+                    f.read_to_end(&mut bytes).map_err(|e| unreadable(e.to_string()))?;
                     Ok(bytes)
                 })();
                 if let Ok(mut p) = pool.lock() {

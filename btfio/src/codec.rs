@@ -72,9 +72,7 @@ pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let lut = srgb_to_linear_lut();
     let data: Vec<f32> = match info.pixel_format {
         jpeg_decoder::PixelFormat::RGB24 => pixels.iter().map(|&b| lut[b as usize]).collect(),
-        jpeg_decoder::PixelFormat::L8 => {
-            pixels.iter().flat_map(|&b| [lut[b as usize]; 3]).collect()
-        }
+        jpeg_decoder::PixelFormat::L8 => pixels.iter().flat_map(|&b| [lut[b as usize]; 3]).collect(),
         other => {
             return Err(format!(
                 "unsupported JPEG pixel format {other:?} (need 8-bit RGB or greyscale)"
@@ -82,11 +80,7 @@ pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
         }
     };
     if data.len() != w * h * 3 {
-        return Err(format!(
-            "JPEG decoded to {} values, expected {}",
-            data.len(),
-            w * h * 3
-        ));
+        return Err(format!("JPEG decoded to {} values, expected {}", data.len(), w * h * 3));
     }
     Ok(RgbImage {
         width: w,
@@ -97,11 +91,7 @@ pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
 
 /// Encodes linear RGB as an 8-bit sRGB JPEG after scaling by `exposure`
 /// and clipping to [0, 1].
-pub fn encode_jpeg(
-    img: &RgbImage,
-    exposure: f32,
-    quality: u8,
-) -> std::result::Result<Vec<u8>, String> {
+pub fn encode_jpeg(img: &RgbImage, exposure: f32, quality: u8) -> std::result::Result<Vec<u8>, String> {
     let bytes: Vec<u8> = img
         .data
         .iter()
@@ -121,8 +111,8 @@ pub fn encode_jpeg(
 
 /// Width and height of an EXR's first layer, from its header.
 pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
-    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
-        .map_err(|e| format!("EXR header: {e}"))?;
+    let meta =
+        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(|e| format!("EXR header: {e}"))?;
     let header = meta.headers.first().ok_or("EXR without layers")?;
     Ok((header.layer_size.width(), header.layer_size.height()))
 }
@@ -131,9 +121,7 @@ pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
 pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let (w, h) = exr_size(bytes)?;
     if w * h > MAX_PIXELS {
-        return Err(format!(
-            "EXR claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"
-        ));
+        return Err(format!("EXR claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"));
     }
     let image = read()
         .no_deep_data()

@@ -13,17 +13,13 @@ pub enum BtfError {
     },
     #[error("{path}: not a BTF archive: {reason}")]
     NotAnArchive { path: PathBuf, reason: String },
-    #[error(
-        "{archive}: entry {entry:?}: file name does not parse as a UBO direction pair ({reason})"
-    )]
+    #[error("{archive}: entry {entry:?}: file name does not parse as a UBO direction pair ({reason})")]
     BadName {
         archive: PathBuf,
         entry: String,
         reason: String,
     },
-    #[error(
-        "{archive}: entry {entry:?}: direction (θ={theta}°, φ={phi}°) is not in layout {layout:?}"
-    )]
+    #[error("{archive}: entry {entry:?}: direction (θ={theta}°, φ={phi}°) is not in layout {layout:?}")]
     LayoutMismatch {
         archive: PathBuf,
         entry: String,
@@ -71,11 +67,7 @@ pub enum BtfError {
         value: f32,
     },
     #[error("tile {rect} does not fit the {width}×{height} px image")]
-    TileOutOfBounds {
-        rect: String,
-        width: usize,
-        height: usize,
-    },
+    TileOutOfBounds { rect: String, width: usize, height: usize },
     #[error("cannot write {path}: {reason}")]
     Write { path: PathBuf, reason: String },
     #[error(transparent)]

@@ -6,6 +6,7 @@
 //! * [`writer`]: writing full BTFs (EXR folder, EXR zip, JPEG zip);
 //! * [`codec`]: JPEG/EXR ↔ linear RGB `f32`;
 //! * [`tile`]: pixel rectangles and pixel-major sample buffers;
+//! * [`slices`]: slice archives (the initial measurement) to slice values;
 //! * [`synth`]: the built-in procedural material.
 
 // Numeric kernels index several arrays in step; index loops read clearer there.
@@ -15,6 +16,7 @@ pub mod archive;
 pub mod codec;
 pub mod error;
 pub mod naming;
+pub mod slices;
 pub mod synth;
 pub mod tile;
 pub mod writer;

@@ -16,10 +16,7 @@ pub struct PairName {
 /// informational) of an image entry; `Err` says what is wrong.
 pub fn parse_pair_name(entry: &str) -> Result<PairName, String> {
     let file = entry.rsplit(['/', '\\']).next().unwrap_or(entry);
-    let stem = file
-        .rsplit_once('.')
-        .map(|(s, _)| s)
-        .ok_or("no file extension")?;
+    let stem = file.rsplit_once('.').map(|(s, _)| s).ok_or("no file extension")?;
     let parts: Vec<&str> = stem.split(' ').collect();
     if parts.len() != 4 {
         return Err(format!(
@@ -29,12 +26,9 @@ pub fn parse_pair_name(entry: &str) -> Result<PairName, String> {
     }
     let mut vals = [0u32; 4];
     for (k, (part, prefix)) in parts.iter().zip(["tl", "pl", "tv", "pv"]).enumerate() {
-        let digits = part.strip_prefix(prefix).ok_or_else(|| {
-            format!(
-                "field {} is {part:?}, expected it to start with {prefix:?}",
-                k + 1
-            )
-        })?;
+        let digits = part
+            .strip_prefix(prefix)
+            .ok_or_else(|| format!("field {} is {part:?}, expected it to start with {prefix:?}", k + 1))?;
         if digits.is_empty() || digits.len() > 3 || !digits.bytes().all(|b| b.is_ascii_digit()) {
             return Err(format!("field {part:?} needs 1-3 digits after {prefix:?}"));
         }

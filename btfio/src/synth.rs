@@ -113,10 +113,7 @@ impl SyntheticBtf {
         let n = params.size;
         let pos = |p: usize| -> (f64, f64) {
             let (r, c) = (p / n, p % n);
-            (
-                -0.5 + (c as f64 + 0.5) / n as f64,
-                0.5 - (r as f64 + 0.5) / n as f64,
-            )
+            (-0.5 + (c as f64 + 0.5) / n as f64, 0.5 - (r as f64 + 0.5) / n as f64)
         };
         let texels: Vec<Texel> = (0..n * n)
             .map(|p| {
@@ -127,11 +124,7 @@ impl SyntheticBtf {
                 // Smooth material mask: glossy on the upper part of the relief.
                 let glossy = (0.5 + 4.0 * h).clamp(0.0, 1.0);
                 let stripe = 0.5 + 0.5 * (std::f64::consts::TAU * 4.0 * (x + y)).sin();
-                let base = [
-                    0.25 + 0.35 * hue,
-                    0.12 + 0.1 * stripe,
-                    0.08 + 0.25 * (1.0 - hue),
-                ];
+                let base = [0.25 + 0.35 * hue, 0.12 + 0.1 * stripe, 0.08 + 0.25 * (1.0 - hue)];
                 Texel {
                     normal: [-gx / len, -gy / len, 1.0 / len],
                     glossy,
@@ -301,9 +294,6 @@ mod tests {
             s.visibility[low].iter().any(|&v| v < 0.5),
             "some texels are shadowed at θ = 75°"
         );
-        assert!(
-            s.visibility[0].iter().all(|&v| v == 1.0),
-            "none from the pole"
-        );
+        assert!(s.visibility[0].iter().all(|&v| v == 1.0), "none from the pole");
     }
 }

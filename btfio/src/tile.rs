@@ -18,11 +18,7 @@ pub struct Rect {
 
 impl std::fmt::Display for Rect {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "(x {}, y {}, {}×{} px)",
-            self.x, self.y, self.width, self.height
-        )
+        write!(f, "(x {}, y {}, {}×{} px)", self.x, self.y, self.width, self.height)
     }
 }
 
@@ -192,11 +188,7 @@ mod tests {
             .map(|s| (0..12).map(|i| (s * 100 + i) as f32).collect())
             .collect();
         let t = TileSamples::from_pair_crops(rect, &crops);
-        assert_eq!(
-            t.data[(3 * 3 + 2) * 3 + 1],
-            210.0,
-            "pixel 3, sample 2, green"
-        );
+        assert_eq!(t.data[(3 * 3 + 2) * 3 + 1], 210.0, "pixel 3, sample 2, green");
         for s in 0..3 {
             assert_eq!(t.sample_crop(s), crops[s]);
         }

@@ -71,8 +71,7 @@ pub fn write_btf(
                 (ImageFormat::Exr.extension(), b, c)
             }
             ArchiveForm::JpegZip { exposure, quality } => {
-                let b =
-                    codec::encode_jpeg(&img, exposure, quality).map_err(|e| write_err(out, e))?;
+                let b = codec::encode_jpeg(&img, exposure, quality).map_err(|e| write_err(out, e))?;
                 (ImageFormat::Jpeg.extension(), b, 0)
             }
         };
@@ -105,17 +104,12 @@ pub fn write_btf(
             let file = std::fs::File::create(&tmp).map_err(|e| write_err(&tmp, e))?;
             let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(file));
             // Images are already compressed: store them.
-            let opts = zip::write::SimpleFileOptions::default()
-                .compression_method(zip::CompressionMethod::Stored);
-            zip.start_file(LAYOUT_ENTRY, opts)
-                .map_err(|e| write_err(&tmp, e))?;
-            zip.write_all(&layout_json(layout))
-                .map_err(|e| write_err(&tmp, e))?;
+            let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+            zip.start_file(LAYOUT_ENTRY, opts).map_err(|e| write_err(&tmp, e))?;
+            zip.write_all(&layout_json(layout)).map_err(|e| write_err(&tmp, e))?;
             for v in 0..n {
-                let batch: Vec<(String, Vec<u8>, usize)> = (0..n)
-                    .into_par_iter()
-                    .map(|l| encode(l, v))
-                    .collect::<Result<_>>()?;
+                let batch: Vec<(String, Vec<u8>, usize)> =
+                    (0..n).into_par_iter().map(|l| encode(l, v)).collect::<Result<_>>()?;
                 for (name, bytes, c) in batch {
                     zip.start_file(name, opts).map_err(|e| write_err(&tmp, e))?;
                     zip.write_all(&bytes).map_err(|e| write_err(&tmp, e))?;

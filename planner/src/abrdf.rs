@@ -111,10 +111,7 @@ impl AuGrid {
         let mut from_hu = Vec::with_capacity(rings.len() * n_az);
         let mut snap = Vec::with_capacity(rings.len() * n_az);
         for ring in rings {
-            let az: Vec<f64> = ring
-                .indices()
-                .map(|i| layout.directions[i].phi_deg)
-                .collect();
+            let az: Vec<f64> = ring.indices().map(|i| layout.directions[i].phi_deg).collect();
             for k in 0..n_az {
                 let phi = 360.0 * k as f64 / n_az as f64;
                 let (j0, j1, w1) = periodic_bracket(&az, phi);
@@ -127,14 +124,7 @@ impl AuGrid {
             }
         }
         let au_az: Vec<f64> = (0..n_az).map(|k| 360.0 * k as f64 / n_az as f64).collect();
-        let mut to_hu = vec![
-            Lerp {
-                i0: 0,
-                i1: 0,
-                w1: 0.0
-            };
-            layout.len()
-        ];
+        let mut to_hu = vec![Lerp { i0: 0, i1: 0, w1: 0.0 }; layout.len()];
         for (r, ring) in rings.iter().enumerate() {
             for i in ring.indices() {
                 let (k0, k1, w1) = periodic_bracket(&au_az, layout.directions[i].phi_deg);
@@ -187,9 +177,7 @@ impl AuGrid {
     /// interpolation in azimuth from the AU ring).
     /// The ring index of an elevation, if the layout has that ring.
     pub fn ring_of(&self, theta_deg: f64) -> Option<usize> {
-        self.thetas
-            .iter()
-            .position(|t| (t - theta_deg).abs() < 1e-6)
+        self.thetas.iter().position(|t| (t - theta_deg).abs() < 1e-6)
     }
 
     pub fn au_to_hu(&self, au: &AbrdfImage, n_hu: usize) -> AbrdfImage {
@@ -278,9 +266,7 @@ mod tests {
     fn au_round_trip_is_exact_where_rings_are_subsets_of_au() {
         let layout = Layout::ubo2003();
         let g = AuGrid::new(&layout).unwrap();
-        let hu = ubo_function(&layout, |ti, pi, tv, pv| {
-            ti * 0.1 + pi.sin() + tv * pv.cos()
-        });
+        let hu = ubo_function(&layout, |ti, pi, tv, pv| ti * 0.1 + pi.sin() + tv * pv.cos());
         let back = g.au_to_hu(&g.hu_to_au(&hu), 81);
         // Every UBO2003 azimuth except the 45° ring (20° steps) and 60° ring (18°) is on the 15° AU grid.
         let on_grid = |i: usize| {

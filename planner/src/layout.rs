@@ -70,14 +70,7 @@ impl Layout {
     pub fn ubo2003() -> Self {
         Self::from_ring_spec(
             "ubo2003",
-            &[
-                (0.0, 1),
-                (15.0, 6),
-                (30.0, 12),
-                (45.0, 18),
-                (60.0, 20),
-                (75.0, 24),
-            ],
+            &[(0.0, 1), (15.0, 6), (30.0, 12), (45.0, 18), (60.0, 20), (75.0, 24)],
         )
         .expect("the built-in UBO2003 ring spec is valid")
     }
@@ -88,9 +81,7 @@ impl Layout {
         let mut dirs = Vec::new();
         for &(theta, n) in rings {
             if n == 0 {
-                return Err(PlanError::InvalidLayout(format!(
-                    "ring θ={theta}° has no directions"
-                )));
+                return Err(PlanError::InvalidLayout(format!("ring θ={theta}° has no directions")));
             }
             for k in 0..n {
                 dirs.push(Direction::new(theta, 360.0 * k as f64 / n as f64));
@@ -103,15 +94,10 @@ impl Layout {
     /// directions come grouped by elevation with ascending azimuth.
     pub fn from_directions(name: &str, directions: Vec<Direction>) -> Result<Self, PlanError> {
         if directions.is_empty() {
-            return Err(PlanError::InvalidLayout(
-                "a layout needs at least one direction".into(),
-            ));
+            return Err(PlanError::InvalidLayout("a layout needs at least one direction".into()));
         }
         for (i, d) in directions.iter().enumerate() {
-            if !d.theta_deg.is_finite()
-                || !d.phi_deg.is_finite()
-                || !(0.0..=90.0).contains(&d.theta_deg)
-            {
+            if !d.theta_deg.is_finite() || !d.phi_deg.is_finite() || !(0.0..=90.0).contains(&d.theta_deg) {
                 return Err(PlanError::InvalidLayout(format!(
                     "direction {i} has θ={}°, φ={}°: θ must be finite and in [0, 90]",
                     d.theta_deg, d.phi_deg
@@ -160,8 +146,7 @@ impl Layout {
     pub fn find(&self, theta_deg: f64, phi_deg: f64) -> Option<usize> {
         self.directions.iter().position(|d| {
             (d.theta_deg - theta_deg).abs() <= ANGLE_TOLERANCE_DEG
-                && (d.theta_deg.abs() < 1e-9
-                    || azimuth_difference_deg(d.phi_deg, phi_deg) <= ANGLE_TOLERANCE_DEG)
+                && (d.theta_deg.abs() < 1e-9 || azimuth_difference_deg(d.phi_deg, phi_deg) <= ANGLE_TOLERANCE_DEG)
         })
     }
 }
@@ -191,10 +176,7 @@ fn detect_rings(dirs: &[Direction]) -> Option<Vec<Ring>> {
                 r.len += 1;
             }
             _ => {
-                if rings
-                    .iter()
-                    .any(|r| (r.theta_deg - d.theta_deg).abs() < 1e-9)
-                {
+                if rings.iter().any(|r| (r.theta_deg - d.theta_deg).abs() < 1e-9) {
                     return None; // an elevation appears in two separate groups
                 }
                 rings.push(Ring {
@@ -233,11 +215,7 @@ mod tests {
     fn find_matches_rounded_angles() {
         let l = Layout::ubo2003();
         assert_eq!(l.find(60.0, 18.0), Some(38));
-        assert_eq!(
-            l.find(0.0, 123.0),
-            Some(0),
-            "azimuth is meaningless at the pole"
-        );
+        assert_eq!(l.find(0.0, 123.0), Some(0), "azimuth is meaningless at the pole");
         assert_eq!(l.find(60.0, 17.0), None);
         assert_eq!(l.find(75.0, 360.0), Some(57), "φ = 360 is φ = 0");
     }

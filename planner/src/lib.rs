@@ -18,9 +18,7 @@ pub mod plan;
 pub mod sampling;
 
 pub use abrdf::{AbrdfImage, AuGrid};
-pub use interp::{
-    GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp,
-};
+pub use interp::{GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 pub use layout::{Direction, Layout};
 pub use plan::SamplingPlan;
 pub use sampling::{plan_from_slices, Method, PlanReport, PlannerConfig, SliceSet};

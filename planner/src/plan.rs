@@ -16,19 +16,14 @@ pub const PLANNER_VERSION: &str = env!("CARGO_PKG_VERSION");
 #[serde(untagged)]
 pub enum LayoutSpec {
     Named(String),
-    Explicit {
-        name: String,
-        directions: Vec<Direction>,
-    },
+    Explicit { name: String, directions: Vec<Direction> },
 }
 
 impl LayoutSpec {
     pub fn resolve(&self) -> Result<Layout, PlanError> {
         match self {
             LayoutSpec::Named(n) => Layout::by_name(n),
-            LayoutSpec::Explicit { name, directions } => {
-                Layout::from_directions(name, directions.clone())
-            }
+            LayoutSpec::Explicit { name, directions } => Layout::from_directions(name, directions.clone()),
         }
     }
 
@@ -70,8 +65,8 @@ pub struct SamplingPlan {
 impl SamplingPlan {
     /// Parses and validates a plan from JSON text.
     pub fn from_json(text: &str) -> Result<Self, PlanError> {
-        let plan: SamplingPlan = serde_json::from_str(text)
-            .map_err(|e| PlanError::InvalidPlan(format!("plan JSON does not parse: {e}")))?;
+        let plan: SamplingPlan =
+            serde_json::from_str(text).map_err(|e| PlanError::InvalidPlan(format!("plan JSON does not parse: {e}")))?;
         plan.validate()?;
         Ok(plan)
     }
@@ -162,10 +157,7 @@ impl SamplingPlan {
         let mut dist: Vec<f64> = (0..n * n)
             .map(|t| {
                 set.iter()
-                    .map(|p| {
-                        (p[0] as f64 - (t / n) as f64).powi(2)
-                            + (p[1] as f64 - (t % n) as f64).powi(2)
-                    })
+                    .map(|p| (p[0] as f64 - (t / n) as f64).powi(2) + (p[1] as f64 - (t % n) as f64).powi(2))
                     .fold(f64::INFINITY, f64::min)
             })
             .collect();
@@ -174,8 +166,7 @@ impl SamplingPlan {
             let p = [t / n, t % n];
             set.insert(p);
             for (u, d) in dist.iter_mut().enumerate() {
-                let e =
-                    (p[0] as f64 - (u / n) as f64).powi(2) + (p[1] as f64 - (u % n) as f64).powi(2);
+                let e = (p[0] as f64 - (u / n) as f64).powi(2) + (p[1] as f64 - (u % n) as f64).powi(2);
                 *d = d.min(e);
             }
         }
@@ -190,7 +181,7 @@ impl SamplingPlan {
 
     /// The virtual samples of the specular pre-interpolation this plan asks
     /// for (empty when it asks for none), as (pair, weights on `pairs`).
-    pub fn virtual_samples(&self, layout: &Layout) -> Vec<((usize, usize), Vec<(usize, f64)>)> {
+    pub fn virtual_samples(&self, layout: &Layout) -> Vec<crate::interp::VirtualPair> {
         if !self.specular_preinterpolation {
             return Vec::new();
         }
@@ -263,9 +254,7 @@ mod tests {
         for c in [[0, 0], [0, 80], [80, 0], [80, 80]] {
             assert!(b.contains(&c));
         }
-        assert!(b
-            .iter()
-            .all(|p| p[0] == 0 || p[1] == 0 || p[0] == 80 || p[1] == 80));
+        assert!(b.iter().all(|p| p[0] == 0 || p[1] == 0 || p[0] == 80 || p[1] == 80));
         assert!(b.contains(&[0, 8]) && b.contains(&[72, 0]));
     }
 
@@ -283,24 +272,18 @@ mod tests {
     fn plan_json_round_trips_and_minimal_plans_parse() {
         let p = SamplingPlan::uniform(&Layout::ubo2003(), 300);
         assert_eq!(SamplingPlan::from_json(&p.to_json()).unwrap(), p);
-        let minimal =
-            SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [80, 3]]}"#)
-                .unwrap();
+        let minimal = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [80, 3]]}"#).unwrap();
         assert_eq!(minimal.pair_tuples(), vec![(0, 0), (80, 3)]);
     }
 
     #[test]
     fn bad_plans_name_the_pair() {
-        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [81, 3]]}"#)
-            .unwrap_err();
+        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[0, 0], [81, 3]]}"#).unwrap_err();
         assert!(e.to_string().contains("pair 1 = [81, 3]"), "{e}");
-        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2], [1, 2]]}"#)
-            .unwrap_err();
+        let e = SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2], [1, 2]]}"#).unwrap_err();
         assert!(e.to_string().contains("[1, 2] is listed twice"), "{e}");
-        let e = SamplingPlan::from_json(
-            r#"{"layout": "ubo2003", "pairs": [[1, 2]], "mandatory": [[0, 0]]}"#,
-        )
-        .unwrap_err();
+        let e =
+            SamplingPlan::from_json(r#"{"layout": "ubo2003", "pairs": [[1, 2]], "mandatory": [[0, 0]]}"#).unwrap_err();
         assert!(e.to_string().contains("mandatory pair [0, 0]"), "{e}");
         let e = SamplingPlan::from_json(r#"{"layout": "nope", "pairs": []}"#).unwrap_err();
         assert!(e.to_string().contains("unknown layout"), "{e}");

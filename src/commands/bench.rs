@@ -46,12 +46,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
 
     let mut rows = Vec::new();
     let mut global_out: Option<Vec<f32>> = None;
-    for name in args
-        .interpolations
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-    {
+    for name in args.interpolations.split(',').map(str::trim).filter(|s| !s.is_empty()) {
         let interp: Interpolation = name.parse()?;
         let mut build_s = f64::INFINITY;
         let mut op = None;
@@ -69,12 +64,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             runs += 1;
         }
         let secs = t.elapsed().as_secs_f64() / runs as f64;
-        let mut rec = FullBtf::zeros(
-            truth.layout.clone(),
-            truth.width,
-            truth.height,
-            DEFAULT_MEMORY_LIMIT,
-        )?;
+        let mut rec = FullBtf::zeros(truth.layout.clone(), truth.width, truth.height, DEFAULT_MEMORY_LIMIT)?;
         rec.scatter_tile(rect, &out);
         let err = compare(&truth, &rec, &pairs)?;
         if interp == Interpolation::Cubic(planner::GradientEstimator::Global) {
@@ -185,16 +175,11 @@ fn scipy_reference(
     let k = p * 3;
     let dir = tempdir()?;
     let file = |s: &str| dir.join(s);
-    write_f64(
-        &file("points"),
-        pairs.iter().flat_map(|&(l, v)| [v as f64, l as f64]),
-    )?;
+    write_f64(&file("points"), pairs.iter().flat_map(|&(l, v)| [v as f64, l as f64]))?;
     // values: n_samples × (pixel, channel)
     write_f64(
         &file("values"),
-        (0..ns).flat_map(|s| {
-            (0..p).flat_map(move |px| (0..3).map(move |c| samples[(px * ns + s) * 3 + c] as f64))
-        }),
+        (0..ns).flat_map(|s| (0..p).flat_map(move |px| (0..3).map(move |c| samples[(px * ns + s) * 3 + c] as f64))),
     )?;
     write_f64(
         &file("queries"),
@@ -210,11 +195,7 @@ fn scipy_reference(
         .output()
         .with_context(|| format!("running {}", python.display()))?;
     if !out.status.success() {
-        bail!(
-            "{} failed: {}",
-            python.display(),
-            String::from_utf8_lossy(&out.stderr)
-        );
+        bail!("{} failed: {}", python.display(), String::from_utf8_lossy(&out.stderr));
     }
     let mut res: serde_json::Value = serde_json::from_slice(&out.stdout).context("scipy output")?;
     let bytes = std::fs::read(file("output"))?;

@@ -13,8 +13,7 @@ use crate::reconstruct::reconstruct_archive;
 
 pub fn run(args: DemoArgs) -> Result<()> {
     let opts = args.interp.options()?;
-    std::fs::create_dir_all(&args.workdir)
-        .with_context(|| format!("creating {}", args.workdir.display()))?;
+    std::fs::create_dir_all(&args.workdir).with_context(|| format!("creating {}", args.workdir.display()))?;
     let synth = super::synth::material(&args.material)?;
     let t = Instant::now();
     let truth = FullBtf::from_synth(&synth)?;
@@ -45,14 +44,13 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
     let t_rec = t.elapsed().as_secs_f64();
     let out_dir = args.workdir.join("reconstructed");
-    write_btf(&out_dir, &out.layout, ArchiveForm::ExrFolder, |l, v| {
-        Ok(out.image(l, v))
-    })?;
-    eprintln!(
-        "3/4 reconstructed with {} → {}",
-        opts.interpolation,
-        out_dir.display()
-    );
+    write_btf(
+        &out_dir,
+        &out.layout,
+        ArchiveForm::ExrFolder,
+        |l, v| Ok(out.image(l, v)),
+    )?;
+    eprintln!("3/4 reconstructed with {} → {}", opts.interpolation, out_dir.display());
 
     // Compare what was written (read back through the reader) with the truth.
     let written = FullBtf::load(&BtfArchive::open(&out_dir, None)?, opts.memory_limit)?;

@@ -11,9 +11,7 @@ pub fn run(args: InfoArgs) -> Result<()> {
     let (w, h) = a.image_size();
     let n = layout.len();
     // Value range of one sample image (the first pair present).
-    let first = (0..n * n)
-        .map(|p| (p / n, p % n))
-        .find(|&(l, v)| a.has_pair(l, v));
+    let first = (0..n * n).map(|p| (p / n, p % n)).find(|&(l, v)| a.has_pair(l, v));
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     if let Some((l, v)) = first {
         for x in a.read_image(l, v)?.data {

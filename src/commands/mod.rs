@@ -5,6 +5,7 @@ mod demo;
 mod info;
 mod plan;
 mod reconstruct;
+mod slice_directions;
 mod synth;
 
 use anyhow::{anyhow, Result};
@@ -17,7 +18,8 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo(a) => demo::run(a),
         Command::Synth(a) => synth::run(a),
-        Command::Plan(a) => plan::run(a),
+        Command::SliceDirections(a) => slice_directions::run(a),
+        Command::Plan(a) => plan::run(a, cli.verbose),
         Command::Reconstruct(a) => reconstruct::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),

@@ -11,8 +11,7 @@ use crate::full_btf::{compare, FullBtf};
 use crate::reconstruct::reconstruct_archive;
 
 pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("reading plan {}", path.display()))?;
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading plan {}", path.display()))?;
     SamplingPlan::from_json(&text).with_context(|| format!("plan {}", path.display()))
 }
 

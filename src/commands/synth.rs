@@ -51,16 +51,11 @@ pub fn run(args: SynthArgs) -> Result<()> {
                     auto_exposure(&full.data)
                 }
             };
-            ArchiveForm::JpegZip {
-                exposure,
-                quality: 92,
-            }
+            ArchiveForm::JpegZip { exposure, quality: 92 }
         }
     };
-    let stats = write_btf(&args.output, &synth.layout, form, |l, v| {
-        Ok(synth.image(l, v))
-    })
-    .with_context(|| format!("writing {}", args.output.display()))?;
+    let stats = write_btf(&args.output, &synth.layout, form, |l, v| Ok(synth.image(l, v)))
+        .with_context(|| format!("writing {}", args.output.display()))?;
     println!(
         "wrote {} images ({}×{} px, layout {}) to {}",
         stats.images,

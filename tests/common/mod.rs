@@ -18,11 +18,7 @@ pub fn shared_data() -> PathBuf {
 
 pub fn shared_file(name: &str) -> PathBuf {
     let p = shared_data().join(name);
-    assert!(
-        p.exists(),
-        "test data {} is missing (set BTF_SHARED_DATA)",
-        p.display()
-    );
+    assert!(p.exists(), "test data {} is missing (set BTF_SHARED_DATA)", p.display());
     p
 }
 

@@ -68,15 +68,12 @@ pub fn evaluate(p: [[f64; 2]; 3], g: [f64; 3], b: [f64; 3], f: [f64; 3], df: [[f
 
     // C1 across each edge: the derivative towards the neighbour's centroid
     // is linear along the edge.
-    let c0111 = (g[0] * (-c0300 + 3.0 * c0210 - 3.0 * c0120 + c0030)
-        + (-c0300 + 2.0 * c0210 - c0120 + c0021 + c0201))
-        / 2.0;
-    let c1011 = (g[1] * (-c0030 + 3.0 * c1020 - 3.0 * c2010 + c3000)
-        + (-c0030 + 2.0 * c1020 - c2010 + c2001 + c0021))
-        / 2.0;
-    let c1101 = (g[2] * (-c3000 + 3.0 * c2100 - 3.0 * c1200 + c0300)
-        + (-c3000 + 2.0 * c2100 - c1200 + c2001 + c0201))
-        / 2.0;
+    let c0111 =
+        (g[0] * (-c0300 + 3.0 * c0210 - 3.0 * c0120 + c0030) + (-c0300 + 2.0 * c0210 - c0120 + c0021 + c0201)) / 2.0;
+    let c1011 =
+        (g[1] * (-c0030 + 3.0 * c1020 - 3.0 * c2010 + c3000) + (-c0030 + 2.0 * c1020 - c2010 + c2001 + c0021)) / 2.0;
+    let c1101 =
+        (g[2] * (-c3000 + 3.0 * c2100 - 3.0 * c1200 + c0300) + (-c3000 + 2.0 * c2100 - c1200 + c2001 + c0201)) / 2.0;
 
     let c1002 = (c1101 + c1011 + c2001) / 3.0;
     let c0102 = (c1101 + c0111 + c0201) / 3.0;
@@ -353,13 +350,9 @@ mod tests {
         let mut pts = vec![];
         let mut s = 12345u64;
         for _ in 0..60 {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             let x = (s >> 11) as f64 / (1u64 << 53) as f64;
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             let y = (s >> 11) as f64 / (1u64 << 53) as f64;
             pts.push([x * 10.0, y * 10.0]);
         }
@@ -410,25 +403,13 @@ mod tests {
     #[test]
     fn local_gradients_are_exact_for_quadratics() {
         let t = tri();
-        let quad =
-            |q: [f64; 2]| 1.0 + 0.3 * q[0] - 0.2 * q[1] + 0.05 * q[0] * q[0] - 0.02 * q[0] * q[1];
+        let quad = |q: [f64; 2]| 1.0 + 0.3 * q[0] - 0.2 * q[1] + 0.05 * q[0] * q[0] - 0.02 * q[0] * q[1];
         let grads = local_gradients(&t);
         for (i, st) in grads.iter().enumerate() {
-            let gx: f64 = st
-                .terms
-                .iter()
-                .map(|&(j, wx, _)| wx * quad(t.points[j]))
-                .sum();
-            let gy: f64 = st
-                .terms
-                .iter()
-                .map(|&(j, _, wy)| wy * quad(t.points[j]))
-                .sum();
+            let gx: f64 = st.terms.iter().map(|&(j, wx, _)| wx * quad(t.points[j])).sum();
+            let gy: f64 = st.terms.iter().map(|&(j, _, wy)| wy * quad(t.points[j])).sum();
             let p = t.points[i];
-            assert!(
-                (gx - (0.3 + 0.1 * p[0] - 0.02 * p[1])).abs() < 1e-9,
-                "vertex {i}"
-            );
+            assert!((gx - (0.3 + 0.1 * p[0] - 0.02 * p[1])).abs() < 1e-9, "vertex {i}");
             assert!((gy - (-0.2 - 0.02 * p[0])).abs() < 1e-9, "vertex {i}");
         }
     }

@@ -6,7 +6,7 @@ mod operator;
 pub mod sparse;
 pub mod triangulation;
 
-pub use operator::{InterpolationOperator, OutsideHull, ValueClamp};
+pub use operator::{InterpolationOperator, OutsideHull, ValueClamp, VirtualPair};
 
 use std::fmt;
 use std::str::FromStr;
@@ -42,8 +42,7 @@ impl Interpolation {
     /// behind the choice of gradient estimator).
     pub const CUBIC: Interpolation = Interpolation::Cubic(GradientEstimator::Local);
 
-    pub const ALL_NAMES: &'static [&'static str] =
-        &["cubic", "cubic-local", "cubic-global", "linear", "natural"];
+    pub const ALL_NAMES: &'static [&'static str] = &["cubic", "cubic-local", "cubic-global", "linear", "natural"];
 }
 
 impl fmt::Display for Interpolation {

@@ -69,9 +69,7 @@ impl InterpolationOperator {
         let tri = SampleTriangulation::new(samples)?;
         let n = tri.len();
         let local = match interpolation {
-            Interpolation::Cubic(GradientEstimator::Local) => {
-                Some(clough_tocher::local_gradients(&tri))
-            }
+            Interpolation::Cubic(GradientEstimator::Local) => Some(clough_tocher::local_gradients(&tri)),
             _ => None,
         };
         let is_global = interpolation == Interpolation::Cubic(GradientEstimator::Global);
@@ -99,9 +97,7 @@ impl InterpolationOperator {
                         let v = tri.triangles[t];
                         match interpolation {
                             Interpolation::Linear => direct.extend((0..3).map(|k| (v[k], b[k]))),
-                            Interpolation::Natural => {
-                                direct.extend(tri.natural_neighbor_weights(q))
-                            }
+                            Interpolation::Natural => direct.extend(tri.natural_neighbor_weights(q)),
                             Interpolation::Cubic(_) => {
                                 let p = v.map(|i| tri.points[i]);
                                 let w = clough_tocher::element_weights(p, g_params[t], b);
@@ -144,10 +140,7 @@ impl InterpolationOperator {
             let sys = GlobalGradientSystem::new(&tri);
             // Order the 2N unknowns vertex by vertex in RCM order of the triangulation.
             let vertex_order = reverse_cuthill_mckee(&tri.vertex_neighbors);
-            let perm: Vec<usize> = vertex_order
-                .iter()
-                .flat_map(|&v| [2 * v, 2 * v + 1])
-                .collect();
+            let perm: Vec<usize> = vertex_order.iter().flat_map(|&v| [2 * v, 2 * v + 1]).collect();
             let factor = EnvelopeCholesky::factor(2 * n, &sys.a_lower, perm)?;
             Some(GlobalPart {
                 rhs: Csr::from_rows(n, sys.b_rows),
@@ -203,7 +196,7 @@ impl InterpolationOperator {
         n_light: usize,
         n_view: usize,
         pairs: &[(usize, usize)],
-        virtuals: &[((usize, usize), Vec<(usize, f64)>)],
+        virtuals: &[VirtualPair],
         interpolation: Interpolation,
         outside: OutsideHull,
     ) -> Result<Self, PlanError> {
@@ -317,12 +310,7 @@ impl InterpolationOperator {
     /// Reconstructs a tile: `input` is pixels × n_samples × ch (pixel-major,
     /// channels interleaved), `output` pixels × n_targets × ch. Pixels run
     /// in parallel on the current rayon pool.
-    pub fn apply_tile(
-        &self,
-        input: &[f32],
-        ch: usize,
-        output: &mut [f32],
-    ) -> Result<(), PlanError> {
+    pub fn apply_tile(&self, input: &[f32], ch: usize, output: &mut [f32]) -> Result<(), PlanError> {
         let (ins, outs) = (self.n_samples * ch, self.n_targets * ch);
         if ins == 0 || input.len() % ins != 0 || output.len() != input.len() / ins * outs {
             return Err(PlanError::SizeMismatch(format!(
@@ -415,8 +403,7 @@ impl InterpolationOperator {
         let mut direct = vec![0.0; nt * lanes];
         let mut extra = vec![0.0; nt * lanes];
         self.direct.mul_interleaved(&xs, lanes, &mut direct);
-        g.gradient_weights
-            .mul_interleaved(&grads, lanes, &mut extra);
+        g.gradient_weights.mul_interleaved(&grads, lanes, &mut extra);
         for t in 0..nt {
             for b in 0..nb {
                 for c in 0..ch {
@@ -443,6 +430,10 @@ impl InterpolationOperator {
     }
 }
 
+/// A virtual sample: its HU pair `(light, view)` and its weights on the
+/// measured samples (by index).
+pub type VirtualPair = ((usize, usize), Vec<(usize, f64)>);
+
 /// One operator row under construction: (column, weight) terms.
 type SparseRow = Vec<(usize, f64)>;
 
@@ -451,12 +442,7 @@ const PIXEL_BLOCK: usize = 8;
 const RGB_LANES: usize = 3 * PIXEL_BLOCK;
 
 /// One operator row applied to a block: acc = Σ w · xs[col].
-fn row_rgb_generic(
-    cols: &[u32],
-    weights: &[f32],
-    xs: &[[f32; RGB_LANES]],
-    acc: &mut [f32; RGB_LANES],
-) {
+fn row_rgb_generic(cols: &[u32], weights: &[f32], xs: &[[f32; RGB_LANES]], acc: &mut [f32; RGB_LANES]) {
     *acc = [0.0; RGB_LANES];
     for (&c, &w) in cols.iter().zip(weights) {
         for (a, x) in acc.iter_mut().zip(&xs[c as usize]) {
@@ -468,18 +454,9 @@ fn row_rgb_generic(
 /// [`row_rgb_generic`] with three 8-wide AVX2 fused multiply-adds per weight.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn row_rgb_avx2(
-    cols: &[u32],
-    weights: &[f32],
-    xs: &[[f32; RGB_LANES]],
-    acc: &mut [f32; RGB_LANES],
-) {
+unsafe fn row_rgb_avx2(cols: &[u32], weights: &[f32], xs: &[[f32; RGB_LANES]], acc: &mut [f32; RGB_LANES]) {
     use std::arch::x86_64::*;
-    let (mut a0, mut a1, mut a2) = (
-        _mm256_setzero_ps(),
-        _mm256_setzero_ps(),
-        _mm256_setzero_ps(),
-    );
+    let (mut a0, mut a1, mut a2) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
     for (&c, &w) in cols.iter().zip(weights) {
         let x = xs.get_unchecked(c as usize).as_ptr();
         let wv = _mm256_set1_ps(w);
@@ -561,12 +538,9 @@ mod tests {
     fn every_pair_reproduces_the_input_exactly() {
         let n = 9;
         let pairs: Vec<_> = (0..n).flat_map(|l| (0..n).map(move |v| (l, v))).collect();
-        let vals: Vec<f32> = (0..n * n * 3)
-            .map(|i| ((i * 7919) % 101) as f32 * 0.37 - 3.0)
-            .collect();
+        let vals: Vec<f32> = (0..n * n * 3).map(|i| ((i * 7919) % 101) as f32 * 0.37 - 3.0).collect();
         for m in all_schemes() {
-            let op =
-                InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
             let mut out = vec![0.0; vals.len()];
             op.apply_tile(&vals, 3, &mut out).unwrap();
             assert_eq!(out, vals, "{m}");
@@ -603,13 +577,10 @@ mod tests {
     fn f32_tile_path_matches_f64_path() {
         let n = 21;
         let pairs = lattice(n, 3);
-        let s64: Vec<f64> = (0..pairs.len() * 3)
-            .map(|i| ((i * 37) % 17) as f64 / 7.0)
-            .collect();
+        let s64: Vec<f64> = (0..pairs.len() * 3).map(|i| ((i * 37) % 17) as f64 / 7.0).collect();
         let s32: Vec<f32> = s64.iter().map(|&v| v as f32).collect();
         for m in all_schemes() {
-            let op =
-                InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
             let mut o64 = vec![0.0; n * n * 3];
             let mut o32 = vec![0.0f32; n * n * 3];
             op.apply_f64(&s64, 3, &mut o64);
@@ -630,15 +601,11 @@ mod tests {
             .map(|i| ((i * 7919) % 1009) as f32 / 97.0)
             .collect();
         for m in all_schemes() {
-            let op =
-                InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
+            let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error).unwrap();
             let mut out = vec![0.0f32; pixels * n * n * 3];
             op.apply_tile(&input, 3, &mut out).unwrap();
             for p in 0..pixels {
-                let s: Vec<f64> = input[p * ns * 3..(p + 1) * ns * 3]
-                    .iter()
-                    .map(|&v| v as f64)
-                    .collect();
+                let s: Vec<f64> = input[p * ns * 3..(p + 1) * ns * 3].iter().map(|&v| v as f64).collect();
                 let mut o = vec![0.0; n * n * 3];
                 op.apply_f64(&s, 3, &mut o);
                 for (a, b) in o.iter().zip(&out[p * n * n * 3..(p + 1) * n * n * 3]) {
@@ -652,25 +619,12 @@ mod tests {
     fn targets_outside_the_hull_are_an_error_or_nearest() {
         let n = 9;
         let pairs: Vec<_> = lattice(n, 2).into_iter().filter(|&(l, _)| l > 0).collect();
-        let e = InterpolationOperator::for_hu_grid(
-            n,
-            n,
-            &pairs,
-            Interpolation::CUBIC,
-            OutsideHull::Error,
-        )
-        .err()
-        .unwrap()
-        .to_string();
+        let e = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Error)
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("9 target position(s) lie outside"), "{e}");
-        let op = InterpolationOperator::for_hu_grid(
-            n,
-            n,
-            &pairs,
-            Interpolation::CUBIC,
-            OutsideHull::Nearest,
-        )
-        .unwrap();
+        let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Nearest).unwrap();
         let s: Vec<f64> = pairs.iter().map(|&(l, v)| (l * 10 + v) as f64).collect();
         let mut out = vec![0.0; n * n];
         op.apply_f64(&s, 1, &mut out);
@@ -710,16 +664,9 @@ mod tests {
         let virtuals = vec![((2, 2), vec![(i00, 0.5), (i44, 0.5)])];
         let s: Vec<f64> = pairs.iter().map(|&(l, v)| (l * 10 + v) as f64).collect();
         for m in all_schemes() {
-            let op = InterpolationOperator::for_hu_grid_with_virtual(
-                n,
-                n,
-                &pairs,
-                &virtuals,
-                m,
-                OutsideHull::Error,
-            )
-            .unwrap()
-            .with_clamp(ValueClamp::None);
+            let op = InterpolationOperator::for_hu_grid_with_virtual(n, n, &pairs, &virtuals, m, OutsideHull::Error)
+                .unwrap()
+                .with_clamp(ValueClamp::None);
             assert_eq!(op.n_samples(), pairs.len());
             let mut out = vec![0.0; n * n];
             op.apply_f64(&s, 1, &mut out);
@@ -744,14 +691,8 @@ mod tests {
 
     #[test]
     fn wrong_tile_sizes_are_errors() {
-        let op = InterpolationOperator::for_hu_grid(
-            5,
-            5,
-            &lattice(5, 2),
-            Interpolation::Linear,
-            OutsideHull::Error,
-        )
-        .unwrap();
+        let op = InterpolationOperator::for_hu_grid(5, 5, &lattice(5, 2), Interpolation::Linear, OutsideHull::Error)
+            .unwrap();
         let mut out = vec![0.0; 25 * 3];
         assert!(op.apply_tile(&[0.0; 10], 3, &mut out).is_err());
     }

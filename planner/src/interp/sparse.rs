@@ -89,11 +89,7 @@ pub struct EnvelopeCholesky {
 impl EnvelopeCholesky {
     /// Factorises the matrix given by its lower-triangle entries (row ≥ col,
     /// duplicates summed) with the given symmetric permutation.
-    pub fn factor(
-        n: usize,
-        lower: &[(usize, usize, f64)],
-        perm: Vec<usize>,
-    ) -> Result<Self, PlanError> {
+    pub fn factor(n: usize, lower: &[(usize, usize, f64)], perm: Vec<usize>) -> Result<Self, PlanError> {
         let mut inv = vec![0; n];
         for (new, &old) in perm.iter().enumerate() {
             inv[old] = new;

@@ -137,17 +137,15 @@ impl SampleTriangulation {
             }
             PositionInTriangulation::OnEdge(e) => {
                 let edge = self.spade.directed_edge(e);
-                let face = edge
-                    .face()
-                    .as_inner()
-                    .or_else(|| edge.rev().face().as_inner());
+                let face = edge.face().as_inner().or_else(|| edge.rev().face().as_inner());
                 match face.and_then(|f| self.face_to_triangle[f.fix().index()]) {
                     Some(t) => Location::Triangle(t, self.barycentric(t, q)),
                     None => Location::Outside,
                 }
             }
-            PositionInTriangulation::OutsideOfConvexHull(_)
-            | PositionInTriangulation::NoTriangulation => Location::Outside,
+            PositionInTriangulation::OutsideOfConvexHull(_) | PositionInTriangulation::NoTriangulation => {
+                Location::Outside
+            }
         }
     }
 
@@ -190,19 +188,14 @@ mod tests {
 
     #[test]
     fn unit_square_triangulates_into_two_triangles() {
-        let t =
-            SampleTriangulation::new(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]).unwrap();
+        let t = SampleTriangulation::new(&[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]).unwrap();
         assert_eq!(t.triangles.len(), 2);
         assert_eq!(
             t.neighbors.iter().flatten().flatten().count(),
             2,
             "one shared edge, seen from both sides"
         );
-        assert_eq!(
-            t.vertex_neighbors.iter().map(Vec::len).sum::<usize>(),
-            10,
-            "5 edges"
-        );
+        assert_eq!(t.vertex_neighbors.iter().map(Vec::len).sum::<usize>(), 10, "5 edges");
         assert_eq!(t.locate([0.0, 1.0]), Location::Vertex(3));
         assert_eq!(t.locate([2.0, 1.0]), Location::Outside);
         match t.locate([0.25, 0.5]) {

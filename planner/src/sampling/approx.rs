@@ -51,9 +51,7 @@ pub fn contrast_at(slices: &SliceSet, theta_i: f64, theta_v: f64) -> f64 {
     (0..4)
         .map(|e| {
             let d = &slices.diagonal[e];
-            let (lo, hi) = d
-                .iter()
-                .fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+            let (lo, hi) = d.iter().fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
             w[e] * (hi - lo)
         })
         .sum()
@@ -96,8 +94,7 @@ pub fn product_block(axial: &[f64; STEPS], diagonal: &[f64; STEPS]) -> Vec<[f64;
             let (u, s) = axial_coordinates(a, b);
             let du = u.min(STEPS as f64 - u); // circular distance from 0, in [0, 12]
             let beta = du / half;
-            let across = (1.0 - beta) * profile_at(diagonal, s) / d0
-                + beta * profile_at(diagonal, half + s) / d12;
+            let across = (1.0 - beta) * profile_at(diagonal, s) / d0 + beta * profile_at(diagonal, half + s) / d12;
             *cell = (profile_at(axial, u) * across).max(0.0);
         }
     }
@@ -149,9 +146,8 @@ mod tests {
     #[test]
     fn product_model_reproduces_both_slices() {
         let axial: [f64; 24] = std::array::from_fn(|k| 1.0 + 0.3 * (k as f64 * 0.26).cos());
-        let mut diag: [f64; 24] = std::array::from_fn(|k| {
-            0.2 + 3.0 * gaussian(k as f64, 0.0, 1.5) + 2.0 * gaussian(k as f64, 12.0, 1.5)
-        });
+        let mut diag: [f64; 24] =
+            std::array::from_fn(|k| 0.2 + 3.0 * gaussian(k as f64, 0.0, 1.5) + 2.0 * gaussian(k as f64, 12.0, 1.5));
         diag[0] = axial[0];
         diag[12] = axial[12];
         let block = product_block(&axial, &diag);

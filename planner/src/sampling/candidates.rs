@@ -58,17 +58,12 @@ pub fn profile_candidates(p: &[f64; STEPS]) -> Vec<usize> {
     let tol = 1e-9 * scale.max(1e-300);
     let mut out = extrema(p, tol);
     let s = smooth(p);
-    let d2: [f64; STEPS] =
-        std::array::from_fn(|k| s[(k + STEPS - 1) % STEPS] - 2.0 * s[k] + s[(k + 1) % STEPS]);
+    let d2: [f64; STEPS] = std::array::from_fn(|k| s[(k + STEPS - 1) % STEPS] - 2.0 * s[k] + s[(k + 1) % STEPS]);
     out.extend(extrema(&d2, tol));
     for k in 0..STEPS {
         let (a, b) = (d2[k], d2[(k + 1) % STEPS]);
         if a.abs() > tol && b.abs() > tol && (a > 0.0) != (b > 0.0) {
-            out.push(if a.abs() <= b.abs() {
-                k
-            } else {
-                (k + 1) % STEPS
-            });
+            out.push(if a.abs() <= b.abs() { k } else { (k + 1) % STEPS });
         }
     }
     out.sort_unstable();
@@ -88,10 +83,7 @@ pub fn block_candidates(axial: &[usize], diagonal: &[usize]) -> Vec<(usize, usiz
         let s = s.round() as i64;
         for &u in axial {
             let u = u as i64;
-            out.push((
-                (u + s).rem_euclid(n) as usize,
-                (u + 12 - s).rem_euclid(n) as usize,
-            ));
+            out.push(((u + s).rem_euclid(n) as usize, (u + 12 - s).rem_euclid(n) as usize));
         }
     }
     out.sort_unstable();
@@ -106,9 +98,8 @@ mod tests {
     #[test]
     fn a_gaussian_peak_gives_its_peak_and_inflection_points() {
         let sigma = 2.0;
-        let p: [f64; STEPS] = std::array::from_fn(|k| {
-            0.1 + (-((k as f64 - 8.0).powi(2)) / (2.0 * sigma * sigma)).exp()
-        });
+        let p: [f64; STEPS] =
+            std::array::from_fn(|k| 0.1 + (-((k as f64 - 8.0).powi(2)) / (2.0 * sigma * sigma)).exp());
         let c = profile_candidates(&p);
         assert!(c.contains(&8), "peak: {c:?}");
         // Inflection points at 8 ± σ (the smoothing widens σ to √5 ≈ 2.2).

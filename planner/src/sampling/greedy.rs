@@ -22,20 +22,10 @@ pub struct Reference<'a> {
 impl Reference<'_> {
     /// Per-position squared error (summed over channels) of reconstructing
     /// the reference from `pairs`.
-    pub fn error_map(
-        &self,
-        pairs: &[[usize; 2]],
-        interp: Interpolation,
-    ) -> Result<Vec<f64>, PlanError> {
+    pub fn error_map(&self, pairs: &[[usize; 2]], interp: Interpolation) -> Result<Vec<f64>, PlanError> {
         let tuples: Vec<(usize, usize)> = pairs.iter().map(|p| (p[0], p[1])).collect();
-        let op = InterpolationOperator::for_hu_grid(
-            self.n,
-            self.n,
-            &tuples,
-            interp,
-            OutsideHull::Nearest,
-        )?
-        .with_clamp(ValueClamp::SampleRange);
+        let op = InterpolationOperator::for_hu_grid(self.n, self.n, &tuples, interp, OutsideHull::Nearest)?
+            .with_clamp(ValueClamp::SampleRange);
         let ch = self.ch;
         let s: Vec<f64> = pairs
             .iter()
@@ -59,6 +49,13 @@ impl Reference<'_> {
     }
 }
 
+/// Caps on how many samples regions of the HU image may hold: `region[t]`
+/// is the region of position t, `cap[r]` its capacity.
+pub struct RegionCaps {
+    pub region: Vec<usize>,
+    pub cap: Vec<usize>,
+}
+
 /// Grows `seed` to `count` pairs by greedy error-driven placement.
 pub fn greedy_fill(
     seed: &[[usize; 2]],
@@ -66,8 +63,31 @@ pub fn greedy_fill(
     reference: &Reference,
     interp: Interpolation,
 ) -> Result<Vec<[usize; 2]>, PlanError> {
+    greedy_fill_capped(seed, count, reference, interp, None)
+}
+
+/// [`greedy_fill`] with optional region capacities (a full region takes no
+/// more samples; once every region with error left is full the caps are lifted).
+pub fn greedy_fill_capped(
+    seed: &[[usize; 2]],
+    count: usize,
+    reference: &Reference,
+    interp: Interpolation,
+    caps: Option<&RegionCaps>,
+) -> Result<Vec<[usize; 2]>, PlanError> {
     let n = reference.n;
     let mut set: BTreeSet<[usize; 2]> = seed.iter().copied().collect();
+    let mut load: Vec<usize> = match caps {
+        Some(c) => {
+            let mut l = vec![0; c.cap.len()];
+            for p in &set {
+                l[c.region[p[0] * n + p[1]]] += 1;
+            }
+            l
+        }
+        None => Vec::new(),
+    };
+    let mut capped = caps.is_some();
     let count = count.min(n * n);
     let batch = (count / 20).max(1);
     while set.len() < count {
@@ -86,6 +106,13 @@ pub fn greedy_fill(
             if set.contains(&p) || blocked.contains(&p) {
                 continue;
             }
+            if let (true, Some(c)) = (capped, caps) {
+                let r = c.region[t];
+                if load[r] >= c.cap[r] {
+                    continue;
+                }
+                load[r] += 1;
+            }
             set.insert(p);
             added += 1;
             for dl in -1i64..=1 {
@@ -99,6 +126,10 @@ pub fn greedy_fill(
             if added == want {
                 break;
             }
+        }
+        if added == 0 && capped {
+            capped = false; // every region with error left is full: lift the caps
+            continue;
         }
         if added == 0 {
             // Every remaining error position is next to one just added: take them in order.

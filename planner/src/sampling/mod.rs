@@ -85,6 +85,14 @@ pub struct PlannerConfig {
     pub lattice_fraction: f64,
     /// Border samples.
     pub border: usize,
+    /// Hybrid: no elevation-pair block takes more than this many times its
+    /// uniform share of the budget (0 = no cap).
+    pub max_block_density: f64,
+    /// Hybrid without a target: the paper's count, clamped to this share of
+    /// all pairs at least (below it the reconstruction degrades everywhere) …
+    pub min_fraction: f64,
+    /// … and at most this share (beyond it a lattice is as good).
+    pub max_fraction: f64,
 }
 
 impl Default for PlannerConfig {
@@ -98,6 +106,9 @@ impl Default for PlannerConfig {
             interpolation: Interpolation::CUBIC,
             lattice_fraction: 0.5,
             border: 40,
+            max_block_density: 1.5,
+            min_fraction: 0.12,
+            max_fraction: 0.30,
         }
     }
 }
@@ -137,10 +148,7 @@ struct Candidate {
 }
 
 fn au_direction(grid_thetas: &[f64], n_az: usize, au: usize) -> Direction {
-    Direction::new(
-        grid_thetas[au / n_az],
-        360.0 * (au % n_az) as f64 / n_az as f64,
-    )
+    Direction::new(grid_thetas[au / n_az], 360.0 * (au % n_az) as f64 / n_az as f64)
 }
 
 /// Steps 4 (candidates) of the paper for every elevation-pair block.
@@ -175,38 +183,30 @@ fn all_candidates(slices: &SliceSet, approx: &ApproxAbrdf) -> Vec<Candidate> {
 }
 
 /// Step 5: sequential τ1/τ2 filtering with thresholds scaled by `scale`.
-fn filter(
-    cands: &[Candidate],
-    approx: &ApproxAbrdf,
-    cfg: &PlannerConfig,
-    scale: f64,
-) -> Vec<(usize, usize)> {
+fn filter(cands: &[Candidate], approx: &ApproxAbrdf, cfg: &PlannerConfig, scale: f64) -> Vec<(usize, usize)> {
     let grid = &approx.grid;
-    let (lo, hi) = approx
-        .au
-        .values
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(l, h), &x| (l.min(x), h.max(x)));
-    let to255 = if hi > lo { 255.0 / (hi - lo) } else { 0.0 };
+    let display = display_scale(&approx.au.values);
     let units: Vec<[f64; 3]> = (0..grid.len())
         .map(|i| au_direction(&grid.thetas, grid.n_az, i).unit_vector())
         .collect();
-    let angle = |a: usize, b: usize| {
-        let (u, v) = (units[a], units[b]);
-        (u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
-            .clamp(-1.0, 1.0)
-            .acos()
-            .to_degrees()
-    };
+    // Angles between all AU directions, once (the filter asks O(candidates²) times).
+    let na = grid.len();
+    let table: Vec<f64> = (0..na * na)
+        .map(|k| {
+            let (u, v) = (units[k / na], units[k % na]);
+            (u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees()
+        })
+        .collect();
+    let angle = |a: usize, b: usize| table[a * na + b];
     let mut selected: Vec<&Candidate> = Vec::new();
     for c in cands {
-        let (t1, t2) = (
-            cfg.tau1_deg * scale * c.modulation,
-            cfg.tau2 * scale * c.modulation,
-        );
+        let (t1, t2) = (cfg.tau1_deg * scale * c.modulation, cfg.tau2 * scale * c.modulation);
         let redundant = selected.iter().any(|s| {
             let dist = angle(c.au.0, s.au.0).max(angle(c.au.1, s.au.1));
-            dist < t1 && (c.value - s.value).abs() * to255 < t2
+            dist < t1 && (display(c.value) - display(s.value)).abs() < t2
         });
         if !redundant {
             selected.push(c);
@@ -215,13 +215,32 @@ fn filter(
     selected.iter().map(|c| c.au).collect()
 }
 
+/// The 0–255 scale τ2 is measured on, as in the paper's 8-bit images:
+/// values exposed so that the 99.5th percentile maps to 0.92 (the shared
+/// data's rule), clipped to [0, 1] and sRGB-encoded, × 255. HDR and 8-bit
+/// data are thereby treated alike, relative to the material's range.
+pub fn display_scale(values: &[f64]) -> impl Fn(f64) -> f64 {
+    let mut v: Vec<f64> = values.to_vec();
+    let p = if v.is_empty() {
+        1.0
+    } else {
+        let k = ((v.len() as f64 * 0.995) as usize).min(v.len() - 1);
+        *v.select_nth_unstable_by(k, f64::total_cmp).1
+    };
+    let exposure = if p > 0.0 { 0.92 / p } else { 1.0 };
+    move |x: f64| {
+        let l = (x * exposure).clamp(0.0, 1.0);
+        let e = if l <= 0.0031308 {
+            12.92 * l
+        } else {
+            1.055 * l.powf(1.0 / 2.4) - 0.055
+        };
+        255.0 * e
+    }
+}
+
 /// Step 6: snap AU pairs to HU, de-duplicate, add the border.
-fn snap_union(
-    au_pairs: &[(usize, usize)],
-    approx: &ApproxAbrdf,
-    n: usize,
-    border: &[[usize; 2]],
-) -> Vec<[usize; 2]> {
+fn snap_union(au_pairs: &[(usize, usize)], approx: &ApproxAbrdf, n: usize, border: &[[usize; 2]]) -> Vec<[usize; 2]> {
     let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
     for &(a, b) in au_pairs {
         set.insert([approx.grid.snap_to_hu(a), approx.grid.snap_to_hu(b)]);
@@ -230,16 +249,40 @@ fn snap_union(
     set.into_iter().collect()
 }
 
+/// Capacities of the elevation-pair blocks of the HU image: at most
+/// `density` × the budget's uniform share of each block (its area share).
+fn block_caps(layout: &Layout, budget: usize, density: f64) -> Option<greedy::RegionCaps> {
+    let rings = layout.rings.as_ref()?;
+    if !density.is_finite() || density <= 0.0 {
+        return None;
+    }
+    let n = layout.len();
+    let ring_of: Vec<usize> = (0..n)
+        .map(|i| {
+            rings
+                .iter()
+                .position(|r| r.indices().contains(&i))
+                .expect("rings cover the layout")
+        })
+        .collect();
+    let nr = rings.len();
+    let region: Vec<usize> = (0..n * n).map(|t| ring_of[t / n] * nr + ring_of[t % n]).collect();
+    let cap = (0..nr * nr)
+        .map(|b| {
+            let area = (rings[b / nr].len * rings[b % nr].len) as f64;
+            ((density * budget as f64 * area / (n * n) as f64).ceil() as usize).max(1)
+        })
+        .collect();
+    Some(greedy::RegionCaps { region, cap })
+}
+
 /// A regular k×k lattice on the HU image with about `count` points.
 pub fn lattice(n: usize, count: usize) -> Vec<[usize; 2]> {
     let k = ((count as f64).sqrt().round() as usize).clamp(2, n);
     let axis: Vec<usize> = (0..k)
         .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
         .collect();
-    let mut out: Vec<[usize; 2]> = axis
-        .iter()
-        .flat_map(|&l| axis.iter().map(move |&v| [l, v]))
-        .collect();
+    let mut out: Vec<[usize; 2]> = axis.iter().flat_map(|&l| axis.iter().map(move |&v| [l, v])).collect();
     out.sort_unstable();
     out.dedup();
     out
@@ -248,6 +291,7 @@ pub fn lattice(n: usize, count: usize) -> Vec<[usize; 2]> {
 /// Plans from measured (or cut) slices.
 pub fn plan_from_slices(
     slices: &SliceSet,
+    spread: Option<&SliceSet>,
     layout: &Layout,
     cfg: &PlannerConfig,
 ) -> Result<(SamplingPlan, PlanReport), PlanError> {
@@ -255,9 +299,7 @@ pub fn plan_from_slices(
     let mut report = PlanReport::default();
     let mut clock = Instant::now();
     let mut lap = |report: &mut PlanReport, name: &str| {
-        report
-            .timings
-            .push((name.to_string(), clock.elapsed().as_secs_f64()));
+        report.timings.push((name.to_string(), clock.elapsed().as_secs_f64()));
         clock = Instant::now();
     };
     let approx = approximate(slices, layout)?;
@@ -269,8 +311,7 @@ pub fn plan_from_slices(
     let mandatory: BTreeSet<[usize; 2]> = border.iter().copied().collect();
 
     // Threshold scale: 1, or searched so that the paper's plan has about the target count.
-    let count_at =
-        |scale: f64| snap_union(&filter(&cands, &approx, cfg, scale), &approx, n, &border).len();
+    let count_at = |scale: f64| snap_union(&filter(&cands, &approx, cfg, scale), &approx, n, &border).len();
     let mut scale = 1.0;
     if let (Method::Paper, Some(target)) = (cfg.method, cfg.target_samples) {
         let (mut lo, mut hi) = (1.0f64 / 64.0, 64.0f64);
@@ -313,9 +354,14 @@ pub fn plan_from_slices(
             r.pairs
         }
         Method::Hybrid => {
+            let all = (n * n) as f64;
             let budget = cfg
                 .target_samples
-                .unwrap_or(union.len())
+                .unwrap_or_else(|| {
+                    let lo = (cfg.min_fraction * all).round() as usize;
+                    let hi = ((cfg.max_fraction * all).round() as usize).max(lo);
+                    union.len().clamp(lo, hi)
+                })
                 .clamp(border.len().max(3), n * n);
             let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
             let hood = specular::specular_neighbourhoods(layout, &narrow);
@@ -324,37 +370,43 @@ pub fn plan_from_slices(
             } else {
                 // Too many to afford the neighbourhoods: the specular pairs alone.
                 let lines = specular::specular_lines(layout);
-                seed.extend(
-                    narrow
-                        .iter()
-                        .flat_map(|&r| lines[r].iter().map(|&(l, v)| [l, v])),
-                );
+                seed.extend(narrow.iter().flat_map(|&r| lines[r].iter().map(|&(l, v)| [l, v])));
             }
-            let lattice_count =
-                ((budget as f64 * cfg.lattice_fraction) as usize).saturating_sub(seed.len());
+            let lattice_count = ((budget as f64 * cfg.lattice_fraction) as usize).saturating_sub(seed.len());
             if lattice_count > 0 {
                 seed.extend(lattice(n, lattice_count));
             }
             let seed: Vec<[usize; 2]> = seed.into_iter().take(budget.max(border.len())).collect();
-            lap(
-                &mut report,
-                "hybrid seed (border, specular neighbourhoods, lattice)",
-            );
+            lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
+            // The greedy target: the approximate mean ABRDF, and — when the slices
+            // came with their per-point spread over pixels — the approximate spread,
+            // so that samples also go where pixels disagree with their mean.
+            let values: Vec<f64> = match spread {
+                Some(sp) => {
+                    let approx_spread = approximate(sp, layout)?;
+                    approx
+                        .hu
+                        .values
+                        .iter()
+                        .zip(&approx_spread.hu.values)
+                        .flat_map(|(&m, &d)| [m, d])
+                        .collect()
+                }
+                None => approx.hu.values.clone(),
+            };
             let reference = greedy::Reference {
                 n,
-                ch: 1,
-                values: &approx.hu.values,
+                ch: if spread.is_some() { 2 } else { 1 },
+                values: &values,
             };
-            let pairs = greedy::greedy_fill(&seed, budget, &reference, cfg.interpolation)?;
+            let caps = block_caps(layout, budget, cfg.max_block_density);
+            let pairs = greedy::greedy_fill_capped(&seed, budget, &reference, cfg.interpolation, caps.as_ref())?;
             lap(&mut report, "greedy placement on the approximate ABRDF");
             pairs
         }
     };
     report.pairs = pairs.len();
-    let mandatory: Vec<[usize; 2]> = border
-        .into_iter()
-        .filter(|b| pairs.binary_search(b).is_ok())
-        .collect();
+    let mandatory: Vec<[usize; 2]> = border.into_iter().filter(|b| pairs.binary_search(b).is_ok()).collect();
     let plan = SamplingPlan {
         layout: LayoutSpec::of(layout),
         pairs,
@@ -370,6 +422,10 @@ pub fn plan_from_slices(
             "target_samples": cfg.target_samples,
             "interpolation": cfg.interpolation.to_string(),
             "lattice_fraction": cfg.lattice_fraction,
+            "max_block_density": cfg.max_block_density,
+            "min_fraction": cfg.min_fraction,
+            "max_fraction": cfg.max_fraction,
+            "paper_count": union.len(),
             "contrast_modulation": "clamp(sqrt(c_max / c), 1, 4)",
             "narrow_fwhm_deg": specular::NARROW_FWHM_DEG,
             "ring_peak_fwhm_deg": report.ring_peaks.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),

@@ -50,23 +50,14 @@ impl<'a> ErrorField<'a> {
 
     fn value_at(&self, l: usize, v: usize) -> f64 {
         let q = Point2::new(v as f64, l as f64);
-        self.tri
-            .barycentric()
-            .interpolate(|s| s.data().value, q)
-            .unwrap_or(0.0)
+        self.tri.barycentric().interpolate(|s| s.data().value, q).unwrap_or(0.0)
     }
 
     fn recompute(&mut self, bbox: (f64, f64, f64, f64)) {
         let (n_l, n_v) = (self.target.n_light, self.target.n_view);
         let (x0, x1, y0, y1) = bbox;
-        let (v0, v1) = (
-            x0.floor().max(0.0) as usize,
-            (x1.ceil() as usize).min(n_v - 1),
-        );
-        let (l0, l1) = (
-            y0.floor().max(0.0) as usize,
-            (y1.ceil() as usize).min(n_l - 1),
-        );
+        let (v0, v1) = (x0.floor().max(0.0) as usize, (x1.ceil() as usize).min(n_v - 1));
+        let (l0, l1) = (y0.floor().max(0.0) as usize, (y1.ceil() as usize).min(n_l - 1));
         for l in l0..=l1 {
             for v in v0..=v1 {
                 let t = l * n_v + v;
@@ -148,12 +139,7 @@ fn field<'a>(pairs: &[[usize; 2]], target: &'a AbrdfImage) -> Result<ErrorField<
         err: vec![0.0; n],
         total: 0.0,
     };
-    f.recompute((
-        0.0,
-        (target.n_view - 1) as f64,
-        0.0,
-        (target.n_light - 1) as f64,
-    ));
+    f.recompute((0.0, (target.n_view - 1) as f64, 0.0, (target.n_light - 1) as f64));
     Ok(f)
 }
 
@@ -190,8 +176,7 @@ pub fn robinson_ren(
             );
             let mm = m.min(order.len());
             if mm > 0 {
-                order
-                    .select_nth_unstable_by(mm - 1, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                order.select_nth_unstable_by(mm - 1, |a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
                 order[..mm].sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
             }
             let mut best = (e_orig, orig);
@@ -265,9 +250,6 @@ mod tests {
             assert!(r.pairs.contains(b), "mandatory samples stay");
         }
         // A fresh evaluation agrees with the incremental bookkeeping.
-        assert!(
-            (linear_error(&r.pairs, &target).unwrap() - r.error_after).abs()
-                < 1e-9 * r.error_before
-        );
+        assert!((linear_error(&r.pairs, &target).unwrap() - r.error_after).abs() < 1e-9 * r.error_before);
     }
 }

@@ -171,10 +171,7 @@ impl<'a> RingSampler<'a> {
             .as_ref()
             .and_then(|r| r.iter().find(|r| (r.theta_deg - theta).abs() < 1e-6))
             .expect("checked in new");
-        let az: Vec<f64> = ring
-            .indices()
-            .map(|i| self.layout.directions[i].phi_deg)
-            .collect();
+        let az: Vec<f64> = ring.indices().map(|i| self.layout.directions[i].phi_deg).collect();
         let n = az.len();
         if n == 1 {
             return [(ring.start, 1.0), (ring.start, 0.0)];
@@ -212,20 +209,11 @@ mod tests {
     fn there_are_192_slice_directions_sharing_the_crossings() {
         let d = slice_directions();
         assert_eq!(d.len(), 192);
-        let axial0 = d
-            .iter()
-            .find(|x| x.kind == SliceKind::Axial && x.k == 0)
-            .unwrap();
-        let diag0 = d
-            .iter()
-            .find(|x| x.kind == SliceKind::Diagonal && x.k == 0)
-            .unwrap();
+        let axial0 = d.iter().find(|x| x.kind == SliceKind::Axial && x.k == 0).unwrap();
+        let diag0 = d.iter().find(|x| x.kind == SliceKind::Diagonal && x.k == 0).unwrap();
         assert_eq!((axial0.phi_i, axial0.phi_v), (0.0, 180.0));
         assert_eq!((diag0.phi_i, diag0.phi_v), (0.0, 180.0));
-        let diag3 = d
-            .iter()
-            .find(|x| x.kind == SliceKind::Diagonal && x.k == 3)
-            .unwrap();
+        let diag3 = d.iter().find(|x| x.kind == SliceKind::Diagonal && x.k == 3).unwrap();
         assert_eq!((diag3.phi_i, diag3.phi_v), (45.0, 135.0));
     }
 
@@ -248,10 +236,7 @@ mod tests {
             let (dlo, dhi) = s.diagonal[e]
                 .iter()
                 .fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-            assert!(
-                dhi - dlo > 0.5,
-                "the diagonal slice sees the azimuth difference"
-            );
+            assert!(dhi - dlo > 0.5, "the diagonal slice sees the azimuth difference");
         }
     }
 
@@ -260,10 +245,7 @@ mod tests {
         let mut v = vec![1.0; 192];
         v[30] = f64::NAN;
         let e = SliceSet::from_values(&v).unwrap_err().to_string();
-        assert!(
-            e.contains("diagonal slice at (θi 30°, θv 30°), step 6"),
-            "{e}"
-        );
+        assert!(e.contains("diagonal slice at (θi 30°, θv 30°), step 6"), "{e}");
         v[30] = -1.0;
         assert!(SliceSet::from_values(&v).is_err());
         assert!(SliceSet::from_values(&v[..10]).is_err());

@@ -130,11 +130,7 @@ pub struct VirtualSample {
 /// gets the periodic linear interpolation (in φi) of the two nearest
 /// measured specular pairs of the line. Lines with fewer than two
 /// measured pairs add nothing.
-pub fn virtual_specular_samples(
-    layout: &Layout,
-    pairs: &[(usize, usize)],
-    rings: &[usize],
-) -> Vec<VirtualSample> {
+pub fn virtual_specular_samples(layout: &Layout, pairs: &[(usize, usize)], rings: &[usize]) -> Vec<VirtualSample> {
     let index: std::collections::HashMap<(usize, usize), usize> =
         pairs.iter().enumerate().map(|(i, &p)| (p, i)).collect();
     let lines = specular_lines(layout);
@@ -184,10 +180,7 @@ mod tests {
         let (w, distinct) = peak_width_deg(&peak(0.8));
         assert!(w < NARROW_FWHM_DEG && distinct, "{w}");
         let (w, _) = peak_width_deg(&peak(4.0));
-        assert!(
-            w > 100.0 && w < 160.0,
-            "FWHM of σ = 4 steps ≈ 2.355 × 60° = 141°: {w}"
-        );
+        assert!(w > 100.0 && w < 160.0, "FWHM of σ = 4 steps ≈ 2.355 × 60° = 141°: {w}");
         let (w, distinct) = peak_width_deg(&[1.0; STEPS]);
         assert!(!distinct && w == 360.0);
     }
@@ -204,9 +197,7 @@ mod tests {
                 assert_eq!(da.theta_deg, db.theta_deg);
                 assert!(
                     da.theta_deg == 0.0
-                        || (crate::layout::azimuth_difference_deg(da.phi_deg, db.phi_deg) - 180.0)
-                            .abs()
-                            < 1e-9
+                        || (crate::layout::azimuth_difference_deg(da.phi_deg, db.phi_deg) - 180.0).abs() < 1e-9
                 );
             }
         }
@@ -224,10 +215,7 @@ mod tests {
         let at2 = v.iter().find(|s| s.pair == line[2]).unwrap();
         assert_eq!(at2.weights, vec![(0, 0.5), (1, 0.5)]);
         let at10 = v.iter().find(|s| s.pair == line[10]).unwrap();
-        assert_eq!(
-            at10.weights[0].0, 1,
-            "after line[4], periodically before line[0]"
-        );
+        assert_eq!(at10.weights[0].0, 1, "after line[4], periodically before line[0]");
         assert!(virtual_specular_samples(&l, &[line[0]], &[5]).is_empty());
     }
 }

@@ -1,0 +1,96 @@
+//! Judging a plan on a full BTF (simulated measurement): per-pixel RMSE of
+//! reconstructing every pixel from the planned pairs, between a floor (a
+//! regular lattice of the same size) and a ceiling (greedy placement that
+//! knows the true mean ABRDF), with the same interpolator.
+
+use anyhow::Result;
+use btfio::Rect;
+use planner::sampling::greedy::{greedy_fill, Reference};
+use planner::sampling::lattice;
+use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
+use serde::Serialize;
+
+use crate::full_btf::{compare, BtfError, FullBtf, DEFAULT_MEMORY_LIMIT};
+
+/// Reconstructs every pixel of `truth` from the plan's pairs (with the
+/// plan's specular pre-interpolation).
+pub fn reconstruct_from_truth(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation) -> Result<FullBtf> {
+    let n = truth.layout.len();
+    let pairs = plan.pair_tuples();
+    let virtuals = plan.virtual_samples(&truth.layout);
+    let op = InterpolationOperator::for_hu_grid_with_virtual(n, n, &pairs, &virtuals, interp, OutsideHull::Error)?
+        .with_clamp(ValueClamp::SampleRange);
+    let rect = Rect::full(truth.width, truth.height);
+    let samples = truth.tile_samples(&pairs, rect);
+    let mut values = vec![0.0f32; rect.pixels() * n * n * 3];
+    op.apply_tile(&samples.data, 3, &mut values)?;
+    let mut out = FullBtf::zeros(truth.layout.clone(), truth.width, truth.height, DEFAULT_MEMORY_LIMIT)?;
+    out.scatter_tile(rect, &values);
+    Ok(out)
+}
+
+pub fn plan_error(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation) -> Result<BtfError> {
+    let rec = reconstruct_from_truth(truth, plan, interp)?;
+    compare(truth, &rec, &plan.pair_tuples())
+}
+
+/// The ceiling plan: border + a coarse lattice (a quarter of the budget),
+/// then greedy placement against the true mean ABRDF (RGB).
+pub fn ceiling_plan(truth: &FullBtf, count: usize, interp: Interpolation) -> Result<SamplingPlan> {
+    let layout: &Layout = &truth.layout;
+    let n = layout.len();
+    let mut seed = planner::plan::border_samples(n, n, 40);
+    seed.extend(lattice(n, count / 4));
+    seed.sort_unstable();
+    seed.dedup();
+    let mean = truth.mean_abrdf();
+    let reference = Reference {
+        n,
+        ch: 3,
+        values: &mean,
+    };
+    let pairs = greedy_fill(&seed, count, &reference, interp)?;
+    let mut plan = SamplingPlan::all_pairs(layout);
+    plan.pairs = pairs;
+    plan.mandatory.retain(|m| plan.pairs.binary_search(m).is_ok());
+    plan.parameters = serde_json::json!({"strategy": "ceiling (greedy on the true mean ABRDF)"});
+    Ok(plan)
+}
+
+/// Floor, ceiling and plan for one interpolation.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlanQuality {
+    pub interpolation: String,
+    pub samples: usize,
+    pub floor_rmse: f64,
+    pub ceiling_rmse: f64,
+    pub plan_rmse: f64,
+    /// 20 log10(floor / ceiling).
+    pub ceiling_gain_db: f64,
+    /// 20 log10(floor / plan).
+    pub plan_gain_db: f64,
+    /// plan gain / ceiling gain.
+    pub share_of_ceiling: f64,
+}
+
+pub fn plan_quality(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation) -> Result<PlanQuality> {
+    let count = plan.pairs.len();
+    let floor = plan_error(truth, &SamplingPlan::uniform(&truth.layout, count), interp)?.rmse;
+    let ceiling = plan_error(truth, &ceiling_plan(truth, count, interp)?, interp)?.rmse;
+    let ours = plan_error(truth, plan, interp)?.rmse;
+    let db = |x: f64| 20.0 * (floor / x).log10();
+    Ok(PlanQuality {
+        interpolation: interp.to_string(),
+        samples: count,
+        floor_rmse: floor,
+        ceiling_rmse: ceiling,
+        plan_rmse: ours,
+        ceiling_gain_db: db(ceiling),
+        plan_gain_db: db(ours),
+        share_of_ceiling: if db(ceiling) > 0.0 {
+            db(ours) / db(ceiling)
+        } else {
+            f64::NAN
+        },
+    })
+}
