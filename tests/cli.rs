@@ -152,7 +152,7 @@ fn bad_options_and_plans_are_clear_errors() {
     let input = dir.path().join("in.zip");
     ok(&["synth", "--size", "4", "--output", p(&input)]);
     let plan = dir.path().join("plan.json");
-    ok(&["plan", "--samples", "800", "-o", p(&plan)]);
+    ok(&["plan", "--strategy", "uniform", "--samples", "800", "-o", p(&plan)]);
     let out = dir.path().join("out");
     let e = fails(&[
         "reconstruct",

@@ -71,6 +71,19 @@ pub fn profile_candidates(p: &[f64; STEPS]) -> Vec<usize> {
     out
 }
 
+/// [`profile_candidates`], or every fourth step (60°) when the profile
+/// has none (a flat axial slice of an isotropic material, say): the other
+/// slice's structure must still be sampled around the circle, and with no
+/// candidates on one slice the combinations would be empty.
+pub fn profile_candidates_or_even(p: &[f64; STEPS]) -> Vec<usize> {
+    let c = profile_candidates(p);
+    if c.is_empty() {
+        (0..STEPS).step_by(4).collect()
+    } else {
+        c
+    }
+}
+
 /// Block positions (a, b) combining axial candidate u with diagonal
 /// candidate k: the point at u along the axial line, offset across it as
 /// far as diagonal step k is from its crossing.

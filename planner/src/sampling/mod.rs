@@ -164,8 +164,8 @@ fn all_candidates(slices: &SliceSet, approx: &ApproxAbrdf) -> Vec<Candidate> {
     for r in 0..nr {
         for q in 0..nr {
             let (a, d) = slices_at(slices, grid.thetas[r], grid.thetas[q]);
-            let ca = candidates::profile_candidates(&a);
-            let cd = candidates::profile_candidates(&d);
+            let ca = candidates::profile_candidates_or_even(&a);
+            let cd = candidates::profile_candidates_or_even(&d);
             let m = contrast_modulation(contrasts[r * nr + q], cmax);
             for (ia, ib) in candidates::block_candidates(&ca, &cd) {
                 let au = (r * grid.n_az + ia, q * grid.n_az + ib);
@@ -302,6 +302,7 @@ pub fn plan_from_slices(
         report.timings.push((name.to_string(), clock.elapsed().as_secs_f64()));
         clock = Instant::now();
     };
+    slices::check_slice_rings(layout)?;
     let approx = approximate(slices, layout)?;
     lap(&mut report, "slice interpolation + product model");
     let cands = all_candidates(slices, &approx);

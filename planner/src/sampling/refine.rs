@@ -153,8 +153,12 @@ pub fn robinson_ren(
     let mut f = field(pairs, target)?;
     let error_before = f.total;
     let mut current: Vec<[usize; 2]> = pairs.to_vec();
-    let mut taken: BTreeSet<[usize; 2]> = pairs.iter().copied().collect();
     let n_v = target.n_view;
+    // Which HU positions hold a sample (a bitmap: asked for every position, every sample).
+    let mut taken = vec![false; target.values.len()];
+    for p in pairs {
+        taken[p[0] * n_v + p[1]] = true;
+    }
     let mut moved = 0;
     let mut order: Vec<(f64, usize)> = Vec::with_capacity(target.values.len());
     if m > 0 && pairs.len() > 3 {
@@ -165,13 +169,13 @@ pub fn robinson_ren(
             }
             let e_orig = f.total;
             f.remove(orig);
-            taken.remove(&orig);
+            taken[orig[0] * n_v + orig[1]] = false;
             order.clear();
             order.extend(
                 f.err
                     .iter()
                     .enumerate()
-                    .filter(|&(t, &e)| e > 0.0 && !taken.contains(&[t / n_v, t % n_v]))
+                    .filter(|&(t, &e)| e > 0.0 && !taken[t])
                     .map(|(t, &e)| (e, t)),
             );
             let mm = m.min(order.len());
@@ -189,7 +193,7 @@ pub fn robinson_ren(
                 f.remove(cand);
             }
             f.insert(best.1)?;
-            taken.insert(best.1);
+            taken[best.1[0] * n_v + best.1[1]] = true;
             if best.1 != orig {
                 moved += 1;
                 current[k] = best.1;

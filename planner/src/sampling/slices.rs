@@ -137,6 +137,12 @@ impl SliceSet {
     }
 }
 
+/// Errors unless the layout has elevation rings at 30° and 75°, where the
+/// slices are measured.
+pub fn check_slice_rings(layout: &Layout) -> Result<(), PlanError> {
+    RingSampler::new(layout).map(|_| ())
+}
+
 /// Periodic linear interpolation of an HU image at ring directions.
 struct RingSampler<'a> {
     layout: &'a Layout,
