@@ -203,9 +203,12 @@ pub struct DemoArgs {
     pub workdir: PathBuf,
     #[command(flatten)]
     pub material: MaterialArgs,
-    /// Pairs in the plan.
-    #[arg(long, default_value_t = 1500)]
-    pub samples: usize,
+    /// How to plan: hybrid (default), paper or uniform.
+    #[arg(long, value_enum, default_value_t = Strategy::Hybrid)]
+    pub strategy: Strategy,
+    /// Pairs in the plan (default: as many as the planner finds the material needs; 1500 for uniform).
+    #[arg(long)]
+    pub samples: Option<usize>,
     #[command(flatten)]
     pub interp: InterpolationArgs,
     /// Print the summary as one JSON line.

@@ -44,8 +44,12 @@ fn demo_runs_end_to_end_and_reports_json() {
     let last = out.lines().last().unwrap();
     let v: serde_json::Value = serde_json::from_str(last).unwrap();
     assert_eq!(v["pairs"], 6561);
-    let samples = v["samples"].as_u64().unwrap();
-    assert!((1400..1600).contains(&samples), "{samples}");
+    let samples = v["samples"].as_u64().unwrap() as f64;
+    assert!((0.12..=0.30).contains(&(samples / 6561.0)), "{samples}");
+    assert!(
+        v["gain_over_lattice_db"].as_f64().unwrap() > 0.0,
+        "the plan beats a lattice of its size: {v}"
+    );
     let psnr = v["error"]["psnr_db"].as_f64().unwrap();
     assert!(psnr.is_finite() && psnr > 10.0, "{v}");
     assert!(v["timing"]["pixels_per_s"].as_f64().unwrap() > 0.0);
@@ -198,4 +202,107 @@ fn info_describes_the_shared_archives() {
     assert_eq!(v["directions"], 81);
     assert_eq!(v["width"], 32);
     assert_eq!(v["images"], 6561);
+}
+
+#[test]
+fn plans_from_a_measured_slice_archive() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let listed: serde_json::Value = serde_json::from_str(&ok(&["slice-directions", "--format", "json"])).unwrap();
+    let listed = listed.as_array().unwrap();
+    assert_eq!(listed.len(), 192);
+    // Measure the slices of the synthetic material: one image per distinct direction pair.
+    let layout = btfio::slices::slice_layout();
+    let s = btfio::synth::SyntheticBtf::new(
+        btfio::synth::SynthParams {
+            size: 6,
+            ..Default::default()
+        },
+        layout.clone(),
+    );
+    let write = |path: &Path, skip: Option<&str>| {
+        let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+        let mut seen = std::collections::BTreeSet::new();
+        for d in listed {
+            let name = d["image_name"].as_str().unwrap().to_string();
+            if !seen.insert(name.clone()) || Some(name.as_str()) == skip {
+                continue;
+            }
+            let f = |k: &str| d[k].as_f64().unwrap();
+            let l = layout.find(f("theta_i"), f("phi_i")).unwrap();
+            let v = layout.find(f("theta_v"), f("phi_v")).unwrap();
+            z.start_file(format!("{name}.exr"), zip::write::SimpleFileOptions::default())
+                .unwrap();
+            z.write_all(&btfio::codec::encode_exr_half(&s.image(l, v)).unwrap().0)
+                .unwrap();
+        }
+        assert_eq!(seen.len(), 184, "axial and diagonal share their crossings");
+        z.finish().unwrap();
+    };
+    let slices = dir.path().join("slices.zip");
+    write(&slices, None);
+    let plan_path = dir.path().join("plan.json");
+    let out = ok(&["plan", "--slices", p(&slices), "-o", p(&plan_path)]);
+    assert!(out.contains("of 6561 pairs"), "{out}");
+    let plan = SamplingPlan::from_json(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+    let share = plan.pairs.len() as f64 / 6561.0;
+    assert!((0.12..=0.30).contains(&share), "{share}");
+    // A missing slice image is named.
+    let broken = dir.path().join("broken.zip");
+    write(&broken, Some("tl075 pl045 tv030 pv225"));
+    let e = fails(&["plan", "--slices", p(&broken), "-o", p(&plan_path)]);
+    assert!(
+        e.contains("missing image") && e.contains("tl075 pl045 tv030 pv225"),
+        "{e}"
+    );
+}
+
+#[test]
+fn reconstruct_applies_the_plans_specular_preinterpolation() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.zip");
+    ok(&["synth", "--size", "4", "--output", p(&input)]);
+    let plan_path = dir.path().join("plan.json");
+    ok(&[
+        "plan",
+        "--input",
+        p(&input),
+        "-o",
+        p(&plan_path),
+        "--target-samples",
+        "900",
+    ]);
+    let mut plan = SamplingPlan::from_json(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+    // Measure only one specular pair in two of the 75° ring so that pre-interpolation has work.
+    let line: Vec<[usize; 2]> = (0..24).map(|j| [57 + j, 57 + (j + 12) % 24]).collect();
+    plan.pairs
+        .retain(|pr| !line.contains(pr) || *pr == line[0] || *pr == line[12]);
+    plan.specular_preinterpolation = true;
+    plan.specular_rings = vec![5];
+    std::fs::write(&plan_path, plan.to_json()).unwrap();
+    let out = dir.path().join("out");
+    ok(&[
+        "reconstruct",
+        "-i",
+        p(&input),
+        "-p",
+        p(&plan_path),
+        "-o",
+        p(&out),
+        "--interpolation",
+        "linear",
+    ]);
+    // Halfway between two measured specular pairs the value is their average (per pixel, per channel).
+    let a = BtfArchive::open(&input, None).unwrap();
+    let b = BtfArchive::open(&out, None).unwrap();
+    let (x0, x12) = (a.read_image(57, 69).unwrap(), a.read_image(69, 57).unwrap());
+    let got = b.read_image(63, 75).unwrap(); // line[6] = (57 + 6, 57 + 18)
+    for i in 0..got.data.len() {
+        let want = 0.5 * (x0.data[i] + x12.data[i]);
+        assert!(
+            (got.data[i] - want).abs() <= 2e-3 * want.abs() + 1e-6,
+            "value {i}: {} vs {want}",
+            got.data[i]
+        );
+    }
 }

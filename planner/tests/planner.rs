@@ -108,7 +108,11 @@ fn paper_refinement_never_increases_the_error_against_the_approximation() {
         ..PlannerConfig::default()
     };
     let (plan, report) = plan_from_slices(&s, None, &Layout::ubo2003(), &cfg).unwrap();
-    assert!(report.threshold_scale < 1.0 || plan.pairs.len() >= 1500 - 150, "{}", plan.pairs.len());
+    assert!(
+        report.threshold_scale < 1.0 || plan.pairs.len() >= 1500 - 150,
+        "{}",
+        plan.pairs.len()
+    );
 }
 
 #[test]
@@ -121,6 +125,8 @@ fn another_ring_layout_with_30_and_75_degree_rings_is_planned() {
         assert!(plan.pairs.iter().all(|p| p[0] < 43 && p[1] < 43));
     }
     let no75 = Layout::from_ring_spec("no75", &[(0.0, 1), (30.0, 12), (60.0, 16)]).unwrap();
-    let e = plan_from_slices(&s, None, &no75, &PlannerConfig::default()).unwrap_err().to_string();
+    let e = plan_from_slices(&s, None, &no75, &PlannerConfig::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("75"), "{e}");
 }

@@ -1,13 +1,14 @@
 //! `btf demo`: the whole chain on the built-in material, end to end
-//! through the real archive reader and writer.
+//! through the real archive reader and writer: synthesise → cut slices →
+//! plan → reconstruct from the planned images only → compare.
 
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use btfio::{write_btf, ArchiveForm, BtfArchive};
-use planner::SamplingPlan;
+use planner::{plan_from_slices, Method, PlannerConfig, SamplingPlan};
 
-use crate::cli::DemoArgs;
+use crate::cli::{DemoArgs, Strategy};
 use crate::full_btf::{compare, FullBtf};
 use crate::reconstruct::reconstruct_archive;
 
@@ -23,19 +24,39 @@ pub fn run(args: DemoArgs) -> Result<()> {
     })?;
     let t_synth = t.elapsed().as_secs_f64();
     eprintln!(
-        "1/4 synthesised {}×{} px material → {}",
-        synth.size(),
+        "1/4 synthesised {0}×{0} px material → {1}",
         synth.size(),
         archive_path.display()
     );
 
-    let plan = SamplingPlan::uniform(&synth.layout, args.samples);
+    let t = Instant::now();
+    let plan = match args.strategy {
+        Strategy::Uniform | Strategy::All => SamplingPlan::uniform(&synth.layout, args.samples.unwrap_or(1500)),
+        Strategy::Hybrid | Strategy::Paper => {
+            // Simulated measurement: the slices are cut out of the synthetic BTF.
+            let (slices, spread) = super::plan::cut_slices(&truth)?;
+            let cfg = PlannerConfig {
+                method: if args.strategy == Strategy::Paper {
+                    Method::Paper
+                } else {
+                    Method::Hybrid
+                },
+                target_samples: args.samples,
+                interpolation: opts.interpolation,
+                ..PlannerConfig::default()
+            };
+            plan_from_slices(&slices, Some(&spread), &synth.layout, &cfg)?.0
+        }
+    };
+    let t_plan = t.elapsed().as_secs_f64();
     let plan_path = args.workdir.join("plan.json");
     std::fs::write(&plan_path, plan.to_json())?;
     eprintln!(
-        "2/4 planned {} of {} pairs → {}",
+        "2/4 planned {} of {} pairs from the slices ({:?}) in {:.2} s → {}",
         plan.pairs.len(),
         truth.n_pairs(),
+        args.strategy,
+        t_plan,
         plan_path.display()
     );
 
@@ -52,22 +73,31 @@ pub fn run(args: DemoArgs) -> Result<()> {
     )?;
     eprintln!("3/4 reconstructed with {} → {}", opts.interpolation, out_dir.display());
 
-    // Compare what was written (read back through the reader) with the truth.
+    // Compare what was written (read back through the reader) with the truth,
+    // and with a lattice of the same size as the reference a plan must beat.
     let written = FullBtf::load(&BtfArchive::open(&out_dir, None)?, opts.memory_limit)?;
     let e = compare(&truth, &written, &plan.pair_tuples())?;
-    eprintln!("4/4 compared with the synthetic truth");
+    let lattice = SamplingPlan::uniform(&synth.layout, plan.pairs.len());
+    let e_lattice = crate::evaluate::plan_error(&truth, &lattice, opts.interpolation)?;
+    let gain_db = 20.0 * (e_lattice.rmse / e.rmse).log10();
+    eprintln!("4/4 compared with the synthetic truth and with a lattice of the same size");
+    let px_s = timings.pixels as f64 / timings.interpolate_s.max(1e-9);
     let summary = serde_json::json!({
         "material": {"size": synth.size(), "seed": args.material.seed},
+        "strategy": format!("{:?}", args.strategy).to_lowercase(),
         "samples": plan.pairs.len(),
         "pairs": truth.n_pairs(),
         "interpolation": opts.interpolation.to_string(),
         "error": e,
+        "lattice_error": e_lattice,
+        "gain_over_lattice_db": gain_db,
         "timing": {
             "synthesise_s": t_synth,
+            "plan_s": t_plan,
             "reconstruct_s": t_rec,
             "operator_build_s": timings.operator_build_s,
             "interpolate_s": timings.interpolate_s,
-            "pixels_per_s": timings.pixels as f64 / timings.interpolate_s.max(1e-9),
+            "pixels_per_s": px_s,
         },
         "output": out_dir,
     });
@@ -76,6 +106,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     } else {
         println!(
             "demo: {} of {} pairs measured ({:.1} %), {} reconstruction: RMSE {:.5} (relative {:.4}), PSNR {:.2} dB; \
+             a lattice of the same size: RMSE {:.5} ({:+.2} dB for the plan); planned in {:.2} s, \
              {:.0} px/s, operator built in {:.3} s; output in {}",
             plan.pairs.len(),
             truth.n_pairs(),
@@ -84,7 +115,10 @@ pub fn run(args: DemoArgs) -> Result<()> {
             e.rmse,
             e.relative_rmse,
             e.psnr_db,
-            timings.pixels as f64 / timings.interpolate_s.max(1e-9),
+            e_lattice.rmse,
+            gain_db,
+            t_plan,
+            px_s,
             timings.operator_build_s,
             out_dir.display()
         );

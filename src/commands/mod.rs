@@ -3,7 +3,7 @@
 mod bench;
 mod demo;
 mod info;
-mod plan;
+pub mod plan;
 mod reconstruct;
 mod slice_directions;
 mod synth;

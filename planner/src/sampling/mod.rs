@@ -359,8 +359,8 @@ pub fn plan_from_slices(
             let budget = cfg
                 .target_samples
                 .unwrap_or_else(|| {
-                    let lo = (cfg.min_fraction * all).round() as usize;
-                    let hi = ((cfg.max_fraction * all).round() as usize).max(lo);
+                    let lo = (cfg.min_fraction * all).ceil() as usize;
+                    let hi = ((cfg.max_fraction * all).floor() as usize).max(lo);
                     union.len().clamp(lo, hi)
                 })
                 .clamp(border.len().max(3), n * n);

@@ -1,0 +1,68 @@
+//! Plans from slices cut out of the shared materials, judged by per-pixel
+//! RMSE between a lattice floor and a greedy ceiling (same count, same
+//! interpolator). Figures: docs/results/2026-12-14-planner.md.
+
+mod common;
+
+use btf::commands::plan::cut_slices;
+use btf::evaluate::plan_quality;
+use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfio::BtfArchive;
+use planner::{plan_from_slices, Interpolation, Method, PlannerConfig};
+
+fn load(name: &str) -> FullBtf {
+    FullBtf::load(
+        &BtfArchive::open(common::shared_file(name), None).unwrap(),
+        DEFAULT_MEMORY_LIMIT,
+    )
+    .unwrap()
+}
+
+fn plan(full: &FullBtf, method: Method) -> planner::SamplingPlan {
+    let (slices, spread) = cut_slices(full).unwrap();
+    let cfg = PlannerConfig {
+        method,
+        ..PlannerConfig::default()
+    };
+    plan_from_slices(&slices, Some(&spread), &full.layout, &cfg).unwrap().0
+}
+
+#[test]
+fn leather_hybrid_plan_beats_the_lattice_and_reaches_half_the_ceiling() {
+    let full = load("leather-dark-32.ubo2003.zip");
+    let p = plan(&full, Method::Hybrid);
+    let share = p.pairs.len() as f64 / 6561.0;
+    assert!((0.12..=0.30).contains(&share), "{share}");
+    for interp in [Interpolation::CUBIC, Interpolation::Linear] {
+        let q = plan_quality(&full, &p, interp).unwrap();
+        println!("{q:?}");
+        assert!(q.plan_gain_db > 0.0, "{q:?}");
+        assert!(q.share_of_ceiling >= 0.5, "{q:?}");
+    }
+    // The paper's own method also beats the lattice on this material.
+    let q = plan_quality(&full, &plan(&full, Method::Paper), Interpolation::Linear).unwrap();
+    assert!(q.plan_gain_db > 0.0, "{q:?}");
+}
+
+#[test]
+fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
+    let full = load("weave-gold-32.ubo2003.zip");
+    let p = plan(&full, Method::Hybrid);
+    let share = p.pairs.len() as f64 / 6561.0;
+    assert!((0.12..=0.30).contains(&share), "{share}");
+    let lin = plan_quality(&full, &p, Interpolation::Linear).unwrap();
+    println!("{lin:?}");
+    assert!(lin.plan_gain_db > 0.0, "{lin:?}");
+    // Measured +0.02 dB for cubic against a +0.84 dB ceiling: the plan
+    // ties the lattice but does not reach half of the ceiling on this
+    // material (open in issue 3; see docs/results/2026-12-14-planner.md).
+    let cub = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
+    println!("{cub:?}");
+    assert!(cub.plan_gain_db > -0.2, "{cub:?}");
+    // The faithful paper method falls below the lattice with cubic, as SPEC §11 reports.
+    let paper = plan_quality(&full, &plan(&full, Method::Paper), Interpolation::CUBIC).unwrap();
+    assert!(
+        paper.plan_rmse > cub.plan_rmse,
+        "hybrid improves on the paper: {paper:?} vs {cub:?}"
+    );
+}
