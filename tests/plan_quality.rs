@@ -19,12 +19,12 @@ fn load(name: &str) -> FullBtf {
 }
 
 fn plan(full: &FullBtf, method: Method) -> planner::SamplingPlan {
-    let (slices, spread) = cut_slices(full).unwrap();
+    let slices = cut_slices(full).unwrap();
     let cfg = PlannerConfig {
         method,
         ..PlannerConfig::default()
     };
-    plan_from_slices(&slices, Some(&spread), &full.layout, &cfg).unwrap().0
+    plan_from_slices(&slices, &full.layout, &cfg).unwrap().0
 }
 
 #[test]
@@ -53,7 +53,7 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
     let lin = plan_quality(&full, &p, Interpolation::Linear).unwrap();
     println!("{lin:?}");
     assert!(lin.plan_gain_db > 0.0, "{lin:?}");
-    // Measured +0.02 dB for cubic against a +0.84 dB ceiling: the plan
+    // Measured +0.04 dB for cubic against a +0.84 dB ceiling: the plan
     // ties the lattice but does not reach half of the ceiling on this
     // material (open in issue 3; see docs/results/2026-12-14-planner.md).
     let cub = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();

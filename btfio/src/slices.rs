@@ -6,8 +6,7 @@
 //! `btf slice-directions` lists (θ ∈ {30°, 75°}, φ in 15° steps; the axial
 //! and diagonal slices share their k = 0 and k = 12 images). Extra images
 //! are ignored. Each slice value is the image's mean luminance
-//! (Rec. 709: 0.2126 R + 0.7152 G + 0.0722 B) in linear units, and its
-//! spread (standard deviation over the image's pixels) feeds the planner too.
+//! (Rec. 709: 0.2126 R + 0.7152 G + 0.0722 B) in linear units.
 
 use std::path::Path;
 
@@ -31,24 +30,11 @@ pub fn mean_luminance(data: &[f32]) -> f64 {
         / n
 }
 
-/// Standard deviation over pixels of the Rec. 709 luminance.
-pub fn luminance_spread(data: &[f32]) -> f64 {
-    let m = mean_luminance(data);
-    let n = (data.len() / 3).max(1) as f64;
-    (data
-        .chunks_exact(3)
-        .map(|p| (0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64 - m).powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt()
-}
-
-/// Reads a slice archive: the slices of mean luminance and of its spread
-/// (standard deviation over pixels).
-pub fn read_slice_archive(path: &Path) -> Result<(SliceSet, SliceSet)> {
+/// Reads a slice archive into slices of mean luminance.
+pub fn read_slice_archive(path: &Path) -> Result<SliceSet> {
     let layout = slice_layout();
     let archive = BtfArchive::open(path, Some(layout.clone()))?;
-    let (mut means, mut spreads) = (Vec::new(), Vec::new());
+    let mut values = Vec::new();
     for d in slice_directions() {
         let l = layout
             .find(d.theta_i, d.phi_i)
@@ -56,12 +42,7 @@ pub fn read_slice_archive(path: &Path) -> Result<(SliceSet, SliceSet)> {
         let v = layout
             .find(d.theta_v, d.phi_v)
             .expect("slice directions are in the slice layout");
-        let img = archive.read_image(l, v)?;
-        means.push(mean_luminance(&img.data));
-        spreads.push(luminance_spread(&img.data));
+        values.push(mean_luminance(&archive.read_image(l, v)?.data));
     }
-    Ok((
-        SliceSet::from_values(&means).map_err(BtfError::from)?,
-        SliceSet::from_values(&spreads).map_err(BtfError::from)?,
-    ))
+    SliceSet::from_values(&values).map_err(BtfError::from)
 }

@@ -41,7 +41,7 @@ fn configs() -> [PlannerConfig; 2] {
 fn constant_slices_give_a_small_valid_plan() {
     let flat = slices(|_| 0.3, |_| 0.3);
     for cfg in configs() {
-        let (plan, report) = plan_from_slices(&flat, None, &Layout::ubo2003(), &cfg).unwrap();
+        let (plan, report) = plan_from_slices(&flat, &Layout::ubo2003(), &cfg).unwrap();
         plan.validate().unwrap();
         assert!(plan.pairs.len() >= 40, "{}", plan.pairs.len());
         assert!(!plan.specular_preinterpolation, "no peak, no specular handling");
@@ -57,7 +57,7 @@ fn constant_slices_give_a_small_valid_plan() {
 fn zero_slices_are_a_valid_plan_too() {
     let black = slices(|_| 0.0, |_| 0.0);
     for cfg in configs() {
-        let (plan, _) = plan_from_slices(&black, None, &Layout::ubo2003(), &cfg).unwrap();
+        let (plan, _) = plan_from_slices(&black, &Layout::ubo2003(), &cfg).unwrap();
         plan.validate().unwrap();
     }
 }
@@ -65,11 +65,11 @@ fn zero_slices_are_a_valid_plan_too() {
 #[test]
 fn a_narrow_peak_switches_specular_preinterpolation_on_and_a_wide_one_does_not() {
     let narrow = slices(peak(0.7), |_| 1.0);
-    let (plan, report) = plan_from_slices(&narrow, None, &Layout::ubo2003(), &PlannerConfig::default()).unwrap();
+    let (plan, report) = plan_from_slices(&narrow, &Layout::ubo2003(), &PlannerConfig::default()).unwrap();
     assert!(plan.specular_preinterpolation, "{:?}", report.ring_peaks);
     assert!(!plan.specular_rings.is_empty());
     let wide = slices(peak(5.0), |_| 1.0);
-    let (plan, report) = plan_from_slices(&wide, None, &Layout::ubo2003(), &PlannerConfig::default()).unwrap();
+    let (plan, report) = plan_from_slices(&wide, &Layout::ubo2003(), &PlannerConfig::default()).unwrap();
     assert!(!plan.specular_preinterpolation, "{:?}", report.ring_peaks);
 }
 
@@ -80,12 +80,12 @@ fn hybrid_plans_hit_the_target_count_and_are_deterministic() {
         target_samples: Some(1200),
         ..PlannerConfig::default()
     };
-    let (a, _) = plan_from_slices(&s, None, &Layout::ubo2003(), &cfg).unwrap();
-    let (b, _) = plan_from_slices(&s, None, &Layout::ubo2003(), &cfg).unwrap();
+    let (a, _) = plan_from_slices(&s, &Layout::ubo2003(), &cfg).unwrap();
+    let (b, _) = plan_from_slices(&s, &Layout::ubo2003(), &cfg).unwrap();
     assert_eq!(a.pairs.len(), 1200);
     assert_eq!(a.to_json(), b.to_json(), "same input, same plan, byte for byte");
     // Without a target the count is the paper's, kept within 12–30 % of the pairs.
-    let (c, _) = plan_from_slices(&s, None, &Layout::ubo2003(), &PlannerConfig::default()).unwrap();
+    let (c, _) = plan_from_slices(&s, &Layout::ubo2003(), &PlannerConfig::default()).unwrap();
     let share = c.pairs.len() as f64 / 6561.0;
     assert!((0.119..=0.301).contains(&share), "{share}");
 }
@@ -97,7 +97,7 @@ fn paper_refinement_never_increases_the_error_against_the_approximation() {
         method: Method::Paper,
         ..PlannerConfig::default()
     };
-    let (_, report) = plan_from_slices(&s, None, &Layout::ubo2003(), &cfg).unwrap();
+    let (_, report) = plan_from_slices(&s, &Layout::ubo2003(), &cfg).unwrap();
     let (before, after, _) = report.refinement.unwrap();
     assert!(after <= before, "{before} → {after}");
     // --target-samples scales the thresholds towards the wanted count.
@@ -107,7 +107,7 @@ fn paper_refinement_never_increases_the_error_against_the_approximation() {
         refine_m: 0,
         ..PlannerConfig::default()
     };
-    let (plan, report) = plan_from_slices(&s, None, &Layout::ubo2003(), &cfg).unwrap();
+    let (plan, report) = plan_from_slices(&s, &Layout::ubo2003(), &cfg).unwrap();
     assert!(
         report.threshold_scale < 1.0 || plan.pairs.len() >= 1500 - 150,
         "{}",
@@ -120,12 +120,12 @@ fn another_ring_layout_with_30_and_75_degree_rings_is_planned() {
     let layout = Layout::from_ring_spec("small", &[(0.0, 1), (30.0, 12), (50.0, 14), (75.0, 16)]).unwrap();
     let s = slices(peak(1.0), |_| 1.0);
     for cfg in configs() {
-        let (plan, _) = plan_from_slices(&s, None, &layout, &cfg).unwrap();
+        let (plan, _) = plan_from_slices(&s, &layout, &cfg).unwrap();
         assert_eq!(plan.validate().unwrap(), layout);
         assert!(plan.pairs.iter().all(|p| p[0] < 43 && p[1] < 43));
     }
     let no75 = Layout::from_ring_spec("no75", &[(0.0, 1), (30.0, 12), (60.0, 16)]).unwrap();
-    let e = plan_from_slices(&s, None, &no75, &PlannerConfig::default())
+    let e = plan_from_slices(&s, &no75, &PlannerConfig::default())
         .unwrap_err()
         .to_string();
     assert!(e.contains("75"), "{e}");

@@ -34,7 +34,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         Strategy::Uniform | Strategy::All => SamplingPlan::uniform(&synth.layout, args.samples.unwrap_or(1500)),
         Strategy::Hybrid | Strategy::Paper => {
             // Simulated measurement: the slices are cut out of the synthetic BTF.
-            let (slices, spread) = super::plan::cut_slices(&truth)?;
+            let slices = super::plan::cut_slices(&truth)?;
             let cfg = PlannerConfig {
                 method: if args.strategy == Strategy::Paper {
                     Method::Paper
@@ -45,7 +45,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
                 interpolation: opts.interpolation,
                 ..PlannerConfig::default()
             };
-            plan_from_slices(&slices, Some(&spread), &synth.layout, &cfg)?.0
+            plan_from_slices(&slices, &synth.layout, &cfg)?.0
         }
     };
     let t_plan = t.elapsed().as_secs_f64();

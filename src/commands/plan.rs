@@ -12,17 +12,13 @@ use crate::cli::{PlanArgs, Strategy};
 use crate::evaluate::plan_quality;
 use crate::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
 
-/// The slices of a full BTF, cut from its mean-luminance ABRDF, and the
-/// slices of the luminance's standard deviation over pixels (what slice
-/// images measure beyond their mean).
-pub fn cut_slices(full: &FullBtf) -> Result<(SliceSet, SliceSet)> {
+/// The slices of a full BTF (simulated measurement), cut from its
+/// mean-luminance ABRDF.
+pub fn cut_slices(full: &FullBtf) -> Result<SliceSet> {
     let n = full.layout.len();
-    let (mean, std) = full.luminance_stats();
-    let cut = |v: Vec<f64>| -> Result<SliceSet> {
-        let hu = planner::AbrdfImage::new(n, n, v)?;
-        SliceSet::cut_from_hu(&hu, &full.layout).context("cutting slices from the full BTF")
-    };
-    Ok((cut(mean)?, cut(std)?))
+    let (mean, _) = full.luminance_stats();
+    let hu = planner::AbrdfImage::new(n, n, mean)?;
+    SliceSet::cut_from_hu(&hu, &full.layout).context("cutting slices from the full BTF")
 }
 
 pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
@@ -71,7 +67,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         ),
         Strategy::All => (SamplingPlan::all_pairs(&layout), None),
         Strategy::Hybrid | Strategy::Paper => {
-            let (slices, spread) = match (&full, &args.slices) {
+            let slices = match (&full, &args.slices) {
                 (Some(f), _) => cut_slices(f)?,
                 (None, Some(s)) => btfio::slices::read_slice_archive(s)?,
                 (None, None) => bail!(
@@ -80,7 +76,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 ),
             };
             let cfg = config(&args)?;
-            let (plan, report) = plan_from_slices(&slices, Some(&spread), &layout, &cfg)?;
+            let (plan, report) = plan_from_slices(&slices, &layout, &cfg)?;
             (plan, Some(report))
         }
     };

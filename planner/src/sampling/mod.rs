@@ -291,7 +291,6 @@ pub fn lattice(n: usize, count: usize) -> Vec<[usize; 2]> {
 /// Plans from measured (or cut) slices.
 pub fn plan_from_slices(
     slices: &SliceSet,
-    spread: Option<&SliceSet>,
     layout: &Layout,
     cfg: &PlannerConfig,
 ) -> Result<(SamplingPlan, PlanReport), PlanError> {
@@ -379,26 +378,13 @@ pub fn plan_from_slices(
             }
             let seed: Vec<[usize; 2]> = seed.into_iter().take(budget.max(border.len())).collect();
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
-            // The greedy target: the approximate mean ABRDF, and — when the slices
-            // came with their per-point spread over pixels — the approximate spread,
-            // so that samples also go where pixels disagree with their mean.
-            let values: Vec<f64> = match spread {
-                Some(sp) => {
-                    let approx_spread = approximate(sp, layout)?;
-                    approx
-                        .hu
-                        .values
-                        .iter()
-                        .zip(&approx_spread.hu.values)
-                        .flat_map(|(&m, &d)| [m, d])
-                        .collect()
-                }
-                None => approx.hu.values.clone(),
-            };
+            // The greedy target: the approximate ABRDF from the mean slices. (Tried and
+            // dropped: adding the slices' per-pixel spread as a second channel, and one
+            // channel per group of similar pixels; both placed worse on the weave.)
             let reference = greedy::Reference {
                 n,
-                ch: if spread.is_some() { 2 } else { 1 },
-                values: &values,
+                ch: 1,
+                values: &approx.hu.values,
             };
             let caps = block_caps(layout, budget, cfg.max_block_density);
             let pairs = greedy::greedy_fill_capped(&seed, budget, &reference, cfg.interpolation, caps.as_ref())?;
