@@ -36,6 +36,9 @@ pub enum Command {
     Plan(PlanArgs),
     /// Reconstruct the full BTF from the planned images of an archive (EXR-folder output).
     Reconstruct(ReconstructArgs),
+    /// Compare two 8-bit images (PNG): MSE, PSNR, mean ΔE76 and CIEDE2000 (sRGB D65 → L*a*b*)
+    /// and SSIM (Wang et al. 2004, Gaussian 11×11 σ 1.5, per channel, averaged).
+    Compare(CompareArgs),
     /// Describe an archive: format, layout, image size, value range.
     Info(InfoArgs),
     /// Measure operator build time, reconstruction throughput and error for each
@@ -187,6 +190,15 @@ pub struct ReconstructArgs {
     /// A full archive to compare the reconstruction with (prints RMSE and PSNR).
     #[arg(long)]
     pub reference: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct CompareArgs {
+    pub a: PathBuf,
+    pub b: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]

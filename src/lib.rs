@@ -6,4 +6,5 @@ pub mod cli;
 pub mod commands;
 pub mod evaluate;
 pub mod full_btf;
+pub mod metrics;
 pub mod reconstruct;

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 mod bench;
+mod compare;
 mod demo;
 mod info;
 pub mod plan;
@@ -21,6 +22,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::SliceDirections(a) => slice_directions::run(a),
         Command::Plan(a) => plan::run(a, cli.verbose),
         Command::Reconstruct(a) => reconstruct::run(a),
+        Command::Compare(a) => compare::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
     }
