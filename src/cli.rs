@@ -39,6 +39,12 @@ pub enum Command {
     /// Compare two 8-bit images (PNG): MSE, PSNR, mean ΔE76 and CIEDE2000 (sRGB D65 → L*a*b*)
     /// and SSIM (Wang et al. 2004, Gaussian 11×11 σ 1.5, per channel, averaged).
     Compare(CompareArgs),
+    /// Render the BTF on a sphere under four point lights (left, right, top, bottom), from a
+    /// full archive, or directly from the planned images and the plan.
+    Render(RenderArgs),
+    /// Simulated measurement: full BTF → slices → plan → planned images → reconstruction,
+    /// compared with the full BTF (renders and mean ABRDF) and timed.
+    Simulate(SimulateArgs),
     /// Describe an archive: format, layout, image size, value range.
     Info(InfoArgs),
     /// Measure operator build time, reconstruction throughput and error for each
@@ -190,6 +196,70 @@ pub struct ReconstructArgs {
     /// A full archive to compare the reconstruction with (prints RMSE and PSNR).
     #[arg(long)]
     pub reference: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// Full archive, or (with --plan) an archive holding the planned images.
+    #[arg(long, short)]
+    pub input: PathBuf,
+    /// Render directly from the plan's samples: only the operator rows and texels the scene
+    /// touches are evaluated, never the full BTF.
+    #[arg(long, short)]
+    pub plan: Option<PathBuf>,
+    /// Output folder for render-{left,right,top,bottom}.png.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Image size in pixels.
+    #[arg(long, default_value_t = 256)]
+    pub size: usize,
+    /// Exposure (default: 1 for 8-bit input, else 0.92 / 99.5th percentile of the renders).
+    #[arg(long)]
+    pub exposure: Option<f64>,
+    #[command(flatten)]
+    pub interp: InterpolationArgs,
+}
+
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SimStrategy {
+    /// The material-based planner (hybrid).
+    Hybrid,
+    /// The paper's method as published.
+    Paper,
+    /// A regular lattice plus the border.
+    Uniform,
+    /// Seeded random pairs plus the border.
+    Random,
+    /// Every pair.
+    All,
+}
+
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Full archive (default: the synthetic material).
+    #[arg(long, short)]
+    pub input: Option<PathBuf>,
+    #[command(flatten)]
+    pub material: MaterialArgs,
+    #[arg(long, value_enum, default_value_t = SimStrategy::Hybrid)]
+    pub strategy: SimStrategy,
+    /// Pairs in the plan (default: the planner's choice; 1500 for uniform and random).
+    #[arg(long)]
+    pub samples: Option<usize>,
+    /// Seed of the random strategy.
+    #[arg(long, default_value_t = 1)]
+    pub random_seed: u64,
+    #[command(flatten)]
+    pub interp: InterpolationArgs,
+    /// Render size in pixels.
+    #[arg(long, default_value_t = 128)]
+    pub render_size: usize,
+    /// Write PNGs (renders, differences ×10, sampling pattern, mean ABRDFs) and report.json here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// Print the results as one JSON object on the last line.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]

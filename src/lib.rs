@@ -8,3 +8,4 @@ pub mod evaluate;
 pub mod full_btf;
 pub mod metrics;
 pub mod reconstruct;
+pub mod render;

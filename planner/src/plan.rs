@@ -179,6 +179,29 @@ impl SamplingPlan {
         )
     }
 
+    /// `target` pairs: the border samples plus seeded uniformly random
+    /// pairs (a reference strategy, reproducible by seed).
+    pub fn random(layout: &Layout, target: usize, seed: u64) -> Self {
+        let n = layout.len();
+        let border = border_samples(n, n, 40);
+        let target = target.clamp(border.len().min(n * n), n * n);
+        let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+        let mut state = seed ^ 0x9E37_79B9_7F4A_7C15;
+        while set.len() < target {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let t = ((state >> 33) as usize) % (n * n);
+            set.insert([t / n, t % n]);
+        }
+        Self::from_parts(
+            layout,
+            set.into_iter().collect(),
+            border,
+            serde_json::json!({"strategy": "random", "target_samples": target, "seed": seed}),
+        )
+    }
+
     /// The virtual samples of the specular pre-interpolation this plan asks
     /// for (empty when it asks for none), as (pair, weights on `pairs`).
     pub fn virtual_samples(&self, layout: &Layout) -> Vec<crate::interp::VirtualPair> {

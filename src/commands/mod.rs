@@ -6,6 +6,8 @@ mod demo;
 mod info;
 pub mod plan;
 mod reconstruct;
+mod render;
+mod simulate;
 mod slice_directions;
 mod synth;
 
@@ -23,6 +25,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Plan(a) => plan::run(a, cli.verbose),
         Command::Reconstruct(a) => reconstruct::run(a),
         Command::Compare(a) => compare::run(a),
+        Command::Render(a) => render::run(a),
+        Command::Simulate(a) => simulate::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
     }

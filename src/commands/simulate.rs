@@ -1,0 +1,183 @@
+//! `btf simulate`: the simulated measurement of SPEC §9, end to end, with
+//! errors of renderings and of the mean ABRDF, and timings.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use btfio::{BtfArchive, ImageFormat};
+use planner::{plan_from_slices, Method, PlannerConfig, SamplingPlan};
+use serde_json::json;
+
+use crate::cli::{SimStrategy, SimulateArgs};
+use crate::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use crate::metrics::{compare_images, ImageMetrics, Rgb8Image};
+use crate::render::{
+    difference_map, exposure_for, render, to_srgb8, BtfLookup, DirectionInterpolator, Rendering, LIGHTS,
+};
+
+fn mean_metrics(ms: &[ImageMetrics]) -> serde_json::Value {
+    let k = ms.len() as f64;
+    let mse = ms.iter().map(|m| m.mse).sum::<f64>() / k;
+    json!({
+        "mse": mse,
+        "psnr": if mse > 0.0 { Some(10.0 * (255.0f64 * 255.0 / mse).log10()) } else { None },
+        "delta_e76": ms.iter().map(|m| m.delta_e76).sum::<f64>() / k,
+        "delta_e2000": ms.iter().map(|m| m.delta_e2000).sum::<f64>() / k,
+        "ssim": ms.iter().map(|m| m.ssim).sum::<f64>() / k,
+    })
+}
+
+fn abrdf_image(mean: &[f64], n: usize, exposure: f64) -> Rgb8Image {
+    let r = Rendering {
+        size: n,
+        data: mean.to_vec(),
+    };
+    to_srgb8(&r, exposure)
+}
+
+fn pattern_image(plan: &SamplingPlan, n: usize) -> Rgb8Image {
+    let mut data = vec![20u8; n * n * 3];
+    for p in &plan.pairs {
+        let i = (p[0] * n + p[1]) * 3;
+        data[i..i + 3].copy_from_slice(&[255, 255, 255]);
+    }
+    for p in &plan.mandatory {
+        let i = (p[0] * n + p[1]) * 3;
+        data[i..i + 3].copy_from_slice(&[255, 80, 80]);
+    }
+    Rgb8Image {
+        width: n,
+        height: n,
+        data,
+    }
+}
+
+pub fn run(args: SimulateArgs) -> Result<()> {
+    let opts = args.interp.options()?;
+    let (truth, eight_bit, source) = match &args.input {
+        Some(p) => {
+            let a = BtfArchive::open(p, None)?;
+            (
+                FullBtf::load(&a, DEFAULT_MEMORY_LIMIT)?,
+                a.format() == ImageFormat::Jpeg,
+                p.display().to_string(),
+            )
+        }
+        None => {
+            let s = super::synth::material(&args.material)?;
+            (
+                FullBtf::from_synth(&s)?,
+                false,
+                format!("synthetic {}px seed {}", s.size(), args.material.seed),
+            )
+        }
+    };
+    let layout = truth.layout.clone();
+    let n = layout.len();
+    let t = Instant::now();
+    let plan = match args.strategy {
+        SimStrategy::Uniform => SamplingPlan::uniform(&layout, args.samples.unwrap_or(1500)),
+        SimStrategy::Random => SamplingPlan::random(&layout, args.samples.unwrap_or(1500), args.random_seed),
+        SimStrategy::All => SamplingPlan::all_pairs(&layout),
+        SimStrategy::Hybrid | SimStrategy::Paper => {
+            let slices = super::plan::cut_slices(&truth)?;
+            let cfg = PlannerConfig {
+                method: if args.strategy == SimStrategy::Paper {
+                    Method::Paper
+                } else {
+                    Method::Hybrid
+                },
+                target_samples: args.samples,
+                interpolation: opts.interpolation,
+                ..PlannerConfig::default()
+            };
+            plan_from_slices(&slices, &layout, &cfg)?.0
+        }
+    };
+    let plan_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, opts.interpolation)?;
+    let reconstruct_s = t.elapsed().as_secs_f64();
+
+    let dirs = DirectionInterpolator::new(&layout)?;
+    let size = args.render_size.clamp(8, 4096);
+    let (mut lt, mut lr): (&FullBtf, &FullBtf) = (&truth, &rec);
+    let ref_renders: Vec<Rendering> = (0..4)
+        .map(|i| render(&mut lt as &mut dyn BtfLookup, &dirs, size, i))
+        .collect();
+    let rec_renders: Vec<Rendering> = (0..4)
+        .map(|i| render(&mut lr as &mut dyn BtfLookup, &dirs, size, i))
+        .collect();
+    // 8-bit input: its own encoding (exposure 1); HDR: 99.5th percentile of the reference renders → 0.92.
+    let exposure = if eight_bit { 1.0 } else { exposure_for(&ref_renders) };
+    let ref8: Vec<Rgb8Image> = ref_renders.iter().map(|r| to_srgb8(r, exposure)).collect();
+    let rec8: Vec<Rgb8Image> = rec_renders.iter().map(|r| to_srgb8(r, exposure)).collect();
+    let render_metrics: Vec<ImageMetrics> = ref8
+        .iter()
+        .zip(&rec8)
+        .map(|(a, b)| compare_images(a, b))
+        .collect::<Result<_>>()?;
+
+    let (m_ref, m_rec) = (truth.mean_abrdf(), rec.mean_abrdf());
+    let abrdf_exposure = if eight_bit {
+        1.0
+    } else {
+        exposure_for(&[Rendering {
+            size: n,
+            data: m_ref.clone(),
+        }])
+    };
+    let (a_ref, a_rec) = (
+        abrdf_image(&m_ref, n, abrdf_exposure),
+        abrdf_image(&m_rec, n, abrdf_exposure),
+    );
+    let abrdf = compare_images(&a_ref, &a_rec)?;
+
+    let result = json!({
+        "source": source,
+        "strategy": format!("{:?}", args.strategy).to_lowercase(),
+        "samples": plan.pairs.len(),
+        "pairs": n * n,
+        "interpolation": opts.interpolation.to_string(),
+        "render": mean_metrics(&render_metrics),
+        "render_per_light": LIGHTS.iter().zip(&render_metrics).map(|(l, m)| json!({"light": l, "metrics": m})).collect::<Vec<_>>(),
+        "mean_abrdf": {"mse": abrdf.mse, "psnr": abrdf.psnr, "ssim": abrdf.ssim},
+        "exposure": exposure,
+        "timing": {"plan_s": plan_s, "reconstruct_s": reconstruct_s, "pixels_per_s": truth.pixels() as f64 / reconstruct_s.max(1e-9)},
+    });
+    if let Some(dir) = &args.report {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        pattern_image(&plan, n).write_png(&dir.join("sampling-pattern.png"))?;
+        a_ref.write_png(&dir.join("mean-abrdf-original.png"))?;
+        a_rec.write_png(&dir.join("mean-abrdf-reconstructed.png"))?;
+        difference_map(&a_ref, &a_rec).write_png(&dir.join("mean-abrdf-difference-x10.png"))?;
+        for (i, name) in LIGHTS.iter().enumerate() {
+            ref8[i].write_png(&dir.join(format!("render-{name}-original.png")))?;
+            rec8[i].write_png(&dir.join(format!("render-{name}-reconstructed.png")))?;
+            difference_map(&ref8[i], &rec8[i]).write_png(&dir.join(format!("render-{name}-difference-x10.png")))?;
+        }
+        std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(&result)?)?;
+        std::fs::write(dir.join("plan.json"), plan.to_json())?;
+    }
+    let r = &result["render"];
+    println!(
+        "simulate ({}, {}): {} of {} pairs; renders: MSE {:.3}, PSNR {}, ΔE76 {:.3}, ΔE2000 {:.3}, SSIM {:.4}; mean ABRDF PSNR {}, SSIM {:.4}; plan {:.2} s, reconstruction {:.2} s",
+        result["strategy"].as_str().unwrap_or(""),
+        opts.interpolation,
+        plan.pairs.len(),
+        n * n,
+        r["mse"].as_f64().unwrap_or(0.0),
+        r["psnr"].as_f64().map(|p| format!("{p:.2} dB")).unwrap_or_else(|| "∞".into()),
+        r["delta_e76"].as_f64().unwrap_or(0.0),
+        r["delta_e2000"].as_f64().unwrap_or(0.0),
+        r["ssim"].as_f64().unwrap_or(0.0),
+        abrdf.psnr.map(|p| format!("{p:.2} dB")).unwrap_or_else(|| "∞".into()),
+        abrdf.ssim,
+        plan_s,
+        reconstruct_s
+    );
+    if args.json {
+        println!("{result}");
+    }
+    Ok(())
+}

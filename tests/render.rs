@@ -1,0 +1,119 @@
+//! Renderings and the simulated measurement: rendering directly from the
+//! sparse samples equals rendering the reconstructed BTF, and the `all`
+//! strategy has zero error.
+
+mod common;
+
+use btf::full_btf::FullBtf;
+use btf::reconstruct::{compile, ReconstructOptions};
+use btf::render::{render, BtfLookup, DirectionInterpolator, SparseLookup};
+use btfio::synth::{SynthParams, SyntheticBtf};
+use btfio::Rect;
+use planner::{Layout, SamplingPlan};
+
+#[test]
+fn direct_sparse_rendering_equals_rendering_the_reconstruction() {
+    let s = SyntheticBtf::new(
+        SynthParams {
+            size: 8,
+            ..Default::default()
+        },
+        Layout::ubo2003(),
+    );
+    let truth = FullBtf::from_synth(&s).unwrap();
+    let plan = SamplingPlan::uniform(&truth.layout, 1200);
+    let opts = ReconstructOptions::default();
+    let rec = btf::evaluate::reconstruct_from_truth(&truth, &plan, opts.interpolation).unwrap();
+    let dirs = DirectionInterpolator::new(&truth.layout).unwrap();
+    let op = compile(&plan, &truth.layout, &opts).unwrap();
+    let samples = truth.tile_samples(&plan.pair_tuples(), Rect::full(8, 8));
+    let mut sparse = SparseLookup::new(&op, &samples.data, &truth.layout, (8, 8));
+    let mut full: &FullBtf = &rec;
+    for light in 0..4 {
+        let a = render(&mut full as &mut dyn BtfLookup, &dirs, 48, light);
+        let b = render(&mut sparse, &dirs, 48, light);
+        let peak = a.data.iter().fold(0.0f64, |m, &v| m.max(v));
+        assert!(peak > 0.0, "light {light} lights the sphere");
+        for (x, y) in a.data.iter().zip(&b.data) {
+            assert!((x - y).abs() <= 1e-5 * peak, "light {light}: {x} vs {y}");
+        }
+    }
+    let total = 6561 * 64;
+    assert!(
+        sparse.evaluated() < total / 2,
+        "only touched values: {} of {total}",
+        sparse.evaluated()
+    );
+}
+
+#[test]
+fn simulate_all_has_zero_error_and_reports_json() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_btf"))
+        .args([
+            "simulate",
+            "--size",
+            "6",
+            "--strategy",
+            "all",
+            "--render-size",
+            "32",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let last = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .last()
+        .unwrap()
+        .to_string();
+    let v: serde_json::Value = serde_json::from_str(&last).unwrap();
+    assert_eq!(v["render"]["mse"], 0.0);
+    assert!(v["render"]["psnr"].is_null());
+    assert_eq!(v["mean_abrdf"]["mse"], 0.0);
+    for k in ["strategy", "samples", "timing"] {
+        assert!(!v[k].is_null(), "{k}");
+    }
+    assert!(v["timing"]["pixels_per_s"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn simulate_with_a_sparse_plan_reports_finite_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_btf"))
+        .args([
+            "simulate",
+            "--size",
+            "6",
+            "--strategy",
+            "uniform",
+            "--samples",
+            "900",
+            "--render-size",
+            "32",
+            "--json",
+        ])
+        .args(["--report", dir.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let last = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .last()
+        .unwrap()
+        .to_string();
+    let v: serde_json::Value = serde_json::from_str(&last).unwrap();
+    let r = &v["render"];
+    assert!(r["mse"].as_f64().unwrap() > 0.0 && r["psnr"].as_f64().unwrap().is_finite());
+    assert!((0.0..=1.0).contains(&r["ssim"].as_f64().unwrap()));
+    for f in [
+        "report.json",
+        "sampling-pattern.png",
+        "render-left-original.png",
+        "render-left-difference-x10.png",
+    ] {
+        assert!(dir.path().join(f).exists(), "{f}");
+    }
+}
