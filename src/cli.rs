@@ -249,6 +249,9 @@ pub struct SimulateArgs {
     /// Seed of the random strategy.
     #[arg(long, default_value_t = 1)]
     pub random_seed: u64,
+    /// Evaluate this plan file instead of planning (overrides --strategy).
+    #[arg(long)]
+    pub plan: Option<PathBuf>,
     #[command(flatten)]
     pub interp: InterpolationArgs,
     /// Render size in pixels.

@@ -75,24 +75,31 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let layout = truth.layout.clone();
     let n = layout.len();
     let t = Instant::now();
-    let plan = match args.strategy {
-        SimStrategy::Uniform => SamplingPlan::uniform(&layout, args.samples.unwrap_or(1500)),
-        SimStrategy::Random => SamplingPlan::random(&layout, args.samples.unwrap_or(1500), args.random_seed),
-        SimStrategy::All => SamplingPlan::all_pairs(&layout),
-        SimStrategy::Hybrid | SimStrategy::Paper => {
-            let slices = super::plan::cut_slices(&truth)?;
-            let cfg = PlannerConfig {
-                method: if args.strategy == SimStrategy::Paper {
-                    Method::Paper
-                } else {
-                    Method::Hybrid
-                },
-                target_samples: args.samples,
-                interpolation: opts.interpolation,
-                ..PlannerConfig::default()
-            };
-            plan_from_slices(&slices, &layout, &cfg)?.0
+    let plan = match (&args.plan, args.strategy) {
+        (Some(p), _) => {
+            let plan = super::reconstruct::read_plan(p)?;
+            crate::reconstruct::plan_pairs_for(&plan, &layout)?;
+            plan
         }
+        (None, strategy) => match strategy {
+            SimStrategy::Uniform => SamplingPlan::uniform(&layout, args.samples.unwrap_or(1500)),
+            SimStrategy::Random => SamplingPlan::random(&layout, args.samples.unwrap_or(1500), args.random_seed),
+            SimStrategy::All => SamplingPlan::all_pairs(&layout),
+            SimStrategy::Hybrid | SimStrategy::Paper => {
+                let slices = super::plan::cut_slices(&truth)?;
+                let cfg = PlannerConfig {
+                    method: if args.strategy == SimStrategy::Paper {
+                        Method::Paper
+                    } else {
+                        Method::Hybrid
+                    },
+                    target_samples: args.samples,
+                    interpolation: opts.interpolation,
+                    ..PlannerConfig::default()
+                };
+                plan_from_slices(&slices, &layout, &cfg)?.0
+            }
+        },
     };
     let plan_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
@@ -135,7 +142,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
 
     let result = json!({
         "source": source,
-        "strategy": format!("{:?}", args.strategy).to_lowercase(),
+        "strategy": if args.plan.is_some() { "file".to_string() } else { format!("{:?}", args.strategy).to_lowercase() },
         "samples": plan.pairs.len(),
         "pairs": n * n,
         "interpolation": opts.interpolation.to_string(),
