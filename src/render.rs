@@ -275,21 +275,17 @@ pub fn render(btf: &mut dyn BtfLookup, dirs: &DirectionInterpolator, size: usize
 /// The exposure that maps the 99.5th percentile of the (lit) values of
 /// reference renderings to 0.92 (the shared data's rule).
 pub fn exposure_for(renders: &[Rendering]) -> f64 {
-    let mut v: Vec<f64> = renders
-        .iter()
-        .flat_map(|r| r.data.iter().copied())
-        .filter(|&x| x > 0.0)
-        .collect();
+    exposure_of_values(renders.iter().flat_map(|r| r.data.iter().copied()).collect())
+}
+
+/// 0.92 / (99.5th percentile of the positive values); 1 when there are none.
+pub fn exposure_of_values(values: Vec<f64>) -> f64 {
+    let mut v: Vec<f64> = values.into_iter().filter(|&x| x > 0.0).collect();
     if v.is_empty() {
         return 1.0;
     }
     let k = ((v.len() as f64 * 0.995) as usize).min(v.len() - 1);
-    let p = *v.select_nth_unstable_by(k, f64::total_cmp).1;
-    if p > 0.0 {
-        0.92 / p
-    } else {
-        1.0
-    }
+    0.92 / *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// Exposes, clips and sRGB-encodes a rendering.

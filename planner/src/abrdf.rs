@@ -190,7 +190,7 @@ impl AuGrid {
 
 /// For sorted azimuths `az` on a circle, the two neighbours bracketing `phi`
 /// and the weight of the second.
-fn periodic_bracket(az: &[f64], phi: f64) -> (usize, usize, f64) {
+pub(crate) fn periodic_bracket(az: &[f64], phi: f64) -> (usize, usize, f64) {
     let n = az.len();
     if n == 1 {
         return (0, 0, 0.0);

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use btfio::{write_btf, ArchiveForm, BtfArchive};
-use planner::{plan_from_slices, Method, PlannerConfig, SamplingPlan};
+use planner::{Method, SamplingPlan};
 
 use crate::cli::{DemoArgs, Strategy};
 use crate::full_btf::{compare, FullBtf};
@@ -32,21 +32,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let t = Instant::now();
     let plan = match args.strategy {
         Strategy::Uniform | Strategy::All => SamplingPlan::uniform(&synth.layout, args.samples.unwrap_or(1500)),
-        Strategy::Hybrid | Strategy::Paper => {
-            // Simulated measurement: the slices are cut out of the synthetic BTF.
-            let slices = super::plan::cut_slices(&truth)?;
-            let cfg = PlannerConfig {
-                method: if args.strategy == Strategy::Paper {
-                    Method::Paper
-                } else {
-                    Method::Hybrid
-                },
-                target_samples: args.samples,
-                interpolation: opts.interpolation,
-                ..PlannerConfig::default()
-            };
-            plan_from_slices(&slices, &synth.layout, &cfg)?.0
-        }
+        Strategy::Hybrid => super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation)?,
+        Strategy::Paper => super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation)?,
     };
     let t_plan = t.elapsed().as_secs_f64();
     let plan_path = args.workdir.join("plan.json");

@@ -21,6 +21,24 @@ pub fn cut_slices(full: &FullBtf) -> Result<SliceSet> {
     SliceSet::cut_from_hu(&hu, &full.layout).context("cutting slices from the full BTF")
 }
 
+/// A plan for a full BTF by the planner (simulated measurement: the
+/// slices are cut out of it), as `demo` and `simulate` make them.
+pub fn plan_from_truth(
+    truth: &FullBtf,
+    method: Method,
+    target_samples: Option<usize>,
+    interpolation: Interpolation,
+) -> Result<SamplingPlan> {
+    let slices = cut_slices(truth)?;
+    let cfg = PlannerConfig {
+        method,
+        target_samples,
+        interpolation,
+        ..PlannerConfig::default()
+    };
+    Ok(plan_from_slices(&slices, &truth.layout, &cfg)?.0)
+}
+
 pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
     anyhow::ensure!(
         args.tau1.is_finite() && args.tau1 >= 0.0,

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use btfio::{BtfArchive, ImageFormat};
-use planner::{plan_from_slices, Method, PlannerConfig, SamplingPlan};
+use planner::{Method, SamplingPlan};
 use serde_json::json;
 
 use crate::cli::{SimStrategy, SimulateArgs};
@@ -85,19 +85,11 @@ pub fn run(args: SimulateArgs) -> Result<()> {
             SimStrategy::Uniform => SamplingPlan::uniform(&layout, args.samples.unwrap_or(1500)),
             SimStrategy::Random => SamplingPlan::random(&layout, args.samples.unwrap_or(1500), args.random_seed),
             SimStrategy::All => SamplingPlan::all_pairs(&layout),
-            SimStrategy::Hybrid | SimStrategy::Paper => {
-                let slices = super::plan::cut_slices(&truth)?;
-                let cfg = PlannerConfig {
-                    method: if args.strategy == SimStrategy::Paper {
-                        Method::Paper
-                    } else {
-                        Method::Hybrid
-                    },
-                    target_samples: args.samples,
-                    interpolation: opts.interpolation,
-                    ..PlannerConfig::default()
-                };
-                plan_from_slices(&slices, &layout, &cfg)?.0
+            SimStrategy::Hybrid => {
+                super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation)?
+            }
+            SimStrategy::Paper => {
+                super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation)?
             }
         },
     };

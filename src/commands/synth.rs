@@ -23,21 +23,6 @@ pub fn material(args: &MaterialArgs) -> Result<SyntheticBtf> {
     ))
 }
 
-/// The exposure rule of the shared data: 0.92 / (99.5th percentile of all values).
-pub fn auto_exposure(values: &[f32]) -> f32 {
-    let mut v: Vec<f32> = values.iter().step_by(3).copied().collect();
-    if v.is_empty() {
-        return 1.0;
-    }
-    let k = ((v.len() as f64 * 0.995) as usize).min(v.len() - 1);
-    let p = *v.select_nth_unstable_by(k, f32::total_cmp).1;
-    if p > 0.0 {
-        0.92 / p
-    } else {
-        1.0
-    }
-}
-
 pub fn run(args: SynthArgs) -> Result<()> {
     let synth = material(&args.material)?;
     let form = match args.form {
@@ -48,7 +33,8 @@ pub fn run(args: SynthArgs) -> Result<()> {
                 Some(e) => e,
                 None => {
                     let full = crate::full_btf::FullBtf::from_synth(&synth)?;
-                    auto_exposure(&full.data)
+                    let values: Vec<f64> = full.data.iter().step_by(3).map(|&v| v as f64).collect();
+                    crate::render::exposure_of_values(values) as f32
                 }
             };
             ArchiveForm::JpegZip { exposure, quality: 92 }

@@ -178,21 +178,8 @@ impl<'a> RingSampler<'a> {
             .and_then(|r| r.iter().find(|r| (r.theta_deg - theta).abs() < 1e-6))
             .expect("checked in new");
         let az: Vec<f64> = ring.indices().map(|i| self.layout.directions[i].phi_deg).collect();
-        let n = az.len();
-        if n == 1 {
-            return [(ring.start, 1.0), (ring.start, 0.0)];
-        }
-        let phi = phi.rem_euclid(360.0);
-        for j in 0..n {
-            let a0 = az[j];
-            let a1 = if j + 1 < n { az[j + 1] } else { az[0] + 360.0 };
-            let p = if phi < a0 { phi + 360.0 } else { phi };
-            if p >= a0 && p <= a1 {
-                let w = (p - a0) / (a1 - a0);
-                return [(ring.start + j, 1.0 - w), (ring.start + (j + 1) % n, w)];
-            }
-        }
-        [(ring.start, 1.0), (ring.start, 0.0)]
+        let (j0, j1, w) = crate::abrdf::periodic_bracket(&az, phi);
+        [(ring.start + j0, 1.0 - w), (ring.start + j1, w)]
     }
 
     fn sample(&self, hu: &AbrdfImage, ti: f64, pi: f64, tv: f64, pv: f64) -> f64 {
