@@ -7,30 +7,30 @@ use anyhow::Result;
 use btfio::Rect;
 use planner::sampling::greedy::{greedy_fill, Reference};
 use planner::sampling::lattice;
-use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
+use planner::{Interpolation, Layout, SamplingPlan};
 use serde::Serialize;
 
-use crate::full_btf::{compare, BtfError, FullBtf, DEFAULT_MEMORY_LIMIT};
+use crate::full_btf::{compare, BtfError, FullBtf};
+use crate::reconstruct::ReconstructOptions;
 
 /// Reconstructs every pixel of `truth` from the plan's pairs (with the
-/// plan's specular pre-interpolation).
-pub fn reconstruct_from_truth(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation) -> Result<FullBtf> {
+/// plan's specular pre-interpolation and the options' interpolation,
+/// extrapolation and clamping).
+pub fn reconstruct_from_truth(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) -> Result<FullBtf> {
     let n = truth.layout.len();
     let pairs = plan.pair_tuples();
-    let virtuals = plan.virtual_samples(&truth.layout);
-    let op = InterpolationOperator::for_hu_grid_with_virtual(n, n, &pairs, &virtuals, interp, OutsideHull::Error)?
-        .with_clamp(ValueClamp::SampleRange);
+    let op = crate::reconstruct::compile(plan, &truth.layout, opts)?;
+    let mut out = FullBtf::zeros(truth.layout.clone(), truth.width, truth.height, opts.memory_limit)?;
     let rect = Rect::full(truth.width, truth.height);
     let samples = truth.tile_samples(&pairs, rect);
     let mut values = vec![0.0f32; rect.pixels() * n * n * 3];
     op.apply_tile(&samples.data, 3, &mut values)?;
-    let mut out = FullBtf::zeros(truth.layout.clone(), truth.width, truth.height, DEFAULT_MEMORY_LIMIT)?;
     out.scatter_tile(rect, &values);
     Ok(out)
 }
 
-pub fn plan_error(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation) -> Result<BtfError> {
-    let rec = reconstruct_from_truth(truth, plan, interp)?;
+pub fn plan_error(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) -> Result<BtfError> {
+    let rec = reconstruct_from_truth(truth, plan, opts)?;
     compare(truth, &rec, &plan.pair_tuples())
 }
 
@@ -75,9 +75,13 @@ pub struct PlanQuality {
 
 pub fn plan_quality(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation) -> Result<PlanQuality> {
     let count = plan.pairs.len();
-    let floor = plan_error(truth, &SamplingPlan::uniform(&truth.layout, count), interp)?.rmse;
-    let ceiling = plan_error(truth, &ceiling_plan(truth, count, interp)?, interp)?.rmse;
-    let ours = plan_error(truth, plan, interp)?.rmse;
+    let opts = ReconstructOptions {
+        interpolation: interp,
+        ..ReconstructOptions::default()
+    };
+    let floor = plan_error(truth, &SamplingPlan::uniform(&truth.layout, count), &opts)?.rmse;
+    let ceiling = plan_error(truth, &ceiling_plan(truth, count, interp)?, &opts)?.rmse;
+    let ours = plan_error(truth, plan, &opts)?.rmse;
     let db = |x: f64| 20.0 * (floor / x).log10();
     Ok(PlanQuality {
         interpolation: interp.to_string(),

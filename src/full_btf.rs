@@ -22,8 +22,12 @@ pub const DEFAULT_MEMORY_LIMIT: u64 = 12 << 30;
 
 impl FullBtf {
     pub fn zeros(layout: Layout, width: usize, height: usize, limit: u64) -> Result<Self> {
-        let n = layout.len();
-        let bytes = (n * n) as u64 * (width * height) as u64 * 12;
+        let n = layout.len() as u64;
+        let bytes = (n * n)
+            .checked_mul(width as u64)
+            .and_then(|b| b.checked_mul(height as u64))
+            .and_then(|b| b.checked_mul(12))
+            .unwrap_or(u64::MAX);
         if bytes > limit {
             bail!(
                 "a {width}×{height} px BTF with {n}×{n} pairs needs {:.1} GiB in memory, over the {:.1} GiB limit; \
@@ -174,8 +178,23 @@ pub struct BtfError {
 }
 
 pub fn compare(reference: &FullBtf, test: &FullBtf, measured: &[(usize, usize)]) -> Result<BtfError> {
-    if reference.layout.len() != test.layout.len() || reference.pixels() != test.pixels() {
-        bail!("the two BTFs differ in layout or image size");
+    if reference.layout.directions != test.layout.directions {
+        bail!(
+            "the two BTFs have different layouts ({:?}, {} directions vs {:?}, {} directions)",
+            reference.layout.name,
+            reference.layout.len(),
+            test.layout.name,
+            test.layout.len()
+        );
+    }
+    if (reference.width, reference.height) != (test.width, test.height) {
+        bail!(
+            "the two BTFs differ in image size: {}×{} vs {}×{} px",
+            reference.width,
+            reference.height,
+            test.width,
+            test.height
+        );
     }
     let n = reference.layout.len();
     let mut is_measured = vec![false; n * n];

@@ -84,10 +84,11 @@ pub fn reconstruct_with(
     mut read_tile: impl FnMut(Rect) -> Result<TileSamples>,
 ) -> Result<(FullBtf, ReconstructTimings)> {
     let mut timings = ReconstructTimings::default();
+    // Allocate (or refuse) the output before spending time on the operator.
+    let mut out = FullBtf::zeros(layout.clone(), size.0, size.1, opts.memory_limit)?;
     let t0 = Instant::now();
     let op = compile(plan, layout, opts)?;
     timings.operator_build_s = t0.elapsed().as_secs_f64();
-    let mut out = FullBtf::zeros(layout.clone(), size.0, size.1, opts.memory_limit)?;
     let tiles = Rect::grid(size.0, size.1, opts.tile);
     progress.set_length(tiles.len() as u64);
     progress.set_style(

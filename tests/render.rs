@@ -23,7 +23,7 @@ fn direct_sparse_rendering_equals_rendering_the_reconstruction() {
     let truth = FullBtf::from_synth(&s).unwrap();
     let plan = SamplingPlan::uniform(&truth.layout, 1200);
     let opts = ReconstructOptions::default();
-    let rec = btf::evaluate::reconstruct_from_truth(&truth, &plan, opts.interpolation).unwrap();
+    let rec = btf::evaluate::reconstruct_from_truth(&truth, &plan, &opts).unwrap();
     let dirs = DirectionInterpolator::new(&truth.layout).unwrap();
     let op = compile(&plan, &truth.layout, &opts).unwrap();
     let samples = truth.tile_samples(&plan.pair_tuples(), Rect::full(8, 8));

@@ -244,6 +244,18 @@ impl BtfArchive {
             entry: entry.name.clone(),
             reason,
         })?;
+        if self.width == 0 || self.height == 0 || self.width.saturating_mul(self.height) > codec::MAX_PIXELS {
+            return Err(BtfError::Unreadable {
+                archive: self.path.clone(),
+                entry: entry.name,
+                reason: format!(
+                    "header claims {}×{} px (limit: non-empty, at most {} pixels)",
+                    self.width,
+                    self.height,
+                    codec::MAX_PIXELS
+                ),
+            });
+        }
         Ok(())
     }
 
@@ -319,8 +331,16 @@ impl BtfArchive {
                     if size > (1 << 31) {
                         return Err(unreadable(format!("entry claims {size} bytes, over the 2 GiB limit")));
                     }
-                    let mut bytes = Vec::with_capacity(size as usize);
-                    f.read_to_end(&mut bytes).map_err(|e| unreadable(e.to_string()))?;
+                    // The declared size is a claim: cap what is reserved and what is read
+                    // (a zip bomb must not exhaust memory).
+                    let mut bytes = Vec::with_capacity((size as usize).min(1 << 24));
+                    f.by_ref()
+                        .take(size + 1)
+                        .read_to_end(&mut bytes)
+                        .map_err(|e| unreadable(e.to_string()))?;
+                    if bytes.len() as u64 > size {
+                        return Err(unreadable(format!("entry inflates beyond its declared {size} bytes")));
+                    }
                     Ok(bytes)
                 })();
                 if let Ok(mut p) = pool.lock() {

@@ -113,7 +113,13 @@ pub fn encode_jpeg(img: &RgbImage, exposure: f32, quality: u8) -> std::result::R
 pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
     let meta =
         exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(|e| format!("EXR header: {e}"))?;
-    let header = meta.headers.first().ok_or("EXR without layers")?;
+    // The layer decode_exr reads: the first with R, G and B channels.
+    let has = |h: &exr::meta::header::Header, c: &str| h.channels.list.iter().any(|ch| ch.name.eq(c));
+    let header = meta
+        .headers
+        .iter()
+        .find(|h| has(h, "R") && has(h, "G") && has(h, "B"))
+        .ok_or("EXR without an RGB layer")?;
     Ok((header.layer_size.width(), header.layer_size.height()))
 }
 

@@ -45,7 +45,7 @@ pub fn parse_pair_name(entry: &str) -> Result<PairName, String> {
 /// Whole-degree angles of a direction as written in names.
 fn rounded(d: &Direction) -> (u32, u32) {
     let t = d.theta_deg.round() as u32;
-    let p = (d.phi_deg.round() as u32) % 360;
+    let p = (d.phi_deg.rem_euclid(360.0).round() as u32) % 360;
     (t, p)
 }
 
@@ -54,6 +54,25 @@ pub fn pair_entry_name(layout: &Layout, light: usize, view: usize, ext: &str) ->
     let (tl, pl) = rounded(&layout.directions[light]);
     let (tv, pv) = rounded(&layout.directions[view]);
     format!("tv{tv:03}_pv{pv:03}/tl{tl:03} pl{pl:03} tv{tv:03} pv{pv:03}.{ext}")
+}
+
+/// Errors when two directions of a layout get the same whole-degree name
+/// (the archive could not tell them apart).
+pub fn check_unique_names(layout: &Layout) -> Result<(), String> {
+    let mut seen = std::collections::HashMap::new();
+    for (i, d) in layout.directions.iter().enumerate() {
+        let mut key = rounded(d);
+        if key.0 == 0 {
+            key.1 = 0; // azimuth is meaningless at the pole
+        }
+        if let Some(j) = seen.insert(key, i) {
+            return Err(format!(
+                "layout {:?}: directions {j} and {i} both round to θ={}°, φ={}° in file names",
+                layout.name, key.0, key.1
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -70,6 +89,26 @@ mod tests {
             (p.theta_light, p.phi_light, p.theta_view, p.phi_view),
             (60, 18, 75, 345)
         );
+    }
+
+    #[test]
+    fn names_must_tell_directions_apart() {
+        use planner::Direction;
+        assert!(check_unique_names(&Layout::ubo2003()).is_ok());
+        let close =
+            Layout::from_directions("close", vec![Direction::new(30.0, 10.0), Direction::new(30.0, 10.3)]).unwrap();
+        let e = check_unique_names(&close).unwrap_err();
+        assert!(e.contains("directions 0 and 1"), "{e}");
+        // φ = −30° is written as 330°, not 0°.
+        let neg = Layout::from_directions(
+            "neg",
+            vec![Direction {
+                theta_deg: 30.0,
+                phi_deg: -30.0,
+            }],
+        )
+        .unwrap();
+        assert!(pair_entry_name(&neg, 0, 0, "exr").ends_with("pv330.exr"));
     }
 
     #[test]

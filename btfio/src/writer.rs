@@ -63,6 +63,7 @@ pub fn write_btf(
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
     let n = layout.len();
+    crate::naming::check_unique_names(layout).map_err(|reason| write_err(out, reason))?;
     let encode = |l: usize, v: usize| -> Result<(String, Vec<u8>, usize)> {
         let img = image(l, v)?;
         let (ext, bytes, clamped) = match form {

@@ -152,7 +152,7 @@ fn find_python(args: &BenchArgs) -> Result<PathBuf> {
             return Ok(c);
         }
     }
-    bail!("no Python with scipy found (give --python, or run ./test.sh once to create .venv)")
+    bail!("no Python with scipy found (give --python, or run ./tests/run.sh once to create .venv)")
 }
 
 fn write_f64(path: &std::path::Path, v: impl Iterator<Item = f64>) -> Result<()> {
@@ -203,6 +203,12 @@ fn scipy_reference(
         .chunks_exact(8)
         .map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")))
         .collect();
+    anyhow::ensure!(
+        vals.len() == n * n * k,
+        "scipy wrote {} values, expected {}",
+        vals.len(),
+        n * n * k
+    );
     // vals: target × (pixel, channel); truth: pair-major.
     let (mut se, mut se_ours, mut max_diff, mut cnt) = (0.0, 0.0, 0.0f64, 0usize);
     for t in 0..n * n {

@@ -31,7 +31,8 @@ pub fn run(args: DemoArgs) -> Result<()> {
 
     let t = Instant::now();
     let plan = match args.strategy {
-        Strategy::Uniform | Strategy::All => SamplingPlan::uniform(&synth.layout, args.samples.unwrap_or(1500)),
+        Strategy::Uniform => SamplingPlan::uniform(&synth.layout, args.samples.unwrap_or(1500)),
+        Strategy::All => SamplingPlan::all_pairs(&synth.layout),
         Strategy::Hybrid => super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation)?,
         Strategy::Paper => super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation)?,
     };
@@ -65,7 +66,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let written = FullBtf::load(&BtfArchive::open(&out_dir, None)?, opts.memory_limit)?;
     let e = compare(&truth, &written, &plan.pair_tuples())?;
     let lattice = SamplingPlan::uniform(&synth.layout, plan.pairs.len());
-    let e_lattice = crate::evaluate::plan_error(&truth, &lattice, opts.interpolation)?;
+    let e_lattice = crate::evaluate::plan_error(&truth, &lattice, &opts)?;
     let gain_db = 20.0 * (e_lattice.rmse / e.rmse).log10();
     eprintln!("4/4 compared with the synthetic truth and with a lattice of the same size");
     let px_s = timings.pixels as f64 / timings.interpolate_s.max(1e-9);

@@ -18,7 +18,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let t = Instant::now();
     let (renders, what) = match &args.plan {
         None => {
-            let full = FullBtf::load(&archive, crate::full_btf::DEFAULT_MEMORY_LIMIT)?;
+            let full = FullBtf::load(&archive, args.interp.options()?.memory_limit)?;
             let mut lookup: &FullBtf = &full;
             let r: Vec<_> = (0..4)
                 .map(|i| render(&mut lookup as &mut dyn BtfLookup, &dirs, args.size, i))

@@ -95,7 +95,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     };
     let plan_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, opts.interpolation)?;
+    let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, &opts)?;
     let reconstruct_s = t.elapsed().as_secs_f64();
 
     let dirs = DirectionInterpolator::new(&layout)?;

@@ -30,10 +30,13 @@ pub fn run(args: SynthArgs) -> Result<()> {
         OutputForm::ExrFolder => ArchiveForm::ExrFolder,
         OutputForm::JpegZip => {
             let exposure = match args.exposure {
-                Some(e) => e,
+                Some(e) => {
+                    anyhow::ensure!(e.is_finite() && e > 0.0, "--exposure must be a positive number");
+                    e
+                }
                 None => {
                     let full = crate::full_btf::FullBtf::from_synth(&synth)?;
-                    let values: Vec<f64> = full.data.iter().step_by(3).map(|&v| v as f64).collect();
+                    let values: Vec<f64> = full.data.iter().map(|&v| v as f64).collect();
                     crate::render::exposure_of_values(values) as f32
                 }
             };

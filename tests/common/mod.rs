@@ -23,7 +23,7 @@ pub fn shared_file(name: &str) -> PathBuf {
 }
 
 /// The Python with numpy/scipy/scikit-image: BTF_PYTHON, else the repo's
-/// `.venv` (made by `./test.sh`). Panics with instructions when absent, so
+/// `.venv` (made by `./tests/run.sh`). Panics with instructions when absent, so
 /// the reference checks cannot silently pass.
 pub fn python() -> PathBuf {
     let p = std::env::var_os("BTF_PYTHON")
@@ -31,7 +31,7 @@ pub fn python() -> PathBuf {
         .unwrap_or_else(|| repo_root().join(".venv/bin/python"));
     assert!(
         p.exists(),
-        "reference Python {} not found: run ./test.sh (it creates .venv with numpy and scipy) or set BTF_PYTHON",
+        "reference Python {} not found: run ./tests/run.sh (it creates .venv with the reference packages) or set BTF_PYTHON",
         p.display()
     );
     p
