@@ -4,7 +4,6 @@
 //! knows the true mean ABRDF), with the same interpolator.
 
 use anyhow::Result;
-use btfio::Rect;
 use planner::sampling::greedy::{greedy_fill, Reference};
 use planner::sampling::lattice;
 use planner::{Interpolation, Layout, SamplingPlan};
@@ -17,15 +16,12 @@ use crate::reconstruct::ReconstructOptions;
 /// plan's specular pre-interpolation and the options' interpolation,
 /// extrapolation and clamping).
 pub fn reconstruct_from_truth(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) -> Result<FullBtf> {
-    let n = truth.layout.len();
     let pairs = plan.pair_tuples();
-    let op = crate::reconstruct::compile(plan, &truth.layout, opts)?;
-    let mut out = FullBtf::zeros(truth.layout.clone(), truth.width, truth.height, opts.memory_limit)?;
-    let rect = Rect::full(truth.width, truth.height);
-    let samples = truth.tile_samples(&pairs, rect);
-    let mut values = vec![0.0f32; rect.pixels() * n * n * 3];
-    op.apply_tile(&samples.data, 3, &mut values)?;
-    out.scatter_tile(rect, &values);
+    let size = (truth.width, truth.height);
+    let hidden = indicatif::ProgressBar::hidden();
+    let (out, _) = crate::reconstruct::reconstruct_with(&truth.layout, size, plan, opts, &hidden, |rect| {
+        Ok(truth.tile_samples(&pairs, rect))
+    })?;
     Ok(out)
 }
 

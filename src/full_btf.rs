@@ -128,23 +128,12 @@ impl FullBtf {
         }
     }
 
-    /// Mean and standard deviation over pixels of the Rec. 709 luminance,
-    /// per pair (HU order).
-    pub fn luminance_stats(&self) -> (Vec<f64>, Vec<f64>) {
-        let px = self.pixels();
-        self.data
-            .par_chunks(px * 3)
-            .map(|img| {
-                let (mut s, mut s2) = (0.0f64, 0.0f64);
-                for p in img.chunks_exact(3) {
-                    let y = 0.2126 * p[0] as f64 + 0.7152 * p[1] as f64 + 0.0722 * p[2] as f64;
-                    s += y;
-                    s2 += y * y;
-                }
-                let m = s / px as f64;
-                (m, (s2 / px as f64 - m * m).max(0.0).sqrt())
-            })
-            .unzip()
+    /// Mean over pixels of the Rec. 709 luminance, per pair (HU order).
+    pub fn mean_luminance(&self) -> Vec<f64> {
+        self.mean_abrdf()
+            .chunks_exact(3)
+            .map(|m| 0.2126 * m[0] + 0.7152 * m[1] + 0.0722 * m[2])
+            .collect()
     }
 
     /// The mean ABRDF (average over pixels), per channel: `n × n × 3`.

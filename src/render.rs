@@ -92,14 +92,7 @@ impl BtfLookup for SparseLookup<'_> {
         let ns = self.op.n_samples();
         let s = &self.samples[texel * ns * 3..(texel + 1) * ns * 3];
         let range = *self.ranges.entry(texel).or_insert_with(|| {
-            let mut r = [(0.0f64, f64::NEG_INFINITY); 3];
-            for k in 0..ns {
-                for c in 0..3 {
-                    let v = s[k * 3 + c] as f64;
-                    r[c] = (r[c].0.min(v), r[c].1.max(v));
-                }
-            }
-            r.map(|(lo, hi)| (lo, hi.max(lo)))
+            std::array::from_fn(|c| planner::interp::sample_range(s.iter().skip(c).step_by(3).map(|&v| v as f64)))
         });
         let (cols, weights) = self.op.row(pair);
         let mut v = [0.0f64; 3];

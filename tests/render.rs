@@ -46,10 +46,22 @@ fn direct_sparse_rendering_equals_rendering_the_reconstruction() {
     );
 }
 
+/// Runs `btf` (a `simulate … --json` call) and parses the JSON object on its last line.
+fn simulate_json(args: &[&str], more: &[&str]) -> serde_json::Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_btf"))
+        .args(args)
+        .args(more)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    serde_json::from_str(text.lines().last().unwrap()).unwrap()
+}
+
 #[test]
 fn simulate_all_has_zero_error_and_reports_json() {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_btf"))
-        .args([
+    let v = simulate_json(
+        &[
             "simulate",
             "--size",
             "6",
@@ -58,17 +70,9 @@ fn simulate_all_has_zero_error_and_reports_json() {
             "--render-size",
             "32",
             "--json",
-        ])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let last = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .last()
-        .unwrap()
-        .to_string();
-    let v: serde_json::Value = serde_json::from_str(&last).unwrap();
+        ],
+        &[],
+    );
     assert_eq!(v["render"]["mse"], 0.0);
     assert!(v["render"]["psnr"].is_null());
     assert_eq!(v["mean_abrdf"]["mse"], 0.0);
@@ -81,8 +85,8 @@ fn simulate_all_has_zero_error_and_reports_json() {
 #[test]
 fn simulate_with_a_sparse_plan_reports_finite_errors() {
     let dir = tempfile::tempdir().unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_btf"))
-        .args([
+    let v = simulate_json(
+        &[
             "simulate",
             "--size",
             "6",
@@ -93,18 +97,9 @@ fn simulate_with_a_sparse_plan_reports_finite_errors() {
             "--render-size",
             "32",
             "--json",
-        ])
-        .args(["--report", dir.path().to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let last = String::from_utf8(out.stdout)
-        .unwrap()
-        .lines()
-        .last()
-        .unwrap()
-        .to_string();
-    let v: serde_json::Value = serde_json::from_str(&last).unwrap();
+        ],
+        &["--report", dir.path().to_str().unwrap()],
+    );
     let r = &v["render"];
     assert!(r["mse"].as_f64().unwrap() > 0.0 && r["psnr"].as_f64().unwrap().is_finite());
     assert!((0.0..=1.0).contains(&r["ssim"].as_f64().unwrap()));

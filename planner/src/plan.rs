@@ -140,9 +140,7 @@ impl SamplingPlan {
         let target = target.clamp(border.len().min(n * n), n * n);
         let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
         for k in (2..=n).rev() {
-            let axis: Vec<usize> = (0..k)
-                .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
-                .collect();
+            let axis = lattice_axis(n, k);
             let mut s: BTreeSet<[usize; 2]> = border.iter().copied().collect();
             for &l in &axis {
                 for &v in &axis {
@@ -242,6 +240,13 @@ impl SamplingPlan {
             planner_version: PLANNER_VERSION.to_string(),
         }
     }
+}
+
+/// `k` evenly spaced indices from 0 to n − 1 (both included), k ≥ 2.
+pub fn lattice_axis(n: usize, k: usize) -> Vec<usize> {
+    (0..k)
+        .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
+        .collect()
 }
 
 /// `count` samples evenly spaced around the border of an `n_light × n_view`

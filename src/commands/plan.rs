@@ -16,8 +16,7 @@ use crate::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
 /// mean-luminance ABRDF.
 pub fn cut_slices(full: &FullBtf) -> Result<SliceSet> {
     let n = full.layout.len();
-    let (mean, _) = full.luminance_stats();
-    let hu = planner::AbrdfImage::new(n, n, mean)?;
+    let hu = planner::AbrdfImage::new(n, n, full.mean_luminance())?;
     SliceSet::cut_from_hu(&hu, &full.layout).context("cutting slices from the full BTF")
 }
 

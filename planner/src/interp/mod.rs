@@ -6,7 +6,7 @@ mod operator;
 pub mod sparse;
 pub mod triangulation;
 
-pub use operator::{InterpolationOperator, OutsideHull, ValueClamp, VirtualPair};
+pub use operator::{sample_range, InterpolationOperator, OutsideHull, ValueClamp, VirtualPair};
 
 use std::fmt;
 use std::str::FromStr;

@@ -300,7 +300,7 @@ impl InterpolationOperator {
             return;
         }
         for c in 0..ch {
-            let (lo, hi) = channel_range(samples.iter().skip(c).step_by(ch).copied());
+            let (lo, hi) = sample_range(samples.iter().skip(c).step_by(ch).copied());
             for o in out.iter_mut().skip(c).step_by(ch) {
                 *o = o.clamp(lo, hi);
             }
@@ -490,7 +490,7 @@ fn clamp_pixel(inp: &[f32], ch: usize, out: &mut [f32]) {
         return;
     }
     for c in 0..ch {
-        let (lo, hi) = channel_range(inp.iter().skip(c).step_by(ch).map(|&v| v as f64));
+        let (lo, hi) = sample_range(inp.iter().skip(c).step_by(ch).map(|&v| v as f64));
         let (lo, hi) = (lo as f32, hi as f32);
         for o in out.iter_mut().skip(c).step_by(ch) {
             *o = o.clamp(lo, hi);
@@ -498,8 +498,9 @@ fn clamp_pixel(inp: &[f32], ch: usize, out: &mut [f32]) {
     }
 }
 
-/// [min(0, min), max] of a channel's samples.
-fn channel_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+/// The [`ValueClamp::SampleRange`] bounds of one channel of a pixel:
+/// [min(0, min sample), max sample].
+pub fn sample_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (0.0f64, f64::NEG_INFINITY);
     for v in values {
         lo = lo.min(v);

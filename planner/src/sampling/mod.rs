@@ -279,9 +279,7 @@ fn block_caps(layout: &Layout, budget: usize, density: f64) -> Option<greedy::Re
 /// A regular k×k lattice on the HU image with about `count` points.
 pub fn lattice(n: usize, count: usize) -> Vec<[usize; 2]> {
     let k = ((count as f64).sqrt().round() as usize).clamp(2, n);
-    let axis: Vec<usize> = (0..k)
-        .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
-        .collect();
+    let axis = crate::plan::lattice_axis(n, k);
     let mut out: Vec<[usize; 2]> = axis.iter().flat_map(|&l| axis.iter().map(move |&v| [l, v])).collect();
     out.sort_unstable();
     out.dedup();
