@@ -50,6 +50,148 @@ pub enum Command {
     /// Measure operator build time, reconstruction throughput and error for each
     /// interpolation, beside scipy's CloughTocher2DInterpolator in the same run.
     Bench(BenchArgs),
+    /// Run a cluster coordinator: plans, ingests tiles into object storage, leases them to
+    /// workers over gRPC, retries, and persists job state (resumes jobs after a restart).
+    Coordinator(CoordinatorArgs),
+    /// Run a cluster worker: leases tiles from a coordinator, reconstructs them, writes EXRs.
+    Worker(WorkerArgs),
+    /// Submit a reconstruction job to a coordinator and follow it with a progress bar.
+    Submit(SubmitArgs),
+    /// Print the status of a coordinator's jobs (tile counts, throughput, ETA).
+    Status(StatusArgs),
+    /// Cancel a job on a coordinator.
+    Cancel(CancelArgs),
+    /// Turn a finished job's output (tile EXRs + manifest in object storage) into a full BTF.
+    Export(ExportArgs),
+}
+
+/// How to reach a coordinator.
+#[derive(Args, Debug, Clone)]
+pub struct ConnectArgs {
+    /// Coordinator address (host:port, or an http:// / https:// URL).
+    #[arg(long, env = "BTF_COORDINATOR", default_value = "127.0.0.1:50051")]
+    pub coordinator: String,
+    /// File holding the shared cluster token (default: the BTF_CLUSTER_TOKEN variable).
+    #[arg(long, env = "BTF_TOKEN_FILE")]
+    pub token_file: Option<PathBuf>,
+    /// CA certificate (PEM) to verify the coordinator's TLS certificate; enables TLS.
+    #[arg(long)]
+    pub tls_ca: Option<PathBuf>,
+    /// Server name to verify in the coordinator's certificate (default: from the address).
+    #[arg(long)]
+    pub tls_domain: Option<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct CoordinatorArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "0.0.0.0:50051")]
+    pub listen: String,
+    /// Store URL for job records (file path, file:// or s3://bucket/prefix); a coordinator
+    /// restarted with the same state resumes unfinished jobs.
+    #[arg(long, default_value = "btf-cluster-state")]
+    pub state: String,
+    /// File holding the shared cluster token (default: the BTF_CLUSTER_TOKEN variable).
+    #[arg(long, env = "BTF_TOKEN_FILE")]
+    pub token_file: Option<PathBuf>,
+    /// TLS certificate (PEM); with --tls-key enables TLS.
+    #[arg(long, requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    #[arg(long, requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
+    /// Seconds without a heartbeat after which a worker loses its leases.
+    #[arg(long, default_value_t = 6.0)]
+    pub heartbeat_timeout_s: f64,
+    /// Seconds a lease lasts unless a heartbeat extends it.
+    #[arg(long, default_value_t = 30.0)]
+    pub lease_timeout_s: f64,
+}
+
+#[derive(Args, Debug)]
+pub struct WorkerArgs {
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    /// Reconstruction threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Name shown in the coordinator's logs (default: the host name).
+    #[arg(long)]
+    pub name: Option<String>,
+}
+
+#[derive(Args, Debug)]
+pub struct SubmitArgs {
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    /// The measured images: archive path on the coordinator's machine, or an object-store
+    /// URL of an archive zip (s3://bucket/key.zip).
+    #[arg(long, short)]
+    pub input: String,
+    /// Plan JSON (read here, sent inline). Without it the coordinator plans from --slices,
+    /// or from slices cut out of the input (a full archive).
+    #[arg(long, short)]
+    pub plan: Option<PathBuf>,
+    /// Slice archive (path on the coordinator's machine) to plan from.
+    #[arg(long)]
+    pub slices: Option<String>,
+    /// Planner when the coordinator plans: hybrid, paper, uniform or all.
+    #[arg(long, default_value = "hybrid")]
+    pub planner: String,
+    /// Pairs the coordinator's plan should hold (about).
+    #[arg(long)]
+    pub target_samples: Option<u32>,
+    /// Output store URL for this job (path, file://, or s3://bucket/prefix).
+    #[arg(long, short)]
+    pub output: String,
+    #[command(flatten)]
+    pub interp: InterpolationArgs,
+    /// Job id (default: generated).
+    #[arg(long)]
+    pub job_id: Option<String>,
+    /// Attempts per tile before the job fails.
+    #[arg(long, default_value_t = 3)]
+    pub max_attempts: u32,
+    /// Return after submitting instead of following the job.
+    #[arg(long)]
+    pub no_wait: bool,
+    /// Print the final status as one JSON line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct StatusArgs {
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    /// One job (default: all).
+    #[arg(long)]
+    pub job: Option<String>,
+    /// JSON output.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct CancelArgs {
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    #[arg(long)]
+    pub job: String,
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// The job's output store URL (as given to `btf submit --output`).
+    #[arg(long)]
+    pub from: String,
+    /// Output archive: a folder (exr-folder) or a .zip (exr-zip).
+    #[arg(long, short)]
+    pub output: PathBuf,
+    #[arg(long, value_enum, default_value_t = OutputForm::ExrFolder)]
+    pub form: OutputForm,
+    /// Largest in-memory BTF, in GiB.
+    #[arg(long, default_value_t = 12.0)]
+    pub max_memory_gib: f64,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
@@ -196,6 +338,13 @@ pub struct ReconstructArgs {
     /// A full archive to compare the reconstruction with (prints RMSE and PSNR).
     #[arg(long)]
     pub reference: Option<PathBuf>,
+    /// Reconstruct on an embedded cluster: a coordinator and N gRPC workers in this process
+    /// (tiles through object storage, as on a real cluster). 0: single process, no cluster.
+    #[arg(long, default_value_t = 0)]
+    pub workers: usize,
+    /// Object store for the embedded cluster's tiles (default: a temporary folder).
+    #[arg(long)]
+    pub store: Option<String>,
 }
 
 #[derive(Args, Debug)]

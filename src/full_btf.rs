@@ -128,6 +128,20 @@ impl FullBtf {
         }
     }
 
+    /// Copies a tile stored pair-major (`[pair][y][x][rgb]`, the cluster's
+    /// tile EXR order) into place.
+    pub fn scatter_pair_major_tile(&mut self, rect: Rect, values: &[f32]) {
+        let (w, px) = (self.width, self.pixels());
+        let tile_px = rect.pixels();
+        for (p, img) in values.chunks(tile_px * 3).enumerate() {
+            for row in 0..rect.height {
+                let src = row * rect.width * 3;
+                let dst = (p * px + (rect.y + row) * w + rect.x) * 3;
+                self.data[dst..dst + rect.width * 3].copy_from_slice(&img[src..src + rect.width * 3]);
+            }
+        }
+    }
+
     /// Mean over pixels of the Rec. 709 luminance, per pair (HU order).
     pub fn mean_luminance(&self) -> Vec<f64> {
         self.mean_abrdf()

@@ -3,6 +3,7 @@
 //! the `planner` crate, archive input/output is `btfio`.
 
 pub mod cli;
+pub mod cluster;
 pub mod commands;
 pub mod evaluate;
 pub mod full_btf;

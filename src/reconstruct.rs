@@ -60,18 +60,8 @@ pub fn plan_pairs_for(plan: &SamplingPlan, layout: &Layout) -> Result<Vec<(usize
 /// Compiles the plan's operator for a layout, with the plan's specular
 /// pre-interpolation (virtual samples folded into the operator).
 pub fn compile(plan: &SamplingPlan, layout: &Layout, opts: &ReconstructOptions) -> Result<InterpolationOperator> {
-    let n = layout.len();
-    let virtuals = plan.virtual_samples(layout);
-    Ok(InterpolationOperator::for_hu_grid_with_virtual(
-        n,
-        n,
-        &plan.pair_tuples(),
-        &virtuals,
-        opts.interpolation,
-        opts.outside,
-    )
-    .context("compiling the interpolation operator")?
-    .with_clamp(opts.clamp))
+    plan.compile_operator(layout, opts.interpolation, opts.outside, opts.clamp)
+        .context("compiling the interpolation operator")
 }
 
 /// Reconstructs every pair of every pixel from a source of tile samples.

@@ -46,3 +46,24 @@ pub fn read_slice_archive(path: &Path) -> Result<SliceSet> {
     }
     SliceSet::from_values(&values).map_err(BtfError::from)
 }
+
+/// The mean-luminance HU ABRDF image of a full archive (`n × n`, light
+/// major), read image by image: nothing but one image per thread is held.
+pub fn mean_luminance_hu(archive: &BtfArchive) -> Result<Vec<f64>> {
+    use rayon::prelude::*;
+    let n = archive.layout().len();
+    let pairs: Vec<(usize, usize)> = (0..n).flat_map(|l| (0..n).map(move |v| (l, v))).collect();
+    archive.require_pairs(&pairs)?;
+    pairs
+        .par_iter()
+        .map(|&(l, v)| archive.read_image(l, v).map(|img| mean_luminance(&img.data)))
+        .collect()
+}
+
+/// The slices of a full archive (simulated measurement), cut from its
+/// mean-luminance ABRDF.
+pub fn cut_from_archive(archive: &BtfArchive) -> Result<SliceSet> {
+    let n = archive.layout().len();
+    let hu = planner::AbrdfImage::new(n, n, mean_luminance_hu(archive)?)?;
+    SliceSet::cut_from_hu(&hu, archive.layout()).map_err(BtfError::from)
+}

@@ -20,7 +20,7 @@ pub mod sampling;
 pub use abrdf::{AbrdfImage, AuGrid};
 pub use interp::{GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 pub use layout::{Direction, Layout};
-pub use plan::SamplingPlan;
+pub use plan::{LayoutSpec, SamplingPlan};
 pub use sampling::{plan_from_slices, Method, PlanReport, PlannerConfig, SliceSet};
 
 /// Errors of the numeric core; each message names the offending item.

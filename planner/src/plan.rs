@@ -63,6 +63,30 @@ pub struct SamplingPlan {
 }
 
 impl SamplingPlan {
+    /// Compiles the plan's interpolation operator for `layout`, with the
+    /// plan's specular pre-interpolation (virtual samples folded into the
+    /// operator). Shared by every reconstruction path (single process,
+    /// cluster workers, direct rendering) so they agree bit for bit.
+    pub fn compile_operator(
+        &self,
+        layout: &Layout,
+        interpolation: crate::Interpolation,
+        outside: crate::OutsideHull,
+        clamp: crate::ValueClamp,
+    ) -> Result<crate::InterpolationOperator, PlanError> {
+        let n = layout.len();
+        let virtuals = self.virtual_samples(layout);
+        Ok(crate::InterpolationOperator::for_hu_grid_with_virtual(
+            n,
+            n,
+            &self.pair_tuples(),
+            &virtuals,
+            interpolation,
+            outside,
+        )?
+        .with_clamp(clamp))
+    }
+
     /// Parses and validates a plan from JSON text.
     pub fn from_json(text: &str) -> Result<Self, PlanError> {
         let plan: SamplingPlan =

@@ -1,3 +1,16 @@
 //! `proto`: the gRPC contract between coordinator, workers and clients
-//! (tonic + prost). Its services and messages are built by the cluster
-//! issue; the crate exists now so the architecture shows in the folders.
+//! (tonic + prost, generated from `proto/cluster.proto` by protox — no
+//! system `protoc`), and the security plumbing both sides share: the
+//! shared cluster token and optional TLS.
+
+pub mod auth;
+pub mod transport;
+
+/// Generated messages and services.
+pub mod pb {
+    #![allow(clippy::all, clippy::pedantic)]
+    tonic::include_proto!("btf.cluster.v1");
+}
+
+pub use auth::{ClusterToken, TokenCheck, TokenInterceptor};
+pub use transport::{connect, ClientTls, CoordinatorClient, ServerTls, MAX_MESSAGE_BYTES};

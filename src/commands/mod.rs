@@ -1,11 +1,12 @@
 //! One module per subcommand.
 
 mod bench;
+mod cluster;
 mod compare;
 mod demo;
 mod info;
 pub mod plan;
-mod reconstruct;
+pub mod reconstruct;
 mod render;
 mod simulate;
 mod slice_directions;
@@ -29,6 +30,12 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Simulate(a) => simulate::run(a),
         Command::Info(a) => info::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Coordinator(a) => cluster::coordinator(a),
+        Command::Worker(a) => cluster::worker(a),
+        Command::Submit(a) => cluster::submit(a),
+        Command::Status(a) => cluster::status(a),
+        Command::Cancel(a) => cluster::cancel(a),
+        Command::Export(a) => cluster::export(a),
     }
 }
 

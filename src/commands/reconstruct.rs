@@ -18,6 +18,9 @@ pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
 pub fn run(args: ReconstructArgs) -> Result<()> {
     let opts = args.interp.options()?;
     let plan = read_plan(&args.plan)?;
+    if args.workers > 0 {
+        return run_on_cluster(&args, &plan, &opts);
+    }
     let archive = BtfArchive::open(&args.input, None)?;
     let t = Instant::now();
     let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
@@ -51,6 +54,58 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     }
     if let Some(r) = &args.reference {
         let reference = FullBtf::load(&BtfArchive::open(r, None)?, opts.memory_limit)?;
+        let e = compare(&reference, &out, &plan.pair_tuples())?;
+        println!(
+            "error against {}: RMSE {:.5} (unmeasured pairs {:.5}), relative {:.4}, PSNR {:.2} dB",
+            r.display(),
+            e.rmse,
+            e.rmse_unmeasured,
+            e.relative_rmse,
+            e.psnr_db
+        );
+    }
+    Ok(())
+}
+
+/// `--workers N`: the same job on an embedded cluster (coordinator and N
+/// workers in this process, tiles through the object store).
+fn run_on_cluster(
+    args: &ReconstructArgs,
+    plan: &SamplingPlan,
+    opts: &crate::reconstruct::ReconstructOptions,
+) -> Result<()> {
+    let run = crate::cluster::reconstruct_embedded(
+        &args.input,
+        plan,
+        opts,
+        args.workers,
+        args.store.as_deref(),
+        &args.output,
+        ArchiveForm::ExrFolder,
+    )?;
+    let s = &run.status;
+    let t = s.timings.unwrap_or_default();
+    println!(
+        "reconstructed {} tiles on {} workers in {:.2} s (ingest {:.2} s, {:.0} px/s; worker time: read {:.2} s, \
+         operator {:.2} s, interpolation {:.2} s, EXR encoding {:.2} s, store writes {:.2} s); exported {} images \
+         to {} in {:.2} s",
+        s.tiles_total,
+        args.workers,
+        run.job_s,
+        s.ingest_s,
+        s.pixels_per_s,
+        t.read_s,
+        t.operator_s,
+        t.interpolate_s,
+        t.encode_s,
+        t.write_s,
+        run.export.images,
+        args.output.display(),
+        run.export_s
+    );
+    if let Some(r) = &args.reference {
+        let reference = FullBtf::load(&BtfArchive::open(r, None)?, opts.memory_limit)?;
+        let out = FullBtf::load(&BtfArchive::open(&args.output, None)?, opts.memory_limit)?;
         let e = compare(&reference, &out, &plan.pair_tuples())?;
         println!(
             "error against {}: RMSE {:.5} (unmeasured pairs {:.5}), relative {:.4}, PSNR {:.2} dB",

@@ -1,0 +1,40 @@
+use std::time::Duration;
+
+use btfstore::StoreLocation;
+
+/// Coordinator settings (the `btf coordinator` flags).
+#[derive(Debug, Clone)]
+pub struct CoordinatorConfig {
+    /// Where job records live (`jobs/<id>.json`); a restarted coordinator
+    /// with the same state location resumes unfinished jobs. `None`: jobs
+    /// live only as long as the process (the embedded cluster).
+    pub state: Option<StoreLocation>,
+    /// Workers heartbeat this often…
+    pub heartbeat_interval: Duration,
+    /// …and lose their leases after this long without one.
+    pub heartbeat_timeout: Duration,
+    /// A lease not extended by a heartbeat expires after this long.
+    pub lease_timeout: Duration,
+    /// First retry delay after a failed attempt; doubles per attempt.
+    pub retry_backoff: Duration,
+    pub max_retry_backoff: Duration,
+    /// How often lease deadlines, lost workers and dirty manifests are checked.
+    pub tick: Duration,
+    /// Memory for one ingest band (the tile rows read together).
+    pub ingest_band_bytes: usize,
+}
+
+impl Default for CoordinatorConfig {
+    fn default() -> Self {
+        Self {
+            state: None,
+            heartbeat_interval: Duration::from_millis(1000),
+            heartbeat_timeout: Duration::from_secs(6),
+            lease_timeout: Duration::from_secs(30),
+            retry_backoff: Duration::from_millis(200),
+            max_retry_backoff: Duration::from_secs(10),
+            tick: Duration::from_millis(200),
+            ingest_band_bytes: 512 << 20,
+        }
+    }
+}

@@ -1,0 +1,246 @@
+//! Ingest: the job's input archive → plan (given, or made here from the
+//! slices) → the measured images re-laid tile-major into the object store,
+//! one object per tile, so a worker reads its tile's samples with one GET.
+//!
+//! Memory stays bounded by one *band* of tile rows (as many as fit
+//! `ingest_band_bytes`): for each band every planned image is decoded once
+//! and cropped to the band's tiles. A band smaller than the image costs a
+//! re-decode of each image per band — the price of not holding the
+//! archive in memory.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use bytes::Bytes;
+use rayon::prelude::*;
+
+use btfio::{BtfArchive, Rect, TileSamples};
+use btfstore::manifest::{self, JobManifest, ManifestState, ManifestTile};
+use btfstore::{keys, sha256_hex, tile_input, StoreLocation};
+use planner::{plan_from_slices, Method, PlannerConfig, SamplingPlan};
+
+use crate::spec::JobSpec;
+
+/// An input archive on local disk: the path given, or a temporary copy of
+/// an object-store URL (kept alive with the value).
+struct LocalInput {
+    path: PathBuf,
+    _tmp: Option<tempfile::TempDir>,
+}
+
+async fn local_input(input: &str) -> Result<LocalInput> {
+    if !(input.starts_with("s3://") || input.starts_with("file://")) {
+        return Ok(LocalInput {
+            path: PathBuf::from(input),
+            _tmp: None,
+        });
+    }
+    // An archive object (zip): open its parent as a store, fetch the object.
+    let (parent, name) = input
+        .rsplit_once('/')
+        .filter(|(p, n)| !n.is_empty() && !p.ends_with('/'))
+        .with_context(|| format!("input URL {input:?} does not name an archive object"))?;
+    let store = StoreLocation::open(parent)?;
+    let bytes = store
+        .get(name)
+        .await
+        .with_context(|| format!("fetching the input archive {input}"))?;
+    let tmp = tempfile::tempdir().context("creating a temporary folder for the input archive")?;
+    let path = tmp.path().join(name);
+    tokio::fs::write(&path, &bytes)
+        .await
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(LocalInput { path, _tmp: Some(tmp) })
+}
+
+/// The job's plan: given inline, or made from slices (a slice archive, or
+/// cut out of the input when it is a full archive).
+pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
+    let layout = archive.layout();
+    if !spec.plan_json.is_empty() {
+        return Ok(SamplingPlan::from_json(&spec.plan_json)?);
+    }
+    let n = layout.len();
+    Ok(match spec.planner.as_str() {
+        "all" => SamplingPlan::all_pairs(layout),
+        "uniform" => SamplingPlan::uniform(layout, spec.target_samples.unwrap_or(n * n / 5)),
+        method => {
+            let slices = if spec.slices.is_empty() {
+                btfio::slices::cut_from_archive(archive).with_context(|| {
+                    format!(
+                        "cutting slices from {} (with no plan and no slice archive the input must be a full BTF)",
+                        spec.input
+                    )
+                })?
+            } else {
+                btfio::slices::read_slice_archive(std::path::Path::new(&spec.slices))?
+            };
+            let cfg = PlannerConfig {
+                method: method.parse::<Method>()?,
+                target_samples: spec.target_samples,
+                ..PlannerConfig::default()
+            };
+            plan_from_slices(&slices, layout, &cfg)?.0
+        }
+    })
+}
+
+/// Tile rows per band for a memory budget.
+fn rows_per_band(width: usize, tile: usize, samples: usize, budget: usize) -> usize {
+    let row_bytes = width * tile * samples * 3 * 4;
+    (budget / row_bytes.max(1)).max(1)
+}
+
+/// Runs the ingest of one job into `location`; `progress` gets the
+/// fraction of tiles written. Returns the manifest (state `running`, no
+/// tile done), already written to the store.
+pub async fn ingest(
+    spec: &JobSpec,
+    location: &StoreLocation,
+    band_bytes: usize,
+    progress: impl Fn(f64) + Send + Sync,
+) -> Result<JobManifest> {
+    let t0 = Instant::now();
+    let input = local_input(&spec.input).await?;
+    let path = input.path.clone();
+    let archive = tokio::task::spawn_blocking(move || BtfArchive::open(&path, None))
+        .await?
+        .with_context(|| format!("opening the input archive {}", spec.input))?;
+    let archive = std::sync::Arc::new(archive);
+    let (plan, archive) = {
+        let spec = spec.clone();
+        tokio::task::spawn_blocking(move || make_plan(&spec, &archive).map(|p| (p, archive))).await??
+    };
+    let layout = archive.layout().clone();
+    let plan_layout = plan.validate()?;
+    if plan_layout.directions != layout.directions {
+        bail!(
+            "the plan is for layout {:?} ({} directions) but {} has layout {:?} ({} directions)",
+            plan_layout.name,
+            plan_layout.len(),
+            spec.input,
+            layout.name,
+            layout.len()
+        );
+    }
+    let pairs = plan.pair_tuples();
+    archive.require_pairs(&pairs)?;
+    let plan_text = plan.to_json();
+    let plan_sha256 = sha256_hex(plan_text.as_bytes());
+    location.put(keys::PLAN, Bytes::from(plan_text)).await?;
+
+    let (width, height) = archive.image_size();
+    let tile = spec.tile_size;
+    let grid_cols = width.div_ceil(tile);
+    let grid_rows = height.div_ceil(tile);
+    let band = rows_per_band(width, tile, pairs.len(), band_bytes);
+    let mut tiles = Vec::with_capacity(grid_rows * grid_cols);
+    let total = (grid_rows * grid_cols) as f64;
+    for band_start in (0..grid_rows).step_by(band) {
+        let band_rows = band.min(grid_rows - band_start);
+        let rects: Vec<(usize, usize, Rect)> = (band_start..band_start + band_rows)
+            .flat_map(|row| {
+                (0..grid_cols).map(move |col| {
+                    let (x, y) = (col * tile, row * tile);
+                    (
+                        row,
+                        col,
+                        Rect {
+                            x,
+                            y,
+                            width: tile.min(width - x),
+                            height: tile.min(height - y),
+                        },
+                    )
+                })
+            })
+            .collect();
+        let blobs = {
+            let (archive, pairs, rects) = (archive.clone(), pairs.clone(), rects.clone());
+            tokio::task::spawn_blocking(move || -> Result<Vec<Vec<u8>>> {
+                // crops[pair][tile]: each image decoded once per band.
+                let crops: Vec<Vec<Vec<f32>>> = pairs
+                    .par_iter()
+                    .map(|&(l, v)| {
+                        let img = archive.read_image(l, v)?;
+                        Ok(rects.iter().map(|(_, _, r)| r.crop(&img)).collect())
+                    })
+                    .collect::<Result<_, btfio::BtfError>>()?;
+                Ok((0..rects.len())
+                    .into_par_iter()
+                    .map(|t| {
+                        let per_pair: Vec<Vec<f32>> = crops.iter().map(|c| c[t].clone()).collect();
+                        tile_input::encode(&TileSamples::from_pair_crops(rects[t].2, &per_pair))
+                    })
+                    .collect())
+            })
+            .await??
+        };
+        for ((row, col, rect), blob) in rects.into_iter().zip(blobs) {
+            let input_key = keys::tile_input(row, col);
+            let input_sha256 = sha256_hex(&blob);
+            location.put(&input_key, Bytes::from(blob)).await?;
+            tiles.push(ManifestTile {
+                row,
+                col,
+                x: rect.x,
+                y: rect.y,
+                width: rect.width,
+                height: rect.height,
+                input_key,
+                input_sha256,
+                output_key: keys::tile_output(row, col),
+                output_sha256: None,
+                output_bytes: 0,
+            });
+            progress(tiles.len() as f64 / total);
+        }
+    }
+    let manifest = JobManifest {
+        format: manifest::FORMAT.into(),
+        format_version: manifest::FORMAT_VERSION,
+        software_version: env!("CARGO_PKG_VERSION").into(),
+        job_id: spec.job_id.clone(),
+        state: ManifestState::Running,
+        message: String::new(),
+        layout: planner::LayoutSpec::of(&layout),
+        directions: layout.len(),
+        image_width: width,
+        image_height: height,
+        tile_size: tile,
+        grid_rows,
+        grid_cols,
+        plan_key: keys::PLAN.into(),
+        plan_sha256,
+        pairs_planned: pairs.len(),
+        settings: spec.settings.clone(),
+        max_attempts: spec.max_attempts,
+        tile_encoding: manifest::TILE_ENCODING.into(),
+        input: spec.input.clone(),
+        ingest_s: t0.elapsed().as_secs_f64(),
+        tiles,
+    };
+    location.put(keys::MANIFEST, Bytes::from(manifest.to_json())).await?;
+    tracing::info!(
+        job = %spec.job_id,
+        tiles = manifest.tiles.len(),
+        pairs = pairs.len(),
+        seconds = manifest.ingest_s,
+        "ingest finished"
+    );
+    Ok(manifest)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn band_rows_fit_the_budget() {
+        // 400 px wide, 64 px tiles, 1000 samples: 307 MB per tile row.
+        assert_eq!(rows_per_band(400, 64, 1000, 512 << 20), 1);
+        assert_eq!(rows_per_band(32, 16, 1000, 512 << 20), 262);
+        assert_eq!(rows_per_band(32, 16, 1000, 1), 1);
+    }
+}

@@ -1,0 +1,236 @@
+//! One job's runtime state: phase, manifest, tile table, counters; how it
+//! is reported, and how it is restored from the object store.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use btfstore::manifest::{JobManifest, ManifestState, TileCommit};
+use btfstore::{keys, StoreLocation};
+use proto::pb;
+
+use crate::config::CoordinatorConfig;
+use crate::scheduler::TileTable;
+use crate::spec::JobSpec;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JobPhase {
+    Ingesting,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobPhase {
+    pub fn is_terminal(self) -> bool {
+        matches!(self, JobPhase::Succeeded | JobPhase::Failed | JobPhase::Cancelled)
+    }
+
+    fn wire(self) -> pb::JobState {
+        match self {
+            JobPhase::Ingesting => pb::JobState::Ingesting,
+            JobPhase::Running => pb::JobState::Running,
+            JobPhase::Succeeded => pb::JobState::Succeeded,
+            JobPhase::Failed => pb::JobState::Failed,
+            JobPhase::Cancelled => pb::JobState::Cancelled,
+        }
+    }
+
+    pub fn from_manifest(s: ManifestState) -> Self {
+        match s {
+            ManifestState::Running => JobPhase::Running,
+            ManifestState::Succeeded => JobPhase::Succeeded,
+            ManifestState::Failed => JobPhase::Failed,
+            ManifestState::Cancelled => JobPhase::Cancelled,
+        }
+    }
+
+    pub fn to_manifest(self) -> ManifestState {
+        match self {
+            JobPhase::Succeeded => ManifestState::Succeeded,
+            JobPhase::Failed => ManifestState::Failed,
+            JobPhase::Cancelled => ManifestState::Cancelled,
+            JobPhase::Ingesting | JobPhase::Running => ManifestState::Running,
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct Job {
+    pub spec: JobSpec,
+    pub location: StoreLocation,
+    pub seq: u64,
+    pub phase: JobPhase,
+    pub message: String,
+    pub manifest: Option<JobManifest>,
+    pub table: Option<TileTable>,
+    pub submitted: Instant,
+    pub ingest_progress: f64,
+    pub running_since: Option<Instant>,
+    /// Tiles finished by this process (not restored at a restart).
+    pub computed_here: u32,
+    pub restored: u32,
+    pub pixels_here: u64,
+    pub timings: pb::TileTimings,
+    /// The manifest changed since it was last written.
+    pub dirty: bool,
+}
+
+impl Job {
+    pub fn new(spec: JobSpec, location: StoreLocation, seq: u64) -> Self {
+        Self {
+            spec,
+            location,
+            seq,
+            phase: JobPhase::Ingesting,
+            message: String::new(),
+            manifest: None,
+            table: None,
+            submitted: Instant::now(),
+            ingest_progress: 0.0,
+            running_since: None,
+            computed_here: 0,
+            restored: 0,
+            pixels_here: 0,
+            timings: pb::TileTimings::default(),
+            dirty: false,
+        }
+    }
+
+    /// Enters the running phase with a manifest; tiles already committed
+    /// (`done`) are restored, not recomputed.
+    pub fn start_running(&mut self, manifest: JobManifest, done: &[(usize, TileCommit)], cfg: &CoordinatorConfig) {
+        let now = Instant::now();
+        let mut table = TileTable::new(
+            manifest.tiles.len(),
+            manifest.max_attempts,
+            cfg.retry_backoff,
+            cfg.max_retry_backoff,
+            now,
+        );
+        let mut manifest = manifest;
+        for (i, t) in manifest.tiles.iter().enumerate() {
+            if t.output_sha256.is_some() {
+                table.mark_done(i);
+            }
+        }
+        for (i, c) in done {
+            let t = &mut manifest.tiles[*i];
+            t.output_sha256 = Some(c.output_sha256.clone());
+            t.output_bytes = c.output_bytes;
+            table.mark_done(*i);
+        }
+        self.restored = table.counts().done as u32;
+        self.phase = JobPhase::from_manifest(manifest.state);
+        self.message = manifest.message.clone();
+        if self.phase == JobPhase::Running && table.all_done() {
+            self.phase = JobPhase::Succeeded;
+            manifest.state = ManifestState::Succeeded;
+        }
+        self.manifest = Some(manifest);
+        self.table = Some(table);
+        self.running_since = Some(now);
+        self.dirty = true;
+    }
+
+    /// Ends the job (failed or cancelled) with a message.
+    pub fn finish(&mut self, phase: JobPhase, message: String) {
+        self.phase = phase;
+        self.message = message.clone();
+        if let Some(m) = &mut self.manifest {
+            m.state = phase.to_manifest();
+            m.message = message;
+        }
+        self.dirty = true;
+    }
+
+    pub fn status(&self, workers: usize) -> pb::JobStatusResponse {
+        let counts = self.table.as_ref().map(|t| t.counts()).unwrap_or_default();
+        let total = self.manifest.as_ref().map_or(0, |m| m.tiles.len());
+        let run_s = self.running_since.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let tiles_per_s = if run_s > 0.0 {
+            self.computed_here as f64 / run_s
+        } else {
+            0.0
+        };
+        let remaining = (counts.pending + counts.leased) as f64;
+        pb::JobStatusResponse {
+            job_id: self.spec.job_id.clone(),
+            state: self.phase.wire() as i32,
+            message: if self.phase == JobPhase::Ingesting {
+                format!("ingesting ({:.0} % of tiles written)", 100.0 * self.ingest_progress)
+            } else {
+                self.message.clone()
+            },
+            tiles_total: total as u32,
+            tiles_pending: counts.pending as u32,
+            tiles_leased: counts.leased as u32,
+            tiles_done: counts.done as u32,
+            tiles_failed: counts.failed as u32,
+            tiles_computed_here: self.computed_here,
+            retries: self.table.as_ref().map_or(0, |t| t.retries),
+            elapsed_s: self.submitted.elapsed().as_secs_f64(),
+            tiles_per_s,
+            pixels_per_s: if run_s > 0.0 {
+                self.pixels_here as f64 / run_s
+            } else {
+                0.0
+            },
+            eta_s: if tiles_per_s > 0.0 {
+                remaining / tiles_per_s
+            } else {
+                -1.0
+            },
+            ingest_s: self.manifest.as_ref().map_or(0.0, |m| m.ingest_s),
+            timings: Some(self.timings),
+            workers: workers as u32,
+            output: self.location.url().to_string(),
+            pairs_planned: self.manifest.as_ref().map_or(0, |m| m.pairs_planned as u32),
+        }
+    }
+}
+
+/// The commit markers of a job's finished tiles, checked against its
+/// manifest (a marker for another grid or key is ignored with a warning).
+pub async fn read_commits(location: &StoreLocation, manifest: &JobManifest) -> Result<Vec<(usize, TileCommit)>> {
+    let mut out = Vec::new();
+    for key in location.list(keys::DONE_PREFIX).await? {
+        let bytes = location.get(&key).await?;
+        let commit: TileCommit = match serde_json::from_slice(&bytes) {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!(key, error = %e, "ignoring an unreadable commit marker");
+                continue;
+            }
+        };
+        let idx = commit.row * manifest.grid_cols + commit.col;
+        let fits = commit.row < manifest.grid_rows
+            && commit.col < manifest.grid_cols
+            && manifest.tiles[idx].output_key == commit.output_key
+            && key == keys::tile_done(commit.row, commit.col);
+        if fits {
+            out.push((idx, commit));
+        } else {
+            tracing::warn!(key, "ignoring a commit marker that does not match the manifest");
+        }
+    }
+    Ok(out)
+}
+
+/// Removes commit markers left by an earlier job at the same output.
+pub async fn clear_commits(location: &StoreLocation) -> Result<()> {
+    for key in location.list(keys::DONE_PREFIX).await? {
+        location.delete(&key).await?;
+    }
+    Ok(())
+}
+
+/// Loads a job's manifest, if the ingest got that far.
+pub async fn load_manifest(location: &StoreLocation) -> Result<Option<JobManifest>> {
+    match location.get_opt(keys::MANIFEST).await? {
+        None => Ok(None),
+        Some(b) => Ok(Some(
+            JobManifest::from_json(&b, keys::MANIFEST).with_context(|| format!("in {}", location.url()))?,
+        )),
+    }
+}

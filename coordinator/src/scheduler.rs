@@ -1,0 +1,300 @@
+//! The tile table of one job: pending → leased → done, with bounded
+//! retries. Pure state (time is passed in), so every transition is tested
+//! without a network or a clock.
+
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum TileState {
+    /// Waiting; not leased before `not_before` (retry backoff).
+    Pending {
+        not_before: Instant,
+    },
+    Leased {
+        lease_id: String,
+        worker_id: String,
+        deadline: Instant,
+    },
+    Done,
+    /// Attempts exhausted or a non-retryable failure.
+    Failed,
+}
+
+#[derive(Debug, Clone)]
+pub struct TileSlot {
+    pub state: TileState,
+    /// Attempts started (the current one included).
+    pub attempts: u32,
+    pub last_error: Option<String>,
+}
+
+/// What became of a failed or expired attempt.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AttemptOutcome {
+    /// Back to pending, leasable after the backoff.
+    Retry { after: Duration },
+    /// The tile has failed for good.
+    Exhausted,
+    /// The lease was not (or no longer) current: nothing changed.
+    Stale,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TileCounts {
+    pub pending: usize,
+    pub leased: usize,
+    pub done: usize,
+    pub failed: usize,
+}
+
+#[derive(Debug)]
+pub struct TileTable {
+    pub tiles: Vec<TileSlot>,
+    pub max_attempts: u32,
+    pub backoff: Duration,
+    pub max_backoff: Duration,
+    /// Attempts beyond each tile's first (expired, failed or lost leases).
+    pub retries: u32,
+}
+
+impl TileTable {
+    pub fn new(n: usize, max_attempts: u32, backoff: Duration, max_backoff: Duration, now: Instant) -> Self {
+        Self {
+            tiles: (0..n)
+                .map(|_| TileSlot {
+                    state: TileState::Pending { not_before: now },
+                    attempts: 0,
+                    last_error: None,
+                })
+                .collect(),
+            max_attempts: max_attempts.max(1),
+            backoff,
+            max_backoff,
+            retries: 0,
+        }
+    }
+
+    pub fn mark_done(&mut self, idx: usize) {
+        self.tiles[idx].state = TileState::Done;
+    }
+
+    /// Leases the first leasable tile to `worker_id`; returns the tile
+    /// index and the attempt number.
+    pub fn lease(&mut self, now: Instant, worker_id: &str, lease_id: &str, timeout: Duration) -> Option<(usize, u32)> {
+        let idx = self
+            .tiles
+            .iter()
+            .position(|t| matches!(t.state, TileState::Pending { not_before } if not_before <= now))?;
+        let slot = &mut self.tiles[idx];
+        slot.attempts += 1;
+        if slot.attempts > 1 {
+            self.retries += 1;
+        }
+        slot.state = TileState::Leased {
+            lease_id: lease_id.into(),
+            worker_id: worker_id.into(),
+            deadline: now + timeout,
+        };
+        Some((idx, slot.attempts))
+    }
+
+    fn is_current(&self, idx: usize, lease_id: &str) -> bool {
+        matches!(&self.tiles[idx].state, TileState::Leased { lease_id: l, .. } if l == lease_id)
+    }
+
+    /// Extends a current lease's deadline (heartbeat).
+    pub fn extend(&mut self, idx: usize, lease_id: &str, deadline: Instant) -> bool {
+        match &mut self.tiles[idx].state {
+            TileState::Leased {
+                lease_id: l,
+                deadline: d,
+                ..
+            } if l == lease_id => {
+                *d = deadline;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// A committed tile: done whatever its lease state (its output is
+    /// durable, so a late report from an expired lease still counts).
+    pub fn complete(&mut self, idx: usize) -> bool {
+        let was_done = self.tiles[idx].state == TileState::Done;
+        self.tiles[idx].state = TileState::Done;
+        !was_done
+    }
+
+    /// A failed attempt (reported, expired, or its worker lost).
+    pub fn fail(
+        &mut self,
+        idx: usize,
+        lease_id: &str,
+        retryable: bool,
+        message: String,
+        now: Instant,
+    ) -> AttemptOutcome {
+        if !self.is_current(idx, lease_id) {
+            return AttemptOutcome::Stale;
+        }
+        let slot = &mut self.tiles[idx];
+        slot.last_error = Some(message);
+        if !retryable || slot.attempts >= self.max_attempts {
+            slot.state = TileState::Failed;
+            return AttemptOutcome::Exhausted;
+        }
+        let after = self
+            .backoff
+            .saturating_mul(1 << (slot.attempts - 1).min(16))
+            .min(self.max_backoff);
+        slot.state = TileState::Pending {
+            not_before: now + after,
+        };
+        AttemptOutcome::Retry { after }
+    }
+
+    /// Hands a lease back without counting the attempt (graceful shutdown).
+    pub fn release(&mut self, idx: usize, lease_id: &str, now: Instant) -> bool {
+        if !self.is_current(idx, lease_id) {
+            return false;
+        }
+        let slot = &mut self.tiles[idx];
+        slot.attempts -= 1;
+        slot.state = TileState::Pending { not_before: now };
+        true
+    }
+
+    /// Current leases past their deadline: `(tile, lease id)`.
+    pub fn expired(&self, now: Instant) -> Vec<(usize, String)> {
+        self.tiles
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| match &t.state {
+                TileState::Leased { lease_id, deadline, .. } if *deadline <= now => Some((i, lease_id.clone())),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Current leases of one worker: `(tile, lease id)`.
+    pub fn leases_of(&self, worker_id: &str) -> Vec<(usize, String)> {
+        self.tiles
+            .iter()
+            .enumerate()
+            .filter_map(|(i, t)| match &t.state {
+                TileState::Leased {
+                    lease_id, worker_id: w, ..
+                } if w == worker_id => Some((i, lease_id.clone())),
+                _ => None,
+            })
+            .collect()
+    }
+
+    pub fn counts(&self) -> TileCounts {
+        let mut c = TileCounts::default();
+        for t in &self.tiles {
+            match t.state {
+                TileState::Pending { .. } => c.pending += 1,
+                TileState::Leased { .. } => c.leased += 1,
+                TileState::Done => c.done += 1,
+                TileState::Failed => c.failed += 1,
+            }
+        }
+        c
+    }
+
+    pub fn all_done(&self) -> bool {
+        self.tiles.iter().all(|t| t.state == TileState::Done)
+    }
+
+    pub fn first_failed(&self) -> Option<usize> {
+        self.tiles.iter().position(|t| t.state == TileState::Failed)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T: Duration = Duration::from_secs(10);
+
+    fn table(n: usize, attempts: u32) -> (TileTable, Instant) {
+        let now = Instant::now();
+        (
+            TileTable::new(n, attempts, Duration::from_millis(100), Duration::from_secs(1), now),
+            now,
+        )
+    }
+
+    #[test]
+    fn lease_complete_and_counts() {
+        let (mut t, now) = table(2, 3);
+        assert_eq!(t.lease(now, "w1", "L1", T), Some((0, 1)));
+        assert_eq!(t.lease(now, "w2", "L2", T), Some((1, 1)));
+        assert_eq!(t.lease(now, "w2", "L3", T), None);
+        assert!(t.complete(0));
+        assert!(!t.complete(0));
+        let c = t.counts();
+        assert_eq!((c.pending, c.leased, c.done, c.failed), (0, 1, 1, 0));
+        t.complete(1);
+        assert!(t.all_done());
+    }
+
+    #[test]
+    fn failures_back_off_then_exhaust() {
+        let (mut t, now) = table(1, 3);
+        t.lease(now, "w", "L1", T);
+        assert_eq!(
+            t.fail(0, "L1", true, "boom".into(), now),
+            AttemptOutcome::Retry {
+                after: Duration::from_millis(100)
+            }
+        );
+        // Not leasable during the backoff.
+        assert_eq!(t.lease(now, "w", "L2", T), None);
+        let later = now + Duration::from_millis(100);
+        assert_eq!(t.lease(later, "w", "L2", T), Some((0, 2)));
+        assert_eq!(
+            t.fail(0, "L2", true, "boom".into(), later),
+            AttemptOutcome::Retry {
+                after: Duration::from_millis(200)
+            }
+        );
+        let later = later + Duration::from_millis(200);
+        assert_eq!(t.lease(later, "w", "L3", T), Some((0, 3)));
+        assert_eq!(t.fail(0, "L3", true, "last".into(), later), AttemptOutcome::Exhausted);
+        assert_eq!(t.first_failed(), Some(0));
+        assert_eq!(t.tiles[0].last_error.as_deref(), Some("last"));
+        assert_eq!(t.retries, 2);
+        // A stale lease cannot change anything.
+        assert_eq!(t.fail(0, "L1", true, "x".into(), later), AttemptOutcome::Stale);
+    }
+
+    #[test]
+    fn non_retryable_fails_at_once_and_release_is_free() {
+        let (mut t, now) = table(2, 5);
+        t.lease(now, "w", "L1", T);
+        assert_eq!(
+            t.fail(0, "L1", false, "bad plan".into(), now),
+            AttemptOutcome::Exhausted
+        );
+        assert_eq!(t.lease(now, "w", "L2", T), Some((1, 1)));
+        assert!(t.release(1, "L2", now));
+        assert_eq!(t.tiles[1].attempts, 0);
+        assert_eq!(t.lease(now, "w", "L3", T), Some((1, 1)));
+    }
+
+    #[test]
+    fn expiry_and_worker_loss() {
+        let (mut t, now) = table(3, 3);
+        t.lease(now, "a", "L1", T);
+        t.lease(now, "b", "L2", T);
+        t.lease(now, "a", "L3", T);
+        assert!(t.extend(1, "L2", now + 2 * T));
+        assert!(!t.extend(1, "L1", now + 2 * T));
+        let exp = t.expired(now + T);
+        assert_eq!(exp, vec![(0, "L1".to_string()), (2, "L3".to_string())]);
+        assert_eq!(t.leases_of("a").len(), 2);
+        assert_eq!(t.leases_of("b"), vec![(1, "L2".to_string())]);
+    }
+}

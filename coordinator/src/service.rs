@@ -1,0 +1,609 @@
+//! The gRPC service: workers register, heartbeat, lease and report tiles;
+//! clients submit, watch and cancel jobs. State sits behind one mutex that
+//! is never held across an `.await`; object-store writes happen outside it.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use bytes::Bytes;
+use tonic::{Request, Response, Status};
+
+use btfstore::manifest::TileCommit;
+use btfstore::{keys, StoreLocation};
+use proto::pb;
+
+use crate::config::CoordinatorConfig;
+use crate::job::{self, Job, JobPhase};
+use crate::scheduler::AttemptOutcome;
+use crate::spec::{settings_to_wire, JobSpec};
+
+#[derive(Debug)]
+struct WorkerInfo {
+    name: String,
+    max_leases: usize,
+    last_seen: Instant,
+}
+
+#[derive(Debug, Clone)]
+struct LeaseRef {
+    job_id: String,
+    tile: usize,
+    worker_id: String,
+}
+
+#[derive(Debug, Default)]
+struct Inner {
+    jobs: BTreeMap<String, Job>,
+    workers: HashMap<String, WorkerInfo>,
+    leases: HashMap<String, LeaseRef>,
+    next_id: u64,
+}
+
+impl Inner {
+    fn id(&mut self, prefix: &str) -> String {
+        self.next_id += 1;
+        let t = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .unwrap_or_default()
+            .as_millis();
+        format!("{prefix}-{t:x}-{}", self.next_id)
+    }
+
+    /// Drops every lease of a job (it ended); their workers are told to
+    /// abandon them at the next heartbeat.
+    fn drop_job_leases(&mut self, job_id: &str) {
+        self.leases.retain(|_, l| l.job_id != job_id);
+    }
+
+    /// A failed attempt; ends the job when the tile is out of attempts.
+    fn fail_attempt(&mut self, lease_id: &str, retryable: bool, message: String) {
+        let Some(lease) = self.leases.remove(lease_id) else {
+            return;
+        };
+        let Some(job) = self.jobs.get_mut(&lease.job_id) else {
+            return;
+        };
+        let (Some(table), Some(manifest)) = (job.table.as_mut(), job.manifest.as_ref()) else {
+            return;
+        };
+        let t = &manifest.tiles[lease.tile];
+        let tile_name = format!(
+            "tile r{} c{} (x {}, y {}, {}×{} px)",
+            t.row, t.col, t.x, t.y, t.width, t.height
+        );
+        match table.fail(lease.tile, lease_id, retryable, message.clone(), Instant::now()) {
+            AttemptOutcome::Retry { after } => {
+                tracing::warn!(job = %lease.job_id, tile = %tile_name, error = %message, ?after, "attempt failed; retrying")
+            }
+            AttemptOutcome::Exhausted => {
+                let attempts = table.tiles[lease.tile].attempts;
+                let msg = format!(
+                    "{tile_name} failed after {attempts} attempt{}{}: {message}",
+                    if attempts == 1 { "" } else { "s" },
+                    if retryable { "" } else { " (not retryable)" }
+                );
+                tracing::error!(job = %lease.job_id, "{msg}");
+                job.finish(JobPhase::Failed, msg);
+                let id = lease.job_id.clone();
+                self.drop_job_leases(&id);
+            }
+            AttemptOutcome::Stale => {}
+        }
+    }
+}
+
+/// The coordinator's shared state and configuration.
+pub struct Shared {
+    pub cfg: CoordinatorConfig,
+    inner: Mutex<Inner>,
+}
+
+fn now_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_millis() as u64
+}
+
+fn internal(e: impl std::fmt::Display) -> Status {
+    Status::internal(e.to_string())
+}
+
+impl Shared {
+    pub fn new(cfg: CoordinatorConfig) -> Arc<Self> {
+        Arc::new(Self {
+            cfg,
+            inner: Mutex::new(Inner::default()),
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        // A panic while holding the lock is a bug, but the state is plain
+        // data: keep serving rather than poisoning every later request.
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Resumes the unfinished jobs recorded in the state store.
+    pub async fn resume(self: &Arc<Self>) -> anyhow::Result<()> {
+        let Some(state) = self.cfg.state.clone() else {
+            return Ok(());
+        };
+        let records = state.list("jobs").await?;
+        for key in records {
+            let bytes = state.get(&key).await?;
+            let spec: JobSpec = match serde_json::from_slice(&bytes) {
+                Ok(s) => s,
+                Err(e) => {
+                    tracing::warn!(key, error = %e, "ignoring an unreadable job record");
+                    continue;
+                }
+            };
+            let location = StoreLocation::open(&spec.output)?;
+            let manifest = job::load_manifest(&location).await?;
+            let commits = match &manifest {
+                Some(m) => job::read_commits(&location, m).await?,
+                None => Vec::new(),
+            };
+            let id = spec.job_id.clone();
+            let mut ingest = false;
+            {
+                let mut inner = self.lock();
+                inner.next_id += 1;
+                let seq = inner.next_id;
+                let mut job = Job::new(spec, location, seq);
+                match manifest {
+                    Some(m) => {
+                        job.start_running(m, &commits, &self.cfg);
+                        tracing::info!(job = %id, restored = job.restored, phase = ?job.phase, "resumed job");
+                    }
+                    None => ingest = true,
+                }
+                inner.jobs.insert(id.clone(), job);
+            }
+            if ingest {
+                tracing::info!(job = %id, "resuming job: its ingest had not finished; ingesting again");
+                self.clone().spawn_ingest(id);
+            }
+        }
+        Ok(())
+    }
+
+    fn spawn_ingest(self: Arc<Self>, job_id: String) {
+        tokio::spawn(async move {
+            let (spec, location) = {
+                let inner = self.lock();
+                let Some(j) = inner.jobs.get(&job_id) else { return };
+                (j.spec.clone(), j.location.clone())
+            };
+            let me = self.clone();
+            let id = job_id.clone();
+            let result = async {
+                job::clear_commits(&location).await?;
+                crate::ingest::ingest(&spec, &location, self.cfg.ingest_band_bytes, move |f| {
+                    if let Some(j) = me.lock().jobs.get_mut(&id) {
+                        j.ingest_progress = f;
+                    }
+                })
+                .await
+            }
+            .await;
+            let mut inner = self.lock();
+            let Some(job) = inner.jobs.get_mut(&job_id) else { return };
+            if job.phase != JobPhase::Ingesting {
+                return; // cancelled meanwhile
+            }
+            match result {
+                Ok(manifest) => job.start_running(manifest, &[], &self.cfg),
+                Err(e) => {
+                    let msg = format!("ingest failed: {e:#}");
+                    tracing::error!(job = %job_id, "{msg}");
+                    job.finish(JobPhase::Failed, msg);
+                }
+            }
+        });
+    }
+
+    /// One scheduler tick: expire leases, drop silent workers.
+    pub fn tick(&self) {
+        let now = Instant::now();
+        let mut inner = self.lock();
+        let timeout = self.cfg.heartbeat_timeout;
+        let lost: Vec<String> = inner
+            .workers
+            .iter()
+            .filter(|(_, w)| now.duration_since(w.last_seen) > timeout)
+            .map(|(id, _)| id.clone())
+            .collect();
+        for id in lost {
+            let w = inner.workers.remove(&id).expect("listed above");
+            let leases: Vec<String> = inner
+                .leases
+                .iter()
+                .filter(|(_, l)| l.worker_id == id)
+                .map(|(k, _)| k.clone())
+                .collect();
+            tracing::warn!(worker = %id, name = %w.name, leases = leases.len(), "worker stopped heartbeating; its leases are retried");
+            for lease in leases {
+                inner.fail_attempt(&lease, true, format!("worker {} ({id}) stopped heartbeating", w.name));
+            }
+        }
+        let mut expired = Vec::new();
+        for job in inner.jobs.values() {
+            if let (JobPhase::Running, Some(t)) = (job.phase, &job.table) {
+                expired.extend(t.expired(now).into_iter().map(|(_, l)| l));
+            }
+        }
+        for lease in expired {
+            let worker = inner
+                .leases
+                .get(&lease)
+                .map(|l| l.worker_id.clone())
+                .unwrap_or_default();
+            inner.fail_attempt(
+                &lease,
+                true,
+                format!("lease expired: worker {worker} neither reported nor extended it"),
+            );
+        }
+    }
+
+    /// Writes the manifests that changed since the last flush.
+    pub async fn flush_manifests(&self) {
+        let dirty: Vec<(String, StoreLocation, String)> = {
+            let mut inner = self.lock();
+            inner
+                .jobs
+                .values_mut()
+                .filter(|j| j.dirty)
+                .filter_map(|j| {
+                    j.dirty = false;
+                    j.manifest
+                        .as_ref()
+                        .map(|m| (j.spec.job_id.clone(), j.location.clone(), m.to_json()))
+                })
+                .collect()
+        };
+        for (id, location, json) in dirty {
+            if let Err(e) = location.put(keys::MANIFEST, Bytes::from(json)).await {
+                tracing::warn!(job = %id, error = %e, "writing the manifest failed; will retry");
+                if let Some(j) = self.lock().jobs.get_mut(&id) {
+                    j.dirty = true;
+                }
+            }
+        }
+    }
+
+    fn status_of(&self, job_id: &str) -> Result<pb::JobStatusResponse, Status> {
+        let inner = self.lock();
+        let workers = inner.workers.len();
+        inner
+            .jobs
+            .get(job_id)
+            .map(|j| j.status(workers))
+            .ok_or_else(|| Status::not_found(format!("no job {job_id:?}")))
+    }
+}
+
+/// The tonic service (a cheap handle on [`Shared`]).
+#[derive(Clone)]
+pub struct CoordinatorService(pub Arc<Shared>);
+
+#[tonic::async_trait]
+impl pb::coordinator_server::Coordinator for CoordinatorService {
+    async fn register_worker(
+        &self,
+        req: Request<pb::RegisterWorkerRequest>,
+    ) -> Result<Response<pb::RegisterWorkerResponse>, Status> {
+        let r = req.into_inner();
+        let name: String = r.name.chars().filter(|c| !c.is_control()).take(100).collect();
+        let mut inner = self.0.lock();
+        let id = inner.id("w");
+        tracing::info!(worker = %id, name = %name, threads = r.threads, "worker registered");
+        inner.workers.insert(
+            id.clone(),
+            WorkerInfo {
+                name,
+                max_leases: r.max_leases.clamp(1, 64) as usize,
+                last_seen: Instant::now(),
+            },
+        );
+        let cfg = &self.0.cfg;
+        Ok(Response::new(pb::RegisterWorkerResponse {
+            worker_id: id,
+            heartbeat_interval_ms: cfg.heartbeat_interval.as_millis() as u32,
+            heartbeat_timeout_ms: cfg.heartbeat_timeout.as_millis() as u32,
+        }))
+    }
+
+    async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatResponse>, Status> {
+        let r = req.into_inner();
+        let mut inner = self.0.lock();
+        let Some(w) = inner.workers.get_mut(&r.worker_id) else {
+            return Ok(Response::new(pb::HeartbeatResponse {
+                known: false,
+                cancelled_lease_ids: r.lease_ids,
+            }));
+        };
+        w.last_seen = Instant::now();
+        let deadline = Instant::now() + self.0.cfg.lease_timeout;
+        let mut cancelled = Vec::new();
+        for lease_id in r.lease_ids {
+            let current = inner
+                .leases
+                .get(&lease_id)
+                .cloned()
+                .filter(|l| l.worker_id == r.worker_id);
+            let extended = current.is_some_and(|l| {
+                inner
+                    .jobs
+                    .get_mut(&l.job_id)
+                    .and_then(|j| j.table.as_mut())
+                    .is_some_and(|t| t.extend(l.tile, &lease_id, deadline))
+            });
+            if !extended {
+                cancelled.push(lease_id);
+            }
+        }
+        Ok(Response::new(pb::HeartbeatResponse {
+            known: true,
+            cancelled_lease_ids: cancelled,
+        }))
+    }
+
+    async fn lease_tile(&self, req: Request<pb::LeaseTileRequest>) -> Result<Response<pb::LeaseTileResponse>, Status> {
+        let r = req.into_inner();
+        let idle = Response::new(pb::LeaseTileResponse {
+            task: None,
+            retry_after_ms: 250,
+        });
+        let mut inner = self.0.lock();
+        let Some(w) = inner.workers.get_mut(&r.worker_id) else {
+            return Err(Status::failed_precondition("unknown worker: register again"));
+        };
+        w.last_seen = Instant::now();
+        let max = w.max_leases;
+        if inner.leases.values().filter(|l| l.worker_id == r.worker_id).count() >= max {
+            return Ok(idle);
+        }
+        let mut order: Vec<(u64, String)> = inner
+            .jobs
+            .values()
+            .filter(|j| j.phase == JobPhase::Running)
+            .map(|j| (j.seq, j.spec.job_id.clone()))
+            .collect();
+        order.sort();
+        let lease_id = inner.id("lease");
+        let now = Instant::now();
+        for (_, job_id) in order {
+            let job = inner.jobs.get_mut(&job_id).expect("listed above");
+            let table = job.table.as_mut().expect("running jobs have a table");
+            let Some((tile, attempt)) = table.lease(now, &r.worker_id, &lease_id, self.0.cfg.lease_timeout) else {
+                continue;
+            };
+            let m = job.manifest.as_ref().expect("running jobs have a manifest");
+            let t = &m.tiles[tile];
+            let task = pb::TileTask {
+                lease_id: lease_id.clone(),
+                job_id: job_id.clone(),
+                attempt,
+                deadline_unix_ms: now_ms() + self.0.cfg.lease_timeout.as_millis() as u64,
+                tile_row: t.row as u32,
+                tile_col: t.col as u32,
+                x: t.x as u32,
+                y: t.y as u32,
+                width: t.width as u32,
+                height: t.height as u32,
+                store_url: job.location.url().to_string(),
+                plan_key: m.plan_key.clone(),
+                plan_sha256: m.plan_sha256.clone(),
+                input_key: t.input_key.clone(),
+                input_sha256: t.input_sha256.clone(),
+                output_key: t.output_key.clone(),
+                settings: Some(settings_to_wire(&m.settings)),
+            };
+            inner.leases.insert(
+                lease_id,
+                LeaseRef {
+                    job_id,
+                    tile,
+                    worker_id: r.worker_id,
+                },
+            );
+            return Ok(Response::new(pb::LeaseTileResponse {
+                task: Some(task),
+                retry_after_ms: 0,
+            }));
+        }
+        Ok(idle)
+    }
+
+    async fn report_tile(
+        &self,
+        req: Request<pb::ReportTileRequest>,
+    ) -> Result<Response<pb::ReportTileResponse>, Status> {
+        let r = req.into_inner();
+        let rejected = Response::new(pb::ReportTileResponse { accepted: false });
+        let lease = {
+            let inner = self.0.lock();
+            match inner.leases.get(&r.lease_id) {
+                Some(l) if l.worker_id == r.worker_id => l.clone(),
+                _ => return Ok(rejected),
+            }
+        };
+        match r.outcome {
+            Some(pb::report_tile_request::Outcome::Done(done)) => {
+                let (location, tile) = {
+                    let inner = self.0.lock();
+                    let Some(job) = inner.jobs.get(&lease.job_id) else {
+                        return Ok(rejected);
+                    };
+                    let m = job
+                        .manifest
+                        .as_ref()
+                        .ok_or_else(|| internal("running job without a manifest"))?;
+                    (job.location.clone(), m.tiles[lease.tile].clone())
+                };
+                if done.output_key != tile.output_key || done.output_sha256.len() != 64 {
+                    return Err(Status::invalid_argument(format!(
+                        "report for tile r{} c{} names output {:?} (expected {:?}) or a malformed checksum",
+                        tile.row, tile.col, done.output_key, tile.output_key
+                    )));
+                }
+                // Commit first: once the marker exists the tile is durable,
+                // whatever happens to this process.
+                let commit = TileCommit {
+                    row: tile.row,
+                    col: tile.col,
+                    output_key: tile.output_key.clone(),
+                    output_sha256: done.output_sha256.clone(),
+                    output_bytes: done.output_bytes,
+                    worker: r.worker_id.clone(),
+                    attempt: 0,
+                };
+                let json = serde_json::to_vec(&commit).map_err(internal)?;
+                location
+                    .put(&keys::tile_done(tile.row, tile.col), Bytes::from(json))
+                    .await
+                    .map_err(|e| Status::unavailable(format!("committing tile r{} c{}: {e}", tile.row, tile.col)))?;
+                let mut inner = self.0.lock();
+                inner.leases.remove(&r.lease_id);
+                let Some(job) = inner.jobs.get_mut(&lease.job_id) else {
+                    return Ok(rejected);
+                };
+                if job.phase.is_terminal() {
+                    return Ok(rejected);
+                }
+                let table = job.table.as_mut().expect("running jobs have a table");
+                if table.complete(lease.tile) {
+                    job.computed_here += 1;
+                    job.pixels_here += (tile.width * tile.height) as u64;
+                    if let Some(t) = done.timings {
+                        let s = &mut job.timings;
+                        s.read_s += t.read_s;
+                        s.operator_s += t.operator_s;
+                        s.interpolate_s += t.interpolate_s;
+                        s.encode_s += t.encode_s;
+                        s.write_s += t.write_s;
+                    }
+                    let mt = &mut job.manifest.as_mut().expect("checked").tiles[lease.tile];
+                    mt.output_sha256 = Some(done.output_sha256);
+                    mt.output_bytes = done.output_bytes;
+                    job.dirty = true;
+                    if job.table.as_ref().is_some_and(|t| t.all_done()) {
+                        tracing::info!(job = %lease.job_id, "job succeeded");
+                        job.finish(JobPhase::Succeeded, String::new());
+                    }
+                }
+                Ok(Response::new(pb::ReportTileResponse { accepted: true }))
+            }
+            Some(pb::report_tile_request::Outcome::Failed(f)) => {
+                let message: String = f.message.chars().take(2000).collect();
+                self.0.lock().fail_attempt(&r.lease_id, f.retryable, message);
+                Ok(Response::new(pb::ReportTileResponse { accepted: true }))
+            }
+            None => Err(Status::invalid_argument("a tile report needs an outcome")),
+        }
+    }
+
+    async fn release_leases(
+        &self,
+        req: Request<pb::ReleaseLeasesRequest>,
+    ) -> Result<Response<pb::ReleaseLeasesResponse>, Status> {
+        let r = req.into_inner();
+        let mut inner = self.0.lock();
+        let now = Instant::now();
+        for lease_id in &r.lease_ids {
+            let Some(l) = inner
+                .leases
+                .get(lease_id)
+                .cloned()
+                .filter(|l| l.worker_id == r.worker_id)
+            else {
+                continue;
+            };
+            inner.leases.remove(lease_id);
+            if let Some(t) = inner.jobs.get_mut(&l.job_id).and_then(|j| j.table.as_mut()) {
+                t.release(l.tile, lease_id, now);
+            }
+        }
+        if r.deregister {
+            inner.workers.remove(&r.worker_id);
+            tracing::info!(worker = %r.worker_id, "worker deregistered");
+        }
+        Ok(Response::new(pb::ReleaseLeasesResponse {}))
+    }
+
+    async fn submit_job(&self, req: Request<pb::SubmitJobRequest>) -> Result<Response<pb::SubmitJobResponse>, Status> {
+        let generated = self.0.lock().id("job");
+        let spec =
+            JobSpec::from_request(req.into_inner(), generated).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        let id = spec.job_id.clone();
+        {
+            let inner = self.0.lock();
+            if let Some(existing) = inner.jobs.get(&id) {
+                if existing.spec == spec {
+                    return Ok(Response::new(pb::SubmitJobResponse { job_id: id }));
+                }
+                return Err(Status::already_exists(format!("a different job {id:?} exists")));
+            }
+            if inner
+                .jobs
+                .values()
+                .any(|j| j.spec.output == spec.output && !j.phase.is_terminal())
+            {
+                return Err(Status::already_exists(format!(
+                    "another running job writes to {}",
+                    spec.output
+                )));
+            }
+        }
+        let location = StoreLocation::open(&spec.output).map_err(|e| Status::invalid_argument(e.to_string()))?;
+        if let Some(state) = &self.0.cfg.state {
+            let record = serde_json::to_vec_pretty(&spec).map_err(internal)?;
+            state
+                .put(&format!("jobs/{id}.json"), Bytes::from(record))
+                .await
+                .map_err(|e| Status::unavailable(format!("recording the job: {e}")))?;
+        }
+        {
+            let mut inner = self.0.lock();
+            inner.next_id += 1;
+            let seq = inner.next_id;
+            inner.jobs.insert(id.clone(), Job::new(spec, location, seq));
+        }
+        tracing::info!(job = %id, "job submitted");
+        self.0.clone().spawn_ingest(id.clone());
+        Ok(Response::new(pb::SubmitJobResponse { job_id: id }))
+    }
+
+    async fn job_status(&self, req: Request<pb::JobStatusRequest>) -> Result<Response<pb::JobStatusResponse>, Status> {
+        Ok(Response::new(self.0.status_of(&req.into_inner().job_id)?))
+    }
+
+    async fn cancel_job(&self, req: Request<pb::CancelJobRequest>) -> Result<Response<pb::CancelJobResponse>, Status> {
+        let id = req.into_inner().job_id;
+        let mut inner = self.0.lock();
+        let job = inner
+            .jobs
+            .get_mut(&id)
+            .ok_or_else(|| Status::not_found(format!("no job {id:?}")))?;
+        if job.phase.is_terminal() {
+            return Ok(Response::new(pb::CancelJobResponse { cancelled: false }));
+        }
+        job.finish(JobPhase::Cancelled, "cancelled by a client".into());
+        inner.drop_job_leases(&id);
+        tracing::info!(job = %id, "job cancelled");
+        Ok(Response::new(pb::CancelJobResponse { cancelled: true }))
+    }
+
+    async fn list_jobs(&self, _req: Request<pb::ListJobsRequest>) -> Result<Response<pb::ListJobsResponse>, Status> {
+        let inner = self.0.lock();
+        let workers = inner.workers.len();
+        let mut jobs: Vec<&Job> = inner.jobs.values().collect();
+        jobs.sort_by_key(|j| j.seq);
+        Ok(Response::new(pb::ListJobsResponse {
+            jobs: jobs.into_iter().map(|j| j.status(workers)).collect(),
+        }))
+    }
+}

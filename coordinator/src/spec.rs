@@ -1,0 +1,173 @@
+//! A job as submitted: what to reconstruct, with what, to where.
+
+use serde::{Deserialize, Serialize};
+
+use btfstore::manifest::Settings;
+use proto::pb;
+
+/// Largest tile edge accepted (a tile's output holds edge² × pairs × 3
+/// values; 256² × 6561 × 12 B ≈ 5 GB is already more than a worker wants).
+pub const MAX_TILE_SIZE: usize = 256;
+pub const DEFAULT_TILE_SIZE: usize = 64;
+pub const DEFAULT_MAX_ATTEMPTS: u32 = 3;
+pub const MAX_ATTEMPTS_LIMIT: u32 = 20;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobSpec {
+    pub job_id: String,
+    pub input: String,
+    /// Inline plan JSON; empty means: plan at ingest.
+    #[serde(default)]
+    pub plan_json: String,
+    #[serde(default)]
+    pub slices: String,
+    pub planner: String,
+    #[serde(default)]
+    pub target_samples: Option<usize>,
+    pub output: String,
+    pub tile_size: usize,
+    pub settings: Settings,
+    pub max_attempts: u32,
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("invalid job: {0}")]
+pub struct SpecError(pub String);
+
+fn check_setting(value: &str, default: &str, allowed: &[&str], what: &str) -> Result<String, SpecError> {
+    let v = if value.is_empty() { default } else { value };
+    if allowed.contains(&v) {
+        Ok(v.to_string())
+    } else {
+        Err(SpecError(format!("{what} {v:?} is not one of {allowed:?}")))
+    }
+}
+
+/// Validates reconstruction settings from the wire, filling defaults.
+pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Settings, SpecError> {
+    let d = pb::ReconstructionSettings::default();
+    let s = s.unwrap_or(&d);
+    Ok(Settings {
+        interpolation: check_setting(
+            &s.interpolation,
+            "cubic",
+            planner::Interpolation::ALL_NAMES,
+            "interpolation",
+        )?,
+        outside_hull: check_setting(&s.outside_hull, "error", &["error", "nearest"], "outside_hull")?,
+        clamp: check_setting(&s.clamp, "sample-range", &["sample-range", "none"], "clamp")?,
+    })
+}
+
+pub fn settings_to_wire(s: &Settings) -> pb::ReconstructionSettings {
+    pb::ReconstructionSettings {
+        interpolation: s.interpolation.clone(),
+        outside_hull: s.outside_hull.clone(),
+        clamp: s.clamp.clone(),
+    }
+}
+
+impl JobSpec {
+    pub fn from_request(req: pb::SubmitJobRequest, generated_id: String) -> Result<Self, SpecError> {
+        let job_id = if req.job_id.is_empty() {
+            generated_id
+        } else {
+            req.job_id
+        };
+        btfstore::keys::validate_job_id(&job_id).map_err(|e| SpecError(e.to_string()))?;
+        if req.input.trim().is_empty() {
+            return Err(SpecError("no input archive".into()));
+        }
+        if req.output.trim().is_empty() {
+            return Err(SpecError("no output location".into()));
+        }
+        let tile_size = if req.tile_size == 0 {
+            DEFAULT_TILE_SIZE
+        } else {
+            req.tile_size as usize
+        };
+        if tile_size > MAX_TILE_SIZE {
+            return Err(SpecError(format!(
+                "tile size {tile_size} over the limit of {MAX_TILE_SIZE}"
+            )));
+        }
+        let max_attempts = if req.max_attempts == 0 {
+            DEFAULT_MAX_ATTEMPTS
+        } else {
+            req.max_attempts
+        };
+        if max_attempts > MAX_ATTEMPTS_LIMIT {
+            return Err(SpecError(format!(
+                "max_attempts {max_attempts} over {MAX_ATTEMPTS_LIMIT}"
+            )));
+        }
+        let planner = check_setting(
+            &req.planner,
+            "hybrid",
+            &["hybrid", "paper", "uniform", "all"],
+            "planner",
+        )?;
+        if !req.plan_json.is_empty() {
+            planner::SamplingPlan::from_json(&req.plan_json).map_err(|e| SpecError(format!("plan: {e}")))?;
+        }
+        Ok(Self {
+            job_id,
+            input: req.input,
+            plan_json: req.plan_json,
+            slices: req.slices,
+            planner,
+            target_samples: (req.target_samples > 0).then_some(req.target_samples as usize),
+            output: req.output,
+            tile_size,
+            settings: settings_from_wire(req.settings.as_ref())?,
+            max_attempts,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn req() -> pb::SubmitJobRequest {
+        pb::SubmitJobRequest {
+            input: "in.zip".into(),
+            output: "/tmp/out".into(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn defaults_and_refusals() {
+        let s = JobSpec::from_request(req(), "job-1".into()).unwrap();
+        assert_eq!((s.tile_size, s.max_attempts, s.planner.as_str()), (64, 3, "hybrid"));
+        assert_eq!(s.settings.interpolation, "cubic");
+        for bad in [
+            pb::SubmitJobRequest {
+                job_id: "../x".into(),
+                ..req()
+            },
+            pb::SubmitJobRequest {
+                tile_size: 100_000,
+                ..req()
+            },
+            pb::SubmitJobRequest {
+                plan_json: "{".into(),
+                ..req()
+            },
+            pb::SubmitJobRequest {
+                settings: Some(pb::ReconstructionSettings {
+                    interpolation: "quintic".into(),
+                    ..Default::default()
+                }),
+                ..req()
+            },
+            pb::SubmitJobRequest {
+                input: String::new(),
+                ..req()
+            },
+        ] {
+            assert!(JobSpec::from_request(bad, "j".into()).is_err());
+        }
+    }
+}

@@ -1,0 +1,172 @@
+//! The shared cluster token: every RPC carries `authorization: Bearer
+//! <token>`; servers reject any other request before it reaches a handler.
+
+use std::path::Path;
+
+use tonic::metadata::MetadataValue;
+use tonic::service::Interceptor;
+use tonic::{Request, Status};
+
+/// Environment variable that holds the token when no file is given.
+pub const TOKEN_ENV: &str = "BTF_CLUSTER_TOKEN";
+/// Shortest token accepted: a guessable token is no protection.
+pub const MIN_TOKEN_LEN: usize = 16;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TokenError {
+    #[error("reading the cluster token file {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("no cluster token: give --token-file <file> or set {TOKEN_ENV}")]
+    Missing,
+    #[error("the cluster token from {0} is shorter than {MIN_TOKEN_LEN} characters")]
+    TooShort(String),
+    #[error("the cluster token from {0} contains characters not allowed in a gRPC header")]
+    BadCharacters(String),
+}
+
+/// A validated shared secret.
+#[derive(Clone)]
+pub struct ClusterToken(String);
+
+impl std::fmt::Debug for ClusterToken {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ClusterToken(<redacted>)")
+    }
+}
+
+impl ClusterToken {
+    pub fn new(token: impl Into<String>, origin: &str) -> Result<Self, TokenError> {
+        let token = token.into().trim().to_string();
+        if token.len() < MIN_TOKEN_LEN {
+            return Err(TokenError::TooShort(origin.into()));
+        }
+        if !token.bytes().all(|b| b.is_ascii_graphic()) {
+            return Err(TokenError::BadCharacters(origin.into()));
+        }
+        Ok(Self(token))
+    }
+
+    /// From a file (its first line) if given, else from `BTF_CLUSTER_TOKEN`.
+    pub fn load(file: Option<&Path>) -> Result<Self, TokenError> {
+        match file {
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|source| TokenError::Read {
+                    path: path.display().to_string(),
+                    source,
+                })?;
+                Self::new(text.lines().next().unwrap_or(""), &path.display().to_string())
+            }
+            None => match std::env::var(TOKEN_ENV) {
+                Ok(t) => Self::new(t, TOKEN_ENV),
+                Err(_) => Err(TokenError::Missing),
+            },
+        }
+    }
+
+    /// A fresh random token for an embedded cluster that lives in one process.
+    pub fn random() -> Self {
+        use std::collections::hash_map::RandomState;
+        use std::hash::{BuildHasher, Hasher};
+        let mut s = String::new();
+        for _ in 0..4 {
+            let mut h = RandomState::new().build_hasher();
+            h.write_u128(
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .unwrap_or_default()
+                    .as_nanos(),
+            );
+            s.push_str(&format!("{:016x}", h.finish()));
+        }
+        Self(s)
+    }
+
+    fn matches(&self, presented: &[u8]) -> bool {
+        // Constant time in the token's length: no early exit on a mismatch.
+        let want = self.0.as_bytes();
+        if presented.len() != want.len() {
+            return false;
+        }
+        presented.iter().zip(want).fold(0u8, |acc, (a, b)| acc | (a ^ b)) == 0
+    }
+}
+
+/// Client side: adds the token to every request.
+#[derive(Clone)]
+pub struct TokenInterceptor {
+    header: MetadataValue<tonic::metadata::Ascii>,
+}
+
+impl TokenInterceptor {
+    pub fn new(token: &ClusterToken) -> Self {
+        let header = format!("Bearer {}", token.0)
+            .parse()
+            .expect("token characters were validated");
+        Self { header }
+    }
+}
+
+impl Interceptor for TokenInterceptor {
+    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
+        req.metadata_mut().insert("authorization", self.header.clone());
+        Ok(req)
+    }
+}
+
+/// Server side: rejects requests without the right token.
+#[derive(Clone)]
+pub struct TokenCheck {
+    token: ClusterToken,
+}
+
+impl TokenCheck {
+    pub fn new(token: ClusterToken) -> Self {
+        Self { token }
+    }
+}
+
+impl Interceptor for TokenCheck {
+    fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
+        let ok = req
+            .metadata()
+            .get("authorization")
+            .and_then(|v| v.as_bytes().strip_prefix(b"Bearer "))
+            .is_some_and(|t| self.token.matches(t));
+        if ok {
+            Ok(req)
+        } else {
+            Err(Status::unauthenticated("missing or wrong cluster token"))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn token_round_trip_and_rejection() {
+        let token = ClusterToken::new("0123456789abcdef-token", "test").unwrap();
+        let mut add = TokenInterceptor::new(&token);
+        let mut check = TokenCheck::new(token);
+        let req = add.call(Request::new(())).unwrap();
+        assert!(check.call(req).is_ok());
+        assert_eq!(
+            check.call(Request::new(())).unwrap_err().code(),
+            tonic::Code::Unauthenticated
+        );
+        let other = ClusterToken::new("fedcba9876543210-token", "test").unwrap();
+        let req = TokenInterceptor::new(&other).call(Request::new(())).unwrap();
+        assert!(check.call(req).is_err());
+    }
+
+    #[test]
+    fn short_or_odd_tokens_are_refused() {
+        assert!(matches!(ClusterToken::new("short", "t"), Err(TokenError::TooShort(_))));
+        assert!(matches!(
+            ClusterToken::new("0123456789abcdef ghi", "t"),
+            Err(TokenError::BadCharacters(_))
+        ));
+        assert_ne!(ClusterToken::random().0, ClusterToken::random().0);
+    }
+}

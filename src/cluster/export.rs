@@ -1,0 +1,102 @@
+//! `btf export`: a finished job's tile EXRs (checksums verified against
+//! the manifest) → the full BTF as an EXR folder or zip in UBO naming.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use btfio::{write_btf, ArchiveForm, Rect};
+use btfstore::manifest::ManifestState;
+use btfstore::{keys, sha256_hex, tile_output, JobManifest, StoreLocation};
+use futures::StreamExt;
+
+use crate::full_btf::FullBtf;
+
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct ExportStats {
+    pub tiles: usize,
+    pub images: usize,
+    pub bytes_read: u64,
+    pub clamped_values: usize,
+}
+
+/// Reads a job's manifest, its tiles, and writes the full BTF to `out`.
+pub async fn export_job(
+    location: &StoreLocation,
+    out: &Path,
+    form: ArchiveForm,
+    memory_limit: u64,
+) -> Result<ExportStats> {
+    let bytes = location.get(keys::MANIFEST).await?;
+    let manifest = JobManifest::from_json(&bytes, keys::MANIFEST).with_context(|| format!("in {}", location.url()))?;
+    if manifest.state != ManifestState::Succeeded {
+        bail!(
+            "job {} in {} is {:?}, not succeeded{}; nothing exported",
+            manifest.job_id,
+            location.url(),
+            manifest.state,
+            if manifest.message.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", manifest.message)
+            }
+        );
+    }
+    let layout = manifest.layout.resolve()?;
+    if layout.len() != manifest.directions {
+        bail!(
+            "manifest layout has {} directions, the manifest says {}",
+            layout.len(),
+            manifest.directions
+        );
+    }
+    let mut full = FullBtf::zeros(
+        layout.clone(),
+        manifest.image_width,
+        manifest.image_height,
+        memory_limit,
+    )?;
+    let np = manifest.n_pairs();
+    let mut bytes_read = 0u64;
+    let mut reads = futures::stream::iter(manifest.tiles.iter().map(|t| async move {
+        let sha = t
+            .output_sha256
+            .as_deref()
+            .with_context(|| format!("tile r{} c{} has no committed output", t.row, t.col))?;
+        let bytes = location.get(&t.output_key).await?;
+        let found = sha256_hex(&bytes);
+        if found != sha {
+            bail!(
+                "tile {} in {}: checksum {found} differs from the manifest's {sha}",
+                t.output_key,
+                location.url()
+            );
+        }
+        let (key, w, h) = (t.output_key.clone(), t.width, t.height);
+        let len = bytes.len() as u64;
+        let values = tokio::task::spawn_blocking(move || tile_output::decode(&bytes, &key, w, h, np)).await??;
+        Ok::<_, anyhow::Error>((t, values, len))
+    }))
+    .buffer_unordered(4);
+    let mut tiles = 0;
+    while let Some(r) = reads.next().await {
+        let (t, values, len) = r?;
+        bytes_read += len;
+        let rect = Rect {
+            x: t.x,
+            y: t.y,
+            width: t.width,
+            height: t.height,
+        };
+        full.scatter_pair_major_tile(rect, &values);
+        tiles += 1;
+    }
+    let out = out.to_path_buf();
+    let stats =
+        tokio::task::spawn_blocking(move || write_btf(&out, &full.layout, form, |l, v| Ok(full.image(l, v)))).await??;
+    Ok(ExportStats {
+        tiles,
+        images: stats.images,
+        bytes_read,
+        clamped_values: stats.clamped_values,
+    })
+}

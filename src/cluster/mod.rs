@@ -1,0 +1,116 @@
+//! The cluster from the CLI's side: the embedded cluster (coordinator and
+//! workers in this process over loopback gRPC), job submission with a
+//! progress bar, and export of a job's tiles to a full BTF.
+
+pub mod embedded;
+pub mod export;
+pub mod submit;
+
+pub use embedded::EmbeddedCluster;
+pub use export::{export_job, ExportStats};
+pub use submit::{submit_and_wait, wait_for_job};
+
+/// A multi-threaded tokio runtime for the cluster commands: two runtime
+/// threads suffice (the heavy work runs on the workers' rayon pools).
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?)
+}
+
+/// Resolves on SIGTERM or Ctrl-C.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+/// What one embedded-cluster reconstruction did.
+#[derive(Debug, Clone)]
+pub struct EmbeddedRun {
+    pub status: proto::pb::JobStatusResponse,
+    pub export: ExportStats,
+    /// Submission to success (ingest included).
+    pub job_s: f64,
+    pub export_s: f64,
+    pub store_url: String,
+}
+
+/// Reconstructs `input` with `plan` on an embedded cluster of `workers`
+/// workers, the tiles going through the object store at `store` (default:
+/// a temporary folder), and exports the result to `out`.
+pub fn reconstruct_embedded(
+    input: &std::path::Path,
+    plan: &planner::SamplingPlan,
+    opts: &crate::reconstruct::ReconstructOptions,
+    workers: usize,
+    store: Option<&str>,
+    out: &std::path::Path,
+    form: btfio::ArchiveForm,
+) -> anyhow::Result<EmbeddedRun> {
+    use anyhow::Context;
+    let tmp;
+    let store_url = match store {
+        Some(s) => s.to_string(),
+        None => {
+            tmp = tempfile::tempdir().context("creating a temporary object store")?;
+            tmp.path().display().to_string()
+        }
+    };
+    let input = std::fs::canonicalize(input).with_context(|| format!("input archive {}", input.display()))?;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    runtime()?.block_on(async {
+        let cluster = EmbeddedCluster::start(workers, threads, coordinator::CoordinatorConfig::default()).await?;
+        let mut client = cluster.client().await?;
+        let req = proto::pb::SubmitJobRequest {
+            input: input.display().to_string(),
+            plan_json: plan.to_json(),
+            output: store_url.clone(),
+            tile_size: u32::try_from(opts.tile).context("tile size too large")?,
+            settings: Some(proto::pb::ReconstructionSettings {
+                interpolation: opts.interpolation.to_string(),
+                outside_hull: match opts.outside {
+                    planner::OutsideHull::Error => "error".into(),
+                    planner::OutsideHull::Nearest => "nearest".into(),
+                },
+                clamp: match opts.clamp {
+                    planner::ValueClamp::SampleRange => "sample-range".into(),
+                    planner::ValueClamp::None => "none".into(),
+                },
+            }),
+            ..Default::default()
+        };
+        let t = std::time::Instant::now();
+        let status = submit_and_wait(&mut client, req, &crate::commands::progress_bar()).await;
+        let job_s = t.elapsed().as_secs_f64();
+        cluster.stop().await?;
+        let status = status?;
+        let t = std::time::Instant::now();
+        let location = btfstore::StoreLocation::open(&store_url)?;
+        let export = export_job(&location, out, form, opts.memory_limit).await?;
+        Ok(EmbeddedRun {
+            status,
+            export,
+            job_s,
+            export_s: t.elapsed().as_secs_f64(),
+            store_url: store_url.clone(),
+        })
+    })
+}

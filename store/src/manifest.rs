@@ -1,0 +1,148 @@
+//! The job manifest (`manifest.json` below the job's output URL): what a
+//! job reconstructs, its tile grid, and per tile the input and output keys
+//! with their checksums. The coordinator rewrites it as tiles finish; a
+//! restarted coordinator resumes from it (and from the per-tile commit
+//! markers, which are written before a tile is acknowledged); `btf export`
+//! assembles the full BTF from it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, StoreError};
+use crate::keys;
+
+pub const FORMAT: &str = "btf-cluster-manifest";
+pub const FORMAT_VERSION: u32 = 1;
+
+/// How each tile's EXR arranges the direction pairs (also in the README).
+pub const TILE_ENCODING: &str = "one ZIP-compressed scanline EXR per tile, half-float R,G,B; width = tile width, \
+height = tile height × pairs; direction pair p = light × n + view (0-based HU indices) occupies rows \
+p × tile height … (p + 1) × tile height − 1, pixel (x, y) of the tile at column x of its row block";
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    pub interpolation: String,
+    pub outside_hull: String,
+    pub clamp: String,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ManifestState {
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ManifestTile {
+    pub row: usize,
+    pub col: usize,
+    pub x: usize,
+    pub y: usize,
+    pub width: usize,
+    pub height: usize,
+    pub input_key: String,
+    pub input_sha256: String,
+    pub output_key: String,
+    /// Set once the tile's output is committed.
+    #[serde(default)]
+    pub output_sha256: Option<String>,
+    #[serde(default)]
+    pub output_bytes: u64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobManifest {
+    pub format: String,
+    pub format_version: u32,
+    pub software_version: String,
+    pub job_id: String,
+    pub state: ManifestState,
+    #[serde(default)]
+    pub message: String,
+    pub layout: planner::LayoutSpec,
+    pub directions: usize,
+    pub image_width: usize,
+    pub image_height: usize,
+    pub tile_size: usize,
+    pub grid_rows: usize,
+    pub grid_cols: usize,
+    pub plan_key: String,
+    pub plan_sha256: String,
+    pub pairs_planned: usize,
+    pub settings: Settings,
+    pub max_attempts: u32,
+    pub tile_encoding: String,
+    pub input: String,
+    pub ingest_s: f64,
+    pub tiles: Vec<ManifestTile>,
+}
+
+impl JobManifest {
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("manifest serialises")
+    }
+
+    /// Parses and checks a manifest: format, grid, keys, tile rectangles.
+    pub fn from_json(text: &[u8], key: &str) -> Result<Self> {
+        let bad = |message: String| StoreError::Manifest {
+            key: key.into(),
+            message,
+        };
+        let m: JobManifest = serde_json::from_slice(text).map_err(|e| bad(e.to_string()))?;
+        if m.format != FORMAT || m.format_version != FORMAT_VERSION {
+            return Err(bad(format!(
+                "format {:?} version {} (expected {FORMAT:?} version {FORMAT_VERSION})",
+                m.format, m.format_version
+            )));
+        }
+        keys::validate_job_id(&m.job_id).map_err(|e| bad(e.to_string()))?;
+        keys::validate(&m.plan_key).map_err(|e| bad(e.to_string()))?;
+        if m.tile_size == 0 || m.tiles.len() != m.grid_rows * m.grid_cols {
+            return Err(bad(format!(
+                "{} tiles for a {}×{} grid of tile size {}",
+                m.tiles.len(),
+                m.grid_rows,
+                m.grid_cols,
+                m.tile_size
+            )));
+        }
+        for t in &m.tiles {
+            keys::validate(&t.input_key).map_err(|e| bad(e.to_string()))?;
+            keys::validate(&t.output_key).map_err(|e| bad(e.to_string()))?;
+            let rect = btfio::Rect {
+                x: t.x,
+                y: t.y,
+                width: t.width,
+                height: t.height,
+            };
+            rect.check_within(m.image_width, m.image_height)
+                .map_err(|e| bad(format!("tile r{} c{}: {e}", t.row, t.col)))?;
+            if t.row >= m.grid_rows || t.col >= m.grid_cols {
+                return Err(bad(format!("tile r{} c{} outside the grid", t.row, t.col)));
+            }
+        }
+        Ok(m)
+    }
+
+    pub fn tiles_done(&self) -> usize {
+        self.tiles.iter().filter(|t| t.output_sha256.is_some()).count()
+    }
+
+    pub fn n_pairs(&self) -> usize {
+        self.directions * self.directions
+    }
+}
+
+/// The commit marker of one finished tile (`done/r{row}_c{col}.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TileCommit {
+    pub row: usize,
+    pub col: usize,
+    pub output_key: String,
+    pub output_sha256: String,
+    pub output_bytes: u64,
+    pub worker: String,
+    pub attempt: u32,
+}

@@ -1,0 +1,72 @@
+//! A tile's reconstruction as one half-float EXR (see
+//! [`crate::manifest::TILE_ENCODING`] for the arrangement).
+
+use btfio::codec::{decode_exr, encode_exr_half, RgbImage};
+
+use crate::error::{Result, StoreError};
+
+/// Encodes the operator's output for a `width × height` tile
+/// (`[pixel][pair][rgb]`, pixel-major) as the tile EXR; returns the bytes
+/// and how many values were clamped to the half-float range.
+pub fn encode(values: &[f32], width: usize, height: usize, n_pairs: usize) -> Result<(Vec<u8>, usize)> {
+    let pixels = width * height;
+    assert_eq!(values.len(), pixels * n_pairs * 3, "tile output size");
+    let mut data = vec![0f32; values.len()];
+    for p in 0..pixels {
+        for t in 0..n_pairs {
+            let src = (p * n_pairs + t) * 3;
+            let dst = (t * pixels + p) * 3;
+            data[dst..dst + 3].copy_from_slice(&values[src..src + 3]);
+        }
+    }
+    let img = RgbImage {
+        width,
+        height: height * n_pairs,
+        data,
+    };
+    encode_exr_half(&img).map_err(|message| StoreError::Corrupt {
+        key: "(tile being encoded)".into(),
+        message,
+    })
+}
+
+/// Decodes a tile EXR to pair-major values (`[pair][y][x][rgb]`), checking
+/// its size against the manifest's tile.
+pub fn decode(bytes: &[u8], key: &str, width: usize, height: usize, n_pairs: usize) -> Result<Vec<f32>> {
+    let corrupt = |message: String| StoreError::Corrupt {
+        key: key.into(),
+        message,
+    };
+    let (w, h) = btfio::codec::exr_size(bytes).map_err(corrupt)?;
+    if (w, h) != (width, height * n_pairs) {
+        return Err(corrupt(format!(
+            "EXR of {w}×{h} px, expected {width}×{} ({n_pairs} pairs of {width}×{height})",
+            height * n_pairs
+        )));
+    }
+    Ok(decode_exr(bytes).map_err(corrupt)?.data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_through_half() {
+        let (w, h, np) = (3, 2, 4);
+        let values: Vec<f32> = (0..w * h * np * 3).map(|i| (i as f32) * 0.25).collect();
+        let (bytes, clamped) = encode(&values, w, h, np).unwrap();
+        assert_eq!(clamped, 0);
+        let back = decode(&bytes, "tiles/r0_c0.exr", w, h, np).unwrap();
+        for p in 0..w * h {
+            for t in 0..np {
+                for c in 0..3 {
+                    assert_eq!(back[(t * w * h + p) * 3 + c], values[(p * np + t) * 3 + c]);
+                }
+            }
+        }
+        let e = decode(&bytes, "tiles/r0_c0.exr", w, h, np + 1).unwrap_err().to_string();
+        assert!(e.contains("tiles/r0_c0.exr"), "{e}");
+        assert!(decode(b"nope", "k", w, h, np).is_err());
+    }
+}

@@ -1,0 +1,194 @@
+//! One tile: plan (cached) → samples (one GET, checksum-verified) →
+//! operator on the worker's rayon pool → tile EXR → one PUT.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use btfio::Rect;
+use btfstore::{sha256_hex, tile_input, tile_output, StoreError, StoreLocation};
+use bytes::Bytes;
+use proto::pb;
+
+use crate::cache::{compile, OperatorCache};
+
+/// Largest tile edge a worker accepts from the wire.
+pub const MAX_TILE_EDGE: u32 = 256;
+/// Largest tile output (values × 4 bytes) a worker allocates.
+pub const MAX_TILE_OUTPUT_BYTES: usize = 2 << 30;
+
+/// A failed tile: retryable (storage trouble, a corrupt object that a
+/// retry may read intact) or not (a plan that cannot work).
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{message}")]
+pub struct TileError {
+    pub retryable: bool,
+    pub message: String,
+}
+
+impl TileError {
+    pub fn fatal(message: impl Into<String>) -> Self {
+        Self {
+            retryable: false,
+            message: message.into(),
+        }
+    }
+    pub fn retry(message: impl Into<String>) -> Self {
+        Self {
+            retryable: true,
+            message: message.into(),
+        }
+    }
+}
+
+impl From<StoreError> for TileError {
+    fn from(e: StoreError) -> Self {
+        TileError::retry(e.to_string())
+    }
+}
+
+/// What a worker keeps between tiles.
+pub struct Executor {
+    pub pool: Arc<rayon::ThreadPool>,
+    pub cache: OperatorCache,
+    stores: Mutex<HashMap<String, StoreLocation>>,
+}
+
+impl Executor {
+    pub fn new(threads: usize) -> anyhow::Result<Self> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads.max(1))
+            .thread_name(|i| format!("btf-worker-{i}"))
+            .build()?;
+        Ok(Self {
+            pool: Arc::new(pool),
+            cache: OperatorCache::default(),
+            stores: Mutex::new(HashMap::new()),
+        })
+    }
+
+    fn store(&self, url: &str) -> Result<StoreLocation, TileError> {
+        let mut stores = self.stores.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(s) = stores.get(url) {
+            return Ok(s.clone());
+        }
+        let s = StoreLocation::open(url).map_err(|e| TileError::retry(e.to_string()))?;
+        stores.insert(url.to_string(), s.clone());
+        Ok(s)
+    }
+
+    /// Runs one tile task to a `TileDone` report.
+    pub async fn execute(&self, task: &pb::TileTask) -> Result<pb::TileDone, TileError> {
+        if task.width == 0 || task.height == 0 || task.width > MAX_TILE_EDGE || task.height > MAX_TILE_EDGE {
+            return Err(TileError::fatal(format!(
+                "tile of {}×{} px outside 1…{MAX_TILE_EDGE}",
+                task.width, task.height
+            )));
+        }
+        let rect = Rect {
+            x: task.x as usize,
+            y: task.y as usize,
+            width: task.width as usize,
+            height: task.height as usize,
+        };
+        let store = self.store(&task.store_url)?;
+        let settings = task.settings.clone().unwrap_or_default();
+        let mut timings = pb::TileTimings::default();
+
+        let t = Instant::now();
+        let key = OperatorCache::key(&task.store_url, &task.plan_sha256, &settings);
+        let compiled = match self.cache.get(&key) {
+            Some(c) => c,
+            None => {
+                let text = store.get(&task.plan_key).await?;
+                verify(&task.plan_key, &text, &task.plan_sha256)?;
+                let text = String::from_utf8(text.to_vec())
+                    .map_err(|_| TileError::fatal(format!("plan {} is not UTF-8", task.plan_key)))?;
+                let s = settings.clone();
+                let c = Arc::new(
+                    self.run_blocking(move || compile(&text, &s))
+                        .await?
+                        .map_err(|e| TileError::fatal(format!("plan {}: {}", task.plan_key, e.message)))?,
+                );
+                self.cache.insert(key, c.clone());
+                c
+            }
+        };
+        timings.operator_s = t.elapsed().as_secs_f64();
+        let n_pairs = compiled.layout.len() * compiled.layout.len();
+        if rect.pixels() * n_pairs * 3 * 4 > MAX_TILE_OUTPUT_BYTES {
+            return Err(TileError::fatal(format!(
+                "tile {rect} × {n_pairs} pairs exceeds the {} GiB output limit",
+                MAX_TILE_OUTPUT_BYTES >> 30
+            )));
+        }
+
+        let t = Instant::now();
+        let bytes = store.get(&task.input_key).await?;
+        verify(&task.input_key, &bytes, &task.input_sha256)?;
+        let n_samples = compiled.n_samples;
+        let input_key = task.input_key.clone();
+        let samples = self
+            .run_blocking(move || tile_input::decode(&bytes, &input_key, rect, n_samples))
+            .await??;
+        timings.read_s = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let c = compiled.clone();
+        let values = self
+            .run_blocking(move || {
+                let mut out = vec![0f32; rect.pixels() * n_pairs * 3];
+                c.operator
+                    .apply_tile(&samples.data, 3, &mut out)
+                    .map(|_| out)
+                    .map_err(|e| TileError::fatal(format!("tile {rect}: {e}")))
+            })
+            .await??;
+        timings.interpolate_s = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let (exr, clamped) = self
+            .run_blocking(move || tile_output::encode(&values, rect.width, rect.height, n_pairs))
+            .await??;
+        timings.encode_s = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let output_sha256 = sha256_hex(&exr);
+        let output_bytes = exr.len() as u64;
+        // One atomic PUT to the tile's own key: a retried tile replaces its
+        // object whole; no reader ever sees a torn one.
+        store.put(&task.output_key, Bytes::from(exr)).await?;
+        timings.write_s = t.elapsed().as_secs_f64();
+        if clamped > 0 {
+            tracing::warn!(tile = %rect, clamped, "values beyond the half-float range were clamped");
+        }
+        Ok(pb::TileDone {
+            output_key: task.output_key.clone(),
+            output_sha256,
+            output_bytes,
+            timings: Some(timings),
+            clamped_values: clamped as u64,
+        })
+    }
+
+    /// Runs CPU work on the worker's rayon pool, off the async runtime.
+    async fn run_blocking<T: Send + 'static>(&self, f: impl FnOnce() -> T + Send + 'static) -> Result<T, TileError> {
+        let pool = self.pool.clone();
+        tokio::task::spawn_blocking(move || pool.install(f))
+            .await
+            .map_err(|e| TileError::retry(format!("tile computation panicked: {e}")))
+    }
+}
+
+fn verify(key: &str, bytes: &[u8], expected: &str) -> Result<(), TileError> {
+    let found = sha256_hex(bytes);
+    if found != expected {
+        return Err(StoreError::Checksum {
+            key: key.into(),
+            expected: expected.into(),
+            found,
+        }
+        .into());
+    }
+    Ok(())
+}
