@@ -433,7 +433,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
         };
         match r.outcome {
             Some(pb::report_tile_request::Outcome::Done(done)) => {
-                let (location, tile) = {
+                let (location, tile, attempt) = {
                     let inner = self.0.lock();
                     let Some(job) = inner.jobs.get(&lease.job_id) else {
                         return Ok(rejected);
@@ -442,7 +442,8 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                         .manifest
                         .as_ref()
                         .ok_or_else(|| internal("running job without a manifest"))?;
-                    (job.location.clone(), m.tiles[lease.tile].clone())
+                    let attempt = job.table.as_ref().map_or(0, |t| t.tiles[lease.tile].attempts);
+                    (job.location.clone(), m.tiles[lease.tile].clone(), attempt)
                 };
                 if done.output_key != tile.output_key || done.output_sha256.len() != 64 {
                     return Err(Status::invalid_argument(format!(
@@ -459,38 +460,56 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                     output_sha256: done.output_sha256.clone(),
                     output_bytes: done.output_bytes,
                     worker: r.worker_id.clone(),
-                    attempt: 0,
+                    attempt,
                 };
                 let json = serde_json::to_vec(&commit).map_err(internal)?;
                 location
                     .put(&keys::tile_done(tile.row, tile.col), Bytes::from(json))
                     .await
                     .map_err(|e| Status::unavailable(format!("committing tile r{} c{}: {e}", tile.row, tile.col)))?;
-                let mut inner = self.0.lock();
-                inner.leases.remove(&r.lease_id);
-                let Some(job) = inner.jobs.get_mut(&lease.job_id) else {
-                    return Ok(rejected);
-                };
-                if job.phase.is_terminal() {
-                    return Ok(rejected);
-                }
-                let table = job.table.as_mut().expect("running jobs have a table");
-                if table.complete(lease.tile) {
-                    job.computed_here += 1;
-                    job.pixels_here += (tile.width * tile.height) as u64;
-                    if let Some(t) = done.timings {
-                        let s = &mut job.timings;
-                        s.read_s += t.read_s;
-                        s.operator_s += t.operator_s;
-                        s.interpolate_s += t.interpolate_s;
-                        s.encode_s += t.encode_s;
-                        s.write_s += t.write_s;
+                let finalize = {
+                    let mut inner = self.0.lock();
+                    inner.leases.remove(&r.lease_id);
+                    let Some(job) = inner.jobs.get_mut(&lease.job_id) else {
+                        return Ok(rejected);
+                    };
+                    if job.phase.is_terminal() {
+                        return Ok(rejected);
                     }
-                    let mt = &mut job.manifest.as_mut().expect("checked").tiles[lease.tile];
-                    mt.output_sha256 = Some(done.output_sha256);
-                    mt.output_bytes = done.output_bytes;
-                    job.dirty = true;
-                    if job.table.as_ref().is_some_and(|t| t.all_done()) {
+                    let table = job.table.as_mut().expect("running jobs have a table");
+                    if !table.complete(lease.tile) {
+                        None
+                    } else {
+                        job.computed_here += 1;
+                        job.pixels_here += (tile.width * tile.height) as u64;
+                        if let Some(t) = done.timings {
+                            let s = &mut job.timings;
+                            s.read_s += t.read_s;
+                            s.operator_s += t.operator_s;
+                            s.interpolate_s += t.interpolate_s;
+                            s.encode_s += t.encode_s;
+                            s.write_s += t.write_s;
+                        }
+                        let all_done = table.all_done();
+                        let m = job.manifest.as_mut().expect("checked");
+                        let mt = &mut m.tiles[lease.tile];
+                        mt.output_sha256 = Some(done.output_sha256);
+                        mt.output_bytes = done.output_bytes;
+                        job.dirty = true;
+                        all_done.then(|| {
+                            m.state = btfstore::manifest::ManifestState::Succeeded;
+                            (m.to_json(), job.location.clone())
+                        })
+                    }
+                };
+                // Success is announced only once the final manifest is
+                // durable: a client that sees it can export at once.
+                if let Some((json, location)) = finalize {
+                    location
+                        .put(keys::MANIFEST, Bytes::from(json))
+                        .await
+                        .map_err(|e| Status::unavailable(format!("writing the final manifest: {e}")))?;
+                    if let Some(job) = self.0.lock().jobs.get_mut(&lease.job_id) {
                         tracing::info!(job = %lease.job_id, "job succeeded");
                         job.finish(JobPhase::Succeeded, String::new());
                     }

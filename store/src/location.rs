@@ -166,7 +166,7 @@ impl StoreLocation {
                 store: self.url.clone(),
                 key: key.into(),
                 attempts,
-                source,
+                source: Box::new(source),
             },
         }
     }

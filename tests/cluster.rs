@@ -1,0 +1,448 @@
+//! The cluster end to end on loopback (two cores): coordinator + workers
+//! reproduce the single-process reconstruction bit for bit (local store
+//! and a real S3 server), survive a killed worker process and a restarted
+//! coordinator process without recomputing finished tiles, fail a job
+//! whose tile input is corrupt after the bounded retries (naming the
+//! tile), and refuse a wrong token.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use btf::full_btf::FullBtf;
+use btf::reconstruct::{reconstruct_archive, ReconstructOptions};
+use btfio::{write_btf, ArchiveForm, BtfArchive};
+use btfstore::{keys, StoreLocation};
+use coordinator::CoordinatorConfig;
+use planner::SamplingPlan;
+use proto::pb::{self, JobState};
+use proto::ClusterToken;
+
+const TILE: usize = 8;
+const TOKEN: &str = "integration-test-token-0123456789";
+
+fn btf_bin() -> &'static str {
+    env!("CARGO_BIN_EXE_btf")
+}
+
+fn input() -> PathBuf {
+    common::shared_file("leather-dark-32.ubo2003.zip")
+}
+
+fn plan() -> SamplingPlan {
+    SamplingPlan::uniform(&planner::Layout::ubo2003(), 900)
+}
+
+fn opts() -> ReconstructOptions {
+    ReconstructOptions {
+        tile: TILE,
+        ..ReconstructOptions::default()
+    }
+}
+
+/// The single-process reconstruction, written as EXR and read back (the
+/// cluster's output is half-float too).
+fn single_process(dir: &Path) -> FullBtf {
+    let archive = BtfArchive::open(input(), None).unwrap();
+    let (out, _) = reconstruct_archive(&archive, &plan(), &opts(), &indicatif::ProgressBar::hidden()).unwrap();
+    let path = dir.join("single");
+    write_btf(&path, &out.layout, ArchiveForm::ExrFolder, |l, v| Ok(out.image(l, v))).unwrap();
+    FullBtf::load(&BtfArchive::open(&path, None).unwrap(), 1 << 34).unwrap()
+}
+
+fn assert_bitwise_equal(a: &FullBtf, b: &FullBtf, what: &str) {
+    assert_eq!(
+        (a.width, a.height, a.data.len()),
+        (b.width, b.height, b.data.len()),
+        "{what}: sizes"
+    );
+    let differing = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .filter(|(x, y)| x.to_bits() != y.to_bits())
+        .count();
+    assert_eq!(
+        differing, 0,
+        "{what}: {differing} values differ from the single-process reconstruction"
+    );
+}
+
+fn token() -> ClusterToken {
+    ClusterToken::new(TOKEN, "test").unwrap()
+}
+
+fn submit_request(output: &str) -> pb::SubmitJobRequest {
+    pb::SubmitJobRequest {
+        input: input().display().to_string(),
+        plan_json: plan().to_json(),
+        output: output.into(),
+        tile_size: TILE as u32,
+        ..Default::default()
+    }
+}
+
+fn fast_config() -> CoordinatorConfig {
+    CoordinatorConfig {
+        heartbeat_interval: Duration::from_millis(300),
+        heartbeat_timeout: Duration::from_secs(2),
+        lease_timeout: Duration::from_secs(10),
+        retry_backoff: Duration::from_millis(50),
+        tick: Duration::from_millis(100),
+        ..CoordinatorConfig::default()
+    }
+}
+
+async fn status(client: &mut proto::CoordinatorClient, id: &str) -> pb::JobStatusResponse {
+    client
+        .job_status(pb::JobStatusRequest { job_id: id.into() })
+        .await
+        .unwrap()
+        .into_inner()
+}
+
+/// Polls until `pred` holds or the job ends; returns the last status.
+async fn wait_until(
+    client: &mut proto::CoordinatorClient,
+    id: &str,
+    pred: impl Fn(&pb::JobStatusResponse) -> bool,
+) -> pb::JobStatusResponse {
+    let t = Instant::now();
+    loop {
+        let s = status(client, id).await;
+        let state = JobState::try_from(s.state).unwrap();
+        if pred(&s) || matches!(state, JobState::Succeeded | JobState::Failed | JobState::Cancelled) {
+            return s;
+        }
+        assert!(t.elapsed() < Duration::from_secs(300), "job {id} stuck: {s:?}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+async fn exported(store: &str, dir: &Path, name: &str) -> FullBtf {
+    let out = dir.join(name);
+    btf::cluster::export_job(
+        &StoreLocation::open(store).unwrap(),
+        &out,
+        ArchiveForm::ExrFolder,
+        1 << 34,
+    )
+    .await
+    .unwrap();
+    FullBtf::load(&BtfArchive::open(&out, None).unwrap(), 1 << 34).unwrap()
+}
+
+/// A child process killed when dropped (a failing test leaks nothing).
+struct Process(Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn spawn_worker(addr: &str, token_file: &Path, name: &str) -> Process {
+    Process(
+        Command::new(btf_bin())
+            .args([
+                "worker",
+                "--coordinator",
+                addr,
+                "--threads",
+                "1",
+                "--name",
+                name,
+                "--token-file",
+            ])
+            .arg(token_file)
+            .env("BTF_LOG", "error")
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("start a worker process"),
+    )
+}
+
+fn token_file(dir: &Path) -> PathBuf {
+    let p = dir.join("token");
+    std::fs::write(&p, format!("{TOKEN}\n")).unwrap();
+    p
+}
+
+/// A real S3 server on loopback: `s3s-fs` (installed by .ci/run).
+struct S3Server {
+    child: Child,
+    endpoint: String,
+    _root: tempfile::TempDir,
+}
+
+impl Drop for S3Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn start_s3() -> S3Server {
+    let root = tempfile::tempdir().unwrap();
+    std::fs::create_dir(root.path().join("btf-test")).unwrap();
+    let port = free_port();
+    let child = Command::new("s3s-fs")
+        .args(["--host", "127.0.0.1", "--port", &port.to_string()])
+        .args(["--access-key", "btftestkey", "--secret-key", "btftestsecret"])
+        .arg(root.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("s3s-fs is not installed: `cargo install s3s-fs --version 0.14.1 --features binary` (.ci/run does)");
+    let t = Instant::now();
+    while std::net::TcpStream::connect(("127.0.0.1", port)).is_err() {
+        assert!(t.elapsed() < Duration::from_secs(20), "s3s-fs did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    S3Server {
+        child,
+        endpoint: format!("http://127.0.0.1:{port}"),
+        _root: root,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = single_process(dir.path());
+    let s3 = start_s3();
+    // object_store reads these; no other test in this binary uses S3.
+    std::env::set_var("AWS_ENDPOINT_URL", &s3.endpoint);
+    std::env::set_var("AWS_ACCESS_KEY_ID", "btftestkey");
+    std::env::set_var("AWS_SECRET_ACCESS_KEY", "btftestsecret");
+    std::env::set_var("AWS_REGION", "us-east-1");
+    let cluster = btf::cluster::EmbeddedCluster::start(2, 2, fast_config()).await.unwrap();
+    let mut client = cluster.client().await.unwrap();
+    let local = dir.path().join("store").display().to_string();
+    for (store, name) in [(local.as_str(), "local"), ("s3://btf-test/jobs/one", "s3")] {
+        let s = btf::cluster::submit_and_wait(&mut client, submit_request(store), &indicatif::ProgressBar::hidden())
+            .await
+            .unwrap_or_else(|e| panic!("{name} job: {e:#}"));
+        assert_eq!(s.tiles_done, 16, "{name}: {s:?}");
+        assert_eq!(s.tiles_computed_here, 16);
+        let out = exported(store, dir.path(), name).await;
+        assert_bitwise_equal(&reference, &out, name);
+    }
+    // The S3 job really went to S3: its manifest is there and names 16 tiles.
+    let s3loc = StoreLocation::open("s3://btf-test/jobs/one").unwrap();
+    let manifest = btfstore::JobManifest::from_json(&s3loc.get(keys::MANIFEST).await.unwrap(), "m").unwrap();
+    assert_eq!(manifest.tiles_done(), 16);
+    cluster.stop().await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_worker_process_does_not_lose_the_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = single_process(dir.path());
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let coord = coordinator::serve(fast_config(), listener, token(), None, std::future::pending())
+        .await
+        .unwrap();
+    let addr = coord.addr.to_string();
+    let tf = token_file(dir.path());
+    let mut doomed = spawn_worker(&addr, &tf, "doomed");
+    let survivor = spawn_worker(&addr, &tf, "survivor");
+    let mut client = proto::connect(&addr, &token(), None).await.unwrap();
+    let store = dir.path().join("store").display().to_string();
+    let id = client
+        .submit_job(submit_request(&store))
+        .await
+        .unwrap()
+        .into_inner()
+        .job_id;
+    let s = wait_until(&mut client, &id, |s| s.tiles_done >= 2).await;
+    assert!(s.tiles_done < s.tiles_total, "job ended before the kill: {s:?}");
+    doomed.0.kill().unwrap(); // SIGKILL: no goodbye, its lease must time out
+    doomed.0.wait().unwrap();
+    let s = wait_until(&mut client, &id, |_| false).await;
+    assert_eq!(JobState::try_from(s.state).unwrap(), JobState::Succeeded, "{s:?}");
+    assert_eq!(s.tiles_done, s.tiles_total);
+    eprintln!("killed-worker job: {} retries", s.retries);
+    assert_bitwise_equal(
+        &reference,
+        &exported(&store, dir.path(), "out").await,
+        "after a killed worker",
+    );
+    drop(survivor);
+}
+
+fn spawn_coordinator(port: u16, state: &Path, token_file: &Path) -> Process {
+    Process(
+        Command::new(btf_bin())
+            .args([
+                "coordinator",
+                "--listen",
+                &format!("127.0.0.1:{port}"),
+                "--heartbeat-timeout-s",
+                "2",
+            ])
+            .arg("--state")
+            .arg(state)
+            .arg("--token-file")
+            .arg(token_file)
+            .env("BTF_LOG", "error")
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("start the coordinator process"),
+    )
+}
+
+async fn connect_retrying(addr: &str) -> proto::CoordinatorClient {
+    let t = Instant::now();
+    loop {
+        match proto::connect(addr, &token(), None).await {
+            Ok(c) => return c,
+            Err(e) => {
+                assert!(t.elapsed() < Duration::from_secs(30), "coordinator unreachable: {e}");
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_restarted_coordinator_resumes_without_recomputing_finished_tiles() {
+    let dir = tempfile::tempdir().unwrap();
+    let reference = single_process(dir.path());
+    let tf = token_file(dir.path());
+    let state = dir.path().join("state");
+    let port = free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let mut first = spawn_coordinator(port, &state, &tf);
+    let worker = spawn_worker(&addr, &tf, "w");
+    let mut client = connect_retrying(&addr).await;
+    let store = dir.path().join("store").display().to_string();
+    let id = client
+        .submit_job(submit_request(&store))
+        .await
+        .unwrap()
+        .into_inner()
+        .job_id;
+    let s = wait_until(&mut client, &id, |s| s.tiles_done >= 3).await;
+    assert!(s.tiles_done < s.tiles_total, "job ended before the restart: {s:?}");
+    first.0.kill().unwrap();
+    first.0.wait().unwrap();
+    // What is committed now is what the restarted coordinator must not redo.
+    let committed = StoreLocation::open(&store)
+        .unwrap()
+        .list(keys::DONE_PREFIX)
+        .await
+        .unwrap()
+        .len() as u32;
+    assert!(committed >= 3);
+    let _second = spawn_coordinator(port, &state, &tf);
+    let mut client = connect_retrying(&addr).await;
+    let s = wait_until(&mut client, &id, |_| false).await;
+    assert_eq!(JobState::try_from(s.state).unwrap(), JobState::Succeeded, "{s:?}");
+    assert_eq!(
+        s.tiles_computed_here,
+        s.tiles_total - committed,
+        "the restarted coordinator recomputed finished tiles: {s:?}"
+    );
+    assert_bitwise_equal(
+        &reference,
+        &exported(&store, dir.path(), "out").await,
+        "after a restart",
+    );
+    drop(worker);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_corrupt_tile_input_fails_the_job_naming_the_tile() {
+    let dir = tempfile::tempdir().unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let coord = coordinator::serve(fast_config(), listener, token(), None, std::future::pending())
+        .await
+        .unwrap();
+    let addr = coord.addr.to_string();
+    let mut client = proto::connect(&addr, &token(), None).await.unwrap();
+    let store = dir.path().join("store").display().to_string();
+    let id = client
+        .submit_job(submit_request(&store))
+        .await
+        .unwrap()
+        .into_inner()
+        .job_id;
+    // No worker yet: the job waits, ingested, for us to damage one input.
+    let s = wait_until(&mut client, &id, |s| s.state == JobState::Running as i32).await;
+    assert_eq!(s.tiles_total, 16);
+    let loc = StoreLocation::open(&store).unwrap();
+    let key = keys::tile_input(1, 2);
+    let mut bytes = loc.get(&key).await.unwrap().to_vec();
+    bytes[100] ^= 0xff;
+    loc.put(&key, bytes.into()).await.unwrap();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let w = tokio::spawn(worker::run(
+        worker::WorkerConfig {
+            coordinator: addr.clone(),
+            token: token(),
+            tls: None,
+            threads: 2,
+            name: "w".into(),
+        },
+        async move {
+            let _ = rx.await;
+        },
+    ));
+    let s = wait_until(&mut client, &id, |_| false).await;
+    assert_eq!(JobState::try_from(s.state).unwrap(), JobState::Failed, "{s:?}");
+    assert!(
+        s.message.contains("tile r1 c2") && s.message.contains("3 attempts") && s.message.contains(&key),
+        "{}",
+        s.message
+    );
+    // Nothing else lost: every tile reported done is committed with its output.
+    let done = loc.list(keys::DONE_PREFIX).await.unwrap();
+    assert_eq!(done.len() as u32, s.tiles_done);
+    for d in &done {
+        let c: btfstore::manifest::TileCommit = serde_json::from_slice(&loc.get(d).await.unwrap()).unwrap();
+        assert!(loc.exists(&c.output_key).await.unwrap());
+    }
+    tx.send(()).unwrap();
+    w.await.unwrap().unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wrong_token_is_refused() {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let coord = coordinator::serve(fast_config(), listener, token(), None, std::future::pending())
+        .await
+        .unwrap();
+    let addr = coord.addr.to_string();
+    let wrong = ClusterToken::new("not-the-cluster-token-000000", "test").unwrap();
+    let err = worker::run(
+        worker::WorkerConfig {
+            coordinator: addr.clone(),
+            token: wrong.clone(),
+            tls: None,
+            threads: 1,
+            name: "intruder".into(),
+        },
+        std::future::pending(),
+    )
+    .await
+    .unwrap_err();
+    assert!(err.to_string().contains("refused"), "{err}");
+    let mut c = proto::connect(&addr, &wrong, None).await.unwrap();
+    let e = c.list_jobs(pb::ListJobsRequest {}).await.unwrap_err();
+    assert_eq!(e.code(), tonic::Code::Unauthenticated);
+    // The right token works on the same server.
+    let mut c = proto::connect(&addr, &token(), None).await.unwrap();
+    assert!(c.list_jobs(pb::ListJobsRequest {}).await.is_ok());
+}
