@@ -151,6 +151,10 @@ pub struct SubmitArgs {
     /// Attempts per tile before the job fails.
     #[arg(long, default_value_t = 3)]
     pub max_attempts: u32,
+    /// Compression of the tile EXRs: rle (fast), zip (29 % smaller, 4.7× slower to encode)
+    /// or none.
+    #[arg(long, default_value = "rle")]
+    pub tile_compression: String,
     /// Return after submitting instead of following the job.
     #[arg(long)]
     pub no_wait: bool,
@@ -345,6 +349,10 @@ pub struct ReconstructArgs {
     /// Object store for the embedded cluster's tiles (default: a temporary folder).
     #[arg(long)]
     pub store: Option<String>,
+    /// Compression of the cluster's tile EXRs: rle (fast), zip (29 % smaller, 4.7× slower
+    /// to encode) or none.
+    #[arg(long, default_value = "rle")]
+    pub tile_compression: String,
 }
 
 #[derive(Args, Debug)]
@@ -448,6 +456,10 @@ pub struct DemoArgs {
     /// Print the summary as one JSON line.
     #[arg(long)]
     pub json: bool,
+    /// Reconstruct on an embedded cluster of N gRPC workers (tiles through an object store
+    /// in the working folder); 0: single process.
+    #[arg(long, default_value_t = 2)]
+    pub workers: usize,
 }
 
 #[derive(Args, Debug)]

@@ -11,4 +11,11 @@ if ! .venv/bin/python -c "import numpy, scipy, skimage" 2>/dev/null; then
     .venv/bin/pip install --quiet --disable-pip-version-check -r tests/reference/requirements.txt
 fi
 export BTF_PYTHON="$PWD/.venv/bin/python"
+
+# The cluster tests run against a real S3-compatible server on loopback
+# (tests/cluster.rs starts it); install it once.
+if ! command -v s3s-fs >/dev/null 2>&1; then
+    echo "installing s3s-fs 0.14.1 (S3-compatible test server) with cargo install" >&2
+    cargo install s3s-fs --version 0.14.1 --features binary --locked --quiet
+fi
 exec cargo test --workspace "$@"

@@ -158,6 +158,11 @@ pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
 /// Values beyond the half-float range are clamped to ±65504 (NaN to 0);
 /// returns the bytes and how many values were clamped.
 pub fn encode_exr_half(img: &RgbImage) -> std::result::Result<(Vec<u8>, usize), String> {
+    encode_exr_half_with(img, Compression::ZIP16)
+}
+
+/// [`encode_exr_half`] with a chosen compression (scanline blocks).
+pub fn encode_exr_half_with(img: &RgbImage, compression: Compression) -> std::result::Result<(Vec<u8>, usize), String> {
     let mut clamped = 0usize;
     let halves: Vec<f16> = img
         .data
@@ -182,7 +187,11 @@ pub fn encode_exr_half(img: &RgbImage) -> std::result::Result<(Vec<u8>, usize), 
     let layer = Layer::new(
         (img.width, img.height),
         LayerAttributes::default(),
-        Encoding::SMALL_LOSSLESS,
+        Encoding {
+            compression,
+            blocks: Blocks::ScanLines,
+            line_order: LineOrder::Increasing,
+        },
         channels,
     );
     let mut out = Cursor::new(Vec::new());

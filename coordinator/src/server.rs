@@ -9,7 +9,7 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
-use tokio_stream::wrappers::TcpListenerStream;
+use tonic::transport::server::TcpIncoming;
 
 use proto::pb::coordinator_server::CoordinatorServer;
 use proto::{ClusterToken, ServerTls, TokenCheck, MAX_MESSAGE_BYTES};
@@ -59,7 +59,14 @@ pub async fn serve(
     let router = builder.add_service(svc);
     let server = tokio::spawn(async move {
         router
-            .serve_with_incoming_shutdown(TcpListenerStream::new(listener), shutdown)
+            .serve_with_incoming_shutdown(
+                // No Nagle: lease and report are small request/response
+                // pairs, and delayed ACKs would add ~40 ms to each.
+                TcpIncoming::from(listener)
+                    .with_nodelay(Some(true))
+                    .with_keepalive(Some(std::time::Duration::from_secs(30))),
+                shutdown,
+            )
             .await
             .context("coordinator gRPC server")
     });

@@ -355,7 +355,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
         let r = req.into_inner();
         let idle = Response::new(pb::LeaseTileResponse {
             task: None,
-            retry_after_ms: 250,
+            retry_after_ms: 100,
         });
         let mut inner = self.0.lock();
         let Some(w) = inner.workers.get_mut(&r.worker_id) else {

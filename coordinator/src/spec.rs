@@ -56,6 +56,12 @@ pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Sett
         )?,
         outside_hull: check_setting(&s.outside_hull, "error", &["error", "nearest"], "outside_hull")?,
         clamp: check_setting(&s.clamp, "sample-range", &["sample-range", "none"], "clamp")?,
+        tile_compression: check_setting(
+            &s.tile_compression,
+            "rle",
+            btfstore::tile_output::TileCompression::NAMES,
+            "tile_compression",
+        )?,
     })
 }
 
@@ -64,6 +70,7 @@ pub fn settings_to_wire(s: &Settings) -> pb::ReconstructionSettings {
         interpolation: s.interpolation.clone(),
         outside_hull: s.outside_hull.clone(),
         clamp: s.clamp.clone(),
+        tile_compression: s.tile_compression.clone(),
     }
 }
 

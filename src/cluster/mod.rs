@@ -53,18 +53,27 @@ pub struct EmbeddedRun {
     pub store_url: String,
 }
 
-/// Reconstructs `input` with `plan` on an embedded cluster of `workers`
-/// workers, the tiles going through the object store at `store` (default:
-/// a temporary folder), and exports the result to `out`.
+/// How an embedded cluster runs a job.
+#[derive(Debug, Clone)]
+pub struct ClusterOptions {
+    pub workers: usize,
+    /// Object store for the tiles (default: a temporary folder).
+    pub store: Option<String>,
+    /// rle, zip or none.
+    pub tile_compression: String,
+}
+
+/// Reconstructs `input` with `plan` on an embedded cluster, the tiles going
+/// through the object store, and exports the result to `out`.
 pub fn reconstruct_embedded(
     input: &std::path::Path,
     plan: &planner::SamplingPlan,
     opts: &crate::reconstruct::ReconstructOptions,
-    workers: usize,
-    store: Option<&str>,
+    cluster: &ClusterOptions,
     out: &std::path::Path,
     form: btfio::ArchiveForm,
 ) -> anyhow::Result<EmbeddedRun> {
+    let (workers, store, tile_compression) = (cluster.workers, cluster.store.as_deref(), &cluster.tile_compression);
     use anyhow::Context;
     let tmp;
     let store_url = match store {
@@ -94,6 +103,7 @@ pub fn reconstruct_embedded(
                     planner::ValueClamp::SampleRange => "sample-range".into(),
                     planner::ValueClamp::None => "none".into(),
                 },
+                tile_compression: tile_compression.into(),
             }),
             ..Default::default()
         };

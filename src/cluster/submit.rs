@@ -64,7 +64,7 @@ pub async fn wait_for_job(
                     status.message
                 )
             }
-            _ => tokio::time::sleep(Duration::from_millis(200)).await,
+            _ => tokio::time::sleep(Duration::from_millis(100)).await,
         }
     }
 }

@@ -111,6 +111,7 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             interpolation: opts.interpolation.to_string(),
             outside_hull: args.interp.outside.clone(),
             clamp: args.interp.clamp.clone(),
+            tile_compression: args.tile_compression.clone(),
         }),
         max_attempts: args.max_attempts,
     };

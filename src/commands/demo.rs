@@ -48,18 +48,62 @@ pub fn run(args: DemoArgs) -> Result<()> {
         plan_path.display()
     );
 
-    let archive = BtfArchive::open(&archive_path, None)?;
-    let t = Instant::now();
-    let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
-    let t_rec = t.elapsed().as_secs_f64();
     let out_dir = args.workdir.join("reconstructed");
-    write_btf(
-        &out_dir,
-        &out.layout,
-        ArchiveForm::ExrFolder,
-        |l, v| Ok(out.image(l, v)),
-    )?;
-    eprintln!("3/4 reconstructed with {} → {}", opts.interpolation, out_dir.display());
+    let t = Instant::now();
+    let (px_s, operator_s, how) = if args.workers > 0 {
+        // At least four tiles, so every worker has work on a small patch.
+        let mut opts = opts.clone();
+        opts.tile = opts.tile.min((synth.size() / 2).max(8));
+        // The cluster path: coordinator and workers in this process over
+        // loopback gRPC, tiles through an object store in the working folder.
+        let store = args.workdir.join("store");
+        if store.exists() {
+            std::fs::remove_dir_all(&store).with_context(|| format!("clearing {}", store.display()))?;
+        }
+        let run = crate::cluster::reconstruct_embedded(
+            &archive_path,
+            &plan,
+            &opts,
+            &crate::cluster::ClusterOptions {
+                workers: args.workers,
+                store: Some(store.display().to_string()),
+                tile_compression: "rle".into(),
+            },
+            &out_dir,
+            ArchiveForm::ExrFolder,
+        )?;
+        let t = run.status.timings.unwrap_or_default();
+        (
+            run.status.pixels_per_s,
+            t.operator_s,
+            format!(
+                "on an embedded cluster of {} gRPC workers ({} tiles, store {})",
+                args.workers,
+                run.status.tiles_total,
+                store.display()
+            ),
+        )
+    } else {
+        let archive = BtfArchive::open(&archive_path, None)?;
+        let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
+        write_btf(
+            &out_dir,
+            &out.layout,
+            ArchiveForm::ExrFolder,
+            |l, v| Ok(out.image(l, v)),
+        )?;
+        (
+            timings.pixels as f64 / timings.interpolate_s.max(1e-9),
+            timings.operator_build_s,
+            "in this process".to_string(),
+        )
+    };
+    let t_rec = t.elapsed().as_secs_f64();
+    eprintln!(
+        "3/4 reconstructed with {} {how} → {}",
+        opts.interpolation,
+        out_dir.display()
+    );
 
     // Compare what was written (read back through the reader) with the truth,
     // and with a lattice of the same size as the reference a plan must beat.
@@ -69,7 +113,6 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let e_lattice = crate::evaluate::plan_error(&truth, &lattice, &opts)?;
     let gain_db = 20.0 * (e_lattice.rmse / e.rmse).log10();
     eprintln!("4/4 compared with the synthetic truth and with a lattice of the same size");
-    let px_s = timings.pixels as f64 / timings.interpolate_s.max(1e-9);
     let summary = serde_json::json!({
         "material": {"size": synth.size(), "seed": args.material.seed},
         "strategy": format!("{:?}", args.strategy).to_lowercase(),
@@ -83,9 +126,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
             "synthesise_s": t_synth,
             "plan_s": t_plan,
             "reconstruct_s": t_rec,
-            "operator_build_s": timings.operator_build_s,
-            "interpolate_s": timings.interpolate_s,
+            "operator_build_s": operator_s,
             "pixels_per_s": px_s,
+            "workers": args.workers,
         },
         "output": out_dir,
     });
@@ -107,7 +150,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
             gain_db,
             t_plan,
             px_s,
-            timings.operator_build_s,
+            operator_s,
             out_dir.display()
         );
     }

@@ -78,8 +78,11 @@ fn run_on_cluster(
         &args.input,
         plan,
         opts,
-        args.workers,
-        args.store.as_deref(),
+        &crate::cluster::ClusterOptions {
+            workers: args.workers,
+            store: args.store.clone(),
+            tile_compression: args.tile_compression.clone(),
+        },
         &args.output,
         ArchiveForm::ExrFolder,
     )?;

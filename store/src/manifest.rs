@@ -14,7 +14,8 @@ pub const FORMAT: &str = "btf-cluster-manifest";
 pub const FORMAT_VERSION: u32 = 1;
 
 /// How each tile's EXR arranges the direction pairs (also in the README).
-pub const TILE_ENCODING: &str = "one ZIP-compressed scanline EXR per tile, half-float R,G,B; width = tile width, \
+pub const TILE_ENCODING: &str =
+    "one scanline EXR per tile (compression: settings.tile_compression), half-float R,G,B; width = tile width, \
 height = tile height × pairs; direction pair p = light × n + view (0-based HU indices) occupies rows \
 p × tile height … (p + 1) × tile height − 1, pixel (x, y) of the tile at column x of its row block";
 
@@ -23,6 +24,8 @@ pub struct Settings {
     pub interpolation: String,
     pub outside_hull: String,
     pub clamp: String,
+    /// Compression of the tile EXRs (see [`crate::tile_output::TileCompression`]).
+    pub tile_compression: String,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

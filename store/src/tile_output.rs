@@ -1,14 +1,52 @@
 //! A tile's reconstruction as one half-float EXR (see
 //! [`crate::manifest::TILE_ENCODING`] for the arrangement).
 
-use btfio::codec::{decode_exr, encode_exr_half, RgbImage};
+use btfio::codec::{decode_exr, encode_exr_half_with, RgbImage};
 
 use crate::error::{Result, StoreError};
+
+/// How tile EXRs are compressed (all lossless on the half values). Measured
+/// on a 16 × 16 px tile of 6561 pairs (docs/results/2026-12-14-cluster.md):
+/// RLE encodes 4.7× faster than ZIP for 1.4× the bytes; uncompressed is 2×
+/// faster again for 1.1× RLE's bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TileCompression {
+    Rle,
+    Zip,
+    None,
+}
+
+impl TileCompression {
+    pub const NAMES: &'static [&'static str] = &["rle", "zip", "none"];
+
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "rle" | "" => Some(Self::Rle),
+            "zip" => Some(Self::Zip),
+            "none" => Some(Self::None),
+            _ => None,
+        }
+    }
+
+    fn exr(self) -> exr::compression::Compression {
+        match self {
+            Self::Rle => exr::compression::Compression::RLE,
+            Self::Zip => exr::compression::Compression::ZIP16,
+            Self::None => exr::compression::Compression::Uncompressed,
+        }
+    }
+}
 
 /// Encodes the operator's output for a `width × height` tile
 /// (`[pixel][pair][rgb]`, pixel-major) as the tile EXR; returns the bytes
 /// and how many values were clamped to the half-float range.
-pub fn encode(values: &[f32], width: usize, height: usize, n_pairs: usize) -> Result<(Vec<u8>, usize)> {
+pub fn encode(
+    values: &[f32],
+    width: usize,
+    height: usize,
+    n_pairs: usize,
+    compression: TileCompression,
+) -> Result<(Vec<u8>, usize)> {
     let pixels = width * height;
     assert_eq!(values.len(), pixels * n_pairs * 3, "tile output size");
     let mut data = vec![0f32; values.len()];
@@ -24,7 +62,7 @@ pub fn encode(values: &[f32], width: usize, height: usize, n_pairs: usize) -> Re
         height: height * n_pairs,
         data,
     };
-    encode_exr_half(&img).map_err(|message| StoreError::Corrupt {
+    encode_exr_half_with(&img, compression.exr()).map_err(|message| StoreError::Corrupt {
         key: "(tile being encoded)".into(),
         message,
     })
@@ -55,7 +93,14 @@ mod tests {
     fn round_trip_through_half() {
         let (w, h, np) = (3, 2, 4);
         let values: Vec<f32> = (0..w * h * np * 3).map(|i| (i as f32) * 0.25).collect();
-        let (bytes, clamped) = encode(&values, w, h, np).unwrap();
+        for c in TileCompression::NAMES {
+            let (bytes, _) = encode(&values, w, h, np, TileCompression::parse(c).unwrap()).unwrap();
+            assert_eq!(
+                decode(&bytes, "k", w, h, np).unwrap(),
+                decode(&bytes, "k", w, h, np).unwrap()
+            );
+        }
+        let (bytes, clamped) = encode(&values, w, h, np, TileCompression::Zip).unwrap();
         assert_eq!(clamped, 0);
         let back = decode(&bytes, "tiles/r0_c0.exr", w, h, np).unwrap();
         for p in 0..w * h {

@@ -147,8 +147,14 @@ impl Executor {
         timings.interpolate_s = t.elapsed().as_secs_f64();
 
         let t = Instant::now();
+        let compression = tile_output::TileCompression::parse(&settings.tile_compression).ok_or_else(|| {
+            TileError::fatal(format!(
+                "tile_compression {:?} is not one of rle, zip, none",
+                settings.tile_compression
+            ))
+        })?;
         let (exr, clamped) = self
-            .run_blocking(move || tile_output::encode(&values, rect.width, rect.height, n_pairs))
+            .run_blocking(move || tile_output::encode(&values, rect.width, rect.height, n_pairs, compression))
             .await??;
         timings.encode_s = t.elapsed().as_secs_f64();
 
