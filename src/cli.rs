@@ -63,6 +63,21 @@ pub enum Command {
     Cancel(CancelArgs),
     /// Turn a finished job's output (tile EXRs + manifest in object storage) into a full BTF.
     Export(ExportArgs),
+    /// Health probe for containers (no shell needed): exit 0 when the coordinator answers an
+    /// authenticated request, or (with --tcp) when a TCP port accepts connections.
+    Health(HealthArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct HealthArgs {
+    #[command(flatten)]
+    pub connect: ConnectArgs,
+    /// Only check that this host:port accepts TCP connections.
+    #[arg(long)]
+    pub tcp: Option<String>,
+    /// Give up after this many seconds.
+    #[arg(long, default_value_t = 5.0)]
+    pub timeout_s: f64,
 }
 
 /// How to reach a coordinator.
@@ -85,11 +100,11 @@ pub struct ConnectArgs {
 #[derive(Args, Debug)]
 pub struct CoordinatorArgs {
     /// Address to listen on.
-    #[arg(long, default_value = "0.0.0.0:50051")]
+    #[arg(long, env = "BTF_LISTEN", default_value = "0.0.0.0:50051")]
     pub listen: String,
     /// Store URL for job records (file path, file:// or s3://bucket/prefix); a coordinator
     /// restarted with the same state resumes unfinished jobs.
-    #[arg(long, default_value = "btf-cluster-state")]
+    #[arg(long, env = "BTF_STATE", default_value = "btf-cluster-state")]
     pub state: String,
     /// File holding the shared cluster token (default: the BTF_CLUSTER_TOKEN variable).
     #[arg(long, env = "BTF_TOKEN_FILE")]
@@ -112,10 +127,10 @@ pub struct WorkerArgs {
     #[command(flatten)]
     pub connect: ConnectArgs,
     /// Reconstruction threads (default: all cores).
-    #[arg(long)]
+    #[arg(long, env = "BTF_WORKER_THREADS")]
     pub threads: Option<usize>,
     /// Name shown in the coordinator's logs (default: the host name).
-    #[arg(long)]
+    #[arg(long, env = "BTF_WORKER_NAME")]
     pub name: Option<String>,
 }
 

@@ -10,7 +10,7 @@ use proto::pb::{self, JobState};
 use proto::{ClientTls, ClusterToken, ServerTls};
 
 use crate::cli::{
-    CancelArgs, ConnectArgs, CoordinatorArgs, ExportArgs, OutputForm, StatusArgs, SubmitArgs, WorkerArgs,
+    CancelArgs, ConnectArgs, CoordinatorArgs, ExportArgs, HealthArgs, OutputForm, StatusArgs, SubmitArgs, WorkerArgs,
 };
 use crate::cluster::{export_job, runtime, shutdown_signal, submit_and_wait};
 
@@ -247,6 +247,31 @@ pub fn export(args: ExportArgs) -> Result<()> {
             stats.images,
             args.output.display()
         );
+        Ok(())
+    })
+}
+
+pub fn health(args: HealthArgs) -> Result<()> {
+    let timeout = seconds(args.timeout_s, "--timeout-s")?;
+    runtime()?.block_on(async move {
+        let probe = async {
+            match &args.tcp {
+                Some(addr) => {
+                    tokio::net::TcpStream::connect(addr)
+                        .await
+                        .with_context(|| format!("connecting to {addr}"))?;
+                }
+                None => {
+                    let mut c = client(&args.connect).await?;
+                    c.list_jobs(pb::ListJobsRequest {}).await?;
+                }
+            }
+            anyhow::Ok(())
+        };
+        tokio::time::timeout(timeout, probe)
+            .await
+            .map_err(|_| anyhow::anyhow!("no answer within {:.1} s", args.timeout_s))??;
+        println!("ok");
         Ok(())
     })
 }

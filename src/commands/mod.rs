@@ -36,6 +36,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Status(a) => cluster::status(a),
         Command::Cancel(a) => cluster::cancel(a),
         Command::Export(a) => cluster::export(a),
+        Command::Health(a) => cluster::health(a),
     }
 }
 
