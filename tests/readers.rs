@@ -242,7 +242,7 @@ fn malformed_archives_name_the_entry() {
     assert!(open_err(&p).contains("holds no .jpg or .exr image"));
     let p = d.join("garbage.zip");
     std::fs::write(&p, b"definitely not a zip").unwrap();
-    assert!(open_err(&p).contains("neither a folder nor a readable zip"));
+    assert!(open_err(&p).contains("neither a folder, a readable zip file nor a UBO2014"));
     assert!(open_err(&d.join("absent.zip")).contains("cannot open"));
 
     // Unreadable, wrong-size and non-finite images fail when read, naming the entry.

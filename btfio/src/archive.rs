@@ -97,6 +97,8 @@ impl Seek for SharedFile {
 enum Container {
     Zip(Mutex<Vec<zip::ZipArchive<SharedFile>>>, zip::ZipArchive<SharedFile>),
     Folder(PathBuf),
+    /// A UBO2014 `.btf` file: every pair decoded from SVD factors.
+    Dfmf(Box<crate::ubo2014::DfmfBtf>),
 }
 
 /// An opened BTF image archive.
@@ -129,6 +131,9 @@ impl BtfArchive {
             path: path.clone(),
             source: e,
         })?;
+        if !meta.is_dir() && crate::ubo2014::is_dfmf(&path) {
+            return Self::open_dfmf(path, layout);
+        }
         let (container, names) = if meta.is_dir() {
             let mut names = Vec::new();
             list_folder(&path, &path, &mut names)?;
@@ -147,7 +152,7 @@ impl BtfArchive {
             };
             let zip = zip::ZipArchive::new(reader).map_err(|e| BtfError::NotAnArchive {
                 path: path.clone(),
-                reason: format!("neither a folder nor a readable zip file ({e})"),
+                reason: format!("neither a folder, a readable zip file nor a UBO2014 .btf file ({e})"),
             })?;
             let names: Vec<(String, usize)> = (0..zip.len())
                 .filter_map(|i| zip.name_for_index(i).map(|n| (n.to_string(), i)))
@@ -184,6 +189,66 @@ impl BtfArchive {
         };
         archive.index(names)?;
         Ok(archive)
+    }
+
+    fn open_dfmf(path: PathBuf, layout: Option<Layout>) -> Result<Self> {
+        let dfmf = crate::ubo2014::DfmfBtf::open(&path)?;
+        if let Some(l) = layout {
+            if l.directions != dfmf.layout.directions {
+                return Err(BtfError::NotAnArchive {
+                    path,
+                    reason: format!(
+                        "its directions are not those of the requested layout {:?}; a UBO2014 file carries its own",
+                        l.name
+                    ),
+                });
+            }
+        }
+        let n = dfmf.layout.len();
+        let mut entries = HashMap::new();
+        for l in 0..n {
+            for v in 0..n {
+                let entry = Entry {
+                    name: format!("pair (light {l}, view {v})"),
+                    zip_index: l + v * n,
+                    format: ImageFormat::Exr,
+                };
+                entries.insert((l, v), entry);
+            }
+        }
+        Ok(BtfArchive {
+            layout: dfmf.layout.clone(),
+            width: dfmf.width,
+            height: dfmf.height,
+            path,
+            container: Container::Dfmf(Box::new(dfmf)),
+            entries,
+        })
+    }
+
+    /// The UBO2014 file behind this archive, if it is one.
+    pub fn dfmf(&self) -> Option<&crate::ubo2014::DfmfBtf> {
+        match &self.container {
+            Container::Dfmf(d) => Some(d),
+            _ => None,
+        }
+    }
+
+    /// A one-line description of the container and its compression.
+    pub fn describe(&self) -> String {
+        match &self.container {
+            Container::Zip(..) => format!("zip of {} images", self.format().extension().to_uppercase()),
+            Container::Folder(_) => format!("folder of {} images", self.format().extension().to_uppercase()),
+            Container::Dfmf(d) => format!(
+                "UBO2014 {} (DFMF: per-channel SVD, K = {:?}, {}-byte factors, colour model {:?}, cosine flag {}, {} rotations)",
+                d.signature,
+                d.components(),
+                d.scalar_size(),
+                d.color_model,
+                d.cosine_flag,
+                d.rotations
+            ),
+        }
     }
 
     fn index(&mut self, names: Vec<(String, usize)>) -> Result<()> {
@@ -318,6 +383,7 @@ impl BtfArchive {
             reason,
         };
         match &self.container {
+            Container::Dfmf(_) => Err(unreadable("a UBO2014 file has no entries".into())),
             Container::Folder(root) => std::fs::read(root.join(name)).map_err(|e| unreadable(e.to_string())),
             Container::Zip(pool, template) => {
                 let mut zip = pool
@@ -358,6 +424,18 @@ impl BtfArchive {
             .entries
             .get(&(light, view))
             .ok_or_else(|| self.missing(light, view))?;
+        if let Container::Dfmf(d) = &self.container {
+            let mut data = Vec::with_capacity(self.width * self.height * 3);
+            d.decode_pixels(light, view, 0..self.width * self.height, &mut data)?;
+            return self.checked(
+                entry,
+                RgbImage {
+                    width: self.width,
+                    height: self.height,
+                    data,
+                },
+            );
+        }
         let bytes = self.read_entry(&entry.name, entry.zip_index)?;
         let decoded = match entry.format {
             ImageFormat::Jpeg => codec::decode_jpeg(&bytes),
@@ -368,6 +446,10 @@ impl BtfArchive {
             entry: entry.name.clone(),
             reason,
         })?;
+        self.checked(entry, decoded)
+    }
+
+    fn checked(&self, entry: &Entry, decoded: RgbImage) -> Result<RgbImage> {
         if (decoded.width, decoded.height) != (self.width, self.height) {
             return Err(BtfError::WrongSize {
                 archive: self.path.clone(),
@@ -397,6 +479,20 @@ impl BtfArchive {
     pub fn read_tile(&self, pairs: &[(usize, usize)], rect: Rect) -> Result<TileSamples> {
         rect.check_within(self.width, self.height)?;
         self.require_pairs(pairs)?;
+        if let Container::Dfmf(d) = &self.container {
+            // U[pairs] · SxV[tile pixels]ᵀ: only the tile is decoded.
+            let w = self.width;
+            let pixels =
+                (rect.y..rect.y + rect.height).flat_map(move |y| (rect.x..rect.x + rect.width).map(move |x| x + y * w));
+            let crops: Vec<Vec<f32>> = pairs
+                .par_iter()
+                .map(|&(l, v)| {
+                    let mut out = Vec::with_capacity(rect.pixels() * 3);
+                    d.decode_pixels(l, v, pixels.clone(), &mut out).map(|_| out)
+                })
+                .collect::<Result<_>>()?;
+            return Ok(TileSamples::from_pair_crops(rect, &crops));
+        }
         let crops: Vec<Vec<f32>> = pairs
             .par_iter()
             .map(|&(l, v)| self.read_image(l, v).map(|img| rect.crop(&img)))

@@ -7,7 +7,8 @@
 //! * [`codec`]: JPEG/EXR ↔ linear RGB `f32`;
 //! * [`tile`]: pixel rectangles and pixel-major sample buffers;
 //! * [`slices`]: slice archives (the initial measurement) to slice values;
-//! * [`synth`]: the built-in procedural material.
+//! * [`synth`]: the built-in procedural material;
+//! * [`ubo2014`]: Bonn UBO2014 `.btf` files (DFMF: per-channel SVD), decoded lazily.
 
 // Numeric kernels index several arrays in step; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
@@ -19,6 +20,7 @@ pub mod naming;
 pub mod slices;
 pub mod synth;
 pub mod tile;
+pub mod ubo2014;
 pub mod writer;
 
 pub use archive::{BtfArchive, ImageFormat};

@@ -25,19 +25,24 @@ pub fn run(args: InfoArgs) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     });
-    let format = format!("{:?}", a.format()).to_lowercase();
+    let format = if a.dfmf().is_some() {
+        "ubo2014".to_string()
+    } else {
+        format!("{:?}", a.format()).to_lowercase()
+    };
+    let container = a.describe();
     if args.json {
         println!(
             "{}",
             serde_json::json!({
-                "path": args.archive, "format": format, "layout": layout.name, "directions": n,
+                "path": args.archive, "format": format, "container": container, "layout": layout.name, "directions": n,
                 "rings": rings, "width": w, "height": h, "images": a.image_count(), "pairs": n * n,
                 "sample_value_range": [lo, hi],
             })
         );
     } else {
         println!("archive:     {}", args.archive.display());
-        println!("format:      {format} images");
+        println!("format:      {format} ({container})");
         println!(
             "layout:      {} ({n} directions; rings: {})",
             layout.name,

@@ -32,7 +32,8 @@ pub fn encode(samples: &TileSamples) -> Vec<u8> {
 }
 
 /// Decodes a tile input and checks it is the one expected (`rect`,
-/// `n_samples`); every value must be finite and non-negative.
+/// `n_samples`); every value must be finite (small negative values are
+/// legitimate: SVD-compressed archives ring around zero).
 pub fn decode(bytes: &[u8], key: &str, rect: Rect, n_samples: usize) -> Result<TileSamples> {
     let corrupt = |message: String| StoreError::Corrupt {
         key: key.into(),
@@ -70,7 +71,7 @@ pub fn decode(bytes: &[u8], key: &str, rect: Rect, n_samples: usize) -> Result<T
     let mut data = Vec::with_capacity(n);
     for (i, c) in bytes[HEADER..].chunks_exact(4).enumerate() {
         let v = f32::from_le_bytes(c.try_into().expect("4 bytes"));
-        if !v.is_finite() || v < 0.0 {
+        if !v.is_finite() {
             let (pixel, rest) = (i / (n_samples * 3), i % (n_samples * 3));
             return Err(corrupt(format!(
                 "value {v} at tile pixel {pixel} (x {}, y {}), sample {}",
