@@ -353,12 +353,11 @@ fn log_yuv_decodes_by_the_exact_inverse_of_its_forward_transform() {
     assert!(a.layout().name.starts_with("ubo2014:"));
     let img = a.read_image(0, 0).unwrap();
     for (i, rgb) in pixels.iter().enumerate() {
-        for k in 0..3 {
+        for (k, want) in rgb.iter().enumerate() {
             let got = img.data[i * 3 + k] as f64;
             assert!(
-                (got - rgb[k]).abs() <= 1e-5 * rgb[k].abs().max(1.0),
-                "pixel {i} channel {k}: {got} vs {}",
-                rgb[k]
+                (got - want).abs() <= 1e-5 * want.abs().max(1.0),
+                "pixel {i} channel {k}: {got} vs {want}"
             );
         }
     }
