@@ -245,6 +245,10 @@ pub struct MaterialArgs {
     /// Seed of the procedural relief and colours.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Direction layout as elevation rings "θ:count,…" (e.g. "0:1,20:8,45:16,70:20");
+    /// default: UBO2003 (81 directions). Non-UBO2003 archives carry a layout.json.
+    #[arg(long)]
+    pub rings: Option<String>,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]

@@ -13,14 +13,37 @@ pub fn material(args: &MaterialArgs) -> Result<SyntheticBtf> {
         "--size {} is out of range (2..4096 px)",
         args.size
     );
+    let layout = match &args.rings {
+        None => Layout::ubo2003(),
+        Some(spec) => Layout::from_ring_spec("rings", &parse_rings(spec)?)?,
+    };
     Ok(SyntheticBtf::new(
         SynthParams {
             size: args.size,
             seed: args.seed,
             ..Default::default()
         },
-        Layout::ubo2003(),
+        layout,
     ))
+}
+
+/// Parses "θ:count,θ:count,…".
+pub fn parse_rings(spec: &str) -> Result<Vec<(f64, usize)>> {
+    spec.split(',')
+        .map(|ring| {
+            let (t, n) = ring
+                .trim()
+                .split_once(':')
+                .with_context(|| format!("--rings: {ring:?} is not θ:count"))?;
+            let theta: f64 = t.trim().parse().with_context(|| format!("--rings: θ {t:?}"))?;
+            let count: usize = n.trim().parse().with_context(|| format!("--rings: count {n:?}"))?;
+            anyhow::ensure!(
+                (1..=720).contains(&count),
+                "--rings: a ring has 1…720 directions, not {count}"
+            );
+            Ok((theta, count))
+        })
+        .collect()
 }
 
 pub fn run(args: SynthArgs) -> Result<()> {
