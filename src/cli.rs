@@ -63,9 +63,40 @@ pub enum Command {
     Cancel(CancelArgs),
     /// Turn a finished job's output (tile EXRs + manifest in object storage) into a full BTF.
     Export(ExportArgs),
+    /// Speed against error: strategies × sample fractions × interpolations through the
+    /// simulated measurement, with SVG plots, a table (report.md) and report.json.
+    Sweep(SweepArgs),
     /// Health probe for containers (no shell needed): exit 0 when the coordinator answers an
     /// authenticated request, or (with --tcp) when a TCP port accepts connections.
     Health(HealthArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct SweepArgs {
+    /// Full archive (default: the synthetic material).
+    #[arg(long, short)]
+    pub input: Option<PathBuf>,
+    #[command(flatten)]
+    pub material: MaterialArgs,
+    /// Output folder for report.md, report.json and the plots.
+    #[arg(long)]
+    pub report: PathBuf,
+    /// Strategies, comma-separated: paper (the published planner), hybrid (this project's
+    /// default planner), uniform, random.
+    #[arg(long, default_value = "paper,hybrid,uniform,random")]
+    pub strategies: String,
+    /// Sample fractions in percent of all pairs, comma-separated.
+    #[arg(long, default_value = "10,15,20,25,30")]
+    pub fractions: String,
+    /// Interpolations, comma-separated.
+    #[arg(long, default_value = "linear,natural,cubic")]
+    pub interpolations: String,
+    /// Render size in pixels.
+    #[arg(long, default_value_t = 64)]
+    pub render_size: usize,
+    /// Seed of the random strategy.
+    #[arg(long, default_value_t = 1)]
+    pub random_seed: u64,
 }
 
 #[derive(Args, Debug)]

@@ -306,3 +306,52 @@ fn reconstruct_applies_the_plans_specular_preinterpolation() {
         );
     }
 }
+
+#[test]
+fn sweep_reports_speed_against_error_with_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("sweep");
+    let out = ok(&[
+        "sweep",
+        "--size",
+        "8",
+        "--report",
+        p(&report),
+        "--strategies",
+        "uniform,random",
+        "--fractions",
+        "10,20",
+        "--interpolations",
+        "linear",
+        "--render-size",
+        "16",
+    ]);
+    assert!(out.contains("sweep: 4 runs"), "{out}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("report.json")).unwrap()).unwrap();
+    let runs = json["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4);
+    for r in runs {
+        assert!(r["pixels_per_s"].as_f64().unwrap() > 0.0);
+        assert!(r["render_psnr"].as_f64().unwrap() > 10.0, "{r}");
+        let pct = r["samples"].as_f64().unwrap() / 6561.0 * 100.0;
+        assert!((pct - r["fraction_pct"].as_f64().unwrap()).abs() < 1.0, "{r}");
+    }
+    // More samples, less error (same strategy and interpolation).
+    assert!(runs[1]["render_psnr"].as_f64() > runs[0]["render_psnr"].as_f64());
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("| uniform | 20 |") && md.contains("Best strategy"), "{md}");
+    for svg in [
+        "psnr-vs-throughput",
+        "de2000-vs-throughput",
+        "psnr-vs-plan-time",
+        "psnr-vs-samples",
+    ] {
+        let s = std::fs::read_to_string(report.join(format!("{svg}.svg"))).unwrap();
+        assert!(
+            s.starts_with("<svg") && s.contains("uniform · linear") && s.contains("<circle"),
+            "{svg}"
+        );
+    }
+    assert!(fails(&["sweep", "--report", p(&report), "--strategies", "magic"]).contains("magic"));
+}

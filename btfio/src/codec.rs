@@ -18,6 +18,29 @@ pub struct RgbImage {
 /// allocated: a corrupt header must not take the machine down.
 pub const MAX_PIXELS: usize = 1 << 28;
 
+/// Most pixels a compressed image may claim per byte of its file. Deflate
+/// and JPEG cannot compress much beyond ~1000:1 (a uniform image); a header
+/// claiming more is corrupt or hostile, and its decode buffer is not
+/// allocated.
+pub const MAX_PIXELS_PER_BYTE: usize = 4096;
+
+/// Refuses a claimed image size the file cannot hold (see [`MAX_PIXELS`],
+/// [`MAX_PIXELS_PER_BYTE`]).
+pub fn check_claim(kind: &str, w: usize, h: usize, bytes: usize) -> std::result::Result<(), String> {
+    let px = w.saturating_mul(h);
+    if px > MAX_PIXELS {
+        return Err(format!(
+            "{kind} claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"
+        ));
+    }
+    if px > bytes.saturating_mul(MAX_PIXELS_PER_BYTE) {
+        return Err(format!(
+            "{kind} claims {w}×{h} px in {bytes} bytes: more than any real image compresses to"
+        ));
+    }
+    Ok(())
+}
+
 /// The largest finite half-float value.
 pub const HALF_MAX: f32 = 65504.0;
 
@@ -61,11 +84,7 @@ pub fn jpeg_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
 /// Decodes an 8-bit sRGB JPEG (RGB or greyscale) to linear RGB.
 pub fn decode_jpeg(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let (w, h) = jpeg_size(bytes)?;
-    if w * h > MAX_PIXELS {
-        return Err(format!(
-            "JPEG claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"
-        ));
-    }
+    check_claim("JPEG", w, h, bytes.len())?;
     let mut dec = jpeg_decoder::Decoder::new(Cursor::new(bytes));
     let pixels = dec.decode().map_err(|e| format!("JPEG data: {e}"))?;
     let info = dec.info().ok_or("JPEG without frame header")?;
@@ -126,9 +145,7 @@ pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
 /// Decodes the first RGB layer of an EXR (any sample type) to `f32`.
 pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let (w, h) = exr_size(bytes)?;
-    if w * h > MAX_PIXELS {
-        return Err(format!("EXR claims {w}×{h} px, more than the {MAX_PIXELS}-pixel limit"));
-    }
+    check_claim("EXR", w, h, bytes.len())?;
     let image = read()
         .no_deep_data()
         .largest_resolution_level()

@@ -8,8 +8,9 @@ mod info;
 pub mod plan;
 pub mod reconstruct;
 mod render;
-mod simulate;
+pub mod simulate;
 mod slice_directions;
+mod sweep;
 mod synth;
 
 use anyhow::{anyhow, Result};
@@ -37,6 +38,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Cancel(a) => cluster::cancel(a),
         Command::Export(a) => cluster::export(a),
         Command::Health(a) => cluster::health(a),
+        Command::Sweep(a) => sweep::run(a),
     }
 }
 

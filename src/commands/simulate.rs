@@ -52,6 +52,90 @@ fn pattern_image(plan: &SamplingPlan, n: usize) -> Rgb8Image {
     }
 }
 
+/// The reference side of an evaluation, computed once per material: the
+/// four renders and the mean ABRDF image, at the material's exposure.
+pub struct Reference {
+    dirs: DirectionInterpolator,
+    size: usize,
+    pub exposure: f64,
+    abrdf_exposure: f64,
+    n: usize,
+    pub renders: Vec<Rgb8Image>,
+    pub abrdf8: Rgb8Image,
+}
+
+/// A reconstruction scored against a [`Reference`].
+pub struct Scored {
+    pub renders: Vec<ImageMetrics>,
+    pub renders8: Vec<Rgb8Image>,
+    pub abrdf: ImageMetrics,
+    pub abrdf8: Rgb8Image,
+}
+
+impl Scored {
+    /// Mean over the four lights.
+    pub fn render_mean(&self) -> serde_json::Value {
+        mean_metrics(&self.renders)
+    }
+}
+
+impl Reference {
+    pub fn new(truth: &FullBtf, eight_bit: bool, render_size: usize) -> Result<Self> {
+        let dirs = DirectionInterpolator::new(&truth.layout)?;
+        let size = render_size.clamp(8, 4096);
+        let mut lt: &FullBtf = truth;
+        let ref_renders: Vec<Rendering> = (0..4)
+            .map(|i| render(&mut lt as &mut dyn BtfLookup, &dirs, size, i))
+            .collect();
+        // 8-bit input: its own encoding (exposure 1); HDR: 99.5th percentile of the reference renders → 0.92.
+        let exposure = if eight_bit { 1.0 } else { exposure_for(&ref_renders) };
+        let n = truth.layout.len();
+        let m_ref = truth.mean_abrdf();
+        let abrdf_exposure = if eight_bit {
+            1.0
+        } else {
+            exposure_for(&[Rendering {
+                size: n,
+                data: m_ref.clone(),
+            }])
+        };
+        Ok(Self {
+            renders: ref_renders.iter().map(|r| to_srgb8(r, exposure)).collect(),
+            abrdf8: abrdf_image(&m_ref, n, abrdf_exposure),
+            dirs,
+            size,
+            exposure,
+            abrdf_exposure,
+            n,
+        })
+    }
+
+    pub fn score(&self, rec: &FullBtf) -> Result<Scored> {
+        let mut lr: &FullBtf = rec;
+        let renders8: Vec<Rgb8Image> = (0..4)
+            .map(|i| {
+                to_srgb8(
+                    &render(&mut lr as &mut dyn BtfLookup, &self.dirs, self.size, i),
+                    self.exposure,
+                )
+            })
+            .collect();
+        let renders = self
+            .renders
+            .iter()
+            .zip(&renders8)
+            .map(|(a, b)| compare_images(a, b))
+            .collect::<Result<_>>()?;
+        let abrdf8 = abrdf_image(&rec.mean_abrdf(), self.n, self.abrdf_exposure);
+        Ok(Scored {
+            renders,
+            abrdf: compare_images(&self.abrdf8, &abrdf8)?,
+            renders8,
+            abrdf8,
+        })
+    }
+}
+
 pub fn run(args: SimulateArgs) -> Result<()> {
     let opts = args.interp.options()?;
     let (truth, eight_bit, source) = match &args.input {
@@ -98,39 +182,10 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, &opts)?;
     let reconstruct_s = t.elapsed().as_secs_f64();
 
-    let dirs = DirectionInterpolator::new(&layout)?;
-    let size = args.render_size.clamp(8, 4096);
-    let (mut lt, mut lr): (&FullBtf, &FullBtf) = (&truth, &rec);
-    let ref_renders: Vec<Rendering> = (0..4)
-        .map(|i| render(&mut lt as &mut dyn BtfLookup, &dirs, size, i))
-        .collect();
-    let rec_renders: Vec<Rendering> = (0..4)
-        .map(|i| render(&mut lr as &mut dyn BtfLookup, &dirs, size, i))
-        .collect();
-    // 8-bit input: its own encoding (exposure 1); HDR: 99.5th percentile of the reference renders → 0.92.
-    let exposure = if eight_bit { 1.0 } else { exposure_for(&ref_renders) };
-    let ref8: Vec<Rgb8Image> = ref_renders.iter().map(|r| to_srgb8(r, exposure)).collect();
-    let rec8: Vec<Rgb8Image> = rec_renders.iter().map(|r| to_srgb8(r, exposure)).collect();
-    let render_metrics: Vec<ImageMetrics> = ref8
-        .iter()
-        .zip(&rec8)
-        .map(|(a, b)| compare_images(a, b))
-        .collect::<Result<_>>()?;
-
-    let (m_ref, m_rec) = (truth.mean_abrdf(), rec.mean_abrdf());
-    let abrdf_exposure = if eight_bit {
-        1.0
-    } else {
-        exposure_for(&[Rendering {
-            size: n,
-            data: m_ref.clone(),
-        }])
-    };
-    let (a_ref, a_rec) = (
-        abrdf_image(&m_ref, n, abrdf_exposure),
-        abrdf_image(&m_rec, n, abrdf_exposure),
-    );
-    let abrdf = compare_images(&a_ref, &a_rec)?;
+    let reference = Reference::new(&truth, eight_bit, args.render_size)?;
+    let scored = reference.score(&rec)?;
+    let (exposure, render_metrics, abrdf) = (reference.exposure, &scored.renders, &scored.abrdf);
+    let (ref8, rec8, a_ref, a_rec) = (&reference.renders, &scored.renders8, &reference.abrdf8, &scored.abrdf8);
 
     let result = json!({
         "source": source,
@@ -138,8 +193,8 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         "samples": plan.pairs.len(),
         "pairs": n * n,
         "interpolation": opts.interpolation.to_string(),
-        "render": mean_metrics(&render_metrics),
-        "render_per_light": LIGHTS.iter().zip(&render_metrics).map(|(l, m)| json!({"light": l, "metrics": m})).collect::<Vec<_>>(),
+        "render": mean_metrics(render_metrics),
+        "render_per_light": LIGHTS.iter().zip(render_metrics).map(|(l, m)| json!({"light": l, "metrics": m})).collect::<Vec<_>>(),
         "mean_abrdf": {"mse": abrdf.mse, "psnr": abrdf.psnr, "ssim": abrdf.ssim},
         "exposure": exposure,
         "timing": {"plan_s": plan_s, "reconstruct_s": reconstruct_s, "pixels_per_s": truth.pixels() as f64 / reconstruct_s.max(1e-9)},
@@ -149,7 +204,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         pattern_image(&plan, n).write_png(&dir.join("sampling-pattern.png"))?;
         a_ref.write_png(&dir.join("mean-abrdf-original.png"))?;
         a_rec.write_png(&dir.join("mean-abrdf-reconstructed.png"))?;
-        difference_map(&a_ref, &a_rec).write_png(&dir.join("mean-abrdf-difference-x10.png"))?;
+        difference_map(a_ref, a_rec).write_png(&dir.join("mean-abrdf-difference-x10.png"))?;
         for (i, name) in LIGHTS.iter().enumerate() {
             ref8[i].write_png(&dir.join(format!("render-{name}-original.png")))?;
             rec8[i].write_png(&dir.join(format!("render-{name}-reconstructed.png")))?;

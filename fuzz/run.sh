@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# Runs every fuzz target for a bounded time (FUZZ_SECONDS, default 45) on its
+# seeds: fuzz/corpus/<target> (small, in the repo; make_seeds.py rebuilds them
+# from ../shared/data) plus, for the UBO2014 reader, the shared .btf file
+# itself. New inputs go to a scratch corpus, not the repo. libFuzzer's memory
+# limit (1 GiB per allocation) makes a header that gets its claim allocated a
+# failure. Stable toolchain: no sanitizer (the code under test is safe Rust;
+# libFuzzer still finds panics, overflows (debug assertions on) and
+# allocations). Prints one line per target with its executions; any crash
+# fails the run and leaves its input in fuzz/artifacts/<target>/.
+set -euo pipefail
+cd "$(dirname "$0")"
+secs=${FUZZ_SECONDS:-45}
+data=${BTF_SHARED_DATA:-../../shared/data}
+export CARGO_TERM_COLOR=never
+command -v cargo-fuzz >/dev/null 2>&1 || cargo install cargo-fuzz --version 0.13.2 --locked --quiet
+cargo fuzz build -O --debug-assertions --sanitizer none >/dev/null
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
+mkdir -p "$scratch/shared-btf" && cp "$data/weave-gold-16.K16.btf" "$scratch/shared-btf/"
+summary=()
+for target in ubo2014 archive_zip image_codecs slice_archive plan_json cluster_objects; do
+    mkdir -p "$scratch/$target"
+    seeds=("corpus/$target")
+    [ "$target" = ubo2014 ] && seeds+=("$scratch/shared-btf")
+    log="$scratch/$target.log"
+    if ! cargo fuzz run -O --debug-assertions --sanitizer none "$target" "$scratch/$target" "${seeds[@]}" -- \
+        -max_total_time="$secs" -rss_limit_mb=2048 -malloc_limit_mb=1024 -timeout=20 -max_len=1048576 >"$log" 2>&1; then
+        tail -40 "$log"
+        echo "fuzz target $target FAILED (input in fuzz/artifacts/$target/)"
+        exit 1
+    fi
+    runs=$(grep -oE 'Done [0-9]+ runs in [0-9]+ second' "$log" | tail -1)
+    summary+=("$target: ${runs:-?} without a crash")
+    echo "${summary[-1]}"
+done

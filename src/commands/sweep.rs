@@ -1,0 +1,328 @@
+//! `btf sweep`: speed against error. Every strategy × sample fraction ×
+//! interpolation runs through the simulated measurement (plan → planned
+//! images → reconstruction → renders and mean ABRDF against the truth);
+//! the results go to report.json, a table in report.md, and SVG plots of
+//! reconstruction throughput and planning time against render PSNR and
+//! ΔE2000.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use btfio::{BtfArchive, ImageFormat};
+use indicatif::{ProgressBar, ProgressStyle};
+use planner::{Interpolation, Method, SamplingPlan};
+use plotters::prelude::*;
+use serde::Serialize;
+
+use super::simulate::Reference;
+use crate::cli::SweepArgs;
+use crate::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use crate::reconstruct::ReconstructOptions;
+
+#[derive(Debug, Clone, Serialize)]
+struct Row {
+    strategy: String,
+    fraction_pct: f64,
+    samples: usize,
+    interpolation: String,
+    plan_s: f64,
+    reconstruct_s: f64,
+    pixels_per_s: f64,
+    render_psnr: Option<f64>,
+    render_delta_e2000: f64,
+    render_ssim: f64,
+    abrdf_psnr: Option<f64>,
+}
+
+fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec<T>> {
+    let v: Vec<T> = s
+        .split(',')
+        .filter(|x| !x.trim().is_empty())
+        .map(|x| parse(x.trim()).with_context(|| format!("--{what}: {x:?}")))
+        .collect::<Result<_>>()?;
+    if v.is_empty() {
+        bail!("--{what} is empty");
+    }
+    Ok(v)
+}
+
+fn plan_for(truth: &FullBtf, strategy: &str, target: usize, interp: Interpolation, seed: u64) -> Result<SamplingPlan> {
+    Ok(match strategy {
+        "uniform" => SamplingPlan::uniform(&truth.layout, target),
+        "random" => SamplingPlan::random(&truth.layout, target, seed),
+        "paper" => super::plan::plan_from_truth(truth, Method::Paper, Some(target), interp)?,
+        "hybrid" => super::plan::plan_from_truth(truth, Method::Hybrid, Some(target), interp)?,
+        s => bail!("unknown strategy {s:?} (paper, hybrid, uniform, random)"),
+    })
+}
+
+pub fn run(args: SweepArgs) -> Result<()> {
+    let strategies = list(&args.strategies, "strategies", |s| {
+        if ["paper", "hybrid", "uniform", "random"].contains(&s) {
+            Ok(s.to_string())
+        } else {
+            bail!("not one of paper, hybrid, uniform, random")
+        }
+    })?;
+    let fractions = list(&args.fractions, "fractions", |s| {
+        let f: f64 = s.parse()?;
+        anyhow::ensure!(f > 0.0 && f <= 100.0, "a fraction is a percentage in (0, 100]");
+        Ok(f)
+    })?;
+    let interps = list(&args.interpolations, "interpolations", |s| {
+        Ok(s.parse::<Interpolation>()?)
+    })?;
+    let (truth, eight_bit, source) = match &args.input {
+        Some(p) => {
+            let a = BtfArchive::open(p, None)?;
+            (
+                FullBtf::load(&a, DEFAULT_MEMORY_LIMIT)?,
+                a.format() == ImageFormat::Jpeg,
+                p.display().to_string(),
+            )
+        }
+        None => {
+            let s = super::synth::material(&args.material)?;
+            (
+                FullBtf::from_synth(&s)?,
+                false,
+                format!("synthetic {}px seed {}", s.size(), args.material.seed),
+            )
+        }
+    };
+    std::fs::create_dir_all(&args.report).with_context(|| format!("creating {}", args.report.display()))?;
+    let reference = Reference::new(&truth, eight_bit, args.render_size)?;
+    let total_pairs = truth.n_pairs();
+    let runs = strategies.len() * fractions.len() * interps.len();
+    let bar = ProgressBar::new(runs as u64);
+    bar.set_style(
+        ProgressStyle::with_template("sweep [{bar:30}] {pos}/{len} runs, {elapsed} (eta {eta}) {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    let mut rows = Vec::new();
+    for strategy in &strategies {
+        for &fraction in &fractions {
+            let target = ((fraction / 100.0) * total_pairs as f64).round() as usize;
+            for &interp in &interps {
+                bar.set_message(format!("{strategy} {fraction}% {interp}"));
+                let t = Instant::now();
+                let plan = plan_for(&truth, strategy, target, interp, args.random_seed)?;
+                let plan_s = t.elapsed().as_secs_f64();
+                let opts = ReconstructOptions {
+                    interpolation: interp,
+                    ..ReconstructOptions::default()
+                };
+                let t = Instant::now();
+                let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, &opts)
+                    .with_context(|| format!("{strategy} {fraction}% {interp}"))?;
+                let reconstruct_s = t.elapsed().as_secs_f64();
+                let scored = reference.score(&rec)?;
+                let r = scored.render_mean();
+                rows.push(Row {
+                    strategy: strategy.clone(),
+                    fraction_pct: fraction,
+                    samples: plan.pairs.len(),
+                    interpolation: interp.to_string(),
+                    plan_s,
+                    reconstruct_s,
+                    pixels_per_s: truth.pixels() as f64 / reconstruct_s.max(1e-9),
+                    render_psnr: r["psnr"].as_f64(),
+                    render_delta_e2000: r["delta_e2000"].as_f64().unwrap_or(0.0),
+                    render_ssim: r["ssim"].as_f64().unwrap_or(0.0),
+                    abrdf_psnr: scored.abrdf.psnr,
+                });
+                bar.inc(1);
+            }
+        }
+    }
+    bar.finish_and_clear();
+    write_report(&args.report, &source, &rows, args.render_size)?;
+    println!(
+        "sweep: {} runs on {source}; report.md, report.json and plots in {}",
+        rows.len(),
+        args.report.display()
+    );
+    Ok(())
+}
+
+const COLORS: [RGBColor; 4] = [
+    RGBColor(200, 40, 40),
+    RGBColor(30, 110, 200),
+    RGBColor(40, 150, 60),
+    RGBColor(150, 90, 20),
+];
+
+fn plot(
+    path: &Path,
+    rows: &[Row],
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    x: impl Fn(&Row) -> f64,
+    y: impl Fn(&Row) -> Option<f64>,
+) -> Result<()> {
+    let pts: Vec<(f64, f64, &Row)> = rows.iter().filter_map(|r| y(r).map(|v| (x(r), v, r))).collect();
+    if pts.is_empty() {
+        return Ok(());
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for &(a, b, _) in &pts {
+        (x0, x1, y0, y1) = (x0.min(a), x1.max(a), y0.min(b), y1.max(b));
+    }
+    let (px, py) = ((x1 - x0).max(1e-9) * 0.08, (y1 - y0).max(1e-9) * 0.08);
+    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut strategies: Vec<&str> = rows.iter().map(|r| r.strategy.as_str()).collect();
+    strategies.dedup();
+    let mut interps: Vec<&str> = rows.iter().map(|r| r.interpolation.as_str()).collect();
+    interps.sort();
+    interps.dedup();
+    for (si, s) in strategies.iter().enumerate() {
+        let color = COLORS[si % COLORS.len()];
+        for (ii, interp) in interps.iter().enumerate() {
+            let mut series: Vec<(f64, f64)> = pts
+                .iter()
+                .filter(|(_, _, r)| r.strategy == *s && r.interpolation == *interp)
+                .map(|&(a, b, _)| (a, b))
+                .collect();
+            series.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let style = ShapeStyle::from(&color).stroke_width(1 + ii as u32);
+            chart
+                .draw_series(LineSeries::new(series.clone(), style))
+                .map_err(|e| anyhow::anyhow!("{e}"))?
+                .label(format!("{s} · {interp}"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            chart
+                .draw_series(
+                    series
+                        .iter()
+                        .map(|&(a, b)| Circle::new((a, b), 3 + ii as i32, color.filled())),
+                )
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize) -> Result<()> {
+    std::fs::write(
+        dir.join("report.json"),
+        serde_json::to_string_pretty(&serde_json::json!({"source": source, "render_size": render_size, "runs": rows}))?,
+    )?;
+    plot(
+        &dir.join("psnr-vs-throughput.svg"),
+        rows,
+        "render PSNR against reconstruction throughput",
+        "reconstruction pixels/s (all pairs of a pixel)",
+        "render PSNR (dB)",
+        |r| r.pixels_per_s,
+        |r| r.render_psnr,
+    )?;
+    plot(
+        &dir.join("de2000-vs-throughput.svg"),
+        rows,
+        "render ΔE2000 against reconstruction throughput",
+        "reconstruction pixels/s",
+        "mean ΔE2000",
+        |r| r.pixels_per_s,
+        |r| Some(r.render_delta_e2000),
+    )?;
+    plot(
+        &dir.join("psnr-vs-plan-time.svg"),
+        rows,
+        "render PSNR against planning time",
+        "planning time (s)",
+        "render PSNR (dB)",
+        |r| r.plan_s,
+        |r| r.render_psnr,
+    )?;
+    plot(
+        &dir.join("psnr-vs-samples.svg"),
+        rows,
+        "render PSNR against measured pairs",
+        "measured pairs (% of all)",
+        "render PSNR (dB)",
+        |r| r.fraction_pct,
+        |r| r.render_psnr,
+    )?;
+    let mut md = format!(
+        "# Speed against error: {source}\n\n\
+         Renders: sphere under four point lights at {render_size}×{render_size} px, 8-bit sRGB (SPEC §9); \
+         PSNR/ΔE2000/SSIM are means over the four lights. Throughput: image pixels reconstructed per second \
+         (all pairs of each pixel; operator build included), on this machine, in this run.\n\n\
+         ![PSNR against throughput](psnr-vs-throughput.svg)\n![ΔE2000 against throughput](de2000-vs-throughput.svg)\n\
+         ![PSNR against planning time](psnr-vs-plan-time.svg)\n![PSNR against samples](psnr-vs-samples.svg)\n\n\
+         | strategy | target % | pairs | interpolation | plan s | reconstruct s | px/s | render PSNR dB | ΔE2000 | SSIM | mean-ABRDF PSNR dB |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n"
+    );
+    let f = |v: Option<f64>| v.map_or("∞".into(), |p| format!("{p:.2}"));
+    for r in rows {
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.0} | {} | {:.3} | {:.4} | {} |\n",
+            r.strategy,
+            r.fraction_pct,
+            r.samples,
+            r.interpolation,
+            r.plan_s,
+            r.reconstruct_s,
+            r.pixels_per_s,
+            f(r.render_psnr),
+            r.render_delta_e2000,
+            r.render_ssim,
+            f(r.abrdf_psnr)
+        ));
+    }
+    // Best strategy per (fraction, interpolation) by render PSNR.
+    md.push_str("\n## Best strategy by render PSNR\n\n| target % | interpolation | best | PSNR dB | runner-up | PSNR dB |\n|---|---|---|---|---|---|\n");
+    let mut keys: Vec<(String, String)> = rows
+        .iter()
+        .map(|r| (format!("{}", r.fraction_pct), r.interpolation.clone()))
+        .collect();
+    keys.dedup();
+    keys.sort();
+    keys.dedup();
+    for (frac, interp) in keys {
+        let mut group: Vec<&Row> = rows
+            .iter()
+            .filter(|r| format!("{}", r.fraction_pct) == frac && r.interpolation == interp)
+            .collect();
+        group.sort_by(|a, b| {
+            b.render_psnr
+                .unwrap_or(f64::INFINITY)
+                .total_cmp(&a.render_psnr.unwrap_or(f64::INFINITY))
+        });
+        if let (Some(a), b) = (group.first(), group.get(1)) {
+            md.push_str(&format!(
+                "| {frac} | {interp} | {} | {} | {} | {} |\n",
+                a.strategy,
+                f(a.render_psnr),
+                b.map_or("–".into(), |b| b.strategy.clone()),
+                b.map_or("–".into(), |b| f(b.render_psnr))
+            ));
+        }
+    }
+    std::fs::write(dir.join("report.md"), md)?;
+    Ok(())
+}
