@@ -53,16 +53,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         );
     }
     if let Some(r) = &args.reference {
-        let reference = FullBtf::load(&BtfArchive::open(r, None)?, opts.memory_limit)?;
-        let e = compare(&reference, &out, &plan.pair_tuples())?;
-        println!(
-            "error against {}: RMSE {:.5} (unmeasured pairs {:.5}), relative {:.4}, PSNR {:.2} dB",
-            r.display(),
-            e.rmse,
-            e.rmse_unmeasured,
-            e.relative_rmse,
-            e.psnr_db
-        );
+        print_error_against(r, &out, &plan, opts.memory_limit)?;
     }
     Ok(())
 }
@@ -107,17 +98,23 @@ fn run_on_cluster(
         run.export_s
     );
     if let Some(r) = &args.reference {
-        let reference = FullBtf::load(&BtfArchive::open(r, None)?, opts.memory_limit)?;
         let out = FullBtf::load(&BtfArchive::open(&args.output, None)?, opts.memory_limit)?;
-        let e = compare(&reference, &out, &plan.pair_tuples())?;
-        println!(
-            "error against {}: RMSE {:.5} (unmeasured pairs {:.5}), relative {:.4}, PSNR {:.2} dB",
-            r.display(),
-            e.rmse,
-            e.rmse_unmeasured,
-            e.relative_rmse,
-            e.psnr_db
-        );
+        print_error_against(r, &out, plan, opts.memory_limit)?;
     }
+    Ok(())
+}
+
+/// `--reference`: RMSE and PSNR of a reconstruction against a full archive.
+fn print_error_against(r: &std::path::Path, out: &FullBtf, plan: &SamplingPlan, memory_limit: u64) -> Result<()> {
+    let reference = FullBtf::load(&BtfArchive::open(r, None)?, memory_limit)?;
+    let e = compare(&reference, out, &plan.pair_tuples())?;
+    println!(
+        "error against {}: RMSE {:.5} (unmeasured pairs {:.5}), relative {:.4}, PSNR {:.2} dB",
+        r.display(),
+        e.rmse,
+        e.rmse_unmeasured,
+        e.relative_rmse,
+        e.psnr_db
+    );
     Ok(())
 }

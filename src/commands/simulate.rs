@@ -136,9 +136,13 @@ impl Reference {
     }
 }
 
-pub fn run(args: SimulateArgs) -> Result<()> {
-    let opts = args.interp.options()?;
-    let (truth, eight_bit, source) = match &args.input {
+/// The full BTF to evaluate against: an archive, or the synthetic material.
+/// Returns it, whether it is 8-bit (JPEG), and a name for reports.
+pub fn load_truth(
+    input: Option<&std::path::Path>,
+    material: &crate::cli::MaterialArgs,
+) -> Result<(FullBtf, bool, String)> {
+    Ok(match input {
         Some(p) => {
             let a = BtfArchive::open(p, None)?;
             (
@@ -148,14 +152,19 @@ pub fn run(args: SimulateArgs) -> Result<()> {
             )
         }
         None => {
-            let s = super::synth::material(&args.material)?;
+            let s = super::synth::material(material)?;
             (
                 FullBtf::from_synth(&s)?,
                 false,
-                format!("synthetic {}px seed {}", s.size(), args.material.seed),
+                format!("synthetic {}px seed {}", s.size(), material.seed),
             )
         }
-    };
+    })
+}
+
+pub fn run(args: SimulateArgs) -> Result<()> {
+    let opts = args.interp.options()?;
+    let (truth, eight_bit, source) = load_truth(args.input.as_deref(), &args.material)?;
     let layout = truth.layout.clone();
     let n = layout.len();
     let t = Instant::now();

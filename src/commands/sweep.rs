@@ -9,7 +9,6 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use btfio::{BtfArchive, ImageFormat};
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::{Interpolation, Method, SamplingPlan};
 use plotters::prelude::*;
@@ -17,7 +16,7 @@ use serde::Serialize;
 
 use super::simulate::Reference;
 use crate::cli::SweepArgs;
-use crate::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use crate::full_btf::FullBtf;
 use crate::reconstruct::ReconstructOptions;
 
 #[derive(Debug, Clone, Serialize)]
@@ -73,24 +72,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let interps = list(&args.interpolations, "interpolations", |s| {
         Ok(s.parse::<Interpolation>()?)
     })?;
-    let (truth, eight_bit, source) = match &args.input {
-        Some(p) => {
-            let a = BtfArchive::open(p, None)?;
-            (
-                FullBtf::load(&a, DEFAULT_MEMORY_LIMIT)?,
-                a.format() == ImageFormat::Jpeg,
-                p.display().to_string(),
-            )
-        }
-        None => {
-            let s = super::synth::material(&args.material)?;
-            (
-                FullBtf::from_synth(&s)?,
-                false,
-                format!("synthetic {}px seed {}", s.size(), args.material.seed),
-            )
-        }
-    };
+    let (truth, eight_bit, source) = super::simulate::load_truth(args.input.as_deref(), &args.material)?;
     std::fs::create_dir_all(&args.report).with_context(|| format!("creating {}", args.report.display()))?;
     let reference = Reference::new(&truth, eight_bit, args.render_size)?;
     let total_pairs = truth.n_pairs();
