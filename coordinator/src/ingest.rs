@@ -240,7 +240,7 @@ mod tests {
     fn band_rows_fit_the_budget() {
         // 400 px wide, 64 px tiles, 1000 samples: 307 MB per tile row.
         assert_eq!(rows_per_band(400, 64, 1000, 512 << 20), 1);
-        assert_eq!(rows_per_band(32, 16, 1000, 512 << 20), 262);
+        assert_eq!(rows_per_band(32, 16, 1000, 512 << 20), 87);
         assert_eq!(rows_per_band(32, 16, 1000, 1), 1);
     }
 }
