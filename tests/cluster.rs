@@ -3,7 +3,7 @@
 //! and a real S3 server), survive a killed worker process and a restarted
 //! coordinator process without recomputing finished tiles, fail a job
 //! whose tile input is corrupt after the bounded retries (naming the
-//! tile), and refuse a wrong token.
+//! tile), refuse a wrong token, and speak TLS with certificate files.
 
 mod common;
 
@@ -445,4 +445,125 @@ async fn a_wrong_token_is_refused() {
     // The right token works on the same server.
     let mut c = proto::connect(&addr, &token(), None).await.unwrap();
     assert!(c.list_jobs(pb::ListJobsRequest {}).await.is_ok());
+}
+
+/// A CA and a server certificate for localhost / 127.0.0.1, made with the
+/// openssl command line.
+fn make_certs(dir: &Path) {
+    let run = |args: &[&str]| {
+        let out = Command::new("openssl")
+            .current_dir(dir)
+            .args(args)
+            .output()
+            .expect("openssl is needed for the TLS test");
+        assert!(
+            out.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=btf-test-ca",
+        "-addext",
+        "basicConstraints=critical,CA:TRUE",
+        "-addext",
+        "keyUsage=critical,keyCertSign",
+    ]);
+    run(&[
+        "req",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "server.key",
+        "-out",
+        "server.csr",
+        "-subj",
+        "/CN=localhost",
+    ]);
+    std::fs::write(
+        dir.join("ext.cnf"),
+        "subjectAltName=DNS:localhost,IP:127.0.0.1\nbasicConstraints=CA:FALSE\nextendedKeyUsage=serverAuth\n",
+    )
+    .unwrap();
+    run(&[
+        "x509",
+        "-req",
+        "-in",
+        "server.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-out",
+        "server.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "ext.cnf",
+    ]);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn tls_with_certificate_files_works_and_plaintext_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    make_certs(dir.path());
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let tls = proto::ServerTls {
+        cert: dir.path().join("server.pem"),
+        key: dir.path().join("server.key"),
+    };
+    let coord = coordinator::serve(fast_config(), listener, token(), Some(tls), std::future::pending())
+        .await
+        .unwrap();
+    let addr = coord.addr.to_string();
+    let client_tls = proto::ClientTls {
+        ca: dir.path().join("ca.pem"),
+        domain: Some("localhost".into()),
+    };
+    let mut c = proto::connect(&addr, &token(), Some(&client_tls)).await.unwrap();
+    assert!(c.list_jobs(pb::ListJobsRequest {}).await.is_ok());
+    // A plaintext client gets nowhere.
+    let plain = match proto::connect(&addr, &token(), None).await {
+        Ok(mut c) => c.list_jobs(pb::ListJobsRequest {}).await.is_err(),
+        Err(_) => true,
+    };
+    assert!(plain, "a plaintext request was answered by a TLS coordinator");
+    // A worker over TLS does real work: it registers (its heartbeat needs it).
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let w = tokio::spawn(worker::run(
+        worker::WorkerConfig {
+            coordinator: addr.clone(),
+            token: token(),
+            tls: Some(client_tls),
+            threads: 1,
+            name: "tls".into(),
+        },
+        async move {
+            let _ = rx.await;
+        },
+    ));
+    let t = Instant::now();
+    loop {
+        if coord.shared.worker_count() == 1 {
+            break;
+        }
+        assert!(t.elapsed() < Duration::from_secs(20), "the TLS worker never registered");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tx.send(()).unwrap();
+    w.await.unwrap().unwrap();
 }

@@ -274,6 +274,11 @@ impl Shared {
         }
     }
 
+    /// Registered workers (for tests and status).
+    pub fn worker_count(&self) -> usize {
+        self.lock().workers.len()
+    }
+
     fn status_of(&self, job_id: &str) -> Result<pb::JobStatusResponse, Status> {
         let inner = self.lock();
         let workers = inner.workers.len();
