@@ -243,6 +243,40 @@ async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
     let s3loc = StoreLocation::open("s3://btf-test/jobs/one").unwrap();
     let manifest = btfstore::JobManifest::from_json(&s3loc.get(keys::MANIFEST).await.unwrap(), "m").unwrap();
     assert_eq!(manifest.tiles_done(), 16);
+
+    // The input itself from S3, and no plan: the coordinator fetches the
+    // archive and plans from slices cut out of it (a full BTF).
+    let inputs = StoreLocation::open("s3://btf-test/inputs").unwrap();
+    let zip = std::fs::read(common::shared_file("weave-gold-16.exr.zip")).unwrap();
+    inputs.put("weave-gold-16.exr.zip", zip.into()).await.unwrap();
+    let req = pb::SubmitJobRequest {
+        input: "s3://btf-test/inputs/weave-gold-16.exr.zip".into(),
+        output: "s3://btf-test/jobs/planned".into(),
+        tile_size: 8,
+        planner: "hybrid".into(),
+        ..Default::default()
+    };
+    let s = btf::cluster::submit_and_wait(&mut client, req, &indicatif::ProgressBar::hidden())
+        .await
+        .unwrap();
+    assert_eq!((s.tiles_done, s.tiles_total), (4, 4));
+    let fraction = s.pairs_planned as f64 / 6561.0;
+    assert!((0.12..=0.30).contains(&fraction), "planned {} pairs", s.pairs_planned);
+    let planned = StoreLocation::open("s3://btf-test/jobs/planned").unwrap();
+    let plan = SamplingPlan::from_json(std::str::from_utf8(&planned.get(keys::PLAN).await.unwrap()).unwrap()).unwrap();
+    assert_eq!(plan.pairs.len() as u32, s.pairs_planned);
+    assert_eq!(plan.parameters["strategy"], "hybrid", "{}", plan.parameters);
+    // A bad input URL fails the job with the URL in the message.
+    let req = pb::SubmitJobRequest {
+        input: "s3://btf-test/inputs/missing.zip".into(),
+        output: "s3://btf-test/jobs/missing".into(),
+        ..Default::default()
+    };
+    let e = btf::cluster::submit_and_wait(&mut client, req, &indicatif::ProgressBar::hidden())
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("missing.zip") && e.contains("ingest failed"), "{e}");
     cluster.stop().await.unwrap();
 }
 
