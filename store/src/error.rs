@@ -16,7 +16,7 @@ pub enum StoreError {
         store: String,
         key: String,
         attempts: u32,
-        source: Box<object_store::Error>,
+        source: Box<dyn std::error::Error + Send + Sync>,
     },
     #[error("object {key} is corrupt: {message}")]
     Corrupt { key: String, message: String },

@@ -11,12 +11,14 @@
 
 pub mod error;
 pub mod keys;
+#[cfg(feature = "object-store")]
 pub mod location;
 pub mod manifest;
 pub mod tile_input;
 pub mod tile_output;
 
 pub use error::{Result, StoreError};
+#[cfg(feature = "object-store")]
 pub use location::StoreLocation;
 pub use manifest::{JobManifest, ManifestTile};
 
