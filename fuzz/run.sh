@@ -18,19 +18,31 @@ cargo fuzz build -O --debug-assertions --sanitizer none >/dev/null
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
 mkdir -p "$scratch/shared-btf" && cp "$data/weave-gold-16.K16.btf" "$scratch/shared-btf/"
-summary=()
-for target in ubo2014 archive_zip image_codecs slice_archive plan_json cluster_objects; do
+run_target() { # target → its log; exit status = libFuzzer's
+    local target=$1 seeds=("corpus/$1")
     mkdir -p "$scratch/$target"
-    seeds=("corpus/$target")
     [ "$target" = ubo2014 ] && seeds+=("$scratch/shared-btf")
-    log="$scratch/$target.log"
-    if ! cargo fuzz run -O --debug-assertions --sanitizer none "$target" "$scratch/$target" "${seeds[@]}" -- \
-        -max_total_time="$secs" -rss_limit_mb=2048 -malloc_limit_mb=1024 -timeout=20 -max_len=1048576 >"$log" 2>&1; then
-        tail -40 "$log"
-        echo "fuzz target $target FAILED (input in fuzz/artifacts/$target/)"
-        exit 1
-    fi
-    runs=$(grep -oE 'Done [0-9]+ runs in [0-9]+ second' "$log" | tail -1)
-    summary+=("$target: ${runs:-?} without a crash")
-    echo "${summary[-1]}"
+    cargo fuzz run -O --debug-assertions --sanitizer none "$target" "$scratch/$target" "${seeds[@]}" -- \
+        -max_total_time="$secs" -rss_limit_mb=2048 -malloc_limit_mb=1024 -timeout=20 -max_len=1048576 \
+        >"$scratch/$target.log" 2>&1
+}
+# Two targets at a time: one per core.
+targets=(ubo2014 archive_zip image_codecs slice_archive plan_json cluster_objects)
+failed=0
+for ((i = 0; i < ${#targets[@]}; i += 2)); do
+    pids=()
+    for t in "${targets[@]:i:2}"; do
+        run_target "$t" & pids+=($!)
+    done
+    for j in "${!pids[@]}"; do
+        t=${targets[i + j]}
+        if ! wait "${pids[j]}"; then
+            tail -40 "$scratch/$t.log"
+            echo "fuzz target $t FAILED (input in fuzz/artifacts/$t/)"
+            failed=1
+        else
+            echo "$t: $(grep -oE 'Done [0-9]+ runs in [0-9]+ second' "$scratch/$t.log" | tail -1) without a crash"
+        fi
+    done
 done
+exit $failed
