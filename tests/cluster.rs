@@ -601,3 +601,56 @@ async fn tls_with_certificate_files_works_and_plaintext_is_refused() {
     tx.send(()).unwrap();
     w.await.unwrap().unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_cancelled_job_stays_cancelled_after_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = || CoordinatorConfig {
+        state: Some(StoreLocation::open(dir.path().join("state").to_str().unwrap()).unwrap()),
+        ..fast_config()
+    };
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let coord = coordinator::serve(cfg(), listener, token(), None, async move {
+        let _ = stopped.await;
+    })
+    .await
+    .unwrap();
+    let mut c = proto::connect(&coord.addr.to_string(), &token(), None).await.unwrap();
+    let store = dir.path().join("store").display().to_string();
+    let id = c.submit_job(submit_request(&store)).await.unwrap().into_inner().job_id;
+    wait_until(&mut c, &id, |s| s.state == JobState::Running as i32).await;
+    assert!(
+        c.cancel_job(pb::CancelJobRequest { job_id: id.clone() })
+            .await
+            .unwrap()
+            .into_inner()
+            .cancelled
+    );
+    stop.send(()).unwrap();
+    coord.join().await.unwrap();
+    // A new coordinator on the same state lists it as cancelled and leases nothing.
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let coord = coordinator::serve(cfg(), listener, token(), None, std::future::pending())
+        .await
+        .unwrap();
+    let mut c = proto::connect(&coord.addr.to_string(), &token(), None).await.unwrap();
+    let s = status(&mut c, &id).await;
+    assert_eq!(JobState::try_from(s.state).unwrap(), JobState::Cancelled, "{s:?}");
+    let w = c
+        .register_worker(pb::RegisterWorkerRequest {
+            name: "w".into(),
+            threads: 1,
+            max_leases: 1,
+            version: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    let lease = c
+        .lease_tile(pb::LeaseTileRequest { worker_id: w.worker_id })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(lease.task.is_none(), "a cancelled job handed out a tile");
+}

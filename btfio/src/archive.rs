@@ -488,7 +488,19 @@ impl BtfArchive {
                 .par_iter()
                 .map(|&(l, v)| {
                     let mut out = Vec::with_capacity(rect.pixels() * 3);
-                    d.decode_pixels(l, v, pixels.clone(), &mut out).map(|_| out)
+                    d.decode_pixels(l, v, pixels.clone(), &mut out)?;
+                    if let Some(i) = out.iter().position(|x| !x.is_finite()) {
+                        let px = i / 3;
+                        return Err(BtfError::NonFinite {
+                            archive: self.path.clone(),
+                            entry: format!("pair (light {l}, view {v})"),
+                            x: rect.x + px % rect.width,
+                            y: rect.y + px / rect.width,
+                            channel: i % 3,
+                            value: out[i],
+                        });
+                    }
+                    Ok(out)
                 })
                 .collect::<Result<_>>()?;
             return Ok(TileSamples::from_pair_crops(rect, &crops));

@@ -28,8 +28,9 @@ use crate::error::{BtfError, Result};
 /// What a file starts with (btf.hh `LoadBTF`: '!' then the FOURCC "DFMF";
 /// btflib `ubo_btf_signatures.m`).
 pub const SIGNATURE: &[u8; 9] = b"!DFMF08FC";
-/// Limits on header claims (far above UBO2014's 151 directions, K ≤ 100s).
-const MAX_DIRECTIONS: u64 = 100_000;
+/// Limits on header claims (far above UBO2014's 151 directions, K ≤ 100s;
+/// the archive index holds one entry per pair, so 4096² at most).
+const MAX_DIRECTIONS: u64 = 4096;
 const MAX_COMPONENTS: u64 = 65_536;
 const MAX_CHANNELS: u64 = 16;
 /// Largest S×V factor held for one channel.

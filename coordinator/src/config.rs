@@ -15,6 +15,8 @@ pub struct CoordinatorConfig {
     pub heartbeat_timeout: Duration,
     /// A lease not extended by a heartbeat expires after this long.
     pub lease_timeout: Duration,
+    /// No lease lives longer than this, heartbeats or not (a hung worker).
+    pub max_lease_lifetime: Duration,
     /// First retry delay after a failed attempt; doubles per attempt.
     pub retry_backoff: Duration,
     pub max_retry_backoff: Duration,
@@ -31,6 +33,7 @@ impl Default for CoordinatorConfig {
             heartbeat_interval: Duration::from_millis(1000),
             heartbeat_timeout: Duration::from_secs(6),
             lease_timeout: Duration::from_secs(30),
+            max_lease_lifetime: Duration::from_secs(30 * 60),
             retry_backoff: Duration::from_millis(200),
             max_retry_backoff: Duration::from_secs(10),
             tick: Duration::from_millis(200),

@@ -72,8 +72,15 @@ pub struct Job {
     pub restored: u32,
     pub pixels_here: u64,
     pub timings: pb::TileTimings,
-    /// The manifest changed since it was last written.
-    pub dirty: bool,
+    /// Bumped on every manifest change; `written` is the newest version
+    /// known to be in the store (writes are serialised and versioned, so a
+    /// stale snapshot never overwrites a newer one).
+    pub version: u64,
+    pub written: u64,
+    /// The terminal state is recorded in the state store (`jobs/<id>.ended`).
+    pub ended_recorded: bool,
+    /// The ingest task, aborted when the job is cancelled.
+    pub ingest_task: Option<tokio::task::AbortHandle>,
 }
 
 impl Job {
@@ -93,8 +100,16 @@ impl Job {
             restored: 0,
             pixels_here: 0,
             timings: pb::TileTimings::default(),
-            dirty: false,
+            version: 0,
+            written: 0,
+            ended_recorded: false,
+            ingest_task: None,
         }
+    }
+
+    /// Marks the manifest changed.
+    pub fn touch(&mut self) {
+        self.version += 1;
     }
 
     /// Enters the running phase with a manifest; tiles already committed
@@ -130,7 +145,7 @@ impl Job {
         self.manifest = Some(manifest);
         self.table = Some(table);
         self.running_since = Some(now);
-        self.dirty = true;
+        self.touch();
     }
 
     /// Ends the job (failed or cancelled) with a message.
@@ -141,7 +156,10 @@ impl Job {
             m.state = phase.to_manifest();
             m.message = message;
         }
-        self.dirty = true;
+        if let Some(t) = self.ingest_task.take() {
+            t.abort();
+        }
+        self.touch();
     }
 
     pub fn status(&self, workers: usize) -> pb::JobStatusResponse {
@@ -203,9 +221,13 @@ pub async fn read_commits(location: &StoreLocation, manifest: &JobManifest) -> R
                 continue;
             }
         };
-        let idx = commit.row * manifest.grid_cols + commit.col;
-        let fits = commit.row < manifest.grid_rows
-            && commit.col < manifest.grid_cols
+        let in_grid = commit.row < manifest.grid_rows && commit.col < manifest.grid_cols;
+        let idx = if in_grid {
+            commit.row * manifest.grid_cols + commit.col
+        } else {
+            0
+        };
+        let fits = in_grid
             && manifest.tiles[idx].output_key == commit.output_key
             && key == keys::tile_done(commit.row, commit.col);
         if fits {

@@ -14,6 +14,9 @@ pub enum TileState {
         lease_id: String,
         worker_id: String,
         deadline: Instant,
+        /// When the lease began: heartbeats extend a lease only up to a
+        /// maximum lifetime, so a hung worker cannot hold a tile forever.
+        since: Instant,
     },
     Done,
     /// Attempts exhausted or a non-retryable failure.
@@ -94,6 +97,7 @@ impl TileTable {
             lease_id: lease_id.into(),
             worker_id: worker_id.into(),
             deadline: now + timeout,
+            since: now,
         };
         Some((idx, slot.attempts))
     }
@@ -102,15 +106,17 @@ impl TileTable {
         matches!(&self.tiles[idx].state, TileState::Leased { lease_id: l, .. } if l == lease_id)
     }
 
-    /// Extends a current lease's deadline (heartbeat).
-    pub fn extend(&mut self, idx: usize, lease_id: &str, deadline: Instant) -> bool {
+    /// Extends a current lease's deadline (heartbeat), but never beyond
+    /// `max_lifetime` after the lease began.
+    pub fn extend(&mut self, idx: usize, lease_id: &str, deadline: Instant, max_lifetime: Duration) -> bool {
         match &mut self.tiles[idx].state {
             TileState::Leased {
                 lease_id: l,
                 deadline: d,
+                since,
                 ..
             } if l == lease_id => {
-                *d = deadline;
+                *d = deadline.min(*since + max_lifetime);
                 true
             }
             _ => false,
@@ -290,8 +296,11 @@ mod tests {
         t.lease(now, "a", "L1", T);
         t.lease(now, "b", "L2", T);
         t.lease(now, "a", "L3", T);
-        assert!(t.extend(1, "L2", now + 2 * T));
-        assert!(!t.extend(1, "L1", now + 2 * T));
+        assert!(t.extend(1, "L2", now + 2 * T, 10 * T));
+        assert!(!t.extend(1, "L1", now + 2 * T, 10 * T));
+        // Extensions stop at the maximum lifetime.
+        assert!(t.extend(1, "L2", now + 100 * T, 3 * T));
+        assert_eq!(t.expired(now + 3 * T).len(), 3);
         let exp = t.expired(now + T);
         assert_eq!(exp, vec![(0, "L1".to_string()), (2, "L3".to_string())]);
         assert_eq!(t.leases_of("a").len(), 2);

@@ -97,6 +97,8 @@ impl Inner {
 pub struct Shared {
     pub cfg: CoordinatorConfig,
     inner: Mutex<Inner>,
+    /// Serialises manifest and job-record writes (see `flush_manifests`).
+    writes: tokio::sync::Mutex<()>,
 }
 
 fn now_ms() -> u64 {
@@ -115,6 +117,7 @@ impl Shared {
         Arc::new(Self {
             cfg,
             inner: Mutex::new(Inner::default()),
+            writes: tokio::sync::Mutex::new(()),
         })
     }
 
@@ -124,14 +127,17 @@ impl Shared {
         self.inner.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Resumes the unfinished jobs recorded in the state store.
+    /// Resumes the unfinished jobs recorded in the state store. A job
+    /// recorded as ended (`jobs/<id>.ended`) is listed, not resumed; a job
+    /// whose store cannot be read is listed as failed with the reason, and
+    /// the others go on.
     pub async fn resume(self: &Arc<Self>) -> anyhow::Result<()> {
         let Some(state) = self.cfg.state.clone() else {
             return Ok(());
         };
         let records = state.list("jobs").await?;
-        for key in records {
-            let bytes = state.get(&key).await?;
+        for key in records.iter().filter(|k| k.ends_with(".json")) {
+            let bytes = state.get(key).await?;
             let spec: JobSpec = match serde_json::from_slice(&bytes) {
                 Ok(s) => s,
                 Err(e) => {
@@ -139,25 +145,52 @@ impl Shared {
                     continue;
                 }
             };
-            let location = StoreLocation::open(&spec.output)?;
-            let manifest = job::load_manifest(&location).await?;
-            let commits = match &manifest {
-                Some(m) => job::read_commits(&location, m).await?,
-                None => Vec::new(),
+            let location = match StoreLocation::open(&spec.output) {
+                Ok(l) => l,
+                Err(e) => {
+                    tracing::error!(key, error = %e, "cannot open the job's output; not resumed");
+                    continue;
+                }
             };
             let id = spec.job_id.clone();
+            let ended = state.get_opt(&format!("jobs/{id}.ended")).await?;
+            let loaded = async {
+                let manifest = job::load_manifest(&location).await?.filter(|m| m.job_id == id);
+                let commits = match &manifest {
+                    Some(m) => job::read_commits(&location, m).await?,
+                    None => Vec::new(),
+                };
+                anyhow::Ok((manifest, commits))
+            }
+            .await;
             let mut ingest = false;
             {
                 let mut inner = self.lock();
                 inner.next_id += 1;
                 let seq = inner.next_id;
                 let mut job = Job::new(spec, location, seq);
-                match manifest {
-                    Some(m) => {
+                match (ended, loaded) {
+                    (Some(record), _) => {
+                        let r: serde_json::Value = serde_json::from_slice(&record).unwrap_or_default();
+                        let phase = match r["phase"].as_str() {
+                            Some("succeeded") => JobPhase::Succeeded,
+                            Some("cancelled") => JobPhase::Cancelled,
+                            _ => JobPhase::Failed,
+                        };
+                        job.finish(phase, r["message"].as_str().unwrap_or_default().to_string());
+                        job.ended_recorded = true;
+                        job.written = job.version;
+                    }
+                    (None, Ok((Some(m), commits))) => {
                         job.start_running(m, &commits, &self.cfg);
                         tracing::info!(job = %id, restored = job.restored, phase = ?job.phase, "resumed job");
                     }
-                    None => ingest = true,
+                    (None, Ok((None, _))) => ingest = true,
+                    (None, Err(e)) => {
+                        let msg = format!("cannot resume: {e:#}");
+                        tracing::error!(job = %id, "{msg}");
+                        job.finish(JobPhase::Failed, msg);
+                    }
                 }
                 inner.jobs.insert(id.clone(), job);
             }
@@ -170,7 +203,9 @@ impl Shared {
     }
 
     fn spawn_ingest(self: Arc<Self>, job_id: String) {
-        tokio::spawn(async move {
+        let me = self.clone();
+        let id = job_id.clone();
+        let task = tokio::spawn(async move {
             let (spec, location) = {
                 let inner = self.lock();
                 let Some(j) = inner.jobs.get(&job_id) else { return };
@@ -179,6 +214,8 @@ impl Shared {
             let me = self.clone();
             let id = job_id.clone();
             let result = async {
+                // Nothing of an earlier job at this output may be taken for ours.
+                location.delete(keys::MANIFEST).await?;
                 job::clear_commits(&location).await?;
                 crate::ingest::ingest(&spec, &location, self.cfg.ingest_band_bytes, move |f| {
                     if let Some(j) = me.lock().jobs.get_mut(&id) {
@@ -201,7 +238,14 @@ impl Shared {
                     job.finish(JobPhase::Failed, msg);
                 }
             }
+            job.ingest_task = None;
         });
+        let mut inner = me.lock();
+        if let Some(j) = inner.jobs.get_mut(&id) {
+            if j.phase == JobPhase::Ingesting {
+                j.ingest_task = Some(task.abort_handle());
+            }
+        }
     }
 
     /// One scheduler tick: expire leases, drop silent workers.
@@ -248,27 +292,70 @@ impl Shared {
         }
     }
 
-    /// Writes the manifests that changed since the last flush.
+    /// Writes the manifests that changed since they were last written,
+    /// and records ended jobs in the state store. Writes are serialised and
+    /// versioned: a snapshot older than what the store holds is never
+    /// written, and a failed write is retried at the next tick. A job whose
+    /// tiles are all committed turns `succeeded` only once its final
+    /// manifest is in the store.
     pub async fn flush_manifests(&self) {
-        let dirty: Vec<(String, StoreLocation, String)> = {
-            let mut inner = self.lock();
-            inner
+        let _writing = self.writes.lock().await;
+        type Snapshot = (String, StoreLocation, String, u64, bool);
+        let (snapshots, ended): (Vec<Snapshot>, Vec<(String, String)>) = {
+            let inner = self.lock();
+            let snaps = inner
                 .jobs
-                .values_mut()
-                .filter(|j| j.dirty)
+                .values()
+                .filter(|j| j.version > j.written)
                 .filter_map(|j| {
-                    j.dirty = false;
-                    j.manifest
-                        .as_ref()
-                        .map(|m| (j.spec.job_id.clone(), j.location.clone(), m.to_json()))
+                    j.manifest.as_ref().map(|m| {
+                        let finalizes =
+                            j.phase == JobPhase::Running && m.state == btfstore::manifest::ManifestState::Succeeded;
+                        (
+                            j.spec.job_id.clone(),
+                            j.location.clone(),
+                            m.to_json(),
+                            j.version,
+                            finalizes,
+                        )
+                    })
                 })
-                .collect()
+                .collect();
+            let ended = inner
+                .jobs
+                .values()
+                .filter(|j| j.phase.is_terminal() && !j.ended_recorded)
+                .map(|j| {
+                    let record =
+                        serde_json::json!({"phase": format!("{:?}", j.phase).to_lowercase(), "message": j.message});
+                    (j.spec.job_id.clone(), record.to_string())
+                })
+                .collect();
+            (snaps, ended)
         };
-        for (id, location, json) in dirty {
-            if let Err(e) = location.put(keys::MANIFEST, Bytes::from(json)).await {
-                tracing::warn!(job = %id, error = %e, "writing the manifest failed; will retry");
-                if let Some(j) = self.lock().jobs.get_mut(&id) {
-                    j.dirty = true;
+        for (id, location, json, version, finalizes) in snapshots {
+            match location.put(keys::MANIFEST, Bytes::from(json)).await {
+                Ok(()) => {
+                    if let Some(j) = self.lock().jobs.get_mut(&id) {
+                        j.written = j.written.max(version);
+                        if finalizes && j.phase == JobPhase::Running {
+                            tracing::info!(job = %id, "job succeeded");
+                            j.finish(JobPhase::Succeeded, String::new());
+                        }
+                    }
+                }
+                Err(e) => tracing::warn!(job = %id, error = %e, "writing the manifest failed; will retry"),
+            }
+        }
+        if let Some(state) = &self.cfg.state {
+            for (id, record) in ended {
+                match state.put(&format!("jobs/{id}.ended"), Bytes::from(record)).await {
+                    Ok(()) => {
+                        if let Some(j) = self.lock().jobs.get_mut(&id) {
+                            j.ended_recorded = true;
+                        }
+                    }
+                    Err(e) => tracing::warn!(job = %id, error = %e, "recording the job's end failed; will retry"),
                 }
             }
         }
@@ -344,7 +431,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                     .jobs
                     .get_mut(&l.job_id)
                     .and_then(|j| j.table.as_mut())
-                    .is_some_and(|t| t.extend(l.tile, &lease_id, deadline))
+                    .is_some_and(|t| t.extend(l.tile, &lease_id, deadline, self.0.cfg.max_lease_lifetime))
             });
             if !extended {
                 cancelled.push(lease_id);
@@ -483,7 +570,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                     }
                     let table = job.table.as_mut().expect("running jobs have a table");
                     if !table.complete(lease.tile) {
-                        None
+                        false
                     } else {
                         job.computed_here += 1;
                         job.pixels_here += (tile.width * tile.height) as u64;
@@ -500,24 +587,25 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                         let mt = &mut m.tiles[lease.tile];
                         mt.output_sha256 = Some(done.output_sha256);
                         mt.output_bytes = done.output_bytes;
-                        job.dirty = true;
-                        all_done.then(|| {
+                        if all_done {
                             m.state = btfstore::manifest::ManifestState::Succeeded;
-                            (m.to_json(), job.location.clone())
-                        })
+                        }
+                        job.touch();
+                        // Other leases of this tile (an expired attempt that
+                        // was re-leased) are void now; so is every lease of a
+                        // finished job.
+                        let (job_id, tile_idx) = (lease.job_id.clone(), lease.tile);
+                        inner
+                            .leases
+                            .retain(|_, l| !(l.job_id == job_id && (all_done || l.tile == tile_idx)));
+                        all_done
                     }
                 };
                 // Success is announced only once the final manifest is
-                // durable: a client that sees it can export at once.
-                if let Some((json, location)) = finalize {
-                    location
-                        .put(keys::MANIFEST, Bytes::from(json))
-                        .await
-                        .map_err(|e| Status::unavailable(format!("writing the final manifest: {e}")))?;
-                    if let Some(job) = self.0.lock().jobs.get_mut(&lease.job_id) {
-                        tracing::info!(job = %lease.job_id, "job succeeded");
-                        job.finish(JobPhase::Succeeded, String::new());
-                    }
+                // durable (flush_manifests turns the job succeeded after its
+                // write; a failed write is retried at the next tick).
+                if finalize {
+                    self.0.flush_manifests().await;
                 }
                 Ok(Response::new(pb::ReportTileResponse { accepted: true }))
             }
@@ -563,38 +651,33 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
         let spec =
             JobSpec::from_request(req.into_inner(), generated).map_err(|e| Status::invalid_argument(e.to_string()))?;
         let id = spec.job_id.clone();
+        let location = StoreLocation::open(&spec.output).map_err(|e| Status::invalid_argument(e.to_string()))?;
         {
-            let inner = self.0.lock();
+            // Checked and inserted under one lock: two submits cannot both pass.
+            let mut inner = self.0.lock();
             if let Some(existing) = inner.jobs.get(&id) {
                 if existing.spec == spec {
                     return Ok(Response::new(pb::SubmitJobResponse { job_id: id }));
                 }
                 return Err(Status::already_exists(format!("a different job {id:?} exists")));
             }
-            if inner
-                .jobs
-                .values()
-                .any(|j| j.spec.output == spec.output && !j.phase.is_terminal())
-            {
+            let busy = |j: &Job| !j.phase.is_terminal() || j.ingest_task.is_some();
+            if inner.jobs.values().any(|j| j.spec.output == spec.output && busy(j)) {
                 return Err(Status::already_exists(format!(
                     "another running job writes to {}",
                     spec.output
                 )));
             }
-        }
-        let location = StoreLocation::open(&spec.output).map_err(|e| Status::invalid_argument(e.to_string()))?;
-        if let Some(state) = &self.0.cfg.state {
-            let record = serde_json::to_vec_pretty(&spec).map_err(internal)?;
-            state
-                .put(&format!("jobs/{id}.json"), Bytes::from(record))
-                .await
-                .map_err(|e| Status::unavailable(format!("recording the job: {e}")))?;
-        }
-        {
-            let mut inner = self.0.lock();
             inner.next_id += 1;
             let seq = inner.next_id;
-            inner.jobs.insert(id.clone(), Job::new(spec, location, seq));
+            inner.jobs.insert(id.clone(), Job::new(spec.clone(), location, seq));
+        }
+        if let Some(state) = &self.0.cfg.state {
+            let record = serde_json::to_vec_pretty(&spec).map_err(internal)?;
+            if let Err(e) = state.put(&format!("jobs/{id}.json"), Bytes::from(record)).await {
+                self.0.lock().jobs.remove(&id);
+                return Err(Status::unavailable(format!("recording the job: {e}")));
+            }
         }
         tracing::info!(job = %id, "job submitted");
         self.0.clone().spawn_ingest(id.clone());

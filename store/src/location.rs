@@ -79,8 +79,11 @@ impl StoreLocation {
             .canonicalize()
             .map_err(|e| url_error(url, format!("resolving the folder: {e}")))?;
         let fs = LocalFileSystem::new_with_prefix(&path).map_err(|e| url_error(url, e.to_string()))?;
+        let file_url = url::Url::from_file_path(&path)
+            .map_err(|_| url_error(url, "not an absolute local path"))?
+            .to_string();
         Ok(Self {
-            url: format!("file://{}", path.display()),
+            url: file_url.trim_end_matches('/').to_string(),
             store: Arc::new(fs),
             prefix: None,
         })
