@@ -131,6 +131,7 @@ impl Job {
         }
         for (i, c) in done {
             let t = &mut manifest.tiles[*i];
+            t.output_key = c.output_key.clone();
             t.output_sha256 = Some(c.output_sha256.clone());
             t.output_bytes = c.output_bytes;
             table.mark_done(*i);
@@ -228,7 +229,7 @@ pub async fn read_commits(location: &StoreLocation, manifest: &JobManifest) -> R
             0
         };
         let fits = in_grid
-            && manifest.tiles[idx].output_key == commit.output_key
+            && keys::is_tile_output(&commit.output_key, commit.row, commit.col)
             && key == keys::tile_done(commit.row, commit.col);
         if fits {
             out.push((idx, commit));

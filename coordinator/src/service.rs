@@ -30,6 +30,8 @@ struct LeaseRef {
     job_id: String,
     tile: usize,
     worker_id: String,
+    /// The key this attempt writes (its own: see `keys::tile_output_attempt`).
+    output_key: String,
 }
 
 #[derive(Debug, Default)]
@@ -491,7 +493,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                 plan_sha256: m.plan_sha256.clone(),
                 input_key: t.input_key.clone(),
                 input_sha256: t.input_sha256.clone(),
-                output_key: t.output_key.clone(),
+                output_key: keys::tile_output_attempt(t.row, t.col, attempt),
                 settings: Some(settings_to_wire(&m.settings)),
             };
             inner.leases.insert(
@@ -500,6 +502,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                     job_id,
                     tile,
                     worker_id: r.worker_id,
+                    output_key: task.output_key.clone(),
                 },
             );
             return Ok(Response::new(pb::LeaseTileResponse {
@@ -537,10 +540,10 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                     let attempt = job.table.as_ref().map_or(0, |t| t.tiles[lease.tile].attempts);
                     (job.location.clone(), m.tiles[lease.tile].clone(), attempt)
                 };
-                if done.output_key != tile.output_key || done.output_sha256.len() != 64 {
+                if done.output_key != lease.output_key || done.output_sha256.len() != 64 {
                     return Err(Status::invalid_argument(format!(
                         "report for tile r{} c{} names output {:?} (expected {:?}) or a malformed checksum",
-                        tile.row, tile.col, done.output_key, tile.output_key
+                        tile.row, tile.col, done.output_key, lease.output_key
                     )));
                 }
                 // Commit first: once the marker exists the tile is durable,
@@ -548,7 +551,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                 let commit = TileCommit {
                     row: tile.row,
                     col: tile.col,
-                    output_key: tile.output_key.clone(),
+                    output_key: lease.output_key.clone(),
                     output_sha256: done.output_sha256.clone(),
                     output_bytes: done.output_bytes,
                     worker: r.worker_id.clone(),
@@ -585,6 +588,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                         let all_done = table.all_done();
                         let m = job.manifest.as_mut().expect("checked");
                         let mt = &mut m.tiles[lease.tile];
+                        mt.output_key = lease.output_key.clone();
                         mt.output_sha256 = Some(done.output_sha256);
                         mt.output_bytes = done.output_bytes;
                         if all_done {

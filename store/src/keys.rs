@@ -4,7 +4,8 @@
 //! manifest.json              the job manifest (JobManifest)
 //! plan.json                  the sampling plan the job reconstructs with
 //! input/r{row}_c{col}.tile   a tile's measured samples (tile_input)
-//! tiles/r{row}_c{col}.exr    a tile's reconstruction (tile_output)
+//! tiles/r{row}_c{col}.a{n}.exr  a tile's reconstruction by attempt n (tile_output);
+//!                            the manifest names the committed attempt
 //! done/r{row}_c{col}.json    commit marker: written when a tile is accepted
 //! ```
 
@@ -17,8 +18,23 @@ pub fn tile_input(row: usize, col: usize) -> String {
     format!("input/r{row}_c{col}.tile")
 }
 
+/// A tile's output key in a fresh manifest, before an attempt is committed.
 pub fn tile_output(row: usize, col: usize) -> String {
     format!("tiles/r{row}_c{col}.exr")
+}
+
+/// The output key of one attempt at a tile: each attempt writes its own
+/// object, so a late writer from an expired lease cannot replace the
+/// object an accepted attempt committed.
+pub fn tile_output_attempt(row: usize, col: usize, attempt: u32) -> String {
+    format!("tiles/r{row}_c{col}.a{attempt}.exr")
+}
+
+/// Whether `key` is an attempt output of tile (row, col).
+pub fn is_tile_output(key: &str, row: usize, col: usize) -> bool {
+    key.strip_prefix(&format!("tiles/r{row}_c{col}.a"))
+        .and_then(|rest| rest.strip_suffix(".exr"))
+        .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
 }
 
 pub fn tile_done(row: usize, col: usize) -> String {
@@ -84,6 +100,9 @@ mod tests {
         for good in [MANIFEST, PLAN, &tile_input(3, 4), &tile_output(0, 12), &tile_done(1, 1)] {
             validate(good).unwrap();
         }
+        assert!(is_tile_output(&tile_output_attempt(2, 3, 4), 2, 3));
+        assert!(!is_tile_output(&tile_output_attempt(2, 3, 4), 2, 33));
+        assert!(!is_tile_output("tiles/r2_c3.a.exr", 2, 3));
         assert!(validate_job_id("job-1_a").is_ok());
         assert!(validate_job_id("../x").is_err());
         assert!(validate_job_id(&"a".repeat(65)).is_err());
