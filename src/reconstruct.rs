@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use btfio::{BtfArchive, Rect, TileSamples};
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
@@ -44,17 +44,7 @@ pub struct ReconstructTimings {
 
 /// Checks that a plan fits a layout and returns its pairs.
 pub fn plan_pairs_for(plan: &SamplingPlan, layout: &Layout) -> Result<Vec<(usize, usize)>> {
-    let plan_layout = plan.validate()?;
-    if plan_layout.directions != layout.directions {
-        bail!(
-            "the plan is for layout {:?} ({} directions) but the archive has layout {:?} ({} directions)",
-            plan_layout.name,
-            plan_layout.len(),
-            layout.name,
-            layout.len()
-        );
-    }
-    Ok(plan.pair_tuples())
+    Ok(plan.pairs_for(layout)?)
 }
 
 /// Compiles the plan's operator for a layout, with the plan's specular

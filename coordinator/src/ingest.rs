@@ -11,7 +11,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use bytes::Bytes;
 use rayon::prelude::*;
 
@@ -113,18 +113,9 @@ pub async fn ingest(
         tokio::task::spawn_blocking(move || make_plan(&spec, &archive).map(|p| (p, archive))).await??
     };
     let layout = archive.layout().clone();
-    let plan_layout = plan.validate()?;
-    if plan_layout.directions != layout.directions {
-        bail!(
-            "the plan is for layout {:?} ({} directions) but {} has layout {:?} ({} directions)",
-            plan_layout.name,
-            plan_layout.len(),
-            spec.input,
-            layout.name,
-            layout.len()
-        );
-    }
-    let pairs = plan.pair_tuples();
+    let pairs = plan
+        .pairs_for(&layout)
+        .with_context(|| format!("the plan and {}", spec.input))?;
     archive.require_pairs(&pairs)?;
     let plan_text = plan.to_json();
     let plan_sha256 = sha256_hex(plan_text.as_bytes());

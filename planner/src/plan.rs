@@ -63,6 +63,22 @@ pub struct SamplingPlan {
 }
 
 impl SamplingPlan {
+    /// The plan's pairs, after checking that it is valid and made for
+    /// `layout` (the archive's): every reconstruction path calls this.
+    pub fn pairs_for(&self, layout: &Layout) -> Result<Vec<(usize, usize)>, PlanError> {
+        let plan_layout = self.validate()?;
+        if plan_layout.directions != layout.directions {
+            return Err(PlanError::InvalidLayout(format!(
+                "the plan is for layout {:?} ({} directions) but the archive has layout {:?} ({} directions)",
+                plan_layout.name,
+                plan_layout.len(),
+                layout.name,
+                layout.len()
+            )));
+        }
+        Ok(self.pair_tuples())
+    }
+
     /// Compiles the plan's interpolation operator for `layout`, with the
     /// plan's specular pre-interpolation (virtual samples folded into the
     /// operator). Shared by every reconstruction path (single process,
