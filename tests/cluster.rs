@@ -95,6 +95,16 @@ fn fast_config() -> CoordinatorConfig {
     }
 }
 
+/// Submits the standard test job to `store`; returns its id.
+async fn submit(client: &mut proto::CoordinatorClient, store: &str) -> String {
+    client
+        .submit_job(submit_request(store))
+        .await
+        .unwrap()
+        .into_inner()
+        .job_id
+}
+
 async fn status(client: &mut proto::CoordinatorClient, id: &str) -> pb::JobStatusResponse {
     client
         .job_status(pb::JobStatusRequest { job_id: id.into() })
@@ -294,12 +304,7 @@ async fn a_killed_worker_process_does_not_lose_the_job() {
     let survivor = spawn_worker(&addr, &tf, "survivor");
     let mut client = proto::connect(&addr, &token(), None).await.unwrap();
     let store = dir.path().join("store").display().to_string();
-    let id = client
-        .submit_job(submit_request(&store))
-        .await
-        .unwrap()
-        .into_inner()
-        .job_id;
+    let id = submit(&mut client, &store).await;
     let s = wait_until(&mut client, &id, |s| s.tiles_done >= 2).await;
     assert!(s.tiles_done < s.tiles_total, "job ended before the kill: {s:?}");
     doomed.0.kill().unwrap(); // SIGKILL: no goodbye, its lease must time out
@@ -362,12 +367,7 @@ async fn a_restarted_coordinator_resumes_without_recomputing_finished_tiles() {
     let worker = spawn_worker(&addr, &tf, "w");
     let mut client = connect_retrying(&addr).await;
     let store = dir.path().join("store").display().to_string();
-    let id = client
-        .submit_job(submit_request(&store))
-        .await
-        .unwrap()
-        .into_inner()
-        .job_id;
+    let id = submit(&mut client, &store).await;
     let s = wait_until(&mut client, &id, |s| s.tiles_done >= 3).await;
     assert!(s.tiles_done < s.tiles_total, "job ended before the restart: {s:?}");
     first.0.kill().unwrap();
@@ -407,12 +407,7 @@ async fn a_corrupt_tile_input_fails_the_job_naming_the_tile() {
     let addr = coord.addr.to_string();
     let mut client = proto::connect(&addr, &token(), None).await.unwrap();
     let store = dir.path().join("store").display().to_string();
-    let id = client
-        .submit_job(submit_request(&store))
-        .await
-        .unwrap()
-        .into_inner()
-        .job_id;
+    let id = submit(&mut client, &store).await;
     // No worker yet: the job waits, ingested, for us to damage one input.
     let s = wait_until(&mut client, &id, |s| s.state == JobState::Running as i32).await;
     assert_eq!(s.tiles_total, 16);
@@ -618,7 +613,7 @@ async fn a_cancelled_job_stays_cancelled_after_a_restart() {
     .unwrap();
     let mut c = proto::connect(&coord.addr.to_string(), &token(), None).await.unwrap();
     let store = dir.path().join("store").display().to_string();
-    let id = c.submit_job(submit_request(&store)).await.unwrap().into_inner().job_id;
+    let id = submit(&mut c, &store).await;
     wait_until(&mut c, &id, |s| s.state == JobState::Running as i32).await;
     assert!(
         c.cancel_job(pb::CancelJobRequest { job_id: id.clone() })

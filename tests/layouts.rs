@@ -71,30 +71,12 @@ fn a_45_direction_layout_runs_everywhere_but_the_slice_planner() {
         &plan,
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    ok(&[
-        "reconstruct",
-        "-i",
-        &archive,
-        "-p",
-        &plan,
-        "-o",
-        &p("single"),
-        "--tile",
-        "6",
-    ]);
-    ok(&[
-        "reconstruct",
-        "-i",
-        &archive,
-        "-p",
-        &plan,
-        "-o",
-        &p("cluster"),
-        "--tile",
-        "6",
-        "--workers",
-        "2",
-    ]);
+    for (out, extra) in [("single", &[][..]), ("cluster", &["--workers", "2"][..])] {
+        let dest = p(out);
+        let mut args = vec!["reconstruct", "-i", &archive, "-p", &plan, "-o", &dest, "--tile", "6"];
+        args.extend_from_slice(extra);
+        ok(&args);
+    }
     let files = |d: &str| {
         let mut v: Vec<_> = walk(std::path::Path::new(d));
         v.sort();

@@ -355,7 +355,6 @@ impl DfmfBtf {
                 ));
             }
             let ss = scalar_size as u64;
-            let s_offset = c.pos;
             c.skip(ss * k, &f("singular values"))?; // already folded into S×V
             let u_offset = c.pos;
             c.skip(ss * k * rows, &f("U"))?;
@@ -367,7 +366,6 @@ impl DfmfBtf {
                     format!("{} bytes, over the {} GiB limit", ss * k * cols, MAX_FACTOR_BYTES >> 30),
                 ));
             }
-            let _ = s_offset;
             channels.push(Channel {
                 name: name.clone(),
                 scalar_size,
