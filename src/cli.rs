@@ -82,9 +82,16 @@ pub struct SweepArgs {
     #[arg(long)]
     pub report: PathBuf,
     /// Strategies, comma-separated: paper (the published planner), hybrid (this project's
-    /// default planner), uniform, random.
-    #[arg(long, default_value = "paper,hybrid,uniform,random")]
+    /// planner, for --scene), hybrid-generic (the same for no scene), uniform,
+    /// uniform-scene (a lattice over the pairs the scene uses), random.
+    #[arg(long, default_value = "paper,hybrid,hybrid-generic,uniform,uniform-scene,random")]
     pub strategies: String,
+    /// Scene the planner (hybrid) and uniform-scene plan for: sphere (default: the
+    /// renders this command scores), none (every pair alike) or a configuration CSV
+    /// (see `btf plan --scene`).
+    #[arg(long, default_value = "sphere")]
+    pub scene: String,
+
     /// Sample fractions in percent of all pairs, comma-separated.
     #[arg(long, default_value = "10,15,20,25,30")]
     pub fractions: String,
@@ -332,6 +339,16 @@ pub struct PlanArgs {
     /// plan's (0 = no cap).
     #[arg(long, default_value_t = 1.5)]
     pub max_block_density: f64,
+    /// What the reconstruction is for: none (every direction pair alike), sphere (the
+    /// four-light sphere renders of `simulate`/`render`, SPEC §9) or a CSV file of
+    /// configurations `theta_i,phi_i,theta_v,phi_v[,weight]` (degrees, local frame).
+    /// With a scene the hybrid planner places samples where the scene looks.
+    #[arg(long, default_value = "none")]
+    pub scene: String,
+    /// Hybrid with a scene: share of the budget laid out as a lattice over all pairs
+    /// (the rest of the BTF stays reconstructible); the rest goes where the scene looks.
+    #[arg(long, default_value_t = 0.25)]
+    pub scene_lattice_fraction: f64,
     /// Interpolation the plan is placed for (hybrid) and judged with first (--verbose).
     #[arg(long, default_value = "cubic")]
     pub interpolation: String,
@@ -435,6 +452,9 @@ pub enum SimStrategy {
     Paper,
     /// A regular lattice plus the border.
     Uniform,
+    /// A regular lattice over the pairs the scene uses, plus the border (knows the
+    /// scene, not the material).
+    UniformScene,
     /// Seeded random pairs plus the border.
     Random,
     /// Every pair.
@@ -459,6 +479,12 @@ pub struct SimulateArgs {
     /// Evaluate this plan file instead of planning (overrides --strategy).
     #[arg(long)]
     pub plan: Option<PathBuf>,
+    /// Scene the planner (hybrid) and uniform-scene plan for: sphere (default: the
+    /// renders this command scores), none (every pair alike) or a configuration CSV
+    /// (see `btf plan --scene`).
+    #[arg(long, default_value = "sphere")]
+    pub scene: String,
+
     #[command(flatten)]
     pub interp: InterpolationArgs,
     /// Render size in pixels.

@@ -44,6 +44,7 @@ pub fn ceiling_plan(truth: &FullBtf, count: usize, interp: Interpolation) -> Res
         n,
         ch: 3,
         values: &mean,
+        weights: None,
     };
     let pairs = greedy_fill(&seed, count, &reference, interp)?;
     let mut plan = SamplingPlan::all_pairs(layout);

@@ -10,3 +10,4 @@ pub mod full_btf;
 pub mod metrics;
 pub mod reconstruct;
 pub mod render;
+pub mod scene;

@@ -175,6 +175,84 @@ fn light_position(which: usize) -> [f64; 3] {
     }
 }
 
+/// The geometry of one render pixel: the sphere point, ωi and ωv in its
+/// local frame (normal, east tangent, north bitangent) and the squared
+/// distance to the light.
+struct SpherePixel {
+    p: [f64; 3],
+    wi: [f64; 3],
+    wv: [f64; 3],
+    dist2: f64,
+}
+
+fn sphere_pixel(px: usize, py: usize, size: usize, lp: [f64; 3]) -> Option<SpherePixel> {
+    let x = (px as f64 + 0.5) / size as f64 * 2.0 - 1.0;
+    let y = 1.0 - (py as f64 + 0.5) / size as f64 * 2.0;
+    let r2 = x * x + y * y;
+    if r2 >= 1.0 {
+        return None;
+    }
+    let p = [x, y, (1.0 - r2).sqrt()];
+    let nrm = p;
+    // East tangent (around the y axis as the sphere's pole axis), then north.
+    let mut t = [nrm[2], 0.0, -nrm[0]];
+    let tl = (t[0] * t[0] + t[2] * t[2]).sqrt();
+    if tl < 1e-9 {
+        t = [1.0, 0.0, 0.0];
+    } else {
+        t = [t[0] / tl, 0.0, t[2] / tl];
+    }
+    let b = [
+        nrm[1] * t[2] - nrm[2] * t[1],
+        nrm[2] * t[0] - nrm[0] * t[2],
+        nrm[0] * t[1] - nrm[1] * t[0],
+    ];
+    let to_local = |w: [f64; 3]| {
+        [
+            w[0] * t[0] + w[1] * t[1] + w[2] * t[2],
+            w[0] * b[0] + w[1] * b[1] + w[2] * b[2],
+            w[0] * nrm[0] + w[1] * nrm[1] + w[2] * nrm[2],
+        ]
+    };
+    let l = [lp[0] - p[0], lp[1] - p[1], lp[2] - p[2]];
+    let dist2 = l[0] * l[0] + l[1] * l[1] + l[2] * l[2];
+    let dl = dist2.sqrt();
+    Some(SpherePixel {
+        p,
+        wi: to_local([l[0] / dl, l[1] / dl, l[2] / dl]),
+        wv: to_local([0.0, 0.0, 1.0]),
+        dist2,
+    })
+}
+
+/// How much the four sphere renders use each (light, view) pair of the
+/// layout: the sum over lit pixels of the barycentric direction weights
+/// (HU order). This is the scene the §9 evaluation looks at.
+pub fn sphere_pair_usage(layout: &Layout, size: usize) -> Result<Vec<f64>> {
+    let dirs = DirectionInterpolator::new(layout)?;
+    let n = layout.len();
+    let mut usage = vec![0.0; n * n];
+    for which in 0..LIGHTS.len() {
+        let lp = light_position(which);
+        for py in 0..size {
+            for px in 0..size {
+                let Some(g) = sphere_pixel(px, py, size, lp) else {
+                    continue;
+                };
+                let (Some(li), Some(vi)) = (dirs.weights(g.wi), dirs.weights(g.wv)) else {
+                    continue;
+                };
+                for &(a, wa) in &li {
+                    for &(b, wb) in &vi {
+                        usage[a * n + b] += wa * wb;
+                    }
+                }
+            }
+        }
+    }
+    Ok(usage)
+}
+
 /// A linear RGB rendering.
 #[derive(Debug, Clone)]
 pub struct Rendering {
@@ -190,39 +268,9 @@ pub fn render(btf: &mut dyn BtfLookup, dirs: &DirectionInterpolator, size: usize
     let mut data = vec![0.0; size * size * 3];
     for py in 0..size {
         for px in 0..size {
-            let x = (px as f64 + 0.5) / size as f64 * 2.0 - 1.0;
-            let y = 1.0 - (py as f64 + 0.5) / size as f64 * 2.0;
-            let r2 = x * x + y * y;
-            if r2 >= 1.0 {
+            let Some(SpherePixel { p, wi, wv, dist2 }) = sphere_pixel(px, py, size, lp) else {
                 continue;
-            }
-            let p = [x, y, (1.0 - r2).sqrt()];
-            let nrm = p;
-            // East tangent (around the y axis as the sphere's pole axis), then north.
-            let mut t = [nrm[2], 0.0, -nrm[0]];
-            let tl = (t[0] * t[0] + t[2] * t[2]).sqrt();
-            if tl < 1e-9 {
-                t = [1.0, 0.0, 0.0];
-            } else {
-                t = [t[0] / tl, 0.0, t[2] / tl];
-            }
-            let b = [
-                nrm[1] * t[2] - nrm[2] * t[1],
-                nrm[2] * t[0] - nrm[0] * t[2],
-                nrm[0] * t[1] - nrm[1] * t[0],
-            ];
-            let to_local = |w: [f64; 3]| {
-                [
-                    w[0] * t[0] + w[1] * t[1] + w[2] * t[2],
-                    w[0] * b[0] + w[1] * b[1] + w[2] * b[2],
-                    w[0] * nrm[0] + w[1] * nrm[1] + w[2] * nrm[2],
-                ]
             };
-            let l = [lp[0] - p[0], lp[1] - p[1], lp[2] - p[2]];
-            let dist2 = l[0] * l[0] + l[1] * l[1] + l[2] * l[2];
-            let dl = dist2.sqrt();
-            let wi = to_local([l[0] / dl, l[1] / dl, l[2] / dl]);
-            let wv = to_local([0.0, 0.0, 1.0]);
             let (Some(li), Some(vi)) = (dirs.weights(wi), dirs.weights(wv)) else {
                 continue;
             };

@@ -175,45 +175,26 @@ impl SamplingPlan {
     /// pair where the distance to the nearest pair is largest). This is the
     /// reference any smarter plan must beat at the same count.
     pub fn uniform(layout: &Layout, target: usize) -> Self {
-        let n = layout.len();
-        let border = border_samples(n, n, 40);
-        let target = target.clamp(border.len().min(n * n), n * n);
-        let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
-        for k in (2..=n).rev() {
-            let axis = lattice_axis(n, k);
-            let mut s: BTreeSet<[usize; 2]> = border.iter().copied().collect();
-            for &l in &axis {
-                for &v in &axis {
-                    s.insert([l, v]);
-                }
-            }
-            if s.len() <= target {
-                set = s;
-                break;
-            }
-        }
-        let mut dist: Vec<f64> = (0..n * n)
-            .map(|t| {
-                set.iter()
-                    .map(|p| (p[0] as f64 - (t / n) as f64).powi(2) + (p[1] as f64 - (t % n) as f64).powi(2))
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect();
-        while set.len() < target {
-            let t = (0..n * n).fold(0, |b, t| if dist[t] > dist[b] { t } else { b });
-            let p = [t / n, t % n];
-            set.insert(p);
-            for (u, d) in dist.iter_mut().enumerate() {
-                let e = (p[0] as f64 - (u / n) as f64).powi(2) + (p[1] as f64 - (u % n) as f64).powi(2);
-                *d = d.min(e);
-            }
-        }
-        let pairs = set.into_iter().collect();
+        let (pairs, border, target) = masked_lattice(layout, target, |_| true);
         Self::from_parts(
             layout,
             pairs,
             border,
             serde_json::json!({"strategy": "uniform", "target_samples": target}),
+        )
+    }
+
+    /// [`SamplingPlan::uniform`] restricted to the pairs a scene uses (the
+    /// border stays, so nothing is extrapolated): the reference a plan for
+    /// that scene must beat — it knows the scene but not the material.
+    pub fn uniform_for_scene(layout: &Layout, target: usize, scene: &crate::SceneWeights) -> Self {
+        let target = target.min(scene.used() + 40);
+        let (pairs, border, target) = masked_lattice(layout, target, |p| scene.uses(p));
+        Self::from_parts(
+            layout,
+            pairs,
+            border,
+            serde_json::json!({"strategy": "uniform-scene", "scene": scene.name, "target_samples": target}),
         )
     }
 
@@ -280,6 +261,58 @@ impl SamplingPlan {
             planner_version: PLANNER_VERSION.to_string(),
         }
     }
+}
+
+/// The border plus the largest k×k lattice (its points where `keep`
+/// holds) within `target`, completed by farthest-point samples among the
+/// kept pairs. Returns (pairs, border, clamped target).
+fn masked_lattice(
+    layout: &Layout,
+    target: usize,
+    keep: impl Fn([usize; 2]) -> bool,
+) -> (Vec<[usize; 2]>, Vec<[usize; 2]>, usize) {
+    let n = layout.len();
+    let border = border_samples(n, n, 40);
+    let target = target.clamp(border.len().min(n * n), n * n);
+    let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+    for k in (2..=n).rev() {
+        let axis = lattice_axis(n, k);
+        let mut s: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+        for &l in &axis {
+            for &v in &axis {
+                if keep([l, v]) {
+                    s.insert([l, v]);
+                }
+            }
+        }
+        if s.len() <= target {
+            set = s;
+            break;
+        }
+    }
+    let mut dist: Vec<f64> = (0..n * n)
+        .map(|t| {
+            if !keep([t / n, t % n]) {
+                return f64::NEG_INFINITY;
+            }
+            set.iter()
+                .map(|p| (p[0] as f64 - (t / n) as f64).powi(2) + (p[1] as f64 - (t % n) as f64).powi(2))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
+    while set.len() < target {
+        let t = (0..n * n).fold(0, |b, t| if dist[t] > dist[b] { t } else { b });
+        if dist[t] <= 0.0 {
+            break; // every kept pair is in
+        }
+        let p = [t / n, t % n];
+        set.insert(p);
+        for (u, d) in dist.iter_mut().enumerate() {
+            let e = (p[0] as f64 - (u / n) as f64).powi(2) + (p[1] as f64 - (u % n) as f64).powi(2);
+            *d = d.min(e);
+        }
+    }
+    (set.into_iter().collect(), border, target)
 }
 
 /// `k` evenly spaced indices from 0 to n − 1 (both included), k ≥ 2.

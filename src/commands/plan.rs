@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use btfio::BtfArchive;
-use planner::{plan_from_slices, Interpolation, Layout, Method, PlannerConfig, SamplingPlan, SliceSet};
+use planner::{plan_for_scene, Interpolation, Layout, Method, PlannerConfig, SamplingPlan, SceneWeights, SliceSet};
 
 use crate::cli::{PlanArgs, Strategy};
 use crate::evaluate::plan_quality;
@@ -27,6 +27,7 @@ pub fn plan_from_truth(
     method: Method,
     target_samples: Option<usize>,
     interpolation: Interpolation,
+    scene: Option<&SceneWeights>,
 ) -> Result<SamplingPlan> {
     let slices = cut_slices(truth)?;
     let cfg = PlannerConfig {
@@ -35,7 +36,7 @@ pub fn plan_from_truth(
         interpolation,
         ..PlannerConfig::default()
     };
-    Ok(plan_from_slices(&slices, &truth.layout, &cfg)?.0)
+    Ok(plan_for_scene(&slices, &truth.layout, &cfg, scene)?.0)
 }
 
 pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
@@ -61,6 +62,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         lattice_fraction: args.lattice_fraction,
         border: 40,
         max_block_density: args.max_block_density,
+        scene_lattice_fraction: args.scene_lattice_fraction,
         ..PlannerConfig::default()
     })
 }
@@ -77,6 +79,10 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     };
     let load_s = t_load.elapsed().as_secs_f64();
     let t_plan = Instant::now();
+    let scene = crate::scene::resolve(&args.scene, &layout)?;
+    if scene.is_some() && !matches!(args.strategy, Strategy::Hybrid) {
+        bail!("--scene {} needs --strategy hybrid (the {:?} strategy does not plan for a scene)", args.scene, args.strategy);
+    }
     let (plan, report) = match args.strategy {
         Strategy::Uniform => (
             SamplingPlan::uniform(&layout, args.target_samples.unwrap_or(1500)),
@@ -93,7 +99,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 ),
             };
             let cfg = config(&args)?;
-            let (plan, report) = plan_from_slices(&slices, &layout, &cfg)?;
+            let (plan, report) = plan_for_scene(&slices, &layout, &cfg, scene.as_ref())?;
             (plan, Some(report))
         }
     };
@@ -169,6 +175,13 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     100.0 * q.share_of_ceiling
                 );
                 rows.push(q);
+            }
+            if let Some(sc) = &scene {
+                println!(
+                    "  (over all pairs; this plan was made for scene {:?}, {} pairs used: score it there with `btf simulate --plan`)",
+                    sc.name,
+                    sc.used()
+                );
             }
             json["quality"] = serde_json::to_value(rows)?;
         }

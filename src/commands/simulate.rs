@@ -4,6 +4,7 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use clap::ValueEnum;
 use btfio::{BtfArchive, ImageFormat};
 use planner::{Method, SamplingPlan};
 use serde_json::json;
@@ -167,6 +168,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let (truth, eight_bit, source) = load_truth(args.input.as_deref(), &args.material)?;
     let layout = truth.layout.clone();
     let n = layout.len();
+    let scene = crate::scene::resolve(&args.scene, &layout)?;
     let t = Instant::now();
     let plan = match (&args.plan, args.strategy) {
         (Some(p), _) => {
@@ -176,13 +178,17 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         }
         (None, strategy) => match strategy {
             SimStrategy::Uniform => SamplingPlan::uniform(&layout, args.samples.unwrap_or(1500)),
+            SimStrategy::UniformScene => match &scene {
+                Some(sc) => SamplingPlan::uniform_for_scene(&layout, args.samples.unwrap_or(1500), sc),
+                None => anyhow::bail!("--strategy uniform-scene needs a scene (--scene sphere or a file)"),
+            },
             SimStrategy::Random => SamplingPlan::random(&layout, args.samples.unwrap_or(1500), args.random_seed),
             SimStrategy::All => SamplingPlan::all_pairs(&layout),
             SimStrategy::Hybrid => {
-                super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation)?
+                super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, scene.as_ref())?
             }
             SimStrategy::Paper => {
-                super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation)?
+                super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?
             }
         },
     };
@@ -198,7 +204,8 @@ pub fn run(args: SimulateArgs) -> Result<()> {
 
     let result = json!({
         "source": source,
-        "strategy": if args.plan.is_some() { "file".to_string() } else { format!("{:?}", args.strategy).to_lowercase() },
+        "strategy": if args.plan.is_some() { "file".to_string() } else { args.strategy.to_possible_value().map_or_else(String::new, |v| v.get_name().to_string()) },
+        "scene": scene.as_ref().map(|s| s.name.clone()),
         "samples": plan.pairs.len(),
         "pairs": n * n,
         "interpolation": opts.interpolation.to_string(),

@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use planner::{Interpolation, Method, SamplingPlan};
+use planner::{Interpolation, Method, SamplingPlan, SceneWeights};
 use plotters::prelude::*;
 use serde::Serialize;
 
@@ -46,22 +46,37 @@ fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec
     Ok(v)
 }
 
-fn plan_for(truth: &FullBtf, strategy: &str, target: usize, interp: Interpolation, seed: u64) -> Result<SamplingPlan> {
+/// Strategies the sweep knows.
+const STRATEGIES: [&str; 6] = ["paper", "hybrid", "hybrid-generic", "uniform", "uniform-scene", "random"];
+
+fn plan_for(
+    truth: &FullBtf,
+    strategy: &str,
+    target: usize,
+    interp: Interpolation,
+    seed: u64,
+    scene: Option<&SceneWeights>,
+) -> Result<SamplingPlan> {
     Ok(match strategy {
         "uniform" => SamplingPlan::uniform(&truth.layout, target),
+        "uniform-scene" => match scene {
+            Some(sc) => SamplingPlan::uniform_for_scene(&truth.layout, target, sc),
+            None => bail!("the uniform-scene strategy needs a scene (--scene sphere or a file)"),
+        },
         "random" => SamplingPlan::random(&truth.layout, target, seed),
-        "paper" => super::plan::plan_from_truth(truth, Method::Paper, Some(target), interp)?,
-        "hybrid" => super::plan::plan_from_truth(truth, Method::Hybrid, Some(target), interp)?,
-        s => bail!("unknown strategy {s:?} (paper, hybrid, uniform, random)"),
+        "paper" => super::plan::plan_from_truth(truth, Method::Paper, Some(target), interp, None)?,
+        "hybrid" => super::plan::plan_from_truth(truth, Method::Hybrid, Some(target), interp, scene)?,
+        "hybrid-generic" => super::plan::plan_from_truth(truth, Method::Hybrid, Some(target), interp, None)?,
+        s => bail!("unknown strategy {s:?} ({})", STRATEGIES.join(", ")),
     })
 }
 
 pub fn run(args: SweepArgs) -> Result<()> {
     let strategies = list(&args.strategies, "strategies", |s| {
-        if ["paper", "hybrid", "uniform", "random"].contains(&s) {
+        if STRATEGIES.contains(&s) {
             Ok(s.to_string())
         } else {
-            bail!("not one of paper, hybrid, uniform, random")
+            bail!("not one of {}", STRATEGIES.join(", "))
         }
     })?;
     let fractions = list(&args.fractions, "fractions", |s| {
@@ -75,6 +90,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let (truth, eight_bit, source) = super::simulate::load_truth(args.input.as_deref(), &args.material)?;
     std::fs::create_dir_all(&args.report).with_context(|| format!("creating {}", args.report.display()))?;
     let reference = Reference::new(&truth, eight_bit, args.render_size)?;
+    let scene = crate::scene::resolve(&args.scene, &truth.layout)?;
     let total_pairs = truth.n_pairs();
     let runs = strategies.len() * fractions.len() * interps.len();
     let bar = ProgressBar::new(runs as u64);
@@ -90,7 +106,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
             for &interp in &interps {
                 bar.set_message(format!("{strategy} {fraction}% {interp}"));
                 let t = Instant::now();
-                let plan = plan_for(&truth, strategy, target, interp, args.random_seed)?;
+                let plan = plan_for(&truth, strategy, target, interp, args.random_seed, scene.as_ref())?;
                 let plan_s = t.elapsed().as_secs_f64();
                 let opts = ReconstructOptions {
                     interpolation: interp,
@@ -120,7 +136,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
         }
     }
     bar.finish_and_clear();
-    write_report(&args.report, &source, &rows, args.render_size)?;
+    write_report(&args.report, &source, &rows, args.render_size, scene.as_ref().map(|s| s.name.as_str()))?;
     println!(
         "sweep: {} runs on {source}; report.md, report.json and plots in {}",
         rows.len(),
@@ -208,10 +224,10 @@ fn plot(
     Ok(())
 }
 
-fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize) -> Result<()> {
+fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scene: Option<&str>) -> Result<()> {
     std::fs::write(
         dir.join("report.json"),
-        serde_json::to_string_pretty(&serde_json::json!({"source": source, "render_size": render_size, "runs": rows}))?,
+        serde_json::to_string_pretty(&serde_json::json!({"source": source, "render_size": render_size, "scene": scene, "runs": rows}))?,
     )?;
     plot(
         &dir.join("psnr-vs-throughput.svg"),
@@ -249,11 +265,14 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize) -> R
         |r| r.fraction_pct,
         |r| r.render_psnr,
     )?;
+    let scene_name = scene.map_or("none (every pair alike)".to_string(), |s| format!("{s:?}"));
     let mut md = format!(
         "# Speed against error: {source}\n\n\
          Renders: sphere under four point lights at {render_size}×{render_size} px, 8-bit sRGB (SPEC §9); \
          PSNR/ΔE2000/SSIM are means over the four lights. Throughput: image pixels reconstructed per second \
-         (all pairs of each pixel; operator build included), on this machine, in this run.\n\n\
+         (all pairs of each pixel; operator build included), on this machine, in this run. \
+         `hybrid` and `uniform-scene` plan for the scene {scene_name}; `hybrid-generic`, `paper`, `uniform` \
+         and `random` for every pair alike.\n\n\
          ![PSNR against throughput](psnr-vs-throughput.svg)\n![ΔE2000 against throughput](de2000-vs-throughput.svg)\n\
          ![PSNR against planning time](psnr-vs-plan-time.svg)\n![PSNR against samples](psnr-vs-samples.svg)\n\n\
          | strategy | target % | pairs | interpolation | plan s | reconstruct s | px/s | render PSNR dB | ΔE2000 | SSIM | mean-ABRDF PSNR dB |\n\

@@ -12,16 +12,19 @@ use std::collections::BTreeSet;
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::PlanError;
 
-/// A reference to place samples against: `n × n × ch` values, HU order.
+/// A reference to place samples against: `n × n × ch` values, HU order,
+/// and optionally a weight per position (how much its error counts; a
+/// position of weight 0 never attracts a sample).
 pub struct Reference<'a> {
     pub n: usize,
     pub ch: usize,
     pub values: &'a [f64],
+    pub weights: Option<&'a [f64]>,
 }
 
 impl Reference<'_> {
-    /// Per-position squared error (summed over channels) of reconstructing
-    /// the reference from `pairs`.
+    /// Per-position squared error (summed over channels, times the
+    /// position's weight) of reconstructing the reference from `pairs`.
     pub fn error_map(&self, pairs: &[[usize; 2]], interp: Interpolation) -> Result<Vec<f64>, PlanError> {
         let tuples: Vec<(usize, usize)> = pairs.iter().map(|p| (p[0], p[1])).collect();
         let op = InterpolationOperator::for_hu_grid(self.n, self.n, &tuples, interp, OutsideHull::Nearest)?
@@ -36,9 +39,10 @@ impl Reference<'_> {
         op.apply_f64(&s, ch, &mut out);
         Ok((0..self.n * self.n)
             .map(|t| {
-                (0..ch)
+                let w = self.weights.map_or(1.0, |w| w[t]);
+                w * (0..ch)
                     .map(|c| (out[t * ch + c] - self.values[t * ch + c]).powi(2))
-                    .sum()
+                    .sum::<f64>()
             })
             .collect())
     }

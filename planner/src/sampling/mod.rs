@@ -18,6 +18,7 @@ pub mod approx;
 pub mod candidates;
 pub mod greedy;
 pub mod refine;
+pub mod scene;
 pub mod slices;
 pub mod specular;
 
@@ -33,6 +34,7 @@ use crate::layout::{Direction, Layout};
 use crate::plan::{border_samples, LayoutSpec, SamplingPlan, PLANNER_VERSION};
 use crate::PlanError;
 use approx::{approximate, contrast_at, slices_at, ApproxAbrdf};
+pub use scene::SceneWeights;
 pub use slices::SliceSet;
 
 /// Planning method.
@@ -93,6 +95,15 @@ pub struct PlannerConfig {
     pub min_fraction: f64,
     /// … and at most this share (beyond it a lattice is as good).
     pub max_fraction: f64,
+    /// Hybrid planning for a scene: share of the budget laid out as a
+    /// lattice over the whole HU image (the rest of the BTF stays
+    /// reconstructible); the rest goes where the scene looks.
+    #[serde(default = "default_scene_lattice_fraction")]
+    pub scene_lattice_fraction: f64,
+}
+
+fn default_scene_lattice_fraction() -> f64 {
+    0.25
 }
 
 impl Default for PlannerConfig {
@@ -109,6 +120,7 @@ impl Default for PlannerConfig {
             max_block_density: 1.5,
             min_fraction: 0.12,
             max_fraction: 0.30,
+            scene_lattice_fraction: default_scene_lattice_fraction(),
         }
     }
 }
@@ -286,13 +298,49 @@ pub fn lattice(n: usize, count: usize) -> Vec<[usize; 2]> {
     out
 }
 
-/// Plans from measured (or cut) slices.
+/// Plans from measured (or cut) slices, for any use of the BTF.
 pub fn plan_from_slices(
     slices: &SliceSet,
     layout: &Layout,
     cfg: &PlannerConfig,
 ) -> Result<(SamplingPlan, PlanReport), PlanError> {
+    plan_for_scene(slices, layout, cfg, None)
+}
+
+/// Plans from slices for the configurations a scene uses (`None`: all
+/// alike). With a scene the hybrid placement changes in three ways, each
+/// measured (docs/results/2026-12-14-scene-planning.md): the lattice is
+/// `scene_lattice_fraction` of the budget; specular neighbourhoods are
+/// forced only where the scene looks; the greedy error is weighted by the
+/// scene's use and measured on the display scale (the scene is looked at,
+/// so an error counts as it is seen), without block caps (the scene's use
+/// is itself uneven). The paper's method has no notion of a scene.
+pub fn plan_for_scene(
+    slices: &SliceSet,
+    layout: &Layout,
+    cfg: &PlannerConfig,
+    scene: Option<&SceneWeights>,
+) -> Result<(SamplingPlan, PlanReport), PlanError> {
     let n = layout.len();
+    if let Some(s) = scene {
+        if cfg.method == Method::Paper {
+            return Err(PlanError::InvalidArgument(format!(
+                "the paper's method plans for the whole hemisphere; planning for scene {:?} needs the hybrid method",
+                s.name
+            )));
+        }
+        if s.n != n {
+            return Err(PlanError::InvalidArgument(format!(
+                "scene {:?} is for {} directions, the layout has {n}",
+                s.name, s.n
+            )));
+        }
+        if !(0.0..=1.0).contains(&cfg.scene_lattice_fraction) {
+            return Err(PlanError::InvalidArgument(
+                "the scene lattice fraction must lie in [0, 1]".into(),
+            ));
+        }
+    }
     let mut report = PlanReport::default();
     let mut clock = Instant::now();
     let mut lap = |report: &mut PlanReport, name: &str| {
@@ -362,7 +410,10 @@ pub fn plan_from_slices(
                 })
                 .clamp(border.len().max(3), n * n);
             let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
-            let hood = specular::specular_neighbourhoods(layout, &narrow);
+            let mut hood = specular::specular_neighbourhoods(layout, &narrow);
+            if let Some(s) = scene {
+                hood.retain(|&p| s.uses(p));
+            }
             if hood.len() + seed.len() <= budget / 2 {
                 seed.extend(hood);
             } else {
@@ -370,7 +421,12 @@ pub fn plan_from_slices(
                 let lines = specular::specular_lines(layout);
                 seed.extend(narrow.iter().flat_map(|&r| lines[r].iter().map(|&(l, v)| [l, v])));
             }
-            let lattice_count = ((budget as f64 * cfg.lattice_fraction) as usize).saturating_sub(seed.len());
+            let share = if scene.is_some() {
+                cfg.scene_lattice_fraction
+            } else {
+                cfg.lattice_fraction
+            };
+            let lattice_count = ((budget as f64 * share) as usize).saturating_sub(seed.len());
             if lattice_count > 0 {
                 seed.extend(lattice(n, lattice_count));
             }
@@ -379,12 +435,29 @@ pub fn plan_from_slices(
             // The greedy target: the approximate ABRDF from the mean slices. (Tried and
             // dropped: adding the slices' per-pixel spread as a second channel, and one
             // channel per group of similar pixels; both placed worse on the weave.)
-            let reference = greedy::Reference {
-                n,
-                ch: 1,
-                values: &approx.hu.values,
+            let display_values: Vec<f64>;
+            let reference = match scene {
+                None => greedy::Reference {
+                    n,
+                    ch: 1,
+                    values: &approx.hu.values,
+                    weights: None,
+                },
+                Some(s) => {
+                    let display = display_scale(&approx.hu.values);
+                    display_values = approx.hu.values.iter().map(|&v| display(v)).collect();
+                    greedy::Reference {
+                        n,
+                        ch: 1,
+                        values: &display_values,
+                        weights: Some(&s.weights),
+                    }
+                }
             };
-            let caps = block_caps(layout, budget, cfg.max_block_density);
+            let caps = match scene {
+                None => block_caps(layout, budget, cfg.max_block_density),
+                Some(_) => None,
+            };
             let pairs = greedy::greedy_fill_capped(&seed, budget, &reference, cfg.interpolation, caps.as_ref())?;
             lap(&mut report, "greedy placement on the approximate ABRDF");
             pairs
@@ -410,6 +483,14 @@ pub fn plan_from_slices(
             "max_block_density": cfg.max_block_density,
             "min_fraction": cfg.min_fraction,
             "max_fraction": cfg.max_fraction,
+            "scene": scene.map(|s| s.name.clone()),
+            "scene_pairs_used": scene.map(|s| s.used()),
+            "scene_lattice_fraction": scene.map(|_| cfg.scene_lattice_fraction),
+            "greedy_objective": match (cfg.method, scene) {
+                (Method::Paper, _) => "none (Robinson–Ren refinement)",
+                (Method::Hybrid, None) => "linear squared error",
+                (Method::Hybrid, Some(_)) => "display-scale squared error × scene use",
+            },
             "paper_count": union.len(),
             "contrast_modulation": "clamp(sqrt(c_max / c), 1, 4)",
             "narrow_fwhm_deg": specular::NARROW_FWHM_DEG,
