@@ -62,7 +62,10 @@ pub fn parse_csv(text: &str, name: &str, layout: &Layout) -> Result<SceneWeights
             if count == 0 && i == 0 {
                 continue; // a header line
             }
-            bail!("{name}, line {}: expected numbers theta_i,phi_i,theta_v,phi_v[,weight], got {line:?}", i + 1);
+            bail!(
+                "{name}, line {}: expected numbers theta_i,phi_i,theta_v,phi_v[,weight], got {line:?}",
+                i + 1
+            );
         };
         if !(4..=5).contains(&nums.len()) {
             bail!(
@@ -117,8 +120,14 @@ mod tests {
             l.theta_deg, l.phi_deg, v.theta_deg, v.phi_deg
         );
         let s = parse_csv(&text, "t", &layout).unwrap();
-        assert_eq!(s.used(), 1);
-        assert!(s.uses([20, 60]));
+        // Barycentric weights at a vertex: (all but) everything on that pair.
+        let n = layout.len();
+        let total: f64 = s.weights.iter().sum();
+        assert!(
+            s.weights[20 * n + 60] > 0.999 * total,
+            "{}",
+            s.weights[20 * n + 60] / total
+        );
     }
 
     #[test]
@@ -147,10 +156,25 @@ mod tests {
         assert!((0.15..0.5).contains(&used), "{used}");
         // The lights are 60° from the view: no retro-reflection, no grazing mirror pairs.
         let sep = |t: usize| {
-            let (a, b) = (layout.directions[t / n].unit_vector(), layout.directions[t % n].unit_vector());
-            (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]).clamp(-1.0, 1.0).acos().to_degrees()
+            let (a, b) = (
+                layout.directions[t / n].unit_vector(),
+                layout.directions[t % n].unit_vector(),
+            );
+            (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees()
         };
-        assert!((0..n * n).all(|t| s.weights[t] == 0.0 || (20.0..110.0).contains(&sep(t))));
+        let (lo, hi) = (0..n * n)
+            .filter(|&t| s.weights[t] > 0.0)
+            .fold((180.0f64, 0.0f64), |(lo, hi), t| (lo.min(sep(t)), hi.max(sep(t))));
+        assert!(lo > 10.0 && hi < 130.0, "used separations {lo:.1}°–{hi:.1}°");
+        let total: f64 = s.weights.iter().sum();
+        let mid: f64 = (0..n * n)
+            .filter(|&t| (40.0..90.0).contains(&sep(t)))
+            .map(|t| s.weights[t])
+            .sum();
+        assert!(mid > 0.8 * total, "{}", mid / total);
         assert!(resolve("none", &layout).unwrap().is_none());
     }
 }

@@ -355,3 +355,86 @@ fn sweep_reports_speed_against_error_with_plots() {
     }
     assert!(fails(&["sweep", "--report", p(&report), "--strategies", "magic"]).contains("magic"));
 }
+
+#[test]
+fn plan_for_a_scene_from_the_cli() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("m.zip");
+    ok(&["synth", "--size", "8", "-o", p(&archive)]);
+    let plan = dir.path().join("plan.json");
+    // A scene file: two configurations, one with a weight.
+    let csv = dir.path().join("scene.csv");
+    std::fs::write(
+        &csv,
+        "theta_i,phi_i,theta_v,phi_v,weight\n30,0,30,180\n45,90,15,270,2 # front\n",
+    )
+    .unwrap();
+    for scene in ["sphere", p(&csv)] {
+        let out = ok(&[
+            "plan",
+            "-i",
+            p(&archive),
+            "--scene",
+            scene,
+            "--target-samples",
+            "700",
+            "-o",
+            p(&plan),
+        ]);
+        assert!(out.contains("700 of 6561"), "{out}");
+        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+        assert_eq!(json["parameters"]["scene"].as_str().unwrap(), scene);
+        let sim = ok(&[
+            "simulate",
+            "-i",
+            p(&archive),
+            "--plan",
+            p(&plan),
+            "--render-size",
+            "16",
+            "--json",
+        ]);
+        assert!(sim.contains("\"render\""), "{sim}");
+    }
+    let bad = dir.path().join("bad.csv");
+    std::fs::write(&bad, "30,0,30,180\n30,0,100,0\n").unwrap();
+    let e = fails(&["plan", "-i", p(&archive), "--scene", p(&bad), "-o", p(&plan)]);
+    assert!(e.contains("bad.csv, line 2") && e.contains("theta_v"), "{e}");
+    let e = fails(&[
+        "plan",
+        "-i",
+        p(&archive),
+        "--scene",
+        "sphere",
+        "--strategy",
+        "paper",
+        "-o",
+        p(&plan),
+    ]);
+    assert!(e.contains("--strategy hybrid"), "{e}");
+    let e = fails(&[
+        "simulate",
+        "-i",
+        p(&archive),
+        "--strategy",
+        "uniform-scene",
+        "--scene",
+        "none",
+    ]);
+    assert!(e.contains("needs a scene"), "{e}");
+    let out = ok(&[
+        "simulate",
+        "-i",
+        p(&archive),
+        "--strategy",
+        "uniform-scene",
+        "--samples",
+        "700",
+        "--render-size",
+        "16",
+        "--json",
+    ]);
+    let last: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(last["strategy"], "uniform-scene");
+    assert_eq!(last["samples"], 700);
+}

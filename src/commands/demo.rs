@@ -33,7 +33,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let plan = match args.strategy {
         Strategy::Uniform => SamplingPlan::uniform(&synth.layout, args.samples.unwrap_or(1500)),
         Strategy::All => SamplingPlan::all_pairs(&synth.layout),
-        Strategy::Hybrid => super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, None)?,
+        Strategy::Hybrid => {
+            super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, None)?
+        }
         Strategy::Paper => super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?,
     };
     let t_plan = t.elapsed().as_secs_f64();

@@ -11,7 +11,7 @@ mod render;
 pub mod simulate;
 mod slice_directions;
 mod sweep;
-mod synth;
+pub mod synth;
 
 use anyhow::{anyhow, Result};
 use planner::{Interpolation, OutsideHull, ValueClamp};

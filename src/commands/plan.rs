@@ -81,7 +81,11 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     let t_plan = Instant::now();
     let scene = crate::scene::resolve(&args.scene, &layout)?;
     if scene.is_some() && !matches!(args.strategy, Strategy::Hybrid) {
-        bail!("--scene {} needs --strategy hybrid (the {:?} strategy does not plan for a scene)", args.scene, args.strategy);
+        bail!(
+            "--scene {} needs --strategy hybrid (the {:?} strategy does not plan for a scene)",
+            args.scene,
+            args.strategy
+        );
     }
     let (plan, report) = match args.strategy {
         Strategy::Uniform => (

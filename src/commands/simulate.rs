@@ -4,8 +4,8 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use clap::ValueEnum;
 use btfio::{BtfArchive, ImageFormat};
+use clap::ValueEnum;
 use planner::{Method, SamplingPlan};
 use serde_json::json;
 

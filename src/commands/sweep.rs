@@ -47,7 +47,14 @@ fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec
 }
 
 /// Strategies the sweep knows.
-const STRATEGIES: [&str; 6] = ["paper", "hybrid", "hybrid-generic", "uniform", "uniform-scene", "random"];
+const STRATEGIES: [&str; 6] = [
+    "paper",
+    "hybrid",
+    "hybrid-generic",
+    "uniform",
+    "uniform-scene",
+    "random",
+];
 
 fn plan_for(
     truth: &FullBtf,
@@ -136,7 +143,13 @@ pub fn run(args: SweepArgs) -> Result<()> {
         }
     }
     bar.finish_and_clear();
-    write_report(&args.report, &source, &rows, args.render_size, scene.as_ref().map(|s| s.name.as_str()))?;
+    write_report(
+        &args.report,
+        &source,
+        &rows,
+        args.render_size,
+        scene.as_ref().map(|s| s.name.as_str()),
+    )?;
     println!(
         "sweep: {} runs on {source}; report.md, report.json and plots in {}",
         rows.len(),
@@ -227,7 +240,9 @@ fn plot(
 fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scene: Option<&str>) -> Result<()> {
     std::fs::write(
         dir.join("report.json"),
-        serde_json::to_string_pretty(&serde_json::json!({"source": source, "render_size": render_size, "scene": scene, "runs": rows}))?,
+        serde_json::to_string_pretty(
+            &serde_json::json!({"source": source, "render_size": render_size, "scene": scene, "runs": rows}),
+        )?,
     )?;
     plot(
         &dir.join("psnr-vs-throughput.svg"),

@@ -458,7 +458,19 @@ pub fn plan_for_scene(
                 None => block_caps(layout, budget, cfg.max_block_density),
                 Some(_) => None,
             };
-            let pairs = greedy::greedy_fill_capped(&seed, budget, &reference, cfg.interpolation, caps.as_ref())?;
+            let mut pairs = greedy::greedy_fill_capped(&seed, budget, &reference, cfg.interpolation, caps.as_ref())?;
+            if pairs.len() < budget && scene.is_some() {
+                // The scene is served (every pair it uses is sampled or exact): the
+                // rest of the budget goes where a plan for any use would put it.
+                let generic = greedy::Reference {
+                    n,
+                    ch: 1,
+                    values: &approx.hu.values,
+                    weights: None,
+                };
+                let caps = block_caps(layout, budget, cfg.max_block_density);
+                pairs = greedy::greedy_fill_capped(&pairs, budget, &generic, cfg.interpolation, caps.as_ref())?;
+            }
             lap(&mut report, "greedy placement on the approximate ABRDF");
             pairs
         }
@@ -500,4 +512,76 @@ pub fn plan_for_scene(
     };
     plan.validate()?;
     Ok((plan, report))
+}
+
+#[cfg(test)]
+mod scene_tests {
+    use super::*;
+
+    /// Slices of a material with a sharp highlight on the specular line.
+    fn glossy() -> SliceSet {
+        let mut v = Vec::new();
+        for _pair in 0..4 {
+            for _kind in 0..2 {
+                for k in 0..24 {
+                    let d = (k as f64 - 12.0).abs();
+                    v.push(0.05 + (-(d * d) / 2.0).exp());
+                }
+            }
+        }
+        SliceSet::from_values(&v).unwrap()
+    }
+
+    #[test]
+    fn a_scene_pulls_the_greedy_samples_to_where_it_looks() {
+        let layout = Layout::ubo2003();
+        let n = layout.len();
+        // A scene that only looks at views of the 0°–30° rings.
+        let w: Vec<f64> = (0..n * n)
+            .map(|t| {
+                if layout.directions[t % n].theta_deg <= 30.0 {
+                    1.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let scene = SceneWeights::new("low views", n, w).unwrap();
+        let cfg = PlannerConfig {
+            target_samples: Some(800),
+            ..PlannerConfig::default()
+        };
+        let (generic, _) = plan_from_slices(&glossy(), &layout, &cfg).unwrap();
+        let (ours, _) = plan_for_scene(&glossy(), &layout, &cfg, Some(&scene)).unwrap();
+        assert_eq!(ours.pairs.len(), 800);
+        let inside = |p: &SamplingPlan| p.pairs.iter().filter(|&&q| scene.uses(q)).count();
+        // 19 of 81 views: a generic plan puts about a quarter there, the scene plan most.
+        assert!(
+            inside(&ours) > 2 * inside(&generic),
+            "{} vs {}",
+            inside(&ours),
+            inside(&generic)
+        );
+        assert!(inside(&ours) >= 800 / 2, "{}", inside(&ours));
+        assert_eq!(ours.parameters["scene"], "low views");
+        assert_eq!(ours.parameters["scene_pairs_used"], 19 * 81);
+        // Deterministic, like every plan.
+        let (again, _) = plan_for_scene(&glossy(), &layout, &cfg, Some(&scene)).unwrap();
+        assert_eq!(ours.to_json(), again.to_json());
+    }
+
+    #[test]
+    fn a_scene_for_another_layout_or_the_paper_method_is_refused() {
+        let layout = Layout::ubo2003();
+        let scene = SceneWeights::new("small", 3, vec![1.0; 9]).unwrap();
+        let e = plan_for_scene(&glossy(), &layout, &PlannerConfig::default(), Some(&scene)).unwrap_err();
+        assert!(e.to_string().contains("3 directions"), "{e}");
+        let n = layout.len();
+        let scene = SceneWeights::new("all", n, vec![1.0; n * n]).unwrap();
+        let paper = PlannerConfig {
+            method: Method::Paper,
+            ..PlannerConfig::default()
+        };
+        assert!(plan_for_scene(&glossy(), &layout, &paper, Some(&scene)).is_err());
+    }
 }

@@ -79,7 +79,10 @@ mod tests {
         assert!(SceneWeights::new("t", 2, vec![1.0; 3]).is_err());
         let e = SceneWeights::new("t", 2, vec![1.0, f64::NAN, 0.0, 0.0]).unwrap_err();
         assert!(e.to_string().contains("light 0, view 1"), "{e}");
-        assert!(SceneWeights::new("t", 2, vec![0.0; 4]).unwrap_err().to_string().contains("none"));
+        assert!(SceneWeights::new("t", 2, vec![0.0; 4])
+            .unwrap_err()
+            .to_string()
+            .contains("none"));
         assert!(SceneWeights::new("t", 2, vec![-1.0, 1.0, 1.0, 1.0]).is_err());
     }
 }
