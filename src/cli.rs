@@ -86,12 +86,8 @@ pub struct SweepArgs {
     /// uniform-scene (a lattice over the pairs the scene uses), random.
     #[arg(long, default_value = "paper,hybrid,hybrid-generic,uniform,uniform-scene,random")]
     pub strategies: String,
-    /// Scene the planner (hybrid) and uniform-scene plan for: sphere (default: the
-    /// renders this command scores), none (every pair alike) or a configuration CSV
-    /// (see `btf plan --scene`).
-    #[arg(long, default_value = "sphere")]
-    pub scene: String,
-
+    #[command(flatten)]
+    pub scene: ScoredSceneArgs,
     /// Sample fractions in percent of all pairs, comma-separated.
     #[arg(long, default_value = "10,15,20,25,30")]
     pub fractions: String,
@@ -444,6 +440,16 @@ pub struct RenderArgs {
     pub interp: InterpolationArgs,
 }
 
+/// The scene of the commands that score renders (`simulate`, `sweep`).
+#[derive(Args, Debug, Clone)]
+pub struct ScoredSceneArgs {
+    /// Scene the planner (hybrid) and uniform-scene plan for: sphere (default: the
+    /// renders this command scores), none (every pair alike) or a configuration CSV
+    /// (see `btf plan --scene`).
+    #[arg(long, default_value = "sphere")]
+    pub scene: String,
+}
+
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 pub enum SimStrategy {
     /// The material-based planner (hybrid).
@@ -479,12 +485,8 @@ pub struct SimulateArgs {
     /// Evaluate this plan file instead of planning (overrides --strategy).
     #[arg(long)]
     pub plan: Option<PathBuf>,
-    /// Scene the planner (hybrid) and uniform-scene plan for: sphere (default: the
-    /// renders this command scores), none (every pair alike) or a configuration CSV
-    /// (see `btf plan --scene`).
-    #[arg(long, default_value = "sphere")]
-    pub scene: String,
-
+    #[command(flatten)]
+    pub scene: ScoredSceneArgs,
     #[command(flatten)]
     pub interp: InterpolationArgs,
     /// Render size in pixels.

@@ -86,11 +86,10 @@ pub fn parse_csv(text: &str, name: &str, layout: &Layout) -> Result<SceneWeights
                 bail!("{name}, line {}: {what} = {}° is not in [0°, 90°]", i + 1, nums[k]);
             }
         }
-        // A grazing direction (θ = 90°) counts as the outermost ring, as in the renders.
-        let lift = |t: f64| if t >= 90.0 { 89.999 } else { t };
+        // A grazing direction (θ = 90°) is pulled onto the outermost ring, as in the renders.
         let (Some(li), Some(vi)) = (
-            dirs.weights(local(lift(nums[0]), nums[1])),
-            dirs.weights(local(lift(nums[2]), nums[3])),
+            dirs.weights(local(nums[0], nums[1])),
+            dirs.weights(local(nums[2], nums[3])),
         ) else {
             bail!("{name}, line {}: direction below the horizon", i + 1);
         };

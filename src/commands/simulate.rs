@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use btfio::{BtfArchive, ImageFormat};
 use clap::ValueEnum;
-use planner::{Method, SamplingPlan};
+use planner::{Interpolation, Method, SamplingPlan, SceneWeights};
 use serde_json::json;
 
 use crate::cli::{SimStrategy, SimulateArgs};
@@ -163,12 +163,38 @@ pub fn load_truth(
     })
 }
 
+/// The plan a strategy makes for a full BTF (simulated measurement: the
+/// planners cut their slices out of it). `samples`: the plan's size (the
+/// planner's choice when `None`; 1500 for the lattices and random).
+pub fn plan_by_strategy(
+    truth: &FullBtf,
+    strategy: SimStrategy,
+    samples: Option<usize>,
+    interpolation: Interpolation,
+    random_seed: u64,
+    scene: Option<&SceneWeights>,
+) -> Result<SamplingPlan> {
+    let layout = &truth.layout;
+    let count = samples.unwrap_or(1500);
+    Ok(match strategy {
+        SimStrategy::Uniform => SamplingPlan::uniform(layout, count),
+        SimStrategy::UniformScene => match scene {
+            Some(sc) => SamplingPlan::uniform_for_scene(layout, count, sc),
+            None => anyhow::bail!("the uniform-scene strategy needs a scene (--scene sphere or a file)"),
+        },
+        SimStrategy::Random => SamplingPlan::random(layout, count, random_seed),
+        SimStrategy::All => SamplingPlan::all_pairs(layout),
+        SimStrategy::Hybrid => super::plan::plan_from_truth(truth, Method::Hybrid, samples, interpolation, scene)?,
+        SimStrategy::Paper => super::plan::plan_from_truth(truth, Method::Paper, samples, interpolation, None)?,
+    })
+}
+
 pub fn run(args: SimulateArgs) -> Result<()> {
     let opts = args.interp.options()?;
     let (truth, eight_bit, source) = load_truth(args.input.as_deref(), &args.material)?;
     let layout = truth.layout.clone();
     let n = layout.len();
-    let scene = crate::scene::resolve(&args.scene, &layout)?;
+    let scene = crate::scene::resolve(&args.scene.scene, &layout)?;
     let t = Instant::now();
     let plan = match (&args.plan, args.strategy) {
         (Some(p), _) => {
@@ -176,21 +202,14 @@ pub fn run(args: SimulateArgs) -> Result<()> {
             crate::reconstruct::plan_pairs_for(&plan, &layout)?;
             plan
         }
-        (None, strategy) => match strategy {
-            SimStrategy::Uniform => SamplingPlan::uniform(&layout, args.samples.unwrap_or(1500)),
-            SimStrategy::UniformScene => match &scene {
-                Some(sc) => SamplingPlan::uniform_for_scene(&layout, args.samples.unwrap_or(1500), sc),
-                None => anyhow::bail!("--strategy uniform-scene needs a scene (--scene sphere or a file)"),
-            },
-            SimStrategy::Random => SamplingPlan::random(&layout, args.samples.unwrap_or(1500), args.random_seed),
-            SimStrategy::All => SamplingPlan::all_pairs(&layout),
-            SimStrategy::Hybrid => {
-                super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, scene.as_ref())?
-            }
-            SimStrategy::Paper => {
-                super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?
-            }
-        },
+        (None, strategy) => plan_by_strategy(
+            &truth,
+            strategy,
+            args.samples,
+            opts.interpolation,
+            args.random_seed,
+            scene.as_ref(),
+        )?,
     };
     let plan_s = t.elapsed().as_secs_f64();
     let t = Instant::now();

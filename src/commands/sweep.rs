@@ -9,13 +9,14 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressStyle};
-use planner::{Interpolation, Method, SamplingPlan, SceneWeights};
+use planner::{Interpolation, SamplingPlan, SceneWeights};
 use plotters::prelude::*;
 use serde::Serialize;
 
 use super::simulate::Reference;
-use crate::cli::SweepArgs;
+use crate::cli::{SimStrategy, SweepArgs};
 use crate::full_btf::FullBtf;
 use crate::reconstruct::ReconstructOptions;
 
@@ -64,18 +65,15 @@ fn plan_for(
     seed: u64,
     scene: Option<&SceneWeights>,
 ) -> Result<SamplingPlan> {
-    Ok(match strategy {
-        "uniform" => SamplingPlan::uniform(&truth.layout, target),
-        "uniform-scene" => match scene {
-            Some(sc) => SamplingPlan::uniform_for_scene(&truth.layout, target, sc),
-            None => bail!("the uniform-scene strategy needs a scene (--scene sphere or a file)"),
-        },
-        "random" => SamplingPlan::random(&truth.layout, target, seed),
-        "paper" => super::plan::plan_from_truth(truth, Method::Paper, Some(target), interp, None)?,
-        "hybrid" => super::plan::plan_from_truth(truth, Method::Hybrid, Some(target), interp, scene)?,
-        "hybrid-generic" => super::plan::plan_from_truth(truth, Method::Hybrid, Some(target), interp, None)?,
-        s => bail!("unknown strategy {s:?} ({})", STRATEGIES.join(", ")),
-    })
+    let (strategy, scene) = match strategy {
+        "hybrid-generic" => (SimStrategy::Hybrid, None),
+        s => (
+            SimStrategy::from_str(s, false)
+                .map_err(|_| anyhow::anyhow!("unknown strategy {s:?} ({})", STRATEGIES.join(", ")))?,
+            scene,
+        ),
+    };
+    super::simulate::plan_by_strategy(truth, strategy, Some(target), interp, seed, scene)
 }
 
 pub fn run(args: SweepArgs) -> Result<()> {
@@ -97,7 +95,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let (truth, eight_bit, source) = super::simulate::load_truth(args.input.as_deref(), &args.material)?;
     std::fs::create_dir_all(&args.report).with_context(|| format!("creating {}", args.report.display()))?;
     let reference = Reference::new(&truth, eight_bit, args.render_size)?;
-    let scene = crate::scene::resolve(&args.scene, &truth.layout)?;
+    let scene = crate::scene::resolve(&args.scene.scene, &truth.layout)?;
     let total_pairs = truth.n_pairs();
     let runs = strategies.len() * fractions.len() * interps.len();
     let bar = ProgressBar::new(runs as u64);

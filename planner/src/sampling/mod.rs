@@ -435,42 +435,31 @@ pub fn plan_for_scene(
             // The greedy target: the approximate ABRDF from the mean slices. (Tried and
             // dropped: adding the slices' per-pixel spread as a second channel, and one
             // channel per group of similar pixels; both placed worse on the weave.)
-            let display_values: Vec<f64>;
-            let reference = match scene {
-                None => greedy::Reference {
-                    n,
-                    ch: 1,
-                    values: &approx.hu.values,
-                    weights: None,
-                },
+            let generic = greedy::Reference {
+                n,
+                ch: 1,
+                values: &approx.hu.values,
+                weights: None,
+            };
+            let caps = block_caps(layout, budget, cfg.max_block_density);
+            let pairs = match scene {
+                None => greedy::greedy_fill_capped(&seed, budget, &generic, cfg.interpolation, caps.as_ref())?,
                 Some(s) => {
                     let display = display_scale(&approx.hu.values);
-                    display_values = approx.hu.values.iter().map(|&v| display(v)).collect();
-                    greedy::Reference {
+                    let shown: Vec<f64> = approx.hu.values.iter().map(|&v| display(v)).collect();
+                    let weighted = greedy::Reference {
                         n,
                         ch: 1,
-                        values: &display_values,
+                        values: &shown,
                         weights: Some(&s.weights),
-                    }
+                    };
+                    let served = greedy::greedy_fill_capped(&seed, budget, &weighted, cfg.interpolation, None)?;
+                    // Once the scene is served (every pair it uses sampled or exact), the
+                    // rest of the budget goes where a plan for any use would put it (a
+                    // no-op when the budget is spent).
+                    greedy::greedy_fill_capped(&served, budget, &generic, cfg.interpolation, caps.as_ref())?
                 }
             };
-            let caps = match scene {
-                None => block_caps(layout, budget, cfg.max_block_density),
-                Some(_) => None,
-            };
-            let mut pairs = greedy::greedy_fill_capped(&seed, budget, &reference, cfg.interpolation, caps.as_ref())?;
-            if pairs.len() < budget && scene.is_some() {
-                // The scene is served (every pair it uses is sampled or exact): the
-                // rest of the budget goes where a plan for any use would put it.
-                let generic = greedy::Reference {
-                    n,
-                    ch: 1,
-                    values: &approx.hu.values,
-                    weights: None,
-                };
-                let caps = block_caps(layout, budget, cfg.max_block_density);
-                pairs = greedy::greedy_fill_capped(&pairs, budget, &generic, cfg.interpolation, caps.as_ref())?;
-            }
             lap(&mut report, "greedy placement on the approximate ABRDF");
             pairs
         }
