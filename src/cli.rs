@@ -294,6 +294,10 @@ pub enum Strategy {
     /// The paper's method as published: slice candidates, τ1/τ2 filtering, border,
     /// Robinson–Ren refinement.
     Paper,
+    /// The hybrid's analysis, measured in rounds: each round is placed with what the
+    /// earlier rounds measured (trust in the slice model, then where the measurements'
+    /// cubic, linear and natural-neighbour interpolations disagree). See --measured.
+    Adaptive,
     /// A regular lattice on the HU image plus the 40 border samples.
     Uniform,
     /// Every pair (reconstruction returns the input exactly).
@@ -345,6 +349,17 @@ pub struct PlanArgs {
     /// (the rest of the BTF stays reconstructible); the rest goes where the scene looks.
     #[arg(long, default_value_t = 0.25)]
     pub scene_lattice_fraction: f64,
+    /// Adaptive with --slices: an archive (zip or folder, UBO naming) of the images measured
+    /// so far; the plan then continues with the next round. Without it the plan is round 0.
+    #[arg(long)]
+    pub measured: Option<PathBuf>,
+    /// Adaptive: rounds after the seed and the trusted share.
+    #[arg(long, default_value_t = 10)]
+    pub adaptive_rounds: usize,
+    /// Adaptive: write the directions of the round still to measure as CSV
+    /// (theta_i,phi_i,theta_v,phi_v, degrees).
+    #[arg(long)]
+    pub next_round: Option<PathBuf>,
     /// Interpolation the plan is placed for (hybrid) and judged with first (--verbose).
     #[arg(long, default_value = "cubic")]
     pub interpolation: String,
@@ -456,6 +471,8 @@ pub enum SimStrategy {
     Hybrid,
     /// The paper's method as published.
     Paper,
+    /// The hybrid's analysis measured in rounds (every round measured from the input).
+    Adaptive,
     /// A regular lattice plus the border.
     Uniform,
     /// A regular lattice over the pairs the scene uses, plus the border (knows the

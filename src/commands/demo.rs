@@ -37,6 +37,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
             super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, None)?
         }
         Strategy::Paper => super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?,
+        Strategy::Adaptive => {
+            super::plan::plan_from_truth(&truth, Method::Adaptive, args.samples, opts.interpolation, None)?
+        }
     };
     let t_plan = t.elapsed().as_secs_f64();
     let plan_path = args.workdir.join("plan.json");

@@ -6,7 +6,10 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use btfio::BtfArchive;
-use planner::{plan_for_scene, Interpolation, Layout, Method, PlannerConfig, SamplingPlan, SceneWeights, SliceSet};
+use planner::{
+    plan_adaptive, plan_for_scene, AdaptivePlan, Interpolation, Layout, Method, PlannerConfig, SamplingPlan,
+    SceneWeights, SliceSet,
+};
 
 use crate::cli::{PlanArgs, Strategy};
 use crate::evaluate::plan_quality;
@@ -36,7 +39,57 @@ pub fn plan_from_truth(
         interpolation,
         ..PlannerConfig::default()
     };
+    if method == Method::Adaptive {
+        if let Some(s) = scene {
+            bail!(
+                "the adaptive planner plans for every pair alike; it cannot plan for scene {:?}",
+                s.name
+            );
+        }
+        return Ok(adaptive_from_truth(&slices, truth, &cfg)?.plan);
+    }
     Ok(plan_for_scene(&slices, &truth.layout, &cfg, scene)?.0)
+}
+
+/// An adaptive plan with every round measured from a full BTF (simulated
+/// measurement: the mean luminance of each planned pair).
+pub fn adaptive_from_truth(slices: &SliceSet, truth: &FullBtf, cfg: &PlannerConfig) -> Result<AdaptivePlan> {
+    let n = truth.layout.len();
+    let mean = truth.mean_luminance();
+    let mut measure = |pairs: &[[usize; 2]]| Ok(pairs.iter().map(|p| Some(mean[p[0] * n + p[1]])).collect());
+    Ok(plan_adaptive(slices, &truth.layout, cfg, &mut measure)?)
+}
+
+/// An adaptive plan from the images a rig has measured so far (`measured`:
+/// a partial archive of the same layout; pairs not in it are unmeasured).
+/// Without an archive nothing is measured yet: the plan is the first round.
+pub fn adaptive_from_archive(
+    slices: &SliceSet,
+    layout: &Layout,
+    cfg: &PlannerConfig,
+    measured: Option<&BtfArchive>,
+) -> Result<AdaptivePlan> {
+    let mut failure: Option<anyhow::Error> = None;
+    let mut measure = |pairs: &[[usize; 2]]| {
+        Ok(pairs
+            .iter()
+            .map(|p| match measured {
+                Some(a) if failure.is_none() && a.has_pair(p[0], p[1]) => match a.read_image(p[0], p[1]) {
+                    Ok(img) => Some(btfio::slices::mean_luminance(&img.data)),
+                    Err(e) => {
+                        failure = Some(e.into());
+                        None
+                    }
+                },
+                _ => None,
+            })
+            .collect())
+    };
+    let plan = plan_adaptive(slices, layout, cfg, &mut measure)?;
+    if let Some(e) = failure {
+        return Err(e.context("reading the measured images"));
+    }
+    Ok(plan)
 }
 
 pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
@@ -52,6 +105,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
     Ok(PlannerConfig {
         method: match args.strategy {
             Strategy::Paper => Method::Paper,
+            Strategy::Adaptive => Method::Adaptive,
             _ => Method::Hybrid,
         },
         tau1_deg: args.tau1,
@@ -63,6 +117,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         border: 40,
         max_block_density: args.max_block_density,
         scene_lattice_fraction: args.scene_lattice_fraction,
+        adaptive_rounds: args.adaptive_rounds,
         ..PlannerConfig::default()
     })
 }
@@ -87,7 +142,38 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
             args.strategy
         );
     }
+    if args.measured.is_some() && args.strategy != Strategy::Adaptive {
+        bail!("--measured is for --strategy adaptive (the images measured in earlier rounds)");
+    }
+    let mut pending: Option<AdaptivePlan> = None;
     let (plan, report) = match args.strategy {
+        Strategy::Adaptive => {
+            let cfg = config(&args)?;
+            let a = match (&full, &args.slices) {
+                (Some(f), _) => {
+                    if args.measured.is_some() {
+                        bail!(
+                            "--measured goes with --slices; with --input every round is measured from the full archive"
+                        );
+                    }
+                    adaptive_from_truth(&cut_slices(f)?, f, &cfg)?
+                }
+                (None, Some(s)) => {
+                    let measured = match &args.measured {
+                        Some(m) => Some(BtfArchive::open(m, Some(layout.clone()))?),
+                        None => None,
+                    };
+                    adaptive_from_archive(&btfio::slices::read_slice_archive(s)?, &layout, &cfg, measured.as_ref())?
+                }
+                (None, None) => bail!(
+                    "the adaptive planner needs slices: give --input <full archive> or --slices <slice archive> \
+                     [--measured <images measured so far>]"
+                ),
+            };
+            let (plan, report) = (a.plan.clone(), a.report.clone());
+            pending = Some(a);
+            (plan, Some(report))
+        }
         Strategy::Uniform => (
             SamplingPlan::uniform(&layout, args.target_samples.unwrap_or(1500)),
             None,
@@ -125,6 +211,36 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         plan_s,
         args.output.display()
     );
+    if let Some(a) = &pending {
+        println!(
+            "  adaptive: {} rounds so far ({}), trust in the slice model {}",
+            a.rounds.len(),
+            a.rounds
+                .iter()
+                .map(|r| r.len().to_string())
+                .collect::<Vec<_>>()
+                .join(" + "),
+            a.trust.map_or("not measured yet".into(), |w| format!("{w:.3}"))
+        );
+        if !a.complete() {
+            println!(
+                "  incomplete: measure the {} pairs of round {} (plan parameters.next_round{}), then run again with --measured <archive of every image measured so far>",
+                a.next_round.len(),
+                a.rounds.len() - 1,
+                args.next_round
+                    .as_ref()
+                    .map_or(String::new(), |p| format!(", and {}", p.display()))
+            );
+        }
+        if let Some(path) = &args.next_round {
+            let mut csv = String::from("theta_i,phi_i,theta_v,phi_v\n");
+            for p in &a.next_round {
+                let (i, v) = (layout.directions[p[0]], layout.directions[p[1]]);
+                csv += &format!("{},{},{},{}\n", i.theta_deg, i.phi_deg, v.theta_deg, v.phi_deg);
+            }
+            std::fs::write(path, csv).with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
     let mut json = serde_json::json!({"pairs": plan.pairs.len(), "plan_s": plan_s, "load_s": load_s});
     if let Some(r) = &report {
         json["report"] = serde_json::to_value(r)?;

@@ -186,6 +186,7 @@ pub fn plan_by_strategy(
         SimStrategy::All => SamplingPlan::all_pairs(layout),
         SimStrategy::Hybrid => super::plan::plan_from_truth(truth, Method::Hybrid, samples, interpolation, scene)?,
         SimStrategy::Paper => super::plan::plan_from_truth(truth, Method::Paper, samples, interpolation, None)?,
+        SimStrategy::Adaptive => super::plan::plan_from_truth(truth, Method::Adaptive, samples, interpolation, None)?,
     })
 }
 

@@ -48,10 +48,11 @@ fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec
 }
 
 /// Strategies the sweep knows.
-const STRATEGIES: [&str; 6] = [
+const STRATEGIES: [&str; 7] = [
     "paper",
     "hybrid",
     "hybrid-generic",
+    "adaptive",
     "uniform",
     "uniform-scene",
     "random",

@@ -14,6 +14,7 @@
 //!   placed greedily where the approximate ABRDF is reconstructed worst,
 //!   with the interpolation that will be used.
 
+pub mod adaptive;
 pub mod approx;
 pub mod candidates;
 pub mod greedy;
@@ -43,6 +44,8 @@ pub use slices::SliceSet;
 pub enum Method {
     Paper,
     Hybrid,
+    /// Hybrid analysis, measured in rounds (see [`adaptive`]).
+    Adaptive,
 }
 
 impl FromStr for Method {
@@ -51,8 +54,9 @@ impl FromStr for Method {
         match s {
             "paper" => Ok(Method::Paper),
             "hybrid" => Ok(Method::Hybrid),
+            "adaptive" => Ok(Method::Adaptive),
             o => Err(PlanError::InvalidArgument(format!(
-                "unknown planning method {o:?}: choose paper or hybrid"
+                "unknown planning method {o:?}: choose paper, hybrid or adaptive"
             ))),
         }
     }
@@ -63,6 +67,7 @@ impl fmt::Display for Method {
         f.write_str(match self {
             Method::Paper => "paper",
             Method::Hybrid => "hybrid",
+            Method::Adaptive => "adaptive",
         })
     }
 }
@@ -100,6 +105,13 @@ pub struct PlannerConfig {
     /// reconstructible); the rest goes where the scene looks.
     #[serde(default = "default_scene_lattice_fraction")]
     pub scene_lattice_fraction: f64,
+    /// Adaptive: rounds after the first two (the seed and the trusted share).
+    #[serde(default = "default_adaptive_rounds")]
+    pub adaptive_rounds: usize,
+}
+
+fn default_adaptive_rounds() -> usize {
+    10
 }
 
 fn default_scene_lattice_fraction() -> f64 {
@@ -121,6 +133,7 @@ impl Default for PlannerConfig {
             min_fraction: 0.12,
             max_fraction: 0.30,
             scene_lattice_fraction: default_scene_lattice_fraction(),
+            adaptive_rounds: default_adaptive_rounds(),
         }
     }
 }
@@ -263,7 +276,7 @@ fn snap_union(au_pairs: &[(usize, usize)], approx: &ApproxAbrdf, n: usize, borde
 
 /// Capacities of the elevation-pair blocks of the HU image: at most
 /// `density` × the budget's uniform share of each block (its area share).
-fn block_caps(layout: &Layout, budget: usize, density: f64) -> Option<greedy::RegionCaps> {
+pub(crate) fn block_caps(layout: &Layout, budget: usize, density: f64) -> Option<greedy::RegionCaps> {
     let rings = layout.rings.as_ref()?;
     if !density.is_finite() || density <= 0.0 {
         return None;
@@ -298,6 +311,54 @@ pub fn lattice(n: usize, count: usize) -> Vec<[usize; 2]> {
     out
 }
 
+/// The hybrid budget: the target, or the paper's count clamped to
+/// [min_fraction, max_fraction] of all pairs.
+pub(crate) fn hybrid_budget(cfg: &PlannerConfig, paper_count: usize, n: usize, border: usize) -> usize {
+    let all = (n * n) as f64;
+    cfg.target_samples
+        .unwrap_or_else(|| {
+            let lo = (cfg.min_fraction * all).ceil() as usize;
+            let hi = ((cfg.max_fraction * all).floor() as usize).max(lo);
+            paper_count.clamp(lo, hi)
+        })
+        .clamp(border.max(3), n * n)
+}
+
+/// The hybrid seed: border, specular neighbourhoods of the narrow rings
+/// (where the scene looks), and a lattice up to the lattice share.
+pub(crate) fn hybrid_seed(
+    layout: &Layout,
+    cfg: &PlannerConfig,
+    budget: usize,
+    mandatory: &BTreeSet<[usize; 2]>,
+    narrow: &[usize],
+    scene: Option<&SceneWeights>,
+) -> Vec<[usize; 2]> {
+    let n = layout.len();
+    let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
+    let mut hood = specular::specular_neighbourhoods(layout, narrow);
+    if let Some(s) = scene {
+        hood.retain(|&p| s.uses(p));
+    }
+    if hood.len() + seed.len() <= budget / 2 {
+        seed.extend(hood);
+    } else {
+        // Too many to afford the neighbourhoods: the specular pairs alone.
+        let lines = specular::specular_lines(layout);
+        seed.extend(narrow.iter().flat_map(|&r| lines[r].iter().map(|&(l, v)| [l, v])));
+    }
+    let share = if scene.is_some() {
+        cfg.scene_lattice_fraction
+    } else {
+        cfg.lattice_fraction
+    };
+    let lattice_count = ((budget as f64 * share) as usize).saturating_sub(seed.len());
+    if lattice_count > 0 {
+        seed.extend(lattice(n, lattice_count));
+    }
+    seed.into_iter().take(budget.max(mandatory.len())).collect()
+}
+
 /// Plans from measured (or cut) slices, for any use of the BTF.
 pub fn plan_from_slices(
     slices: &SliceSet,
@@ -322,6 +383,13 @@ pub fn plan_for_scene(
     scene: Option<&SceneWeights>,
 ) -> Result<(SamplingPlan, PlanReport), PlanError> {
     let n = layout.len();
+    if cfg.method == Method::Adaptive {
+        return Err(PlanError::InvalidArgument(
+            "adaptive planning measures in rounds: call plan_adaptive with the measurements \
+             (btf plan --strategy adaptive)"
+                .into(),
+        ));
+    }
     if let Some(s) = scene {
         if cfg.method == Method::Paper {
             return Err(PlanError::InvalidArgument(format!(
@@ -399,38 +467,9 @@ pub fn plan_for_scene(
             lap(&mut report, "Robinson–Ren refinement");
             r.pairs
         }
-        Method::Hybrid => {
-            let all = (n * n) as f64;
-            let budget = cfg
-                .target_samples
-                .unwrap_or_else(|| {
-                    let lo = (cfg.min_fraction * all).ceil() as usize;
-                    let hi = ((cfg.max_fraction * all).floor() as usize).max(lo);
-                    union.len().clamp(lo, hi)
-                })
-                .clamp(border.len().max(3), n * n);
-            let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
-            let mut hood = specular::specular_neighbourhoods(layout, &narrow);
-            if let Some(s) = scene {
-                hood.retain(|&p| s.uses(p));
-            }
-            if hood.len() + seed.len() <= budget / 2 {
-                seed.extend(hood);
-            } else {
-                // Too many to afford the neighbourhoods: the specular pairs alone.
-                let lines = specular::specular_lines(layout);
-                seed.extend(narrow.iter().flat_map(|&r| lines[r].iter().map(|&(l, v)| [l, v])));
-            }
-            let share = if scene.is_some() {
-                cfg.scene_lattice_fraction
-            } else {
-                cfg.lattice_fraction
-            };
-            let lattice_count = ((budget as f64 * share) as usize).saturating_sub(seed.len());
-            if lattice_count > 0 {
-                seed.extend(lattice(n, lattice_count));
-            }
-            let seed: Vec<[usize; 2]> = seed.into_iter().take(budget.max(border.len())).collect();
+        Method::Hybrid | Method::Adaptive => {
+            let budget = hybrid_budget(cfg, union.len(), n, border.len());
+            let seed = hybrid_seed(layout, cfg, budget, &mandatory, &narrow, scene);
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
             // The greedy target: the approximate ABRDF from the mean slices. (Tried and
             // dropped: adding the slices' per-pixel spread as a second channel, and one
@@ -489,8 +528,8 @@ pub fn plan_for_scene(
             "scene_lattice_fraction": scene.map(|_| cfg.scene_lattice_fraction),
             "greedy_objective": match (cfg.method, scene) {
                 (Method::Paper, _) => "none (Robinson–Ren refinement)",
-                (Method::Hybrid, None) => "linear squared error",
-                (Method::Hybrid, Some(_)) => "display-scale squared error × scene use",
+                (Method::Hybrid | Method::Adaptive, None) => "linear squared error",
+                (Method::Hybrid | Method::Adaptive, Some(_)) => "display-scale squared error × scene use",
             },
             "paper_count": union.len(),
             "contrast_modulation": "clamp(sqrt(c_max / c), 1, 4)",

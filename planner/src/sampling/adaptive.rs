@@ -1,0 +1,396 @@
+//! Adaptive planning: the plan is measured in rounds, and each round is
+//! placed with what the rounds before it measured (a departure from the
+//! paper, measured in docs/results/2026-12-14-adaptive-planning.md).
+//!
+//! Why: a plan from slices alone places samples on the slices' product
+//! model of the ABRDF. On materials whose ABRDF the model misses (the
+//! shared weave: its anisotropic highlight runs off both slice lines, and
+//! the model correlates 0.18 with the true mean ABRDF) that placement is no
+//! better than a lattice. The hybrid plan measures a lattice anyway; if it
+//! is measured *first*, its values say how far the slice model can be
+//! trusted, and where the measured ABRDF itself needs samples.
+//!
+//! Rounds (the budget is the hybrid planner's):
+//! 0. the hybrid seed: border, specular neighbourhoods of narrow rings, and
+//!    a lattice up to `lattice_fraction` of the budget;
+//! 1. trust `w = max(0, ρ)²`, ρ the correlation between the slice model and
+//!    the measured mean luminance on round 0; a share `w` of the remaining
+//!    budget is placed by the hybrid greedy on the slice model (a material
+//!    the model explains, like the leather at ρ = 0.97, is planned almost
+//!    as the hybrid does);
+//! 2. … `adaptive_rounds` more rounds share the rest: each goes where the
+//!    cubic, linear and natural-neighbour interpolations of everything
+//!    measured so far disagree most (the variance of this committee is a
+//!    model-free estimate of interpolation error), at most one new pair per
+//!    3×3 index neighbourhood per round.
+//!
+//! Every choice depends only on the slices and measured values, so a rig
+//! that re-runs the planner with more of its measurements reproduces the
+//! earlier rounds exactly and gets the next one.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use super::approx::approximate;
+use super::greedy::{greedy_fill_capped, Reference};
+use super::{block_caps, hybrid_seed, plan_for_scene, Method, PlanReport, PlannerConfig, SliceSet};
+use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
+use crate::layout::Layout;
+use crate::plan::{border_samples, SamplingPlan};
+use crate::PlanError;
+
+/// What the measurements so far say about pairs: the mean luminance of
+/// each pair's image, or `None` where it is not measured yet.
+pub type Measure<'a> = dyn FnMut(&[[usize; 2]]) -> Result<Vec<Option<f64>>, PlanError> + 'a;
+
+/// An adaptive plan, complete or up to the round still to be measured.
+#[derive(Debug, Clone)]
+pub struct AdaptivePlan {
+    /// The plan: every pair measured so far plus the next round's (all of
+    /// the budget when complete).
+    pub plan: SamplingPlan,
+    pub report: PlanReport,
+    /// The pairs of each round, in order (the last one may be unmeasured).
+    pub rounds: Vec<Vec<[usize; 2]>>,
+    /// Pairs of the current round that are not measured yet (empty when complete).
+    pub next_round: Vec<[usize; 2]>,
+    /// Trust in the slice model (None until round 0 is measured).
+    pub trust: Option<f64>,
+}
+
+impl AdaptivePlan {
+    pub fn complete(&self) -> bool {
+        self.next_round.is_empty()
+    }
+}
+
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let m = a.len() as f64;
+    if a.len() < 3 {
+        return 0.0;
+    }
+    let (ma, mb) = (a.iter().sum::<f64>() / m, b.iter().sum::<f64>() / m);
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma) * (x - ma);
+        sbb += (y - mb) * (y - mb);
+    }
+    let r = sab / (saa * sbb).sqrt();
+    if r.is_finite() {
+        r
+    } else {
+        0.0 // a constant model or constant measurements explain nothing
+    }
+}
+
+/// Interpolates the measured values over the whole HU image.
+fn interpolate(n: usize, known: &BTreeMap<[usize; 2], f64>, interp: Interpolation) -> Result<Vec<f64>, PlanError> {
+    let tuples: Vec<(usize, usize)> = known.keys().map(|p| (p[0], p[1])).collect();
+    let op = InterpolationOperator::for_hu_grid(n, n, &tuples, interp, OutsideHull::Nearest)?
+        .with_clamp(ValueClamp::SampleRange);
+    let values: Vec<f64> = known.values().copied().collect();
+    let mut out = vec![0.0; n * n];
+    op.apply_f64(&values, 1, &mut out);
+    Ok(out)
+}
+
+/// The next round: up to `want` unmeasured pairs where three interpolations
+/// of the measurements (cubic, linear, natural neighbour) disagree most —
+/// the variance of the committee, a model-free estimate of where
+/// interpolation is unsure — one per 3×3 index neighbourhood (then, if that
+/// leaves the round short, in order).
+fn disagreement_round(n: usize, known: &BTreeMap<[usize; 2], f64>, want: usize) -> Result<Vec<[usize; 2]>, PlanError> {
+    let committee = [
+        interpolate(n, known, Interpolation::CUBIC)?,
+        interpolate(n, known, Interpolation::Linear)?,
+        interpolate(n, known, Interpolation::Natural)?,
+    ];
+    let score: Vec<f64> = (0..n * n)
+        .map(|t| {
+            let m = committee.iter().map(|c| c[t]).sum::<f64>() / 3.0;
+            committee.iter().map(|c| (c[t] - m) * (c[t] - m)).sum()
+        })
+        .collect();
+    let mut order: Vec<usize> = (0..n * n).filter(|&t| !known.contains_key(&[t / n, t % n])).collect();
+    order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
+    let mut chosen: BTreeSet<[usize; 2]> = BTreeSet::new();
+    let mut blocked: BTreeSet<[usize; 2]> = BTreeSet::new();
+    for &t in &order {
+        if chosen.len() == want {
+            break;
+        }
+        let p = [t / n, t % n];
+        if blocked.contains(&p) {
+            continue;
+        }
+        chosen.insert(p);
+        for dl in -1i64..=1 {
+            for dv in -1i64..=1 {
+                let (a, b) = (p[0] as i64 + dl, p[1] as i64 + dv);
+                if a >= 0 && b >= 0 && (a as usize) < n && (b as usize) < n {
+                    blocked.insert([a as usize, b as usize]);
+                }
+            }
+        }
+    }
+    for &t in &order {
+        if chosen.len() >= want {
+            break;
+        }
+        chosen.insert([t / n, t % n]);
+    }
+    Ok(chosen.into_iter().collect())
+}
+
+/// Plans adaptively (see the module documentation). `measure` is asked
+/// for each round in turn; planning stops at the first round with a pair
+/// not measured yet and returns the plan up to it.
+pub fn plan_adaptive(
+    slices: &SliceSet,
+    layout: &Layout,
+    cfg: &PlannerConfig,
+    measure: &mut Measure,
+) -> Result<AdaptivePlan, PlanError> {
+    if cfg.adaptive_rounds == 0 {
+        return Err(PlanError::InvalidArgument(
+            "adaptive planning needs at least one round after the first".into(),
+        ));
+    }
+    let n = layout.len();
+    // The hybrid analysis: budget, narrow rings and everything the plan records.
+    let hybrid_cfg = PlannerConfig {
+        method: Method::Hybrid,
+        ..cfg.clone()
+    };
+    let (hybrid, mut report) = plan_for_scene(slices, layout, &hybrid_cfg, None)?;
+    report.timings.retain(|(step, _)| !step.starts_with("greedy"));
+    let clock = std::time::Instant::now();
+    let budget = hybrid.pairs.len();
+    let approx = approximate(slices, layout)?;
+    let border = border_samples(n, n, cfg.border);
+    let mandatory: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+    let seed = hybrid_seed(layout, cfg, budget, &mandatory, &hybrid.specular_rings, None);
+
+    let mut known: BTreeMap<[usize; 2], f64> = BTreeMap::new();
+    let mut rounds: Vec<Vec<[usize; 2]>> = Vec::new();
+    let mut trust = None;
+    let mut next_round = Vec::new();
+    let mut round = seed.clone();
+    let mut index = 0usize;
+    let mut batch = 0usize;
+    while !round.is_empty() {
+        rounds.push(round.clone());
+        let values = measure(&round)?;
+        if values.len() != round.len() {
+            return Err(PlanError::InvalidArgument(format!(
+                "round {index}: {} values for {} pairs",
+                values.len(),
+                round.len()
+            )));
+        }
+        for (p, v) in round.iter().zip(&values) {
+            match v {
+                Some(x) if x.is_finite() => {
+                    known.insert(*p, *x);
+                }
+                Some(x) => {
+                    return Err(PlanError::InvalidArgument(format!(
+                        "round {index}: the measured mean luminance of pair (light {}, view {}) is {x}",
+                        p[0], p[1]
+                    )))
+                }
+                None => next_round.push(*p),
+            }
+        }
+        if !next_round.is_empty() || known.len() >= budget {
+            break;
+        }
+        round = if index == 0 {
+            let model: Vec<f64> = seed.iter().map(|p| approx.hu.values[p[0] * n + p[1]]).collect();
+            let measured: Vec<f64> = seed.iter().map(|p| known[p]).collect();
+            let w = correlation(&model, &measured).max(0.0).powi(2);
+            trust = Some(w);
+            let target = seed.len() + ((budget - seed.len()) as f64 * w) as usize;
+            let reference = Reference {
+                n,
+                ch: 1,
+                values: &approx.hu.values,
+                weights: None,
+            };
+            let caps = block_caps(layout, budget, cfg.max_block_density);
+            let trusted = greedy_fill_capped(&seed, target, &reference, cfg.interpolation, caps.as_ref())?;
+            let fresh: Vec<[usize; 2]> = trusted.into_iter().filter(|p| !known.contains_key(p)).collect();
+            batch = (budget - known.len() - fresh.len()).div_ceil(cfg.adaptive_rounds);
+            if fresh.is_empty() {
+                disagreement_round(n, &known, batch.min(budget - known.len()))?
+            } else {
+                fresh
+            }
+        } else {
+            disagreement_round(n, &known, batch.max(1).min(budget - known.len()))?
+        };
+        index += 1;
+    }
+    report
+        .timings
+        .push(("adaptive rounds".into(), clock.elapsed().as_secs_f64()));
+
+    let mut pairs: BTreeSet<[usize; 2]> = known.keys().copied().collect();
+    pairs.extend(next_round.iter().copied());
+    let pairs: Vec<[usize; 2]> = pairs.into_iter().collect();
+    report.pairs = pairs.len();
+    let mut plan = hybrid;
+    plan.mandatory = border.into_iter().filter(|b| pairs.binary_search(b).is_ok()).collect();
+    plan.pairs = pairs;
+    let p = &mut plan.parameters;
+    p["strategy"] = "adaptive".into();
+    p["greedy_objective"] = "round 1: linear squared error on the slice model × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements".into();
+    p["adaptive_rounds"] = cfg.adaptive_rounds.into();
+    p["trust"] = serde_json::json!(trust);
+    p["rounds"] = serde_json::json!(rounds);
+    p["complete"] = next_round.is_empty().into();
+    p["next_round"] = serde_json::json!(next_round);
+    plan.validate()?;
+    Ok(AdaptivePlan {
+        plan,
+        report,
+        rounds,
+        next_round,
+        trust,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn slices_of(f: impl Fn(usize, usize) -> f64) -> SliceSet {
+        let mut v = Vec::new();
+        for e in 0..4 {
+            for kind in 0..2 {
+                for k in 0..24 {
+                    v.push(f(e * 2 + kind, k));
+                }
+            }
+        }
+        SliceSet::from_values(&v).unwrap()
+    }
+
+    /// A glossy material whose true ABRDF is exactly what its slices model.
+    fn glossy() -> (SliceSet, Vec<f64>) {
+        let layout = Layout::ubo2003();
+        let s = slices_of(|_, k| {
+            let d = (k as f64 - 12.0).abs().min(k as f64);
+            0.05 + (-(d * d) / 3.0).exp()
+        });
+        let truth = approximate(&s, &layout).unwrap().hu.values;
+        (s, truth)
+    }
+
+    fn from(truth: &[f64], n: usize) -> impl FnMut(&[[usize; 2]]) -> Result<Vec<Option<f64>>, PlanError> + '_ {
+        move |pairs| Ok(pairs.iter().map(|p| Some(truth[p[0] * n + p[1]])).collect())
+    }
+
+    #[test]
+    fn a_material_the_slices_explain_is_trusted_and_the_budget_is_kept() {
+        let layout = Layout::ubo2003();
+        let (s, truth) = glossy();
+        let cfg = PlannerConfig {
+            target_samples: Some(900),
+            ..PlannerConfig::default()
+        };
+        let a = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, 81)).unwrap();
+        assert!(a.complete());
+        assert_eq!(a.plan.pairs.len(), 900);
+        let w = a.trust.unwrap();
+        assert!(w > 0.99, "{w}");
+        // Rounds partition the plan.
+        let total: usize = a.rounds.iter().map(Vec::len).sum();
+        assert_eq!(total, 900);
+        assert_eq!(a.plan.parameters["strategy"], "adaptive");
+        // Deterministic.
+        let b = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, 81)).unwrap();
+        assert_eq!(a.plan.to_json(), b.plan.to_json());
+    }
+
+    #[test]
+    fn a_material_the_slices_miss_gets_no_trust_and_rounds_of_its_own() {
+        let layout = Layout::ubo2003();
+        let (s, _) = glossy();
+        // The true ABRDF has nothing to do with the slices: a ridge along the
+        // lights of the 45° ring.
+        let n = 81;
+        let truth: Vec<f64> = (0..n * n)
+            .map(|t| {
+                if layout.directions[t / n].theta_deg == 45.0 {
+                    1.0
+                } else {
+                    0.1
+                }
+            })
+            .collect();
+        let cfg = PlannerConfig {
+            target_samples: Some(900),
+            adaptive_rounds: 5,
+            ..PlannerConfig::default()
+        };
+        let a = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, n)).unwrap();
+        assert!(a.trust.unwrap() < 0.1, "{:?}", a.trust);
+        assert_eq!(a.plan.pairs.len(), 900);
+        // Seed, then five disagreement rounds (the trusted share is empty).
+        assert_eq!(
+            a.rounds.len(),
+            6,
+            "{:?}",
+            a.rounds.iter().map(Vec::len).collect::<Vec<_>>()
+        );
+        // The later rounds go to the ridge's edges: the 45° light rows and their neighbours.
+        let near_ridge = |p: &[usize; 2]| {
+            let t = layout.directions[p[0]].theta_deg;
+            (30.0..=60.0).contains(&t)
+        };
+        let later: Vec<[usize; 2]> = a.rounds[1..].concat();
+        let share = later.iter().filter(|p| near_ridge(p)).count() as f64 / later.len() as f64;
+        // 30–60° lights are 50 of 81 rows; the ridge pulls more than that share.
+        assert!(share > 50.0 / 81.0, "{share}");
+    }
+
+    #[test]
+    fn planning_stops_at_the_first_unmeasured_round_and_resumes_identically() {
+        let layout = Layout::ubo2003();
+        let (s, truth) = glossy();
+        let cfg = PlannerConfig {
+            target_samples: Some(900),
+            ..PlannerConfig::default()
+        };
+        let full = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, 81)).unwrap();
+        // A rig that has measured only round 0 so far.
+        let first: BTreeSet<[usize; 2]> = full.rounds[0].iter().copied().collect();
+        let mut partial = |pairs: &[[usize; 2]]| {
+            Ok(pairs
+                .iter()
+                .map(|p| first.contains(p).then(|| truth[p[0] * 81 + p[1]]))
+                .collect())
+        };
+        let a = plan_adaptive(&s, &layout, &cfg, &mut partial).unwrap();
+        assert!(!a.complete());
+        assert_eq!(a.rounds.len(), 2);
+        assert_eq!(a.rounds[1], full.rounds[1]);
+        assert_eq!(a.next_round, full.rounds[1]);
+        assert_eq!(a.plan.parameters["complete"], false);
+        // Nothing measured: the plan is round 0, all of it to measure.
+        let mut none = |pairs: &[[usize; 2]]| Ok(vec![None; pairs.len()]);
+        let b = plan_adaptive(&s, &layout, &cfg, &mut none).unwrap();
+        assert_eq!(b.next_round, full.rounds[0]);
+        assert!(b.trust.is_none());
+    }
+
+    #[test]
+    fn non_finite_measurements_are_refused_with_the_pair() {
+        let layout = Layout::ubo2003();
+        let (s, _) = glossy();
+        let mut bad = |pairs: &[[usize; 2]]| Ok(pairs.iter().map(|_| Some(f64::NAN)).collect());
+        let e = plan_adaptive(&s, &layout, &PlannerConfig::default(), &mut bad).unwrap_err();
+        assert!(e.to_string().contains("pair (light 0, view"), "{e}");
+    }
+}
