@@ -206,41 +206,16 @@ fn info_describes_the_shared_archives() {
 
 #[test]
 fn plans_from_a_measured_slice_archive() {
-    use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
     let listed: serde_json::Value = serde_json::from_str(&ok(&["slice-directions", "--format", "json"])).unwrap();
     let listed = listed.as_array().unwrap();
     assert_eq!(listed.len(), 192);
-    // Measure the slices of the synthetic material: one image per distinct direction pair.
-    let layout = btfio::slices::slice_layout();
-    let s = btfio::synth::SyntheticBtf::new(
-        btfio::synth::SynthParams {
-            size: 6,
-            ..Default::default()
-        },
-        layout.clone(),
-    );
-    let write = |path: &Path, skip: Option<&str>| {
-        let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
-        let mut seen = std::collections::BTreeSet::new();
-        for d in listed {
-            let name = d["image_name"].as_str().unwrap().to_string();
-            if !seen.insert(name.clone()) || Some(name.as_str()) == skip {
-                continue;
-            }
-            let f = |k: &str| d[k].as_f64().unwrap();
-            let l = layout.find(f("theta_i"), f("phi_i")).unwrap();
-            let v = layout.find(f("theta_v"), f("phi_v")).unwrap();
-            z.start_file(format!("{name}.exr"), zip::write::SimpleFileOptions::default())
-                .unwrap();
-            z.write_all(&btfio::codec::encode_exr_half(&s.image(l, v)).unwrap().0)
-                .unwrap();
-        }
-        assert_eq!(seen.len(), 184, "axial and diagonal share their crossings");
-        z.finish().unwrap();
+    let params = btfio::synth::SynthParams {
+        size: 6,
+        ..Default::default()
     };
     let slices = dir.path().join("slices.zip");
-    write(&slices, None);
+    write_slice_archive(&slices, &params, None);
     let plan_path = dir.path().join("plan.json");
     let out = ok(&["plan", "--slices", p(&slices), "-o", p(&plan_path)]);
     assert!(out.contains("of 6561 pairs"), "{out}");
@@ -249,12 +224,143 @@ fn plans_from_a_measured_slice_archive() {
     assert!((0.12..=0.30).contains(&share), "{share}");
     // A missing slice image is named.
     let broken = dir.path().join("broken.zip");
-    write(&broken, Some("tl075 pl045 tv030 pv225"));
+    write_slice_archive(&broken, &params, Some("tl075 pl045 tv030 pv225"));
     let e = fails(&["plan", "--slices", p(&broken), "-o", p(&plan_path)]);
     assert!(
         e.contains("missing image") && e.contains("tl075 pl045 tv030 pv225"),
         "{e}"
     );
+}
+
+/// The slice archive of the synthetic material: one image per distinct
+/// slice direction pair (axial and diagonal share their crossings), but `skip`.
+fn write_slice_archive(path: &Path, params: &btfio::synth::SynthParams, skip: Option<&str>) {
+    use std::io::Write;
+    let listed: serde_json::Value = serde_json::from_str(&ok(&["slice-directions", "--format", "json"])).unwrap();
+    let layout = btfio::slices::slice_layout();
+    let s = btfio::synth::SyntheticBtf::new(params.clone(), layout.clone());
+    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+    let mut seen = std::collections::BTreeSet::new();
+    for d in listed.as_array().unwrap() {
+        let name = d["image_name"].as_str().unwrap().to_string();
+        if !seen.insert(name.clone()) || Some(name.as_str()) == skip {
+            continue;
+        }
+        let f = |k: &str| d[k].as_f64().unwrap();
+        let l = layout.find(f("theta_i"), f("phi_i")).unwrap();
+        let v = layout.find(f("theta_v"), f("phi_v")).unwrap();
+        z.start_file(format!("{name}.exr"), zip::write::SimpleFileOptions::default())
+            .unwrap();
+        z.write_all(&btfio::codec::encode_exr_half(&s.image(l, v)).unwrap().0)
+            .unwrap();
+    }
+    assert_eq!(seen.len(), 184, "axial and diagonal share their crossings");
+    z.finish().unwrap();
+}
+
+#[test]
+fn an_adaptive_plan_is_measured_round_by_round_from_the_cli() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let params = btfio::synth::SynthParams {
+        size: 4,
+        ..Default::default()
+    };
+    let slices = dir.path().join("slices.zip");
+    write_slice_archive(&slices, &params, None);
+    let layout = Layout::ubo2003();
+    let material = btfio::synth::SyntheticBtf::new(params, layout.clone());
+    let plan_path = dir.path().join("plan.json");
+    let next = dir.path().join("next.csv");
+    let measured = dir.path().join("measured.zip");
+    let mut have: std::collections::BTreeSet<[usize; 2]> = Default::default();
+    let mut rounds_seen = Vec::new();
+    for round in 0.. {
+        assert!(round < 10, "the plan never completes");
+        let mut args = vec![
+            "plan",
+            "--strategy",
+            "adaptive",
+            "--adaptive-rounds",
+            "2",
+            "--slices",
+            p(&slices),
+            "-o",
+            p(&plan_path),
+            "--next-round",
+            p(&next),
+        ];
+        if round > 0 {
+            args.extend(["--measured", p(&measured)]);
+        }
+        let out = ok(&args);
+        let plan = SamplingPlan::from_json(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+        let todo: Vec<[usize; 2]> = serde_json::from_value(plan.parameters["next_round"].clone()).unwrap();
+        let csv = std::fs::read_to_string(&next).unwrap();
+        assert_eq!(csv.lines().count(), todo.len() + 1, "{csv}");
+        // Earlier rounds come back unchanged.
+        let rounds: Vec<Vec<[usize; 2]>> = serde_json::from_value(plan.parameters["rounds"].clone()).unwrap();
+        assert_eq!(rounds[..rounds_seen.len()], rounds_seen[..], "round {round}");
+        rounds_seen = rounds.clone();
+        if todo.is_empty() {
+            assert_eq!(plan.parameters["complete"], true);
+            assert_eq!(rounds.len(), 4, "seed, trusted share, two rounds: {out}");
+            assert!(have.iter().all(|q| plan.pairs.binary_search(q).is_ok()));
+            assert_eq!(plan.pairs.len(), have.len());
+            let share = plan.pairs.len() as f64 / 6561.0;
+            assert!((0.12..=0.30).contains(&share), "{share}");
+            break;
+        }
+        assert!(out.contains("incomplete: measure the"), "{out}");
+        assert_eq!(plan.parameters["complete"], false);
+        // The rig measures the round and adds it to its archive.
+        have.extend(todo);
+        let mut z = zip::ZipWriter::new(std::fs::File::create(&measured).unwrap());
+        for q in &have {
+            z.start_file(
+                btfio::naming::pair_entry_name(&layout, q[0], q[1], "exr"),
+                zip::write::SimpleFileOptions::default(),
+            )
+            .unwrap();
+            z.write_all(&btfio::codec::encode_exr_half(&material.image(q[0], q[1])).unwrap().0)
+                .unwrap();
+        }
+        z.finish().unwrap();
+    }
+    // A measured image that does not decode is named, and nothing is written over the plan.
+    let first = rounds_seen[0][0];
+    let name = btfio::naming::pair_entry_name(&layout, first[0], first[1], "exr");
+    let mut z = zip::ZipWriter::new(std::fs::File::create(&measured).unwrap());
+    z.start_file(name.clone(), zip::write::SimpleFileOptions::default())
+        .unwrap();
+    z.write_all(b"not an exr").unwrap();
+    z.finish().unwrap();
+    let before = std::fs::read_to_string(&plan_path).unwrap();
+    let e = fails(&[
+        "plan",
+        "--strategy",
+        "adaptive",
+        "--slices",
+        p(&slices),
+        "--measured",
+        p(&measured),
+        "-o",
+        p(&plan_path),
+    ]);
+    let stem = name.rsplit('/').next().unwrap().trim_end_matches(".exr");
+    assert!(e.contains(stem), "{e}");
+    assert_eq!(std::fs::read_to_string(&plan_path).unwrap(), before);
+    // --measured belongs to the adaptive planner with slices.
+    let e = fails(&[
+        "plan",
+        "--slices",
+        p(&slices),
+        "--measured",
+        p(&measured),
+        "-o",
+        p(&plan_path),
+    ]);
+    assert!(e.contains("--measured is for --strategy adaptive"), "{e}");
 }
 
 #[test]

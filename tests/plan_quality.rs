@@ -66,3 +66,29 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
         "hybrid improves on the paper: {paper:?} vs {cub:?}"
     );
 }
+
+/// The adaptive plan (the hybrid seed measured first, then rounds) at the
+/// hybrid's count, both interpolations.
+fn adaptive_quality(name: &str) -> Vec<btf::evaluate::PlanQuality> {
+    let full = load(name);
+    let slices = cut_slices(&full).unwrap();
+    let a = btf::commands::plan::adaptive_from_truth(&slices, &full, &PlannerConfig::default()).unwrap();
+    assert!(a.complete());
+    [Interpolation::CUBIC, Interpolation::Linear]
+        .into_iter()
+        .map(|i| plan_quality(&full, &a.plan, i).unwrap())
+        .collect()
+}
+
+#[test]
+fn adaptive_plans_reach_half_the_ceiling_on_both_materials() {
+    // Measured (docs/results/2026-12-14-adaptive-planning.md): weave 55 % / 53 %,
+    // leather 79 % / 80 % (cubic / linear).
+    for name in ["weave-gold-32.ubo2003.zip", "leather-dark-32.ubo2003.zip"] {
+        for q in adaptive_quality(name) {
+            println!("{name}: {q:?}");
+            assert!(q.plan_gain_db > 0.0, "{name}: {q:?}");
+            assert!(q.share_of_ceiling >= 0.5, "{name}: {q:?}");
+        }
+    }
+}
