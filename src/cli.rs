@@ -82,8 +82,9 @@ pub struct SweepArgs {
     #[arg(long)]
     pub report: PathBuf,
     /// Strategies, comma-separated: paper (the published planner), hybrid (this project's
-    /// planner, for --scene), hybrid-generic (the same for no scene), uniform,
-    /// uniform-scene (a lattice over the pairs the scene uses), random.
+    /// planner, for --scene), hybrid-generic (the same for no scene), adaptive (measured in
+    /// rounds, for no scene), uniform, uniform-scene (a lattice over the pairs the scene
+    /// uses), random.
     #[arg(long, default_value = "paper,hybrid,hybrid-generic,uniform,uniform-scene,random")]
     pub strategies: String,
     #[command(flatten)]
