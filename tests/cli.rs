@@ -327,13 +327,25 @@ fn an_adaptive_plan_is_measured_round_by_round_from_the_cli() {
         }
         z.finish().unwrap();
     }
-    // A measured image that does not decode is named, and nothing is written over the plan.
-    let first = rounds_seen[0][0];
-    let name = btfio::naming::pair_entry_name(&layout, first[0], first[1], "exr");
+    // A measured image that does not decode is named, and nothing is written over the
+    // plan. The bad one is the last of round 0, so the archive opens (its first image
+    // is read at opening) and the planner meets the bad one while measuring.
+    let bad = *rounds_seen[0].iter().max().unwrap();
+    let name = btfio::naming::pair_entry_name(&layout, bad[0], bad[1], "exr");
     let mut z = zip::ZipWriter::new(std::fs::File::create(&measured).unwrap());
-    z.start_file(name.clone(), zip::write::SimpleFileOptions::default())
+    for q in &rounds_seen[0] {
+        z.start_file(
+            btfio::naming::pair_entry_name(&layout, q[0], q[1], "exr"),
+            zip::write::SimpleFileOptions::default(),
+        )
         .unwrap();
-    z.write_all(b"not an exr").unwrap();
+        if *q == bad {
+            z.write_all(b"not an exr").unwrap();
+        } else {
+            z.write_all(&btfio::codec::encode_exr_half(&material.image(q[0], q[1])).unwrap().0)
+                .unwrap();
+        }
+    }
     z.finish().unwrap();
     let before = std::fs::read_to_string(&plan_path).unwrap();
     let e = fails(&[

@@ -54,9 +54,14 @@ pub fn plan_from_truth(
 /// An adaptive plan with every round measured from a full BTF (simulated
 /// measurement: the mean luminance of each planned pair).
 pub fn adaptive_from_truth(slices: &SliceSet, truth: &FullBtf, cfg: &PlannerConfig) -> Result<AdaptivePlan> {
-    let n = truth.layout.len();
-    let mean = truth.mean_luminance();
-    let mut measure = |pairs: &[[usize; 2]]| Ok(pairs.iter().map(|p| Some(mean[p[0] * n + p[1]])).collect());
+    // The same function a rig's images go through (adaptive_from_archive), so a
+    // simulated plan and a rig's plan of the same images agree bit for bit.
+    let mut measure = |pairs: &[[usize; 2]]| {
+        Ok(pairs
+            .iter()
+            .map(|p| Some(btfio::slices::mean_luminance(truth.pair_slice(p[0], p[1]))))
+            .collect())
+    };
     Ok(plan_adaptive(slices, &truth.layout, cfg, &mut measure)?)
 }
 

@@ -32,7 +32,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use super::approx::approximate;
 use super::greedy::{greedy_fill_capped, Reference};
-use super::{block_caps, hybrid_seed, plan_for_scene, Method, PlanReport, PlannerConfig, SliceSet};
+use super::{block_caps, hybrid_budget, plan_steps, Method, PlanReport, PlannerConfig, SliceSet};
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
 use crate::plan::{border_samples, SamplingPlan};
@@ -157,19 +157,19 @@ pub fn plan_adaptive(
         ));
     }
     let n = layout.len();
-    // The hybrid analysis: budget, narrow rings and everything the plan records.
-    let hybrid_cfg = PlannerConfig {
-        method: Method::Hybrid,
+    // The hybrid analysis up to its seed (round 0): budget, narrow rings and
+    // everything the plan records.
+    let seed_cfg = PlannerConfig {
+        method: Method::Adaptive,
         ..cfg.clone()
     };
-    let (hybrid, mut report) = plan_for_scene(slices, layout, &hybrid_cfg, None)?;
-    report.timings.retain(|(step, _)| !step.starts_with("greedy"));
+    let (seed_plan, mut report) = plan_steps(slices, layout, &seed_cfg, None)?;
     let clock = std::time::Instant::now();
-    let budget = hybrid.pairs.len();
-    let approx = approximate(slices, layout)?;
     let border = border_samples(n, n, cfg.border);
-    let mandatory: BTreeSet<[usize; 2]> = border.iter().copied().collect();
-    let seed = hybrid_seed(layout, cfg, budget, &mandatory, &hybrid.specular_rings, None);
+    let paper_count = seed_plan.parameters["paper_count"].as_u64().unwrap_or(0) as usize;
+    let budget = hybrid_budget(cfg, paper_count, n, border.len());
+    let approx = approximate(slices, layout)?;
+    let seed = seed_plan.pairs.clone();
 
     let mut known: BTreeMap<[usize; 2], f64> = BTreeMap::new();
     let mut rounds: Vec<Vec<[usize; 2]>> = Vec::new();
@@ -202,14 +202,19 @@ pub fn plan_adaptive(
                 None => next_round.push(*p),
             }
         }
-        if !next_round.is_empty() || known.len() >= budget {
+        if !next_round.is_empty() {
+            break;
+        }
+        if index == 0 {
+            let model: Vec<f64> = seed.iter().map(|p| approx.hu.values[p[0] * n + p[1]]).collect();
+            let measured: Vec<f64> = seed.iter().map(|p| known[p]).collect();
+            trust = Some(correlation(&model, &measured).max(0.0).powi(2));
+        }
+        if known.len() >= budget {
             break;
         }
         round = if index == 0 {
-            let model: Vec<f64> = seed.iter().map(|p| approx.hu.values[p[0] * n + p[1]]).collect();
-            let measured: Vec<f64> = seed.iter().map(|p| known[p]).collect();
-            let w = correlation(&model, &measured).max(0.0).powi(2);
-            trust = Some(w);
+            let w = trust.unwrap_or(0.0);
             let target = seed.len() + ((budget - seed.len()) as f64 * w) as usize;
             let reference = Reference {
                 n,
@@ -239,7 +244,7 @@ pub fn plan_adaptive(
     pairs.extend(next_round.iter().copied());
     let pairs: Vec<[usize; 2]> = pairs.into_iter().collect();
     report.pairs = pairs.len();
-    let mut plan = hybrid;
+    let mut plan = seed_plan;
     plan.mandatory = border.into_iter().filter(|b| pairs.binary_search(b).is_ok()).collect();
     plan.pairs = pairs;
     let p = &mut plan.parameters;

@@ -382,7 +382,6 @@ pub fn plan_for_scene(
     cfg: &PlannerConfig,
     scene: Option<&SceneWeights>,
 ) -> Result<(SamplingPlan, PlanReport), PlanError> {
-    let n = layout.len();
     if cfg.method == Method::Adaptive {
         return Err(PlanError::InvalidArgument(
             "adaptive planning measures in rounds: call plan_adaptive with the measurements \
@@ -390,6 +389,18 @@ pub fn plan_for_scene(
                 .into(),
         ));
     }
+    plan_steps(slices, layout, cfg, scene)
+}
+
+/// The planner's steps for every method; for `Adaptive` they stop at the
+/// hybrid seed (round 0), and [`adaptive`] takes over from there.
+pub(crate) fn plan_steps(
+    slices: &SliceSet,
+    layout: &Layout,
+    cfg: &PlannerConfig,
+    scene: Option<&SceneWeights>,
+) -> Result<(SamplingPlan, PlanReport), PlanError> {
+    let n = layout.len();
     if let Some(s) = scene {
         if cfg.method == Method::Paper {
             return Err(PlanError::InvalidArgument(format!(
@@ -467,7 +478,13 @@ pub fn plan_for_scene(
             lap(&mut report, "Robinson–Ren refinement");
             r.pairs
         }
-        Method::Hybrid | Method::Adaptive => {
+        Method::Adaptive => {
+            let budget = hybrid_budget(cfg, union.len(), n, border.len());
+            let seed = hybrid_seed(layout, cfg, budget, &mandatory, &narrow, scene);
+            lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
+            seed
+        }
+        Method::Hybrid => {
             let budget = hybrid_budget(cfg, union.len(), n, border.len());
             let seed = hybrid_seed(layout, cfg, budget, &mandatory, &narrow, scene);
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
