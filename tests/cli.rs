@@ -258,6 +258,32 @@ fn write_slice_archive(path: &Path, params: &btfio::synth::SynthParams, skip: Op
     z.finish().unwrap();
 }
 
+/// A rig's archive of the images it measured (UBO naming, EXR); `bad` is
+/// written as bytes that do not decode.
+fn write_measured<'a>(
+    path: &Path,
+    material: &btfio::synth::SyntheticBtf,
+    pairs: impl Iterator<Item = &'a [usize; 2]>,
+    bad: Option<[usize; 2]>,
+) {
+    use std::io::Write;
+    let mut z = zip::ZipWriter::new(std::fs::File::create(path).unwrap());
+    for q in pairs {
+        z.start_file(
+            btfio::naming::pair_entry_name(&material.layout, q[0], q[1], "exr"),
+            zip::write::SimpleFileOptions::default(),
+        )
+        .unwrap();
+        if Some(*q) == bad {
+            z.write_all(b"not an exr").unwrap();
+        } else {
+            z.write_all(&btfio::codec::encode_exr_half(&material.image(q[0], q[1])).unwrap().0)
+                .unwrap();
+        }
+    }
+    z.finish().unwrap();
+}
+
 #[test]
 fn an_adaptive_plan_is_measured_round_by_round_from_the_cli() {
     use std::io::Write;
@@ -315,63 +341,30 @@ fn an_adaptive_plan_is_measured_round_by_round_from_the_cli() {
         assert_eq!(plan.parameters["complete"], false);
         // The rig measures the round and adds it to its archive.
         have.extend(todo);
-        let mut z = zip::ZipWriter::new(std::fs::File::create(&measured).unwrap());
-        for q in &have {
-            z.start_file(
-                btfio::naming::pair_entry_name(&layout, q[0], q[1], "exr"),
-                zip::write::SimpleFileOptions::default(),
-            )
-            .unwrap();
-            z.write_all(&btfio::codec::encode_exr_half(&material.image(q[0], q[1])).unwrap().0)
-                .unwrap();
-        }
-        z.finish().unwrap();
+        write_measured(&measured, &material, have.iter(), None);
     }
     // A measured image that does not decode is named, and nothing is written over the
     // plan. The bad one is the last of round 0, so the archive opens (its first image
     // is read at opening) and the planner meets the bad one while measuring.
     let bad = *rounds_seen[0].iter().max().unwrap();
     let name = btfio::naming::pair_entry_name(&layout, bad[0], bad[1], "exr");
-    let mut z = zip::ZipWriter::new(std::fs::File::create(&measured).unwrap());
-    for q in &rounds_seen[0] {
-        z.start_file(
-            btfio::naming::pair_entry_name(&layout, q[0], q[1], "exr"),
-            zip::write::SimpleFileOptions::default(),
-        )
-        .unwrap();
-        if *q == bad {
-            z.write_all(b"not an exr").unwrap();
-        } else {
-            z.write_all(&btfio::codec::encode_exr_half(&material.image(q[0], q[1])).unwrap().0)
-                .unwrap();
-        }
-    }
-    z.finish().unwrap();
+    write_measured(&measured, &material, rounds_seen[0].iter(), Some(bad));
     let before = std::fs::read_to_string(&plan_path).unwrap();
-    let e = fails(&[
+    let resume = [
         "plan",
-        "--strategy",
-        "adaptive",
         "--slices",
         p(&slices),
         "--measured",
         p(&measured),
         "-o",
         p(&plan_path),
-    ]);
+    ];
+    let e = fails(&[&resume[..], &["--strategy", "adaptive"]].concat());
     let stem = name.rsplit('/').next().unwrap().trim_end_matches(".exr");
     assert!(e.contains(stem), "{e}");
     assert_eq!(std::fs::read_to_string(&plan_path).unwrap(), before);
     // --measured belongs to the adaptive planner with slices.
-    let e = fails(&[
-        "plan",
-        "--slices",
-        p(&slices),
-        "--measured",
-        p(&measured),
-        "-o",
-        p(&plan_path),
-    ]);
+    let e = fails(&resume);
     assert!(e.contains("--measured is for --strategy adaptive"), "{e}");
 }
 
