@@ -286,7 +286,6 @@ fn write_measured<'a>(
 
 #[test]
 fn an_adaptive_plan_is_measured_round_by_round_from_the_cli() {
-    use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
     let params = btfio::synth::SynthParams {
         size: 4,
