@@ -184,7 +184,8 @@ pub struct SubmitArgs {
     /// Slice archive (path on the coordinator's machine) to plan from.
     #[arg(long)]
     pub slices: Option<String>,
-    /// Planner when the coordinator plans: hybrid, paper, uniform or all.
+    /// Planner when the coordinator plans: hybrid, paper, adaptive (every round measured by
+    /// the input's images, so the input must hold them), uniform or all.
     #[arg(long, default_value = "hybrid")]
     pub planner: String,
     /// Pairs the coordinator's plan should hold (about).

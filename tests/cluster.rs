@@ -276,6 +276,23 @@ async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
     let plan = SamplingPlan::from_json(std::str::from_utf8(&planned.get(keys::PLAN).await.unwrap()).unwrap()).unwrap();
     assert_eq!(plan.pairs.len() as u32, s.pairs_planned);
     assert_eq!(plan.parameters["strategy"], "hybrid", "{}", plan.parameters);
+    // The adaptive planner measures its rounds from the same input.
+    let req = pb::SubmitJobRequest {
+        input: "s3://btf-test/inputs/weave-gold-16.exr.zip".into(),
+        output: "s3://btf-test/jobs/adaptive".into(),
+        tile_size: 8,
+        planner: "adaptive".into(),
+        ..Default::default()
+    };
+    let s = btf::cluster::submit_and_wait(&mut client, req, &indicatif::ProgressBar::hidden())
+        .await
+        .unwrap();
+    assert_eq!((s.tiles_done, s.tiles_total), (4, 4));
+    let adaptive = StoreLocation::open("s3://btf-test/jobs/adaptive").unwrap();
+    let plan = SamplingPlan::from_json(std::str::from_utf8(&adaptive.get(keys::PLAN).await.unwrap()).unwrap()).unwrap();
+    assert_eq!(plan.parameters["strategy"], "adaptive", "{}", plan.parameters);
+    assert_eq!(plan.parameters["complete"], true);
+    assert_eq!(plan.pairs.len() as u32, s.pairs_planned);
     // A bad input URL fails the job with the URL in the message.
     let req = pb::SubmitJobRequest {
         input: "s3://btf-test/inputs/missing.zip".into(),

@@ -7,6 +7,7 @@
 //! * [`codec`]: JPEG/EXR ↔ linear RGB `f32`;
 //! * [`tile`]: pixel rectangles and pixel-major sample buffers;
 //! * [`slices`]: slice archives (the initial measurement) to slice values;
+//! * [`measured`]: an archive of the images measured so far, for adaptive planning;
 //! * [`synth`]: the built-in procedural material;
 //! * [`ubo2014`]: Bonn UBO2014 `.btf` files (DFMF: per-channel SVD), decoded lazily.
 
@@ -16,6 +17,7 @@
 pub mod archive;
 pub mod codec;
 pub mod error;
+pub mod measured;
 pub mod naming;
 pub mod slices;
 pub mod synth;

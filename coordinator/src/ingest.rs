@@ -81,7 +81,24 @@ pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
                 target_samples: spec.target_samples,
                 ..PlannerConfig::default()
             };
-            plan_from_slices(&slices, layout, &cfg)?.0
+            if cfg.method == Method::Adaptive {
+                // Every round is measured by the input's own images.
+                let a = btfio::measured::plan_adaptive_from_archive(&slices, layout, &cfg, Some(archive))?;
+                if let Some(p) = a.next_round.first() {
+                    anyhow::bail!(
+                        "the adaptive plan's round {} needs {} pairs that {} does not hold (first: light {}, view {}): \
+                         measure them and plan with `btf plan --strategy adaptive --measured`, then submit that plan",
+                        a.rounds.len() - 1,
+                        a.next_round.len(),
+                        spec.input,
+                        p[0],
+                        p[1]
+                    );
+                }
+                a.plan
+            } else {
+                plan_from_slices(&slices, layout, &cfg)?.0
+            }
         }
     })
 }
@@ -226,6 +243,56 @@ pub async fn ingest(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Writes the synthetic material's images of `pairs` as an EXR folder archive.
+    fn write_images(dir: &std::path::Path, layout: &planner::Layout, pairs: &[(usize, usize)]) {
+        let params = btfio::synth::SynthParams {
+            size: 4,
+            ..Default::default()
+        };
+        let material = btfio::synth::SyntheticBtf::new(params, layout.clone());
+        for &(l, v) in pairs {
+            let path = dir.join(btfio::naming::pair_entry_name(layout, l, v, "exr"));
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, btfio::codec::encode_exr_half(&material.image(l, v)).unwrap().0).unwrap();
+        }
+    }
+
+    #[test]
+    fn an_adaptive_job_on_an_input_without_its_rounds_names_the_round_and_a_pair() {
+        let dir = tempfile::tempdir().unwrap();
+        let slice_layout = btfio::slices::slice_layout();
+        let slice_pairs: Vec<(usize, usize)> = planner::sampling::slices::slice_directions()
+            .iter()
+            .map(|d| {
+                let l = slice_layout.find(d.theta_i, d.phi_i).unwrap();
+                (l, slice_layout.find(d.theta_v, d.phi_v).unwrap())
+            })
+            .collect();
+        let slices = dir.path().join("slices");
+        write_images(&slices, &slice_layout, &slice_pairs);
+        // A rig's archive holding two images: round 0 is not measured yet.
+        let input = dir.path().join("measured");
+        write_images(&input, &planner::Layout::ubo2003(), &[(0, 0), (0, 1)]);
+        let archive = BtfArchive::open(&input, None).unwrap();
+        let spec = JobSpec {
+            job_id: "t".into(),
+            input: input.display().to_string(),
+            plan_json: String::new(),
+            slices: slices.display().to_string(),
+            planner: "adaptive".into(),
+            target_samples: None,
+            output: "unused".into(),
+            tile_size: 8,
+            settings: crate::spec::settings_from_wire(None).unwrap(),
+            max_attempts: 3,
+        };
+        let e = make_plan(&spec, &archive).unwrap_err().to_string();
+        assert!(
+            e.contains("round 0") && e.contains(&spec.input) && e.contains("first: light"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn band_rows_fit_the_budget() {

@@ -111,7 +111,7 @@ impl JobSpec {
         let planner = check_setting(
             &req.planner,
             "hybrid",
-            &["hybrid", "paper", "uniform", "all"],
+            &["hybrid", "paper", "adaptive", "uniform", "all"],
             "planner",
         )?;
         if !req.plan_json.is_empty() {

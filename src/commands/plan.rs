@@ -65,38 +65,6 @@ pub fn adaptive_from_truth(slices: &SliceSet, truth: &FullBtf, cfg: &PlannerConf
     Ok(plan_adaptive(slices, &truth.layout, cfg, &mut measure)?)
 }
 
-/// An adaptive plan from the images a rig has measured so far (`measured`:
-/// a partial archive of the same layout; pairs not in it are unmeasured).
-/// Without an archive nothing is measured yet: the plan is the first round.
-pub fn adaptive_from_archive(
-    slices: &SliceSet,
-    layout: &Layout,
-    cfg: &PlannerConfig,
-    measured: Option<&BtfArchive>,
-) -> Result<AdaptivePlan> {
-    let mut failure: Option<anyhow::Error> = None;
-    let mut measure = |pairs: &[[usize; 2]]| {
-        Ok(pairs
-            .iter()
-            .map(|p| match measured {
-                Some(a) if failure.is_none() && a.has_pair(p[0], p[1]) => match a.read_image(p[0], p[1]) {
-                    Ok(img) => Some(btfio::slices::mean_luminance(&img.data)),
-                    Err(e) => {
-                        failure = Some(e.into());
-                        None
-                    }
-                },
-                _ => None,
-            })
-            .collect())
-    };
-    let plan = plan_adaptive(slices, layout, cfg, &mut measure)?;
-    if let Some(e) = failure {
-        return Err(e.context("reading the measured images"));
-    }
-    Ok(plan)
-}
-
 pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
     anyhow::ensure!(
         args.tau1.is_finite() && args.tau1 >= 0.0,
@@ -168,7 +136,13 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                         Some(m) => Some(BtfArchive::open(m, Some(layout.clone()))?),
                         None => None,
                     };
-                    adaptive_from_archive(&btfio::slices::read_slice_archive(s)?, &layout, &cfg, measured.as_ref())?
+                    btfio::measured::plan_adaptive_from_archive(
+                        &btfio::slices::read_slice_archive(s)?,
+                        &layout,
+                        &cfg,
+                        measured.as_ref(),
+                    )
+                    .context("reading the measured images")?
                 }
                 (None, None) => bail!(
                     "the adaptive planner needs slices: give --input <full archive> or --slices <slice archive> \
