@@ -31,7 +31,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use super::approx::approximate;
-use super::greedy::{greedy_fill_capped, Reference};
+use super::greedy::{block_neighbourhood, greedy_fill_capped, Reference};
 use super::{block_caps, hybrid_budget, plan_steps, Method, PlanReport, PlannerConfig, SliceSet};
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
@@ -124,14 +124,7 @@ fn disagreement_round(n: usize, known: &BTreeMap<[usize; 2], f64>, want: usize) 
             continue;
         }
         chosen.insert(p);
-        for dl in -1i64..=1 {
-            for dv in -1i64..=1 {
-                let (a, b) = (p[0] as i64 + dl, p[1] as i64 + dv);
-                if a >= 0 && b >= 0 && (a as usize) < n && (b as usize) < n {
-                    blocked.insert([a as usize, b as usize]);
-                }
-            }
-        }
+        block_neighbourhood(&mut blocked, p, n);
     }
     for &t in &order {
         if chosen.len() >= want {

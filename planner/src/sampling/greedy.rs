@@ -60,6 +60,16 @@ pub struct RegionCaps {
     pub cap: Vec<usize>,
 }
 
+/// Marks the 3×3 index neighbourhood of `p` on the n × n HU image: one new
+/// sample per neighbourhood per batch keeps a batch from clustering.
+pub(crate) fn block_neighbourhood(blocked: &mut BTreeSet<[usize; 2]>, p: [usize; 2], n: usize) {
+    for a in p[0].saturating_sub(1)..=(p[0] + 1).min(n - 1) {
+        for b in p[1].saturating_sub(1)..=(p[1] + 1).min(n - 1) {
+            blocked.insert([a, b]);
+        }
+    }
+}
+
 /// Grows `seed` to `count` pairs by greedy error-driven placement.
 pub fn greedy_fill(
     seed: &[[usize; 2]],
@@ -119,14 +129,7 @@ pub fn greedy_fill_capped(
             }
             set.insert(p);
             added += 1;
-            for dl in -1i64..=1 {
-                for dv in -1i64..=1 {
-                    let (a, b) = (p[0] as i64 + dl, p[1] as i64 + dv);
-                    if a >= 0 && b >= 0 && (a as usize) < n && (b as usize) < n {
-                        blocked.insert([a as usize, b as usize]);
-                    }
-                }
-            }
+            block_neighbourhood(&mut blocked, p, n);
             if added == want {
                 break;
             }

@@ -478,12 +478,15 @@ pub(crate) fn plan_steps(
             lap(&mut report, "Robinson–Ren refinement");
             r.pairs
         }
-        Method::Adaptive => {
-            let budget = hybrid_budget(cfg, union.len(), n, border.len());
-            let seed = hybrid_seed(layout, cfg, budget, &mandatory, &narrow, scene);
-            lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
-            seed
-        }
+        // The adaptive planner measures the seed first and goes on from there.
+        Method::Adaptive => hybrid_seed(
+            layout,
+            cfg,
+            hybrid_budget(cfg, union.len(), n, border.len()),
+            &mandatory,
+            &narrow,
+            scene,
+        ),
         Method::Hybrid => {
             let budget = hybrid_budget(cfg, union.len(), n, border.len());
             let seed = hybrid_seed(layout, cfg, budget, &mandatory, &narrow, scene);
