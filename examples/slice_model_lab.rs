@@ -14,22 +14,21 @@
 //! `scores`: placement in 10 measured rounds from the hybrid seed (border,
 //! specular neighbourhoods, lattice to half the budget), each round where a
 //! score of the measured mean luminance is largest, with at most one pair
-//! per 3×3 index neighbourhood: (cubic − linear)², and the variance of
-//! cubic, linear and natural neighbour (what `--strategy adaptive` uses).
+//! per 3×3 index neighbourhood: the disagreement of cubic and linear, and
+//! of cubic, linear and natural neighbour (what `--strategy adaptive` uses).
 
-use std::collections::BTreeSet;
+use std::collections::BTreeMap;
 
 use anyhow::{bail, Context, Result};
 use btf::commands::plan::cut_slices;
 use btf::evaluate::{ceiling_plan, plan_error};
 use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use btf::reconstruct::ReconstructOptions;
+use planner::sampling::adaptive::{correlation, disagreement_round, COMMITTEE};
 use planner::sampling::approx::approximate;
 use planner::sampling::greedy::{greedy_fill, Reference};
 use planner::sampling::lattice;
-use planner::{
-    plan_from_slices, Interpolation, InterpolationOperator, OutsideHull, PlannerConfig, SamplingPlan, ValueClamp,
-};
+use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan};
 
 struct HV {
     p: spade::Point2<f64>,
@@ -188,61 +187,24 @@ fn correct_per_block(layout: &planner::Layout, approx: &[f64], truth: &[f64], me
     out
 }
 
-fn interpolate(n: usize, pairs: &[[usize; 2]], values: &[f64], interp: Interpolation) -> Vec<f64> {
-    let tuples: Vec<(usize, usize)> = pairs.iter().map(|p| (p[0], p[1])).collect();
-    let op = InterpolationOperator::for_hu_grid(n, n, &tuples, interp, OutsideHull::Nearest)
-        .expect("the seed holds the border")
-        .with_clamp(ValueClamp::SampleRange);
-    let s: Vec<f64> = pairs.iter().map(|p| values[p[0] * n + p[1]]).collect();
-    let mut out = vec![0.0; n * n];
-    op.apply_f64(&s, 1, &mut out);
-    out
-}
-
-/// Rounds of measurement from `seed` to `count` pairs; `committee`: the
-/// variance of cubic, linear and natural neighbour, else (cubic − linear)².
-fn sequential(n: usize, seed: &[[usize; 2]], count: usize, truth: &[f64], committee: bool) -> Vec<[usize; 2]> {
-    let mut set: BTreeSet<[usize; 2]> = seed.iter().copied().collect();
-    let batch = (count.saturating_sub(set.len()) / 10).max(1);
-    while set.len() < count {
-        let pairs: Vec<[usize; 2]> = set.iter().copied().collect();
-        let mut members = vec![
-            interpolate(n, &pairs, truth, Interpolation::CUBIC),
-            interpolate(n, &pairs, truth, Interpolation::Linear),
-        ];
-        if committee {
-            members.push(interpolate(n, &pairs, truth, Interpolation::Natural));
-        }
-        let k = members.len() as f64;
-        let score: Vec<f64> = (0..n * n)
-            .map(|t| {
-                let m = members.iter().map(|c| c[t]).sum::<f64>() / k;
-                members.iter().map(|c| (c[t] - m).powi(2)).sum()
-            })
-            .collect();
-        let mut order: Vec<usize> = (0..n * n).filter(|&t| !set.contains(&[t / n, t % n])).collect();
-        order.sort_by(|&a, &b| score[b].total_cmp(&score[a]).then(a.cmp(&b)));
-        let mut blocked: BTreeSet<[usize; 2]> = BTreeSet::new();
-        let want = batch.min(count - set.len());
-        let mut added = 0;
-        for &t in &order {
-            let p = [t / n, t % n];
-            if blocked.contains(&p) {
-                continue;
-            }
-            set.insert(p);
-            added += 1;
-            for a in p[0].saturating_sub(1)..=(p[0] + 1).min(n - 1) {
-                for b in p[1].saturating_sub(1)..=(p[1] + 1).min(n - 1) {
-                    blocked.insert([a, b]);
-                }
-            }
-            if added == want {
-                break;
-            }
+/// Rounds of measurement from `seed` to `count` pairs, each placed by the
+/// planner's disagreement round with `committee` (mean luminance measured
+/// from the truth).
+fn sequential(
+    n: usize,
+    seed: &[[usize; 2]],
+    count: usize,
+    truth: &[f64],
+    committee: &[Interpolation],
+) -> Result<Vec<[usize; 2]>> {
+    let mut known: BTreeMap<[usize; 2], f64> = seed.iter().map(|p| (*p, truth[p[0] * n + p[1]])).collect();
+    let batch = (count.saturating_sub(known.len()) / 10).max(1);
+    while known.len() < count {
+        for p in disagreement_round(n, &known, batch.min(count - known.len()), committee)? {
+            known.insert(p, truth[p[0] * n + p[1]]);
         }
     }
-    set.into_iter().collect()
+    Ok(known.into_keys().collect())
 }
 
 /// Floor and ceiling RMSE at `count` pairs for one interpolation.
@@ -339,7 +301,7 @@ fn main() -> Result<()> {
                     values,
                     weights: None,
                 };
-                let mut line = format!("| {name} | {:.2} |", corr(values, &mean));
+                let mut line = format!("| {name} | {:.2} |", correlation(values, &mean));
                 for (j, interp) in judges.iter().zip([Interpolation::CUBIC, Interpolation::Linear]) {
                     let pairs = greedy_fill(&seed, count, &reference, interp)?;
                     line += &format!(" {:.0} % |", j.share(&hybrid, pairs)?);
@@ -369,8 +331,8 @@ fn main() -> Result<()> {
                     Judge::new(&truth, count, Interpolation::Linear)?,
                 ];
                 let mut cells = Vec::new();
-                for committee in [false, true] {
-                    let pairs = sequential(n, &seed, count, &mean, committee);
+                for committee in [&COMMITTEE[..2], &COMMITTEE[..]] {
+                    let pairs = sequential(n, &seed, count, &mean, committee)?;
                     cells.push(format!(
                         "{:.0} / {:.0} %",
                         judges[0].share(&hybrid, pairs.clone())?,
@@ -386,16 +348,4 @@ fn main() -> Result<()> {
         other => bail!("unknown mode {other:?}; {usage}"),
     }
     Ok(())
-}
-
-fn corr(a: &[f64], b: &[f64]) -> f64 {
-    let m = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / m, b.iter().sum::<f64>() / m);
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for (x, y) in a.iter().zip(b) {
-        sab += (x - ma) * (y - mb);
-        saa += (x - ma) * (x - ma);
-        sbb += (y - mb) * (y - mb);
-    }
-    sab / (saa * sbb).sqrt()
 }

@@ -54,7 +54,7 @@ pub fn plan_from_truth(
 /// An adaptive plan with every round measured from a full BTF (simulated
 /// measurement: the mean luminance of each planned pair).
 pub fn adaptive_from_truth(slices: &SliceSet, truth: &FullBtf, cfg: &PlannerConfig) -> Result<AdaptivePlan> {
-    // The same function a rig's images go through (adaptive_from_archive), so a
+    // The same function a rig's images go through (btfio::measured), so a
     // simulated plan and a rig's plan of the same images agree bit for bit.
     let mut measure = |pairs: &[[usize; 2]]| {
         Ok(pairs

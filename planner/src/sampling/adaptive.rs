@@ -63,7 +63,8 @@ impl AdaptivePlan {
     }
 }
 
-fn correlation(a: &[f64], b: &[f64]) -> f64 {
+/// Pearson correlation; 0 for fewer than three values or no variation.
+pub fn correlation(a: &[f64], b: &[f64]) -> f64 {
     let m = a.len() as f64;
     if a.len() < 3 {
         return 0.0;
@@ -94,21 +95,29 @@ fn interpolate(n: usize, known: &BTreeMap<[usize; 2], f64>, interp: Interpolatio
     Ok(out)
 }
 
-/// The next round: up to `want` unmeasured pairs where three interpolations
-/// of the measurements (cubic, linear, natural neighbour) disagree most —
-/// the variance of the committee, a model-free estimate of where
-/// interpolation is unsure — one per 3×3 index neighbourhood (then, if that
-/// leaves the round short, in order).
-fn disagreement_round(n: usize, known: &BTreeMap<[usize; 2], f64>, want: usize) -> Result<Vec<[usize; 2]>, PlanError> {
-    let committee = [
-        interpolate(n, known, Interpolation::CUBIC)?,
-        interpolate(n, known, Interpolation::Linear)?,
-        interpolate(n, known, Interpolation::Natural)?,
-    ];
+/// The interpolations whose disagreement places the later rounds.
+pub const COMMITTEE: [Interpolation; 3] = [Interpolation::CUBIC, Interpolation::Linear, Interpolation::Natural];
+
+/// The next round: up to `want` unmeasured pairs where the `committee`'s
+/// interpolations of the measurements disagree most — their variance, a
+/// model-free estimate of where interpolation is unsure (the planner uses
+/// [`COMMITTEE`]) — one per 3×3 index neighbourhood (then, if that leaves
+/// the round short, in order).
+pub fn disagreement_round(
+    n: usize,
+    known: &BTreeMap<[usize; 2], f64>,
+    want: usize,
+    committee: &[Interpolation],
+) -> Result<Vec<[usize; 2]>, PlanError> {
+    let members = committee
+        .iter()
+        .map(|&i| interpolate(n, known, i))
+        .collect::<Result<Vec<_>, _>>()?;
+    let k = members.len().max(1) as f64;
     let score: Vec<f64> = (0..n * n)
         .map(|t| {
-            let m = committee.iter().map(|c| c[t]).sum::<f64>() / 3.0;
-            committee.iter().map(|c| (c[t] - m) * (c[t] - m)).sum()
+            let m = members.iter().map(|c| c[t]).sum::<f64>() / k;
+            members.iter().map(|c| (c[t] - m) * (c[t] - m)).sum()
         })
         .collect();
     let mut order: Vec<usize> = (0..n * n).filter(|&t| !known.contains_key(&[t / n, t % n])).collect();
@@ -220,12 +229,12 @@ pub fn plan_adaptive(
             let fresh: Vec<[usize; 2]> = trusted.into_iter().filter(|p| !known.contains_key(p)).collect();
             batch = (budget - known.len() - fresh.len()).div_ceil(cfg.adaptive_rounds);
             if fresh.is_empty() {
-                disagreement_round(n, &known, batch.min(budget - known.len()))?
+                disagreement_round(n, &known, batch.min(budget - known.len()), &COMMITTEE)?
             } else {
                 fresh
             }
         } else {
-            disagreement_round(n, &known, batch.max(1).min(budget - known.len()))?
+            disagreement_round(n, &known, batch.max(1).min(budget - known.len()), &COMMITTEE)?
         };
         index += 1;
     }
