@@ -5,7 +5,9 @@
 # probe). The binaries are dynamically linked against glibc; the script
 # copies exactly the shared libraries `ldd` lists (and the loader) into each
 # image's root filesystem, at the same paths.
-set -euo pipefail
+set -Eeuo pipefail
+# A failing command names itself (no silent exit under set -e; issue 20).
+trap 'rc=$?; echo "build-images.sh: line $LINENO: \"$BASH_COMMAND\" failed with status $rc" >&2' ERR
 cd "$(dirname "$0")/.."
 export CARGO_TERM_COLOR=never
 

@@ -5,7 +5,10 @@
 # container in the middle of a second job and check that the job still
 # completes with the same result. Everything is brought down on exit, also
 # on failure (the last compose logs go to target/compose/logs.txt).
-set -euo pipefail
+set -Eeuo pipefail
+# Any failing command names itself: a silent exit under `set -e` (issue 20)
+# cannot happen again. -E carries the trap into functions and subshells.
+trap 'rc=$?; echo "compose-test.sh: line $LINENO: \"$BASH_COMMAND\" failed with status $rc" >&2' ERR
 cd "$(dirname "$0")/.."
 root=$PWD
 data=$(realpath "${BTF_SHARED_DATA:-../shared/data}")
@@ -59,17 +62,27 @@ check_job compose-1 8
 
 echo "== job 2: one worker container killed mid-job"
 run_job compose-2 4 zip --no-wait
+# No pipelines here: with pipefail a reader that stops early (head -1) can
+# make its writer die of SIGPIPE, which bash reports with no message.
+job_status() { "$btf" status --coordinator "$coord" --token-file "$token" --job compose-2 --json; }
+json_field() { # json key... → the value at that path
+    python3 -c 'import functools, json, sys; print(functools.reduce(lambda v, k: v[k], sys.argv[2:], json.loads(sys.argv[1])))' "$@"
+}
+done_tiles=0
 for i in $(seq 1 600); do
-    done_tiles=$("$btf" status --coordinator "$coord" --token-file "$token" --job compose-2 --json | python3 -c 'import json,sys; print(json.load(sys.stdin)["tiles"]["done"])')
+    status=$(job_status)
+    done_tiles=$(json_field "$status" tiles done)
     [ "$done_tiles" -ge 2 ] && break
     sleep 0.1
 done
-victim=$(dc ps -q worker | head -1)
+workers=$(dc ps -q worker)
+victim=${workers%%$'\n'*}
+[ -n "$victim" ] || { echo "no worker container to kill: docker-compose ps -q worker printed nothing"; exit 1; }
 docker kill "$victim" >/dev/null
 echo "killed worker container ${victim:0:12} after $done_tiles tiles"
 for i in $(seq 1 300); do
-    status=$("$btf" status --coordinator "$coord" --token-file "$token" --job compose-2 --json)
-    state=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["state"])' "$status")
+    status=$(job_status)
+    state=$(json_field "$status" state)
     case $state in
         succeeded) break ;;
         failed|cancelled) echo "job 2 $state: $status"; exit 1 ;;

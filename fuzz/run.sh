@@ -8,7 +8,9 @@
 # libFuzzer still finds panics, overflows (debug assertions on) and
 # allocations). Prints one line per target with its executions; any crash
 # fails the run and leaves its input in fuzz/artifacts/<target>/.
-set -euo pipefail
+set -Eeuo pipefail
+# A failing command names itself (no silent exit under set -e; issue 20).
+trap 'rc=$?; echo "fuzz/run.sh: line $LINENO: \"$BASH_COMMAND\" failed with status $rc" >&2' ERR
 cd "$(dirname "$0")"
 secs=${FUZZ_SECONDS:-45}
 data=${BTF_SHARED_DATA:-../../shared/data}

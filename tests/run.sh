@@ -2,7 +2,9 @@
 # The whole test suite: unit tests, integration tests (tests/*.rs) and the
 # independent numeric references (scipy, scikit-image), which need a
 # Python venv: it is created in .venv on first use.
-set -euo pipefail
+set -Eeuo pipefail
+# A failing command names itself (no silent exit under set -e; issue 20).
+trap 'rc=$?; echo "tests/run.sh: line $LINENO: \"$BASH_COMMAND\" failed with status $rc" >&2' ERR
 cd "$(dirname "$0")/.."
 
 if ! .venv/bin/python -c "import numpy, scipy, skimage" 2>/dev/null; then
