@@ -281,10 +281,49 @@ pub struct MaterialArgs {
     /// Seed of the procedural relief and colours.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Built-in material: default (glossy metal on the relief tops, rough dielectric
+    /// between), sharp (lacquer-like clear coat, GGX α 0.03), broad (α 0.35 / 0.7),
+    /// anisotropic (brushed: α 0.05 along x, 0.30 across), diffuse (matte, deep relief).
+    #[arg(long, value_enum, default_value_t = SynthPreset::Default)]
+    pub material: SynthPreset,
+    /// GGX roughness of the glossy part (or of the coat, for `sharp`), overriding the preset's.
+    #[arg(long)]
+    pub roughness: Option<f64>,
+    /// Relief height (peak to peak, in periods), overriding the preset's; deeper = more shadowing.
+    #[arg(long)]
+    pub relief: Option<f64>,
+    /// Roughness across x / along x of the glossy highlight (1 = isotropic), overriding the preset's.
+    #[arg(long)]
+    pub anisotropy: Option<f64>,
     /// Direction layout as elevation rings "θ:count,…" (e.g. "0:1,20:8,45:16,70:20");
     /// default: UBO2003 (81 directions). Non-UBO2003 archives carry a layout.json.
     #[arg(long)]
     pub rings: Option<String>,
+}
+
+impl Default for MaterialArgs {
+    /// The defaults of the command line: the default material, 32 px, seed 1, UBO2003.
+    fn default() -> Self {
+        Self {
+            size: 32,
+            seed: 1,
+            rings: None,
+            material: SynthPreset::Default,
+            roughness: None,
+            relief: None,
+            anisotropy: None,
+        }
+    }
+}
+
+/// The built-in synthetic materials (`btfio::synth::SynthMaterial`).
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SynthPreset {
+    Default,
+    Sharp,
+    Broad,
+    Anisotropic,
+    Diffuse,
 }
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]

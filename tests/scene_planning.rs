@@ -73,8 +73,7 @@ fn the_paper_method_refuses_a_scene() {
     let truth = FullBtf::from_synth(
         &btf::commands::synth::material(&btf::cli::MaterialArgs {
             size: 8,
-            seed: 1,
-            rings: None,
+            ..Default::default()
         })
         .unwrap(),
     )

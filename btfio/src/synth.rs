@@ -20,12 +20,22 @@ pub struct SynthParams {
     /// Image width and height in pixels (one period of the pattern).
     pub size: usize,
     pub seed: u64,
-    /// GGX roughness of the glossy material.
+    /// GGX roughness of the glossy material (along the surface's x axis
+    /// when anisotropic).
     pub glossy_roughness: f64,
+    /// Roughness across / along x of the glossy material's highlight: 1 is
+    /// isotropic; above 1 the highlight is stretched (brushed metal).
+    pub anisotropy: f64,
     /// GGX roughness of the rough material.
     pub rough_roughness: f64,
     /// Peak-to-peak height of the relief, in units of the period.
     pub relief: f64,
+    /// Share of the surface covered by the glossy material (0: none, 1: all;
+    /// 0.5 puts it on the upper half of the relief).
+    pub glossy_coverage: f64,
+    /// A clear dielectric coat (F0 = 0.04) of this GGX roughness over the
+    /// whole surface (lacquer, glaze); None: no coat.
+    pub coat_roughness: Option<f64>,
 }
 
 impl Default for SynthParams {
@@ -34,8 +44,79 @@ impl Default for SynthParams {
             size: 32,
             seed: 1,
             glossy_roughness: 0.12,
+            anisotropy: 1.0,
             rough_roughness: 0.45,
             relief: 0.08,
+            glossy_coverage: 0.5,
+            coat_roughness: None,
+        }
+    }
+}
+
+/// Built-in materials spanning what a planner must handle (`btf synth
+/// --material`): each is [`SynthParams::default`] with a few fields changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SynthMaterial {
+    /// Glossy metal on the raised parts, rough dielectric between.
+    Default,
+    /// Lacquer-like: a very sharp clear coat (GGX α 0.03) over a rough
+    /// coloured base on a shallow relief.
+    Sharp,
+    /// Broad highlights everywhere (α 0.35 glossy, 0.7 rough).
+    Broad,
+    /// Brushed metal: an anisotropic highlight (α 0.05 along x, 0.30 across).
+    Anisotropic,
+    /// A deep-relief matte fabric: no glossy part, cast shadows dominate.
+    Diffuse,
+}
+
+impl SynthMaterial {
+    pub const NAMES: &'static [&'static str] = &["default", "sharp", "broad", "anisotropic", "diffuse"];
+
+    pub fn parse(name: &str) -> Option<Self> {
+        Some(match name {
+            "default" => Self::Default,
+            "sharp" => Self::Sharp,
+            "broad" => Self::Broad,
+            "anisotropic" => Self::Anisotropic,
+            "diffuse" => Self::Diffuse,
+            _ => return None,
+        })
+    }
+
+    /// The material's parameters at a size and seed.
+    pub fn params(self, size: usize, seed: u64) -> SynthParams {
+        let base = SynthParams {
+            size,
+            seed,
+            ..SynthParams::default()
+        };
+        match self {
+            Self::Default => base,
+            Self::Sharp => SynthParams {
+                relief: 0.03,
+                glossy_coverage: 0.0,
+                coat_roughness: Some(0.03),
+                ..base
+            },
+            Self::Broad => SynthParams {
+                glossy_roughness: 0.35,
+                rough_roughness: 0.7,
+                ..base
+            },
+            Self::Anisotropic => SynthParams {
+                glossy_roughness: 0.05,
+                anisotropy: 6.0,
+                glossy_coverage: 1.0,
+                relief: 0.03,
+                ..base
+            },
+            Self::Diffuse => SynthParams {
+                glossy_coverage: 0.0,
+                rough_roughness: 0.9,
+                relief: 0.3,
+                ..base
+            },
         }
     }
 }
@@ -121,8 +202,13 @@ impl SyntheticBtf {
                 let (gx, gy) = grad(x, y);
                 let len = (gx * gx + gy * gy + 1.0).sqrt();
                 let h = height(x, y) / params.relief.max(1e-12);
-                // Smooth material mask: glossy on the upper part of the relief.
-                let glossy = (0.5 + 4.0 * h).clamp(0.0, 1.0);
+                // Smooth material mask: glossy on the upper part of the relief
+                // (all of it at coverage 1, none at 0).
+                let glossy = match params.glossy_coverage {
+                    c if c <= 0.0 => 0.0,
+                    c if c >= 1.0 => 1.0,
+                    c => (4.0 * h + 2.0 * c - 0.5).clamp(0.0, 1.0),
+                };
                 let stripe = 0.5 + 0.5 * (std::f64::consts::TAU * 4.0 * (x + y)).sin();
                 let base = [0.25 + 0.35 * hue, 0.12 + 0.1 * stripe, 0.08 + 0.25 * (1.0 - hue)];
                 Texel {
@@ -196,6 +282,42 @@ fn ggx(n: [f64; 3], wi: [f64; 3], wo: [f64; 3], alpha: f64) -> f64 {
     d * g1(ni) * g1(no) / (4.0 * ni * no)
 }
 
+fn normalize(v: [f64; 3]) -> [f64; 3] {
+    let l = dot(v, v).sqrt();
+    [v[0] / l, v[1] / l, v[2] / l]
+}
+
+/// Anisotropic GGX (Heitz 2014: D and the height-correlated-free Smith G1
+/// with the projected roughness) with roughness `ax` along the surface's x
+/// axis (projected into the facet's tangent plane) and `ay` across it.
+fn ggx_aniso(n: [f64; 3], wi: [f64; 3], wo: [f64; 3], ax: f64, ay: f64) -> f64 {
+    let (ni, no) = (dot(n, wi), dot(n, wo));
+    if ni <= 0.0 || no <= 0.0 {
+        return 0.0;
+    }
+    // Tangent frame of the facet: t from the x axis, b = n × t.
+    let t = normalize([1.0 - n[0] * n[0], -n[0] * n[1], -n[0] * n[2]]);
+    let b = [
+        n[1] * t[2] - n[2] * t[1],
+        n[2] * t[0] - n[0] * t[2],
+        n[0] * t[1] - n[1] * t[0],
+    ];
+    let h = normalize([wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2]]);
+    let (hx, hy, hz) = (dot(h, t), dot(h, b), dot(h, n).max(0.0));
+    let q = hx * hx / (ax * ax) + hy * hy / (ay * ay) + hz * hz;
+    let d = 1.0 / (std::f64::consts::PI * ax * ay * q * q);
+    let g1 = |w: [f64; 3], c: f64| {
+        let (wx, wy) = (dot(w, t), dot(w, b));
+        let s2 = (wx * wx + wy * wy).max(0.0);
+        if s2 <= 0.0 {
+            return 1.0;
+        }
+        let a2 = (wx * wx * ax * ax + wy * wy * ay * ay) / s2;
+        2.0 * c / (c + (a2 * s2 + c * c).sqrt())
+    };
+    d * g1(wi, ni) * g1(wo, no) / (4.0 * ni * no)
+}
+
 /// Radiance under unit irradiance: BRDF × cos of the facet.
 fn shade(t: &Texel, wi: [f64; 3], wo: [f64; 3], p: &SynthParams) -> [f64; 3] {
     let cos_i = dot(t.normal, wi);
@@ -206,15 +328,28 @@ fn shade(t: &Texel, wi: [f64; 3], wo: [f64; 3], p: &SynthParams) -> [f64; 3] {
     let hl = dot(h, h).sqrt();
     let cos_d = (dot(wi, h) / hl).clamp(0.0, 1.0);
     let schlick = (1.0 - cos_d).powi(5);
-    let spec_g = ggx(t.normal, wi, wo, p.glossy_roughness);
+    let spec_g = if p.anisotropy == 1.0 {
+        ggx(t.normal, wi, wo, p.glossy_roughness)
+    } else {
+        ggx_aniso(
+            t.normal,
+            wi,
+            wo,
+            p.glossy_roughness,
+            p.glossy_roughness * p.anisotropy.max(1e-3),
+        )
+    };
     let spec_r = ggx(t.normal, wi, wo, p.rough_roughness);
+    let coat = p
+        .coat_roughness
+        .map_or(0.0, |a| (0.04 + 0.96 * schlick) * ggx(t.normal, wi, wo, a));
     let mut out = [0.0; 3];
     for c in 0..3 {
         let f_metal = t.f0[c] + (1.0 - t.f0[c]) * schlick;
         let f_diel = 0.04 + 0.96 * schlick;
         let glossy = f_metal * spec_g;
         let rough = t.diffuse[c] / std::f64::consts::PI + f_diel * spec_r;
-        out[c] = (t.glossy * glossy + (1.0 - t.glossy) * rough) * cos_i;
+        out[c] = (t.glossy * glossy + (1.0 - t.glossy) * rough + coat) * cos_i;
     }
     out
 }
@@ -277,6 +412,41 @@ mod tests {
         let retro = l.find(45.0, 0.0).unwrap();
         let mean = |img: RgbImage| img.data.iter().sum::<f32>() / img.data.len() as f32;
         assert!(mean(s.image(light, mirror)) > 2.0 * mean(s.image(light, retro)));
+    }
+
+    #[test]
+    fn anisotropic_ggx_reduces_to_isotropic_and_stretches_across_x() {
+        let n = normalize([0.1, -0.2, 1.0]);
+        let wi = Layout::ubo2003().directions[30].unit_vector();
+        for wo in [[0.3, 0.1, 0.95], [-0.5, 0.2, 0.84], [0.0, 0.0, 1.0]] {
+            let wo = normalize(wo);
+            let (a, b) = (ggx(n, wi, wo, 0.2), ggx_aniso(n, wi, wo, 0.2, 0.2));
+            assert!((a - b).abs() <= 1e-9 * a.max(1e-12), "{a} vs {b}");
+        }
+        // A flat facet lit from +x: moving the view off the mirror direction
+        // along y falls off more slowly when the roughness across x is larger.
+        let flat = [0.0, 0.0, 1.0];
+        let wi = normalize([0.5, 0.0, 0.866]);
+        let off_y = normalize([-0.5, 0.15, 0.866]);
+        let iso = ggx_aniso(flat, wi, off_y, 0.05, 0.05);
+        let aniso = ggx_aniso(flat, wi, off_y, 0.05, 0.3);
+        assert!(aniso > 5.0 * iso, "{aniso} vs {iso}");
+    }
+
+    #[test]
+    fn every_built_in_material_is_finite_and_distinct() {
+        let l = Layout::ubo2003();
+        let (light, mirror) = (l.find(45.0, 0.0).unwrap(), l.find(45.0, 180.0).unwrap());
+        let mut seen = Vec::new();
+        for name in SynthMaterial::NAMES {
+            let m = SynthMaterial::parse(name).unwrap();
+            let s = SyntheticBtf::new(m.params(8, 3), l.clone());
+            let img = s.image(light, mirror);
+            assert!(img.data.iter().all(|x| x.is_finite() && *x >= 0.0), "{name}");
+            assert!(!seen.contains(&img.data), "{name} repeats another material");
+            seen.push(img.data);
+        }
+        assert_eq!(SynthMaterial::parse("velvet"), None);
     }
 
     #[test]

@@ -5,7 +5,7 @@ use btfio::synth::{SynthParams, SyntheticBtf};
 use btfio::{write_btf, ArchiveForm};
 use planner::Layout;
 
-use crate::cli::{MaterialArgs, OutputForm, SynthArgs};
+use crate::cli::{MaterialArgs, OutputForm, SynthArgs, SynthPreset};
 
 pub fn material(args: &MaterialArgs) -> Result<SyntheticBtf> {
     anyhow::ensure!(
@@ -17,14 +17,45 @@ pub fn material(args: &MaterialArgs) -> Result<SyntheticBtf> {
         None => Layout::ubo2003(),
         Some(spec) => Layout::from_ring_spec("rings", &parse_rings(spec)?)?,
     };
-    Ok(SyntheticBtf::new(
-        SynthParams {
-            size: args.size,
-            seed: args.seed,
-            ..Default::default()
-        },
-        layout,
-    ))
+    Ok(SyntheticBtf::new(params(args)?, layout))
+}
+
+/// The synthetic material's parameters: the preset, then any override.
+pub fn params(args: &MaterialArgs) -> Result<SynthParams> {
+    use btfio::synth::SynthMaterial;
+    let preset = match args.material {
+        SynthPreset::Default => SynthMaterial::Default,
+        SynthPreset::Sharp => SynthMaterial::Sharp,
+        SynthPreset::Broad => SynthMaterial::Broad,
+        SynthPreset::Anisotropic => SynthMaterial::Anisotropic,
+        SynthPreset::Diffuse => SynthMaterial::Diffuse,
+    };
+    let mut p = preset.params(args.size, args.seed);
+    if let Some(a) = args.roughness {
+        anyhow::ensure!(
+            a.is_finite() && (0.001..=1.0).contains(&a),
+            "--roughness {a} is out of range (0.001..1)"
+        );
+        match &mut p.coat_roughness {
+            Some(coat) => *coat = a,
+            None => p.glossy_roughness = a,
+        }
+    }
+    if let Some(r) = args.relief {
+        anyhow::ensure!(
+            r.is_finite() && (0.0..=1.0).contains(&r),
+            "--relief {r} is out of range (0..1)"
+        );
+        p.relief = r;
+    }
+    if let Some(k) = args.anisotropy {
+        anyhow::ensure!(
+            k.is_finite() && (1.0..=100.0).contains(&k),
+            "--anisotropy {k} is out of range (1..100)"
+        );
+        p.anisotropy = k;
+    }
+    Ok(p)
 }
 
 /// Parses "θ:count,θ:count,…".

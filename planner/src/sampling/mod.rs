@@ -18,6 +18,7 @@ pub mod adaptive;
 pub mod approx;
 pub mod candidates;
 pub mod greedy;
+pub mod priors;
 pub mod refine;
 pub mod scene;
 pub mod slices;
@@ -108,6 +109,15 @@ pub struct PlannerConfig {
     /// Adaptive: rounds after the first two (the seed and the trusted share).
     #[serde(default = "default_adaptive_rounds")]
     pub adaptive_rounds: usize,
+    /// Hybrid (no scene): at most this share of the budget goes to the
+    /// physical priors (mirror and retro-reflection neighbourhoods sized
+    /// from the slices, [`priors`]); 0 turns them off.
+    #[serde(default = "default_prior_share")]
+    pub prior_share: f64,
+}
+
+fn default_prior_share() -> f64 {
+    0.6
 }
 
 fn default_adaptive_rounds() -> usize {
@@ -134,6 +144,7 @@ impl Default for PlannerConfig {
             max_fraction: 0.30,
             scene_lattice_fraction: default_scene_lattice_fraction(),
             adaptive_rounds: default_adaptive_rounds(),
+            prior_share: default_prior_share(),
         }
     }
 }
@@ -324,22 +335,53 @@ pub(crate) fn hybrid_budget(cfg: &PlannerConfig, paper_count: usize, n: usize, b
         .clamp(border.max(3), n * n)
 }
 
-/// The hybrid seed: border, specular neighbourhoods of the narrow rings
-/// (where the scene looks), and a lattice up to the lattice share.
+/// The hybrid seed, and the prior rings it took.
+///
+/// * Without a scene: border, the physical priors ([`priors`]: mirror and
+///   retro-reflection neighbourhoods sized from the slices, at most
+///   `prior_share` of the budget), then a lattice over a `lattice_share`
+///   of what is left, laid farthest-point first around what is
+///   already there (so the coverage stays even next to a dense prior).
+/// * With a scene (unchanged from before the priors): border, the 3×3
+///   specular neighbourhoods of the narrow rings where the scene looks
+///   (when they fit in half the budget; else the specular pairs alone),
+///   then a lattice up to `scene_lattice_fraction` of the budget.
+#[allow(clippy::too_many_arguments)] // the seed is the hybrid analysis so far: each input is one of its results
 pub(crate) fn hybrid_seed(
     layout: &Layout,
     cfg: &PlannerConfig,
     budget: usize,
     mandatory: &BTreeSet<[usize; 2]>,
+    slices: &SliceSet,
     narrow: &[usize],
     scene: Option<&SceneWeights>,
-) -> Vec<[usize; 2]> {
+    lattice_share: f64,
+) -> (Vec<[usize; 2]>, Vec<priors::Prior>) {
     let n = layout.len();
     let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
+    let Some(s) = scene else {
+        let evidence = priors::ring_evidence(slices, layout);
+        let cap = ((cfg.prior_share.clamp(0.0, 1.0) * budget as f64) as usize).min(budget.saturating_sub(seed.len()));
+        let mirror = priors::prior(layout, &evidence, priors::PeakSite::Mirror, cap, &seed);
+        seed.extend(mirror.pairs.iter().copied());
+        let retro = priors::prior(
+            layout,
+            &evidence,
+            priors::PeakSite::Retro,
+            cap - mirror.pairs.len(),
+            &seed,
+        );
+        seed.extend(retro.pairs.iter().copied());
+        let rest = budget.saturating_sub(seed.len());
+        let lattice_count = (rest as f64 * lattice_share.clamp(0.0, 1.0)).round() as usize;
+        let seed = farthest_fill(n, seed, lattice_count);
+        return (
+            seed.into_iter().take(budget.max(mandatory.len())).collect(),
+            vec![mirror, retro],
+        );
+    };
     let mut hood = specular::specular_neighbourhoods(layout, narrow);
-    if let Some(s) = scene {
-        hood.retain(|&p| s.uses(p));
-    }
+    hood.retain(|&p| s.uses(p));
     if hood.len() + seed.len() <= budget / 2 {
         seed.extend(hood);
     } else {
@@ -347,16 +389,37 @@ pub(crate) fn hybrid_seed(
         let lines = specular::specular_lines(layout);
         seed.extend(narrow.iter().flat_map(|&r| lines[r].iter().map(|&(l, v)| [l, v])));
     }
-    let share = if scene.is_some() {
-        cfg.scene_lattice_fraction
-    } else {
-        cfg.lattice_fraction
-    };
-    let lattice_count = ((budget as f64 * share) as usize).saturating_sub(seed.len());
+    let lattice_count = ((budget as f64 * cfg.scene_lattice_fraction) as usize).saturating_sub(seed.len());
     if lattice_count > 0 {
         seed.extend(lattice(n, lattice_count));
     }
-    seed.into_iter().take(budget.max(mandatory.len())).collect()
+    (seed.into_iter().take(budget.max(mandatory.len())).collect(), Vec::new())
+}
+
+/// Adds `count` pairs to `set`, each where the (index-grid) distance to the
+/// nearest pair already in is largest (ties: lowest index): a lattice that
+/// fills the gaps a prior or a border leaves.
+pub fn farthest_fill(n: usize, mut set: BTreeSet<[usize; 2]>, count: usize) -> BTreeSet<[usize; 2]> {
+    let target = (set.len() + count).min(n * n);
+    let d2 = |a: usize, b: [usize; 2]| {
+        let (dl, dv) = ((a / n) as f64 - b[0] as f64, (a % n) as f64 - b[1] as f64);
+        dl * dl + dv * dv
+    };
+    let mut dist: Vec<f64> = (0..n * n)
+        .map(|t| set.iter().map(|&p| d2(t, p)).fold(f64::INFINITY, f64::min))
+        .collect();
+    while set.len() < target {
+        let t = (0..n * n).fold(0, |b, t| if dist[t] > dist[b] { t } else { b });
+        if dist[t] <= 0.0 {
+            break;
+        }
+        let p = [t / n, t % n];
+        set.insert(p);
+        for (u, d) in dist.iter_mut().enumerate() {
+            *d = d.min(d2(u, p));
+        }
+    }
+    set
 }
 
 /// Plans from measured (or cut) slices, for any use of the BTF.
@@ -471,6 +534,9 @@ pub(crate) fn plan_steps(
         .collect();
     lap(&mut report, "specular detection");
 
+    let mut prior_rings: Vec<priors::Prior> = Vec::new();
+    let model_contrast = priors::model_contrast(slices);
+    let model_weight = priors::model_weight(model_contrast);
     let pairs = match cfg.method {
         Method::Paper => {
             let r = refine::robinson_ren(&union, &mandatory, &approx.hu, cfg.refine_m)?;
@@ -479,17 +545,28 @@ pub(crate) fn plan_steps(
             r.pairs
         }
         // The adaptive planner measures the seed first and goes on from there.
-        Method::Adaptive => hybrid_seed(
-            layout,
-            cfg,
-            hybrid_budget(cfg, union.len(), n, border.len()),
-            &mandatory,
-            &narrow,
-            scene,
-        ),
+        Method::Adaptive => {
+            let budget = hybrid_budget(cfg, union.len(), n, border.len());
+            let (seed, taken) = hybrid_seed(
+                layout,
+                cfg,
+                budget,
+                &mandatory,
+                slices,
+                &narrow,
+                scene,
+                cfg.lattice_fraction,
+            );
+            prior_rings = taken;
+            seed
+        }
         Method::Hybrid => {
             let budget = hybrid_budget(cfg, union.len(), n, border.len());
-            let seed = hybrid_seed(layout, cfg, budget, &mandatory, &narrow, scene);
+            // One shot: the lattice takes the greedy's share as far as the slices
+            // say their model carries nothing a lattice lacks.
+            let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction) * model_weight;
+            let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
+            prior_rings = taken;
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
             // The greedy target: the approximate ABRDF from the mean slices. (Tried and
             // dropped: adding the slices' per-pixel spread as a second channel, and one
@@ -555,6 +632,13 @@ pub(crate) fn plan_steps(
             "contrast_modulation": "clamp(sqrt(c_max / c), 1, 4)",
             "narrow_fwhm_deg": specular::NARROW_FWHM_DEG,
             "ring_peak_fwhm_deg": report.ring_peaks.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),
+            "prior_share": cfg.prior_share,
+            "model_contrast": model_contrast,
+            "model_weight": (cfg.method == Method::Hybrid && scene.is_none()).then_some(model_weight),
+            "mirror_prior": prior_rings.first().map(|p| serde_json::json!({
+                "rings_half_width": p.rings, "pairs": p.pairs.len()})),
+            "retro_prior": prior_rings.get(1).map(|p| serde_json::json!({
+                "rings_half_width": p.rings, "pairs": p.pairs.len()})),
         }),
         planner_version: PLANNER_VERSION.to_string(),
     };

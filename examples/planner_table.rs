@@ -1,0 +1,181 @@
+//! The planner-accuracy table of docs/results/2026-12-15-planner-priors.md:
+//! on every material at hand (the shared sets and built-in synthetic
+//! materials of several kinds, seeds and roughnesses), at the one-shot
+//! planner's own count and at 20 % and 30 % of the pairs, the per-pixel
+//! RMSE over every pair of a lattice of the same size (floor), a greedy
+//! plan that knows the true mean ABRDF (ceiling), the one-shot `hybrid`
+//! plan and the `adaptive` plan (rounds measured from the archive), all
+//! with the default interpolation; gains in dB over the lattice and as a
+//! share of the ceiling's gain; planning times.
+//!
+//!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]
+//!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic]
+//!
+//! `--quick`: the planner's own count only. Prints a Markdown table and,
+//! last, a summary line with the worst cells.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use btf::cli::{MaterialArgs, SynthPreset};
+use btf::commands::plan::{adaptive_from_truth, cut_slices};
+use btf::evaluate::{ceiling_plan, plan_error};
+use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btf::reconstruct::ReconstructOptions;
+use btfio::BtfArchive;
+use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan};
+
+struct Material {
+    name: String,
+    truth: FullBtf,
+}
+
+fn materials(data: &PathBuf) -> Result<Vec<Material>> {
+    let mut out = Vec::new();
+    for f in [
+        "glazed-tile-32.ubo2003.zip",
+        "glazed-tile-32.exr.zip",
+        "leather-dark-32.ubo2003.zip",
+        "weave-gold-32.ubo2003.zip",
+        "weave-gold-16.exr.zip",
+    ] {
+        let path = data.join(f);
+        let archive = BtfArchive::open(&path, None).with_context(|| format!("opening {}", path.display()))?;
+        out.push(Material {
+            name: f.to_string(),
+            truth: FullBtf::load(&archive, DEFAULT_MEMORY_LIMIT)?,
+        });
+    }
+    let synth = |preset, seed, roughness: Option<f64>| MaterialArgs {
+        size: 24,
+        seed,
+        material: preset,
+        roughness,
+        ..MaterialArgs::default()
+    };
+    for (label, args) in [
+        ("synth default s1", synth(SynthPreset::Default, 1, None)),
+        ("synth default s7", synth(SynthPreset::Default, 7, None)),
+        ("synth default s3 α0.04", synth(SynthPreset::Default, 3, Some(0.04))),
+        ("synth default s5 α0.30", synth(SynthPreset::Default, 5, Some(0.30))),
+        ("synth sharp s1", synth(SynthPreset::Sharp, 1, None)),
+        ("synth sharp s4 α0.06", synth(SynthPreset::Sharp, 4, Some(0.06))),
+        ("synth broad s2", synth(SynthPreset::Broad, 2, None)),
+        ("synth anisotropic s1", synth(SynthPreset::Anisotropic, 1, None)),
+        ("synth diffuse s1", synth(SynthPreset::Diffuse, 1, None)),
+        ("synth diffuse s6", synth(SynthPreset::Diffuse, 6, None)),
+    ] {
+        let s = btf::commands::synth::material(&args)?;
+        out.push(Material {
+            name: label.to_string(),
+            truth: FullBtf::from_synth(&s)?,
+        });
+    }
+    Ok(out)
+}
+
+fn main() -> Result<()> {
+    let mut args = std::env::args().skip(1);
+    let mut data = PathBuf::from("../shared/data");
+    let mut quick = false;
+    let mut cfg = PlannerConfig::default();
+    while let Some(a) = args.next() {
+        let mut value = || args.next().with_context(|| format!("{a} needs a value"));
+        match a.as_str() {
+            "--data" => data = PathBuf::from(value()?),
+            "--quick" => quick = true,
+            "--prior-share" => cfg.prior_share = value()?.parse()?,
+            "--lattice-fraction" => cfg.lattice_fraction = value()?.parse()?,
+            "--interpolation" => cfg.interpolation = value()?.parse()?,
+            o => anyhow::bail!("unknown argument {o:?}"),
+        }
+    }
+    let interp: Interpolation = cfg.interpolation;
+    let opts = ReconstructOptions {
+        interpolation: interp,
+        ..ReconstructOptions::default()
+    };
+    println!(
+        "interpolation {interp}, prior share {}, lattice fraction {}\n",
+        cfg.prior_share, cfg.lattice_fraction
+    );
+    println!("| material | pairs | lattice RMSE | ceiling dB | hybrid dB (share) | adaptive dB (share) | plan s (hybrid / adaptive) |");
+    println!("|---|---|---|---|---|---|---|");
+    let (mut worst_hybrid, mut worst_adaptive, mut worst_loss) = (
+        (f64::MAX, String::new()),
+        (f64::MAX, String::new()),
+        (f64::MAX, String::new()),
+    );
+    for m in materials(&data)? {
+        let n = m.truth.layout.len();
+        let slices = cut_slices(&m.truth)?;
+        if std::env::var_os("SLICE_STATS").is_some() {
+            let stat = |p: &[f64; 24]| {
+                let (lo, hi) = p.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+                (lo / hi, hi)
+            };
+            let e: Vec<String> = (0..4)
+                .map(|e| {
+                    let (ar, ah) = stat(&slices.axial[e]);
+                    let (dr, dh) = stat(&slices.diagonal[e]);
+                    format!("e{e}: axial min/max {ar:.2} (max {ah:.3}), diag min/max {dr:.3} (max {dh:.3})")
+                })
+                .collect();
+            eprintln!("{}: {}", m.name, e.join("; "));
+        }
+        let t = Instant::now();
+        let (own, _) = plan_from_slices(&slices, &m.truth.layout, &cfg)?;
+        let own_s = t.elapsed().as_secs_f64();
+        let mut counts = vec![(own.pairs.len(), Some((own, own_s)))];
+        if !quick {
+            counts.push(((0.2 * (n * n) as f64).round() as usize, None));
+            counts.push(((0.3 * (n * n) as f64).round() as usize, None));
+        }
+        for (count, given) in counts {
+            let c = PlannerConfig {
+                target_samples: given.is_none().then_some(count),
+                ..cfg.clone()
+            };
+            let (hybrid, hybrid_s) = match given {
+                Some(g) => g,
+                None => {
+                    let t = Instant::now();
+                    let p = plan_from_slices(&slices, &m.truth.layout, &c)?.0;
+                    (p, t.elapsed().as_secs_f64())
+                }
+            };
+            let t = Instant::now();
+            let adaptive = adaptive_from_truth(&slices, &m.truth, &c)?.plan;
+            let adaptive_s = t.elapsed().as_secs_f64();
+            let rmse = |p: &SamplingPlan| plan_error(&m.truth, p, &opts).map(|e| e.rmse);
+            let floor = rmse(&SamplingPlan::uniform(&m.truth.layout, count))?;
+            let ceiling = rmse(&ceiling_plan(&m.truth, count, interp)?)?;
+            let db = |x: f64| 20.0 * (floor / x).log10();
+            let (h, a) = (db(rmse(&hybrid)?), db(rmse(&adaptive)?));
+            let share = |x: f64| 100.0 * x / db(ceiling);
+            let cell = format!("{} @ {count}", m.name);
+            if share(h) < worst_hybrid.0 {
+                worst_hybrid = (share(h), cell.clone());
+            }
+            if share(a) < worst_adaptive.0 {
+                worst_adaptive = (share(a), cell.clone());
+            }
+            if h < worst_loss.0 {
+                worst_loss = (h, cell.clone());
+            }
+            println!(
+                "| {} | {count} | {floor:.5} | {:+.2} | {h:+.2} ({:.0} %) | {a:+.2} ({:.0} %) | {hybrid_s:.2} / {adaptive_s:.2} |",
+                m.name,
+                db(ceiling),
+                share(h),
+                share(a)
+            );
+        }
+    }
+    println!(
+        "\nworst hybrid share {:.0} % ({}); worst adaptive share {:.0} % ({}); worst hybrid gain {:+.2} dB ({})",
+        worst_hybrid.0, worst_hybrid.1, worst_adaptive.0, worst_adaptive.1, worst_loss.0, worst_loss.1
+    );
+    Ok(())
+}
