@@ -1,6 +1,7 @@
 //! Plans from slices cut out of the shared materials, judged by per-pixel
 //! RMSE between a lattice floor and a greedy ceiling (same count, same
-//! interpolator). Figures: docs/results/2026-12-14-planner.md.
+//! interpolator). Figures: docs/results/2026-12-14-planner.md and
+//! docs/results/2026-12-15-planner-priors.md.
 
 mod common;
 
@@ -53,9 +54,10 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
     let lin = plan_quality(&full, &p, Interpolation::Linear).unwrap();
     println!("{lin:?}");
     assert!(lin.plan_gain_db > 0.0, "{lin:?}");
-    // Measured +0.04 dB for cubic against a +0.84 dB ceiling: the plan
+    // Measured +0.13 dB for cubic against a +0.84 dB ceiling: the plan
     // ties the lattice but does not reach half of the ceiling on this
-    // material (open in issue 3; see docs/results/2026-12-14-planner.md).
+    // material (the slices do not see its highlight; open in issue 13, see
+    // docs/results/2026-12-15-planner-priors.md).
     let cub = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
     println!("{cub:?}");
     assert!(cub.plan_gain_db > -0.2, "{cub:?}");
@@ -89,6 +91,51 @@ fn adaptive_plans_reach_half_the_ceiling_on_both_materials() {
             println!("{name}: {q:?}");
             assert!(q.plan_gain_db > 0.0, "{name}: {q:?}");
             assert!(q.share_of_ceiling >= 0.5, "{name}: {q:?}");
+        }
+    }
+}
+
+#[test]
+fn glazed_tile_priors_reach_half_the_ceiling_one_shot() {
+    // A sharp isotropic highlight: the mirror prior sized from the slices
+    // carries the plan (measured 78 % / 71 %, cubic / linear; before the
+    // priors 18 % / 19 %).
+    let full = load("glazed-tile-32.ubo2003.zip");
+    let p = plan(&full, Method::Hybrid);
+    let mirror = &p.parameters["mirror_prior"];
+    assert!(mirror["pairs"].as_u64().unwrap() > 300, "{mirror}");
+    for interp in [Interpolation::CUBIC, Interpolation::Linear] {
+        let q = plan_quality(&full, &p, interp).unwrap();
+        println!("{q:?}");
+        assert!(q.share_of_ceiling >= 0.5, "{q:?}");
+    }
+}
+
+#[test]
+fn one_shot_plans_never_lose_to_the_lattice_on_synthetic_kinds() {
+    // Sharp, broad, anisotropic and matte deep-relief materials that no
+    // rule was fitted to one by one: the default plan is never more than
+    // 0.2 dB below a lattice of its size (measured: +0.26 to +24.7 dB).
+    for preset in [
+        btf::cli::SynthPreset::Sharp,
+        btf::cli::SynthPreset::Broad,
+        btf::cli::SynthPreset::Anisotropic,
+        btf::cli::SynthPreset::Diffuse,
+    ] {
+        let synth = btf::commands::synth::material(&btf::cli::MaterialArgs {
+            size: 16,
+            seed: 6,
+            material: preset,
+            ..Default::default()
+        })
+        .unwrap();
+        let full = FullBtf::from_synth(&synth).unwrap();
+        let p = plan(&full, Method::Hybrid);
+        let q = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
+        println!("{preset:?}: {q:?}");
+        assert!(q.plan_gain_db > -0.2, "{preset:?}: {q:?}");
+        if preset == btf::cli::SynthPreset::Sharp {
+            assert!(q.share_of_ceiling >= 0.5, "{preset:?}: {q:?}");
         }
     }
 }
