@@ -12,7 +12,9 @@
 //!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic]
 //!
 //! `--quick`: the planner's own count only. Prints a Markdown table and,
-//! last, a summary line with the worst cells.
+//! last, a summary line with the worst cells. Shares of a ceiling under
+//! 1 dB are left out (—): there only the loss to the lattice counts.
+//! `SLICE_STATS=1` also prints each material's slice contrasts on stderr.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -153,28 +155,39 @@ fn main() -> Result<()> {
             let ceiling = rmse(&ceiling_plan(&m.truth, count, interp)?)?;
             let db = |x: f64| 20.0 * (floor / x).log10();
             let (h, a) = (db(rmse(&hybrid)?), db(rmse(&adaptive)?));
+            // A share of a ceiling under 1 dB says nothing (the greedy ceiling can
+            // even lose to the lattice on matte materials): such cells are judged
+            // by the loss to the lattice alone.
+            let meaningful = db(ceiling) >= 1.0;
             let share = |x: f64| 100.0 * x / db(ceiling);
+            let shown = |x: f64| {
+                if meaningful {
+                    format!("{:.0} %", share(x))
+                } else {
+                    "—".into()
+                }
+            };
             let cell = format!("{} @ {count}", m.name);
-            if share(h) < worst_hybrid.0 {
+            if meaningful && share(h) < worst_hybrid.0 {
                 worst_hybrid = (share(h), cell.clone());
             }
-            if share(a) < worst_adaptive.0 {
+            if meaningful && share(a) < worst_adaptive.0 {
                 worst_adaptive = (share(a), cell.clone());
             }
             if h < worst_loss.0 {
                 worst_loss = (h, cell.clone());
             }
             println!(
-                "| {} | {count} | {floor:.5} | {:+.2} | {h:+.2} ({:.0} %) | {a:+.2} ({:.0} %) | {hybrid_s:.2} / {adaptive_s:.2} |",
+                "| {} | {count} | {floor:.5} | {:+.2} | {h:+.2} ({}) | {a:+.2} ({}) | {hybrid_s:.2} / {adaptive_s:.2} |",
                 m.name,
                 db(ceiling),
-                share(h),
-                share(a)
+                shown(h),
+                shown(a)
             );
         }
     }
     println!(
-        "\nworst hybrid share {:.0} % ({}); worst adaptive share {:.0} % ({}); worst hybrid gain {:+.2} dB ({})",
+        "\nwhere the ceiling gains ≥ 1 dB: worst hybrid share {:.0} % ({}), worst adaptive share {:.0} % ({}); everywhere: worst hybrid gain {:+.2} dB ({})",
         worst_hybrid.0, worst_hybrid.1, worst_adaptive.0, worst_adaptive.1, worst_loss.0, worst_loss.1
     );
     Ok(())

@@ -373,9 +373,15 @@ pub struct PlanArgs {
     /// Robinson–Ren refinement: trial positions per sample (0 = no refinement).
     #[arg(long, default_value_t = 10)]
     pub refine_m: usize,
-    /// Share of the hybrid budget laid out as a regular lattice.
+    /// Hybrid: share of the budget left after the border and the priors that is laid out
+    /// as a lattice (raised towards 1 when the slices' model carries little; adaptive: of
+    /// round 0).
     #[arg(long, default_value_t = 0.5)]
     pub lattice_fraction: f64,
+    /// Hybrid and adaptive: at most this share of the budget goes to the physical priors
+    /// (mirror / retro-reflection neighbourhoods sized from the slices' peak widths); 0 = none.
+    #[arg(long, default_value_t = 0.6)]
+    pub prior_share: f64,
     /// Hybrid: cap on any elevation-pair block's sample density, in multiples of a uniform
     /// plan's (0 = no cap).
     #[arg(long, default_value_t = 1.5)]

@@ -75,6 +75,10 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         (0.0..=1.0).contains(&args.lattice_fraction),
         "--lattice-fraction must lie in [0, 1]"
     );
+    anyhow::ensure!(
+        (0.0..=1.0).contains(&args.prior_share),
+        "--prior-share must lie in [0, 1]"
+    );
     Ok(PlannerConfig {
         method: match args.strategy {
             Strategy::Paper => Method::Paper,
@@ -87,6 +91,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         target_samples: args.target_samples,
         interpolation: args.interpolation.parse()?,
         lattice_fraction: args.lattice_fraction,
+        prior_share: args.prior_share,
         border: 40,
         max_block_density: args.max_block_density,
         scene_lattice_fraction: args.scene_lattice_fraction,
@@ -232,6 +237,22 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 println!(
                     "  ring θ={theta:>4}°: diagonal peak FWHM {fwhm:6.1}°{}",
                     if *narrow { " (narrow)" } else { "" }
+                );
+            }
+            let params = &plan.parameters;
+            for (name, key) in [("mirror", "mirror_prior"), ("retro-reflection", "retro_prior")] {
+                if let Some(p) = params.get(key).filter(|p| !p.is_null()) {
+                    println!(
+                        "  {name} prior: {} pairs, (ring, half-width) {}",
+                        p["pairs"], p["rings_half_width"]
+                    );
+                }
+            }
+            if let Some(w) = params.get("model_weight").and_then(|w| w.as_f64()) {
+                println!(
+                    "  slice-model contrast {:.3}: greedy placement gets {:.0} % of its share",
+                    params["model_contrast"].as_f64().unwrap_or(f64::NAN),
+                    100.0 * w
                 );
             }
             if let Some((before, after, moved)) = r.refinement {

@@ -11,8 +11,9 @@
 //! trusted, and where the measured ABRDF itself needs samples.
 //!
 //! Rounds (the budget is the hybrid planner's):
-//! 0. the hybrid seed: border, specular neighbourhoods of narrow rings, and
-//!    a lattice up to `lattice_fraction` of the budget;
+//! 0. the hybrid seed: border, the physical priors sized from the slices
+//!    (mirror / retro neighbourhoods, [`super::priors`]), and a lattice over
+//!    `lattice_fraction` of the rest;
 //! 1. trust `w = max(0, ρ)²`, ρ the correlation between the slice model and
 //!    the measured mean luminance on round 0; a share `w` of the remaining
 //!    budget is placed by the hybrid greedy on the slice model (a material

@@ -8,11 +8,13 @@
 //! * `hybrid` (default) — the paper's analysis decides *how many* samples
 //!   the material needs (the filtered candidate count) and which rings have
 //!   sharp highlights; placement then departs from the paper where SPEC §11
-//!   measured it falls short: specular pairs of narrow rings are measured
-//!   with their 8 HU index-grid neighbours, half of the budget is a regular
-//!   lattice (coverage where the product model is wrong), and the rest is
-//!   placed greedily where the approximate ABRDF is reconstructed worst,
-//!   with the interpolation that will be used.
+//!   measured it falls short: physical priors sized from the slices
+//!   ([`priors`]: mirror / retro-reflection lines with their HU index-grid
+//!   neighbours), a farthest-point lattice over half of the rest (coverage
+//!   where the product model is wrong), and the remainder placed greedily
+//!   where the approximate ABRDF is reconstructed worst, with the
+//!   interpolation that will be used — as far as the slices' contrast says
+//!   the model carries anything ([`priors::model_weight`]; else lattice).
 
 pub mod adaptive;
 pub mod approx;
