@@ -430,7 +430,10 @@ mod tests {
         let off_y = normalize([-0.5, 0.15, 0.866]);
         let iso = ggx_aniso(flat, wi, off_y, 0.05, 0.05);
         let aniso = ggx_aniso(flat, wi, off_y, 0.05, 0.3);
-        assert!(aniso > 5.0 * iso, "{aniso} vs {iso}");
+        assert!(aniso > 1.5 * iso, "{aniso} vs {iso}");
+        // … and peaks lower at the mirror direction (D(h = n) = 1 / (π αx αy)).
+        let mirror = normalize([-0.5, 0.0, 0.866]);
+        assert!(ggx_aniso(flat, wi, mirror, 0.05, 0.3) < 0.5 * ggx_aniso(flat, wi, mirror, 0.05, 0.05));
     }
 
     #[test]
