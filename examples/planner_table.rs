@@ -16,7 +16,7 @@
 //! 1 dB are left out (—): there only the loss to the lattice counts.
 //! `SLICE_STATS=1` also prints each material's slice contrasts on stderr.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -33,7 +33,7 @@ struct Material {
     truth: FullBtf,
 }
 
-fn materials(data: &PathBuf) -> Result<Vec<Material>> {
+fn materials(data: &Path) -> Result<Vec<Material>> {
     let mut out = Vec::new();
     for f in [
         "glazed-tile-32.ubo2003.zip",

@@ -70,7 +70,8 @@ pub fn slice_peak(p: &[f64; STEPS]) -> SlicePeak {
     sorted.sort_by(f64::total_cmp);
     let median = 0.5 * (sorted[STEPS / 2 - 1] + sorted[STEPS / 2]);
     let hi = p[kmax];
-    let prominence = if !(hi > 0.0) || !hi.is_finite() {
+    // NaN and non-positive peaks alike have no prominence.
+    let prominence = if hi.is_nan() || hi <= 0.0 || !hi.is_finite() {
         0.0
     } else if median > 0.0 {
         hi / median
@@ -108,7 +109,7 @@ impl RingEvidence {
     /// Half-width of this ring's prior neighbourhood at `site`, or None
     /// when the ring gets no prior there.
     pub fn prior_half_width(&self, site: PeakSite) -> Option<usize> {
-        if self.site != site || !(self.prominence >= MIN_PROMINENCE) {
+        if self.site != site || self.prominence.is_nan() || self.prominence < MIN_PROMINENCE {
             return None;
         }
         let h = self.half_width_idx.round().max(1.0);
