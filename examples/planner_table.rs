@@ -77,11 +77,44 @@ fn materials(data: &Path) -> Result<Vec<Material>> {
     Ok(out)
 }
 
+/// The one-shot plan of every material at its own count, reconstructed
+/// with each interpolation and clamp: per-pixel RMSE over all pairs.
+fn compare_interpolations(data: &Path, cfg: &PlannerConfig) -> Result<()> {
+    use planner::ValueClamp;
+    let variants = [
+        (Interpolation::CUBIC, ValueClamp::SampleRange),
+        (Interpolation::CUBIC, ValueClamp::Local),
+        (Interpolation::Linear, ValueClamp::SampleRange),
+        (Interpolation::Natural, ValueClamp::SampleRange),
+        (Interpolation::Natural, ValueClamp::Local),
+    ];
+    let names: Vec<String> = variants.iter().map(|(i, c)| format!("{i} / {c}")).collect();
+    println!("| material | pairs | {} |", names.join(" | "));
+    println!("|---|---|{}", "---|".repeat(variants.len()));
+    for m in materials(data)? {
+        let slices = cut_slices(&m.truth)?;
+        let (plan, _) = plan_from_slices(&slices, &m.truth.layout, cfg)?;
+        let mut cells = Vec::new();
+        for (interpolation, clamp) in variants {
+            let opts = ReconstructOptions {
+                interpolation,
+                clamp,
+                ..ReconstructOptions::default()
+            };
+            cells.push(format!("{:.5}", plan_error(&m.truth, &plan, &opts)?.rmse));
+        }
+        println!("| {} | {} | {} |", m.name, plan.pairs.len(), cells.join(" | "));
+    }
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let mut args = std::env::args().skip(1);
     let mut data = PathBuf::from("../shared/data");
     let mut quick = false;
     let mut cfg = PlannerConfig::default();
+    let mut clamp: Option<planner::ValueClamp> = None;
+    let mut compare = false;
     while let Some(a) = args.next() {
         let mut value = || args.next().with_context(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -90,14 +123,22 @@ fn main() -> Result<()> {
             "--prior-share" => cfg.prior_share = value()?.parse()?,
             "--lattice-fraction" => cfg.lattice_fraction = value()?.parse()?,
             "--interpolation" => cfg.interpolation = value()?.parse()?,
+            "--clamp" => clamp = Some(value()?.parse()?),
+            "--compare-interpolations" => compare = true,
             o => anyhow::bail!("unknown argument {o:?}"),
         }
     }
     let interp: Interpolation = cfg.interpolation;
-    let opts = ReconstructOptions {
+    let mut opts = ReconstructOptions {
         interpolation: interp,
         ..ReconstructOptions::default()
     };
+    if let Some(c) = clamp {
+        opts.clamp = c;
+    }
+    if compare {
+        return compare_interpolations(&data, &cfg);
+    }
     println!(
         "interpolation {interp}, prior share {}, lattice fraction {}\n",
         cfg.prior_share, cfg.lattice_fraction

@@ -440,8 +440,11 @@ pub struct InterpolationArgs {
     /// Targets outside the samples' convex hull: error, or nearest (copy the nearest sample).
     #[arg(long, default_value = "error")]
     pub outside: String,
-    /// Clamp reconstructed values to the pixel's sample range (sample-range) or keep them (none).
-    #[arg(long, default_value = "sample-range")]
+    /// Clamp reconstructed values to the pixel's sample range (sample-range), to the range of
+    /// the samples of each target's own triangle (local: shape-preserving next to sharp peaks),
+    /// or keep them (none). Default local: it never measured worse than sample-range
+    /// (docs/results/2026-12-15-planner-priors.md).
+    #[arg(long, default_value = "local")]
     pub clamp: String,
     /// Tile size in pixels (tiles are the unit of work).
     #[arg(long, default_value_t = 64)]

@@ -25,7 +25,7 @@ impl Default for ReconstructOptions {
             interpolation: Interpolation::CUBIC,
             tile: 64,
             outside: OutsideHull::Error,
-            clamp: ValueClamp::SampleRange,
+            clamp: ValueClamp::Local,
             memory_limit: crate::full_btf::DEFAULT_MEMORY_LIMIT,
         }
     }

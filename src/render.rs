@@ -101,10 +101,28 @@ impl BtfLookup for SparseLookup<'_> {
                 v[c] += w * s[k as usize * 3 + c] as f64;
             }
         }
-        if self.op.clamp == planner::ValueClamp::SampleRange {
-            for c in 0..3 {
-                v[c] = v[c].clamp(range[c].0, range[c].1);
+        match self.op.clamp {
+            planner::ValueClamp::SampleRange => {
+                for c in 0..3 {
+                    v[c] = v[c].clamp(range[c].0, range[c].1);
+                }
             }
+            planner::ValueClamp::Local => {
+                for c in 0..3 {
+                    let (lo, hi) =
+                        self.op
+                            .support(pair)
+                            .iter()
+                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
+                                let x = s[k as usize * 3 + c] as f64;
+                                (lo.min(x), hi.max(x))
+                            });
+                    if lo <= hi {
+                        v[c] = v[c].clamp(lo, hi);
+                    }
+                }
+            }
+            planner::ValueClamp::None => {}
         }
         self.cache.insert((pair, texel), v);
         v

@@ -55,7 +55,7 @@ pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Sett
             "interpolation",
         )?,
         outside_hull: check_setting(&s.outside_hull, "error", &["error", "nearest"], "outside_hull")?,
-        clamp: check_setting(&s.clamp, "sample-range", &["sample-range", "none"], "clamp")?,
+        clamp: check_setting(&s.clamp, "local", planner::ValueClamp::NAMES, "clamp")?,
         tile_compression: check_setting(
             &s.tile_compression,
             "rle",

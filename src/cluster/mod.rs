@@ -99,10 +99,7 @@ pub fn reconstruct_embedded(
                     planner::OutsideHull::Error => "error".into(),
                     planner::OutsideHull::Nearest => "nearest".into(),
                 },
-                clamp: match opts.clamp {
-                    planner::ValueClamp::SampleRange => "sample-range".into(),
-                    planner::ValueClamp::None => "none".into(),
-                },
+                clamp: opts.clamp.to_string(),
                 tile_compression: tile_compression.into(),
             }),
             ..Default::default()

@@ -50,11 +50,10 @@ impl InterpolationArgs {
             "nearest" => OutsideHull::Nearest,
             o => return Err(anyhow!("--outside {o:?}: choose error or nearest")),
         };
-        let clamp = match self.clamp.as_str() {
-            "sample-range" => ValueClamp::SampleRange,
-            "none" => ValueClamp::None,
-            o => return Err(anyhow!("--clamp {o:?}: choose sample-range or none")),
-        };
+        let clamp: ValueClamp = self
+            .clamp
+            .parse()
+            .map_err(|_| anyhow!("--clamp {:?}: choose sample-range, local or none", self.clamp))?;
         if self.tile == 0 {
             return Err(anyhow!("--tile must be at least 1 pixel"));
         }

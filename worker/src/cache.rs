@@ -38,9 +38,10 @@ pub fn parse_settings(
         o => return Err(TileError::fatal(format!("outside_hull {o:?} is not error or nearest"))),
     };
     let clamp = match s.clamp.as_str() {
-        "sample-range" | "" => ValueClamp::SampleRange,
-        "none" => ValueClamp::None,
-        c => return Err(TileError::fatal(format!("clamp {c:?} is not sample-range or none"))),
+        "" => ValueClamp::Local,
+        c => c
+            .parse()
+            .map_err(|_| TileError::fatal(format!("clamp {c:?} is not sample-range, local or none")))?,
     };
     Ok((interpolation, outside, clamp))
 }

@@ -33,8 +33,44 @@ pub enum ValueClamp {
     /// Clamp into [min(0, min sample), max sample] of the pixel's channel:
     /// removes cubic undershoot below zero and overshoot above the measured
     /// peak; measured values are unchanged.
-    #[default]
     SampleRange,
+    /// Clamp into the range of the measured samples the target's
+    /// triangle-linear interpolation uses (its Delaunay triangle's corners;
+    /// a virtual corner stands for the measured samples it is made of): a
+    /// shape-preserving bound on the C1 patches, so a cubic next to a
+    /// sharp peak cannot overshoot or ring beyond its own triangle's
+    /// values. Linear interpolation is unchanged by it; measured values too.
+    /// The default.
+    #[default]
+    Local,
+}
+
+impl ValueClamp {
+    pub const NAMES: &'static [&'static str] = &["sample-range", "local", "none"];
+}
+
+impl std::fmt::Display for ValueClamp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            ValueClamp::None => "none",
+            ValueClamp::SampleRange => "sample-range",
+            ValueClamp::Local => "local",
+        })
+    }
+}
+
+impl std::str::FromStr for ValueClamp {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, PlanError> {
+        match s {
+            "sample-range" => Ok(ValueClamp::SampleRange),
+            "local" => Ok(ValueClamp::Local),
+            "none" => Ok(ValueClamp::None),
+            o => Err(PlanError::InvalidArgument(format!(
+                "unknown clamp {o:?}: choose sample-range, local or none"
+            ))),
+        }
+    }
 }
 
 struct GlobalPart {
@@ -54,6 +90,9 @@ pub struct InterpolationOperator {
     direct: Csr,
     direct_f32: Vec<f32>,
     global: Option<GlobalPart>,
+    /// Per target, the measured samples of its triangle-linear support
+    /// (the bounds of [`ValueClamp::Local`]; weights unused).
+    support: Csr,
     pub clamp: ValueClamp,
 }
 
@@ -81,6 +120,14 @@ impl InterpolationOperator {
         };
 
         let mut outside_targets = Vec::new();
+        let support = Csr::from_rows(
+            n,
+            targets.iter().map(|&q| match tri.locate(q) {
+                Location::Vertex(i) => vec![(i, 1.0)],
+                Location::Outside => vec![(tri.nearest_sample(q), 1.0)],
+                Location::Triangle(t, _) => tri.triangles[t].iter().map(|&i| (i, 1.0)).collect(),
+            }),
+        );
         let rows: Vec<(SparseRow, SparseRow)> = targets
             .iter()
             .enumerate()
@@ -158,6 +205,7 @@ impl InterpolationOperator {
             direct,
             direct_f32,
             global,
+            support,
             clamp: ValueClamp::default(),
         })
     }
@@ -238,6 +286,7 @@ impl InterpolationOperator {
             )
         };
         self.direct = fold(&self.direct);
+        self.support = fold(&self.support);
         if let Some(g) = &mut self.global {
             g.rhs = fold(&g.rhs);
         }
@@ -299,6 +348,21 @@ impl InterpolationOperator {
         if self.clamp == ValueClamp::None {
             return;
         }
+        if self.clamp == ValueClamp::Local {
+            for t in 0..self.n_targets {
+                let (cols, _) = self.support.row(t);
+                for c in 0..ch {
+                    let (lo, hi) = cols.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
+                        let v = samples[k as usize * ch + c];
+                        (lo.min(v), hi.max(v))
+                    });
+                    if lo <= hi {
+                        out[t * ch + c] = out[t * ch + c].clamp(lo, hi);
+                    }
+                }
+            }
+            return;
+        }
         for c in 0..ch {
             let (lo, hi) = sample_range(samples.iter().skip(c).step_by(ch).copied());
             for o in out.iter_mut().skip(c).step_by(ch) {
@@ -337,13 +401,70 @@ impl InterpolationOperator {
                         self.apply_pixel_f32(i, ch, o);
                     }
                 }
-                if self.clamp == ValueClamp::SampleRange {
-                    for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
-                        clamp_pixel(i, ch, o);
+                match self.clamp {
+                    ValueClamp::SampleRange => {
+                        for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
+                            clamp_pixel(i, ch, o);
+                        }
                     }
+                    // The blocked RGB kernel clamps as it goes.
+                    ValueClamp::Local if self.global.is_none() && ch == 3 && nb == PIXEL_BLOCK => {}
+                    ValueClamp::Local => {
+                        for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
+                            self.clamp_pixel_local(i, ch, o);
+                        }
+                    }
+                    ValueClamp::None => {}
                 }
             });
         Ok(())
+    }
+
+    /// [`ValueClamp::Local`] on one pixel (f32 values).
+    fn clamp_pixel_local(&self, inp: &[f32], ch: usize, out: &mut [f32]) {
+        let sup = &self.support;
+        if ch == 3 {
+            // RGB: one pass over each target's support, three channels at once.
+            for (t, o) in out.chunks_exact_mut(3).enumerate() {
+                let cols = &sup.cols[sup.row_ptr[t]..sup.row_ptr[t + 1]];
+                let Some((&first, rest)) = cols.split_first() else {
+                    continue;
+                };
+                let f = first as usize * 3;
+                let (mut lo, mut hi) = ([inp[f], inp[f + 1], inp[f + 2]], [inp[f], inp[f + 1], inp[f + 2]]);
+                for &k in rest {
+                    let i = k as usize * 3;
+                    for c in 0..3 {
+                        lo[c] = lo[c].min(inp[i + c]);
+                        hi[c] = hi[c].max(inp[i + c]);
+                    }
+                }
+                for c in 0..3 {
+                    o[c] = o[c].max(lo[c]).min(hi[c]);
+                }
+            }
+            return;
+        }
+        for t in 0..self.n_targets {
+            let (cols, _) = sup.row(t);
+            let o = &mut out[t * ch..(t + 1) * ch];
+            for (c, oc) in o.iter_mut().enumerate() {
+                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                for &k in cols {
+                    let v = inp[k as usize * ch + c];
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
+                if lo <= hi {
+                    *oc = oc.clamp(lo, hi);
+                }
+            }
+        }
+    }
+
+    /// The measured samples bounding target `t` under [`ValueClamp::Local`].
+    pub fn support(&self, t: usize) -> &[u32] {
+        self.support.row(t).0
     }
 
     /// Eight RGB pixels at once: each operator weight is loaded once and
@@ -360,6 +481,7 @@ impl InterpolationOperator {
         }
         let d = &self.direct;
         let nt = self.n_targets;
+        let local = self.clamp == ValueClamp::Local;
         let mut acc = [0f32; RGB_LANES];
         #[cfg(target_arch = "x86_64")]
         let avx = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
@@ -376,6 +498,25 @@ impl InterpolationOperator {
             }
             #[cfg(not(target_arch = "x86_64"))]
             row_rgb_generic(cols, weights, xs, &mut acc);
+            if local {
+                // ValueClamp::Local in the kernel: the support's samples are
+                // already transposed to 24 lanes, so the bounds cost a few
+                // vector min/max per target instead of a second pass.
+                let sup = &self.support.cols[self.support.row_ptr[t]..self.support.row_ptr[t + 1]];
+                if let Some((&first, rest)) = sup.split_first() {
+                    let (mut lo, mut hi) = (xs[first as usize], xs[first as usize]);
+                    for &k in rest {
+                        let x = &xs[k as usize];
+                        for l in 0..RGB_LANES {
+                            lo[l] = lo[l].min(x[l]);
+                            hi[l] = hi[l].max(x[l]);
+                        }
+                    }
+                    for l in 0..RGB_LANES {
+                        acc[l] = acc[l].max(lo[l]).min(hi[l]);
+                    }
+                }
+            }
             for b in 0..PIXEL_BLOCK {
                 let o = (b * nt + t) * 3;
                 out[o..o + 3].copy_from_slice(&acc[b * 3..b * 3 + 3]);
@@ -630,6 +771,96 @@ mod tests {
         let mut out = vec![0.0; n * n];
         op.apply_f64(&s, 1, &mut out);
         assert_eq!(out[8], 18.0, "(light 0, view 8) copies (light 1, view 8)");
+    }
+
+    #[test]
+    fn local_clamp_bounds_each_target_by_its_own_triangle() {
+        // A spike among zeros: the raw cubic rings below zero and the local
+        // clamp keeps every target inside its triangle's corner values.
+        let n = 9;
+        let mut pairs = Vec::new();
+        for l in (0..n).step_by(2) {
+            for v in (0..n).step_by(2) {
+                pairs.push((l, v));
+            }
+        }
+        pairs.push((4, 5));
+        let spike = pairs.iter().position(|&p| p == (4, 4)).unwrap();
+        let mut s = vec![0.1; pairs.len()];
+        s[spike] = 10.0;
+        let raw = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Error)
+            .unwrap()
+            .with_clamp(ValueClamp::None);
+        let mut out = vec![0.0; n * n];
+        raw.apply_f64(&s, 1, &mut out);
+        assert!(out.iter().any(|&v| v < 0.1 - 1e-6), "the raw cubic undershoots");
+        let local = raw.with_clamp(ValueClamp::Local);
+        local.apply_f64(&s, 1, &mut out);
+        for t in 0..n * n {
+            let sup = local.support(t);
+            let lo = sup.iter().map(|&k| s[k as usize]).fold(f64::INFINITY, f64::min);
+            let hi = sup.iter().map(|&k| s[k as usize]).fold(f64::NEG_INFINITY, f64::max);
+            assert!(
+                out[t] >= lo - 1e-12 && out[t] <= hi + 1e-12,
+                "target {t}: {} not in [{lo}, {hi}]",
+                out[t]
+            );
+        }
+        for (k, &(l, v)) in pairs.iter().enumerate() {
+            assert_eq!(out[l * n + v], s[k], "measured values are kept");
+        }
+        // Linear interpolation never leaves its triangle's range: unchanged.
+        let lin = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::Linear, OutsideHull::Error).unwrap();
+        let (mut a, mut b) = (vec![0.0; n * n], vec![0.0; n * n]);
+        lin.with_clamp(ValueClamp::Local).apply_f64(&s, 1, &mut a);
+        InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::Linear, OutsideHull::Error)
+            .unwrap()
+            .with_clamp(ValueClamp::None)
+            .apply_f64(&s, 1, &mut b);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn local_clamp_in_the_blocked_kernel_equals_the_per_pixel_path() {
+        // 8-pixel RGB blocks clamp inside the kernel, the rest in a pass after
+        // it; both must give the double-precision reference's values.
+        let n = 12;
+        let pairs: Vec<(usize, usize)> = (0..n * n)
+            .filter(|t| t % 5 == 0 || t % n == 0 || t % n == n - 1 || t / n == 0 || t / n == n - 1)
+            .map(|t| (t / n, t % n))
+            .collect();
+        let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Error)
+            .unwrap()
+            .with_clamp(ValueClamp::Local);
+        let ns = pairs.len();
+        let pixels = 11; // one full block of 8 and a remainder of 3
+        let mut state = 7u64;
+        let input: Vec<f32> = (0..pixels * ns * 3)
+            .map(|_| {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                let u = (state >> 40) as f32 / (1u64 << 24) as f32;
+                if u > 0.97 {
+                    20.0 * u
+                } else {
+                    u * 0.2
+                }
+            })
+            .collect();
+        let mut out = vec![0f32; pixels * n * n * 3];
+        op.apply_tile(&input, 3, &mut out).unwrap();
+        for p in 0..pixels {
+            let s: Vec<f64> = input[p * ns * 3..(p + 1) * ns * 3].iter().map(|&v| v as f64).collect();
+            let mut want = vec![0.0; n * n * 3];
+            op.apply_f64(&s, 3, &mut want);
+            for (i, (&got, &w)) in out[p * n * n * 3..(p + 1) * n * n * 3].iter().zip(&want).enumerate() {
+                assert!(
+                    (got as f64 - w).abs() <= 1e-4 * (1.0 + w.abs()),
+                    "pixel {p}, value {i}: {got} vs {w}"
+                );
+            }
+        }
     }
 
     #[test]
