@@ -36,6 +36,10 @@ pub enum Command {
     Plan(PlanArgs),
     /// Reconstruct the full BTF from the planned images of an archive (EXR-folder output).
     Reconstruct(ReconstructArgs),
+    /// Estimate the reconstruction error of a plan from its measured images alone
+    /// (cross-validation over the measured pairs), and pick the interpolation with the
+    /// lowest estimate.
+    Estimate(EstimateArgs),
     /// Compare two 8-bit images (PNG): MSE, PSNR, mean ΔE76 and CIEDE2000 (sRGB D65 → L*a*b*)
     /// and SSIM (Wang et al. 2004, Gaussian 11×11 σ 1.5, per channel, averaged).
     Compare(CompareArgs),
@@ -563,6 +567,33 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub report: Option<PathBuf>,
     /// Print the results as one JSON object on the last line.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct EstimateArgs {
+    /// Archive holding (at least) the planned images.
+    #[arg(long, short)]
+    pub input: PathBuf,
+    /// The plan (JSON) the images were measured for.
+    #[arg(long, short)]
+    pub plan: PathBuf,
+    /// Interpolation to estimate, or auto: estimate linear, natural and cubic-local and
+    /// report the one with the lowest estimate.
+    #[arg(long, default_value = "auto")]
+    pub interpolation: String,
+    /// Clamp of the reconstruction being estimated (local, sample-range, none).
+    #[arg(long, default_value = "local")]
+    pub clamp: String,
+    /// Cross-validation folds (groups of measured pairs held out in turn).
+    #[arg(long, default_value_t = 10)]
+    pub folds: usize,
+    /// At most this many pixels are predicted (an even subsample of a central crop of at
+    /// most 64×64 px).
+    #[arg(long, default_value_t = 1024)]
+    pub max_pixels: usize,
+    /// Print one JSON object on the last line of stdout (logs go to stderr).
     #[arg(long)]
     pub json: bool,
 }

@@ -4,7 +4,8 @@
 //! * [`abrdf`]: HU ABRDF images and the HU↔AU resampling;
 //! * [`interp`]: Delaunay triangulation of sample positions and the
 //!   interpolation operators (Clough–Tocher cubic, linear, natural neighbour);
-//! * [`plan`]: the sampling plan as data.
+//! * [`plan`]: the sampling plan as data;
+//! * [`estimate`]: the reconstruction error estimated from the measured samples alone.
 //!
 //! This crate knows nothing about files, networks or storage.
 
@@ -12,6 +13,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod abrdf;
+pub mod estimate;
 pub mod interp;
 pub mod layout;
 pub mod plan;

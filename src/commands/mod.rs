@@ -4,6 +4,7 @@ mod bench;
 mod cluster;
 mod compare;
 mod demo;
+pub mod estimate;
 mod info;
 pub mod plan;
 pub mod reconstruct;
@@ -26,6 +27,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::SliceDirections(a) => slice_directions::run(a),
         Command::Plan(a) => plan::run(a, cli.verbose),
         Command::Reconstruct(a) => reconstruct::run(a),
+        Command::Estimate(a) => estimate::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Render(a) => render::run(a),
         Command::Simulate(a) => simulate::run(a),

@@ -1,0 +1,144 @@
+//! The error-estimate table of docs/results/2026-12-15-error-estimate.md:
+//! for every material at hand and the hybrid, adaptive, uniform and random
+//! plans at 12, 20 and 30 % of the pairs, the cross-validated estimate of
+//! the unmeasured pairs' per-pixel RMSE (from the measured samples only)
+//! beside the true one, for linear, natural and cubic-local interpolation,
+//! and which interpolation the estimate picks against the truly best one.
+//!
+//!     cargo run --release --example estimate_table -- [--data ../shared/data] [--quick]
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use btf::cli::{MaterialArgs, SynthPreset};
+use btf::commands::plan::{adaptive_from_truth, cut_slices};
+use btf::evaluate::plan_error;
+use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btf::reconstruct::ReconstructOptions;
+use btfio::{BtfArchive, Rect};
+use planner::estimate::{estimate_error, EstimateConfig};
+use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
+
+fn main() -> Result<()> {
+    let mut args = std::env::args().skip(1);
+    let mut data = PathBuf::from("../shared/data");
+    let mut quick = false;
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--data" => data = PathBuf::from(args.next().context("--data needs a value")?),
+            "--quick" => quick = true,
+            o => anyhow::bail!("unknown argument {o:?}"),
+        }
+    }
+    let mut materials: Vec<(String, FullBtf)> = Vec::new();
+    for f in [
+        "glazed-tile-32.ubo2003.zip",
+        "glazed-tile-32.exr.zip",
+        "leather-dark-32.ubo2003.zip",
+        "weave-gold-32.ubo2003.zip",
+        "weave-gold-16.exr.zip",
+    ] {
+        let a = BtfArchive::open(data.join(f), None)?;
+        materials.push((f.into(), FullBtf::load(&a, DEFAULT_MEMORY_LIMIT)?));
+    }
+    for (label, preset, seed) in [
+        ("synth default s1", SynthPreset::Default, 1),
+        ("synth sharp s2", SynthPreset::Sharp, 2),
+        ("synth broad s3", SynthPreset::Broad, 3),
+        ("synth anisotropic s4", SynthPreset::Anisotropic, 4),
+        ("synth diffuse s5", SynthPreset::Diffuse, 5),
+    ] {
+        let s = btf::commands::synth::material(&MaterialArgs {
+            size: 24,
+            seed,
+            material: preset,
+            ..MaterialArgs::default()
+        })?;
+        materials.push((label.into(), FullBtf::from_synth(&s)?));
+    }
+    let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
+    println!("| material | plan | pairs | linear est / true | natural est / true | cubic-local est / true | pick (true best) | pick loss dB | estimate s (3 interpolations) |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let (mut worst_lo, mut worst_hi, mut worst_pick) = (f64::MAX, 0.0f64, 0.0f64);
+    for (name, truth) in &materials {
+        let n = truth.layout.len();
+        let slices = cut_slices(truth)?;
+        let fractions: &[f64] = if quick { &[0.12] } else { &[0.12, 0.2, 0.3] };
+        for &frac in fractions {
+            let count = (frac * (n * n) as f64).round() as usize;
+            let cfg = PlannerConfig {
+                target_samples: Some(count),
+                ..PlannerConfig::default()
+            };
+            let plans: Vec<(&str, SamplingPlan)> = vec![
+                ("hybrid", plan_from_slices(&slices, &truth.layout, &cfg)?.0),
+                ("adaptive", adaptive_from_truth(&slices, truth, &cfg)?.plan),
+                ("uniform", SamplingPlan::uniform(&truth.layout, count)),
+                ("random", SamplingPlan::random(&truth.layout, count, 7)),
+            ];
+            for (label, plan) in plans {
+                let pairs = plan.pair_tuples();
+                let rect = Rect {
+                    x: 0,
+                    y: 0,
+                    width: truth.width,
+                    height: truth.height,
+                };
+                let samples = truth.tile_samples(&pairs, rect);
+                let mut est_s = 0.0;
+                let mut cells = Vec::new();
+                let (mut best_true, mut best_est) = ((f64::MAX, 0usize), (f64::MAX, 0usize));
+                let mut trues = Vec::new();
+                for (i, &interp) in interps.iter().enumerate() {
+                    let t = Instant::now();
+                    let est = estimate_error(
+                        &truth.layout,
+                        &plan,
+                        &samples.data,
+                        rect.pixels(),
+                        interp,
+                        ValueClamp::Local,
+                        EstimateConfig::default(),
+                    )?;
+                    est_s += t.elapsed().as_secs_f64();
+                    let opts = ReconstructOptions {
+                        interpolation: interp,
+                        ..ReconstructOptions::default()
+                    };
+                    let tr = plan_error(truth, &plan, &opts)?.rmse_unmeasured;
+                    let r = est.estimated_rmse / tr;
+                    worst_lo = worst_lo.min(r);
+                    worst_hi = worst_hi.max(r);
+                    cells.push(format!(
+                        "{:.4} / {:.4} ({r:.2}×; plain {:.2}×)",
+                        est.estimated_rmse,
+                        tr,
+                        est.plain_rmse / tr
+                    ));
+                    if tr < best_true.0 {
+                        best_true = (tr, i);
+                    }
+                    if est.estimated_rmse < best_est.0 {
+                        best_est = (est.estimated_rmse, i);
+                    }
+                    trues.push(tr);
+                }
+                let loss = 20.0 * (trues[best_est.1] / best_true.0).log10();
+                worst_pick = worst_pick.max(loss);
+                println!(
+                    "| {name} | {label} | {} | {} | {} ({}) | {loss:.2} | {:.2} |",
+                    plan.pairs.len(),
+                    cells.join(" | "),
+                    interps[best_est.1],
+                    interps[best_true.1],
+                    est_s
+                );
+            }
+        }
+    }
+    println!(
+        "\nestimate / true between {worst_lo:.2} and {worst_hi:.2}; the pick loses at most {worst_pick:.2} dB to the best"
+    );
+    Ok(())
+}

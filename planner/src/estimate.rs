@@ -1,0 +1,283 @@
+//! The reconstruction error without the truth: cross-validation over the
+//! measured pairs (issue 14, SPEC §12).
+//!
+//! The measured pairs other than the mandatory border are split into `k`
+//! interleaved folds. Each fold is held out in turn: the plan's operator is
+//! compiled on the rest (with the plan's specular pre-interpolation), the
+//! held-out pairs are predicted for every pixel (or an even subsample of
+//! the pixels), and each held-out pair `j` gets its mean squared error
+//! `e_j` over pixels and channels and its index-grid distance `d_j` to the
+//! nearest pair that stayed in.
+//!
+//! Plain averaging of the `e_j` over-estimates where plans cluster, by up
+//! to 50–80× on sharp materials (a held-out highlight sample is the peak
+//! itself, or its steep flank; the unmeasured pairs lie mostly in smooth
+//! regions, SPEC §12). Weighting each held-out pair by the share of the
+//! unmeasured pairs it stands for still left 6–10×, and a fit of the error
+//! against the distance to the nearest sample did not help further
+//! (docs/results/2026-12-15-error-estimate.md). What measured best is a
+//! **range calibration**: interpolation error scales with how much the
+//! samples around a target vary. For each held-out pair, `R_j²` is the
+//! mean over pixels and channels of the squared range (max − min) of the
+//! measured samples of its triangle-linear support (the fold's Delaunay
+//! triangle). The ratio `q = Σ e_j / Σ R_j²` is then applied to every
+//! unmeasured pair's own support range under the full plan:
+//! `estimate² = q · mean_u R_u²`. A held-out flank sample has a large
+//! range and a large error; an unmeasured pair beside the cluster has a
+//! small range; the ratio carries over.
+
+use crate::interp::{Interpolation, OutsideHull, ValueClamp};
+use crate::layout::Layout;
+use crate::plan::SamplingPlan;
+use crate::PlanError;
+
+/// Cross-validation settings.
+#[derive(Debug, Clone, Copy)]
+pub struct EstimateConfig {
+    /// Folds (held-out groups).
+    pub folds: usize,
+    /// At most this many pixels are predicted (an even subsample).
+    pub max_pixels: usize,
+}
+
+impl Default for EstimateConfig {
+    fn default() -> Self {
+        Self {
+            folds: 10,
+            max_pixels: 1024,
+        }
+    }
+}
+
+/// An error estimate for one interpolation.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ErrorEstimate {
+    pub interpolation: String,
+    /// Estimated per-pixel RMSE over the unmeasured pairs (linear units).
+    pub estimated_rmse: f64,
+    /// Plain cross-validation RMSE over the held-out pairs (no correction).
+    pub plain_rmse: f64,
+    pub folds: usize,
+    pub held_out: usize,
+    pub pixels: usize,
+}
+
+/// Mean over pixels and channels of the squared range (max − min) of the
+/// samples `support` (indices into `values`: pixels × `ns` × 3).
+fn support_range2(support: &[u32], values: &[f32], ns: usize, pixels: usize) -> f64 {
+    let mut acc = 0.0;
+    for p in 0..pixels {
+        for c in 0..3 {
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for &k in support {
+                let v = values[(p * ns + k as usize) * 3 + c];
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+            if lo <= hi {
+                acc += ((hi - lo) as f64).powi(2);
+            }
+        }
+    }
+    acc / (pixels * 3).max(1) as f64
+}
+
+/// Estimates the per-pixel RMSE over the unmeasured pairs of a plan from
+/// its measured samples. `samples` is pixels × plan pairs × 3, pixel-major
+/// (the layout the reconstruction reads), `pixels` pixels.
+pub fn estimate_error(
+    layout: &Layout,
+    plan: &SamplingPlan,
+    samples: &[f32],
+    pixels: usize,
+    interpolation: Interpolation,
+    clamp: ValueClamp,
+    cfg: EstimateConfig,
+) -> Result<ErrorEstimate, PlanError> {
+    let n = layout.len();
+    let ns = plan.pairs.len();
+    if samples.len() != pixels * ns * 3 {
+        return Err(PlanError::SizeMismatch(format!(
+            "{} sample values for {pixels} pixels × {ns} planned pairs × 3 channels",
+            samples.len()
+        )));
+    }
+    if cfg.folds < 2 {
+        return Err(PlanError::InvalidArgument(
+            "cross-validation needs at least 2 folds".into(),
+        ));
+    }
+    let mandatory: std::collections::BTreeSet<[usize; 2]> = plan.mandatory.iter().copied().collect();
+    let candidates: Vec<usize> = (0..ns).filter(|&i| !mandatory.contains(&plan.pairs[i])).collect();
+    if candidates.len() < cfg.folds || ns >= n * n {
+        return Err(PlanError::InvalidArgument(format!(
+            "{} measured pairs outside the border ({} in all of {}): too few to hold out {} folds, \
+             or nothing left unmeasured",
+            candidates.len(),
+            ns,
+            n * n,
+            cfg.folds
+        )));
+    }
+    // The pixels predicted: every one, or an even subsample.
+    let step = pixels.div_ceil(cfg.max_pixels.max(1)).max(1);
+    let picked: Vec<usize> = (0..pixels).step_by(step).collect();
+
+    let measured: std::collections::HashSet<[usize; 2]> = plan.pairs.iter().copied().collect();
+
+    let mut held = Vec::new(); // e_j: mean squared error of each held-out pair
+    let mut ranges = Vec::new(); // R_j²: mean squared range of its support
+    for f in 0..cfg.folds {
+        let out: Vec<usize> = candidates.iter().copied().skip(f).step_by(cfg.folds).collect();
+        let is_out: std::collections::HashSet<usize> = out.iter().copied().collect();
+        let keep: Vec<usize> = (0..ns).filter(|i| !is_out.contains(i)).collect();
+        let mut sub = plan.clone();
+        sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
+        sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
+        let op = sub.compile_operator(layout, interpolation, OutsideHull::Nearest, clamp)?;
+        let nk = keep.len();
+        let mut train = vec![0f32; picked.len() * nk * 3];
+        for (pi, &p) in picked.iter().enumerate() {
+            for (ki, &k) in keep.iter().enumerate() {
+                let src = (p * ns + k) * 3;
+                train[(pi * nk + ki) * 3..(pi * nk + ki) * 3 + 3].copy_from_slice(&samples[src..src + 3]);
+            }
+        }
+        let mut pred = vec![0f32; picked.len() * n * n * 3];
+        op.apply_tile(&train, 3, &mut pred)?;
+        for &j in &out {
+            let t = plan.pairs[j][0] * n + plan.pairs[j][1];
+            let mut se = 0.0;
+            for (pi, &p) in picked.iter().enumerate() {
+                for c in 0..3 {
+                    let d = pred[(pi * n * n + t) * 3 + c] as f64 - samples[(p * ns + j) * 3 + c] as f64;
+                    se += d * d;
+                }
+            }
+            held.push(se / (picked.len() * 3) as f64);
+            ranges.push(support_range2(op.support(t), &train, nk, picked.len()));
+        }
+    }
+
+    let plain = (held.iter().sum::<f64>() / held.len() as f64).sqrt();
+    // The full plan's support range at every unmeasured pair.
+    let full = plan.compile_operator(layout, interpolation, OutsideHull::Nearest, clamp)?;
+    let mut chosen = vec![0f32; picked.len() * ns * 3];
+    for (pi, &p) in picked.iter().enumerate() {
+        chosen[pi * ns * 3..(pi + 1) * ns * 3].copy_from_slice(&samples[p * ns * 3..(p + 1) * ns * 3]);
+    }
+    let unmeasured: Vec<usize> = (0..n * n).filter(|&t| !measured.contains(&[t / n, t % n])).collect();
+    let unmeasured_r2 = unmeasured
+        .iter()
+        .map(|&t| support_range2(full.support(t), &chosen, ns, picked.len()))
+        .sum::<f64>()
+        / unmeasured.len().max(1) as f64;
+    let held_r2: f64 = ranges.iter().sum();
+    let estimated = if held_r2 > 0.0 {
+        (held.iter().sum::<f64>() / held_r2 * unmeasured_r2).sqrt()
+    } else {
+        plain // every held-out support is flat: no scale to carry over
+    };
+    Ok(ErrorEstimate {
+        interpolation: interpolation.to_string(),
+        estimated_rmse: estimated,
+        plain_rmse: plain,
+        folds: cfg.folds,
+        held_out: held.len(),
+        pixels: picked.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth ABRDF per pixel (a bump of varying height), the plan a
+    /// lattice: the estimate tracks the true error of the unmeasured pairs,
+    /// on the safe side. (A held-out lattice pair sits in a triangle twice
+    /// the size of an unmeasured pair's, and on a smooth field the error
+    /// grows faster with the size than the range does: measured 1.9× here,
+    /// 1.0–1.7× for lattices on the rendered materials.)
+    #[test]
+    fn the_estimate_tracks_the_true_error_on_a_smooth_field() {
+        let layout = Layout::ubo2003();
+        let n = layout.len();
+        let plan = SamplingPlan::uniform(&layout, 900);
+        let pixels = 16;
+        let value = |p: usize, t: usize| {
+            let (l, v) = ((t / n) as f64, (t % n) as f64);
+            let h = 1.0 + p as f64 * 0.1;
+            (h * (-((l - 40.0).powi(2) + (v - 30.0).powi(2)) / 300.0).exp() + 0.1 * (l / 9.0).sin()) as f32
+        };
+        let ns = plan.pairs.len();
+        let mut samples = vec![0f32; pixels * ns * 3];
+        for p in 0..pixels {
+            for (k, q) in plan.pairs.iter().enumerate() {
+                for c in 0..3 {
+                    samples[(p * ns + k) * 3 + c] = value(p, q[0] * n + q[1]);
+                }
+            }
+        }
+        let est = estimate_error(
+            &layout,
+            &plan,
+            &samples,
+            pixels,
+            Interpolation::Linear,
+            ValueClamp::Local,
+            EstimateConfig::default(),
+        )
+        .unwrap();
+        // The truth: reconstruct and compare at the unmeasured pairs.
+        let op = plan
+            .compile_operator(&layout, Interpolation::Linear, OutsideHull::Error, ValueClamp::Local)
+            .unwrap();
+        let mut out = vec![0f32; pixels * n * n * 3];
+        op.apply_tile(&samples, 3, &mut out).unwrap();
+        let measured: std::collections::HashSet<usize> = plan.pairs.iter().map(|q| q[0] * n + q[1]).collect();
+        let (mut se, mut count) = (0.0, 0usize);
+        for p in 0..pixels {
+            for t in (0..n * n).filter(|t| !measured.contains(t)) {
+                let d = out[(p * n * n + t) * 3] as f64 - value(p, t) as f64;
+                se += 3.0 * d * d;
+                count += 3;
+            }
+        }
+        let truth = (se / count as f64).sqrt();
+        let ratio = est.estimated_rmse / truth;
+        assert!((1.0..=2.0).contains(&ratio), "estimate {est:?} vs true {truth}");
+        // … and closer than plain cross-validation, which ignores that the
+        // unmeasured pairs' triangles are smaller than the held-out ones'.
+        assert!(est.estimated_rmse < est.plain_rmse, "{est:?}");
+    }
+
+    #[test]
+    fn bad_inputs_are_refused() {
+        let layout = Layout::ubo2003();
+        let plan = SamplingPlan::uniform(&layout, 300);
+        let e = estimate_error(
+            &layout,
+            &plan,
+            &[0.0; 10],
+            1,
+            Interpolation::Linear,
+            ValueClamp::Local,
+            EstimateConfig::default(),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("300 planned pairs"), "{e}");
+        let all = SamplingPlan::all_pairs(&layout);
+        let s = vec![0f32; all.pairs.len() * 3];
+        let e = estimate_error(
+            &layout,
+            &all,
+            &s,
+            1,
+            Interpolation::Linear,
+            ValueClamp::Local,
+            EstimateConfig::default(),
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("nothing left unmeasured"), "{e}");
+    }
+}

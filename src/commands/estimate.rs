@@ -1,0 +1,121 @@
+//! `btf estimate`: the error of a plan's reconstruction from its measured
+//! images alone (`planner::estimate`: cross-validation over the measured
+//! pairs, range-calibrated), for one interpolation or for each candidate
+//! of `auto`.
+
+use std::time::Instant;
+
+use anyhow::{ensure, Context, Result};
+use btfio::{BtfArchive, Rect};
+use planner::estimate::{estimate_error, ErrorEstimate, EstimateConfig};
+use planner::{Interpolation, ValueClamp};
+
+use crate::cli::EstimateArgs;
+
+/// The interpolations `auto` chooses between.
+pub const AUTO_CANDIDATES: [Interpolation; 3] = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
+
+/// The pixels an estimate reads: the whole image up to 64×64 px, else a
+/// central 64×64 crop (the images are seamless textures: a crop of one
+/// period's worth of structure stands for the rest).
+pub fn estimate_rect(width: usize, height: usize) -> Rect {
+    let (w, h) = (width.min(64), height.min(64));
+    Rect {
+        x: (width - w) / 2,
+        y: (height - h) / 2,
+        width: w,
+        height: h,
+    }
+}
+
+pub fn run(args: EstimateArgs) -> Result<()> {
+    let t0 = Instant::now();
+    ensure!(args.folds >= 2, "--folds must be at least 2");
+    ensure!(args.max_pixels >= 1, "--max-pixels must be at least 1");
+    let clamp: ValueClamp = args
+        .clamp
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--clamp {:?}: choose local, sample-range or none", args.clamp))?;
+    let candidates: Vec<Interpolation> = if args.interpolation == "auto" {
+        AUTO_CANDIDATES.to_vec()
+    } else {
+        vec![args.interpolation.parse()?]
+    };
+    let plan = super::reconstruct::read_plan(&args.plan)?;
+    let archive = BtfArchive::open(&args.input, None)?;
+    let pairs = plan.pairs_for(archive.layout())?;
+    archive.require_pairs(&pairs)?;
+    let (w, h) = archive.image_size();
+    let rect = estimate_rect(w, h);
+    let samples = archive
+        .read_tile(&pairs, rect)
+        .with_context(|| format!("reading the {} planned images of {}", pairs.len(), args.input.display()))?;
+    let cfg = EstimateConfig {
+        folds: args.folds,
+        max_pixels: args.max_pixels,
+    };
+    let mut estimates: Vec<ErrorEstimate> = Vec::new();
+    for interp in &candidates {
+        let t = Instant::now();
+        let e = estimate_error(
+            archive.layout(),
+            &plan,
+            &samples.data,
+            rect.pixels(),
+            *interp,
+            clamp,
+            cfg,
+        )
+        .with_context(|| format!("estimating the {interp} reconstruction of plan {}", args.plan.display()))?;
+        tracing::info!(
+            "{interp}: estimated RMSE {:.5} in {:.2} s",
+            e.estimated_rmse,
+            t.elapsed().as_secs_f64()
+        );
+        estimates.push(e);
+    }
+    let best = estimates
+        .iter()
+        .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))
+        .expect("at least one candidate");
+    let seconds = t0.elapsed().as_secs_f64();
+    if args.json {
+        let per: serde_json::Map<String, serde_json::Value> = estimates
+            .iter()
+            .map(|e| (e.interpolation.clone(), e.estimated_rmse.into()))
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "interpolation": best.interpolation,
+                "estimated_rmse": best.estimated_rmse,
+                "per_interpolation": per,
+                "plain_cv_rmse": estimates.iter().map(|e| (e.interpolation.clone(), e.plain_rmse.into())).collect::<serde_json::Map<String, serde_json::Value>>(),
+                "folds": args.folds,
+                "held_out": best.held_out,
+                "pixels": best.pixels,
+                "clamp": clamp.to_string(),
+                "seconds": seconds,
+            })
+        );
+        return Ok(());
+    }
+    for e in &estimates {
+        println!(
+            "{:<12} estimated RMSE of the unmeasured pairs {:.5} (plain cross-validation {:.5})",
+            e.interpolation, e.estimated_rmse, e.plain_rmse
+        );
+    }
+    println!(
+        "{}: {} with an estimated RMSE of {:.5}; {} folds, {} held-out pairs, {} of {} px, {:.2} s",
+        if candidates.len() > 1 { "best" } else { "estimate" },
+        best.interpolation,
+        best.estimated_rmse,
+        args.folds,
+        best.held_out,
+        best.pixels,
+        w * h,
+        seconds
+    );
+    Ok(())
+}

@@ -1,0 +1,119 @@
+//! `btf estimate`: the cross-validated error of a plan's reconstruction,
+//! from its measured images alone, against the true error of the
+//! unmeasured pairs (docs/results/2026-12-15-error-estimate.md).
+
+mod common;
+
+use std::process::Command;
+
+use btf::commands::plan::cut_slices;
+use btf::evaluate::plan_error;
+use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btf::reconstruct::ReconstructOptions;
+use btfio::{BtfArchive, Rect};
+use planner::estimate::{estimate_error, EstimateConfig};
+use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
+
+#[test]
+fn estimates_are_within_a_factor_1_5_of_the_truth_on_the_glazed_tile() {
+    // Measured: 1.02–1.08× for the hybrid plan, 1.23–1.37× for a lattice;
+    // plain cross-validation over-estimates the clustered plan 7–8×.
+    let truth = FullBtf::load(
+        &BtfArchive::open(common::shared_file("glazed-tile-32.ubo2003.zip"), None).unwrap(),
+        DEFAULT_MEMORY_LIMIT,
+    )
+    .unwrap();
+    let slices = cut_slices(&truth).unwrap();
+    let hybrid = plan_from_slices(&slices, &truth.layout, &PlannerConfig::default())
+        .unwrap()
+        .0;
+    let lattice = SamplingPlan::uniform(&truth.layout, hybrid.pairs.len());
+    let rect = Rect {
+        x: 0,
+        y: 0,
+        width: truth.width,
+        height: truth.height,
+    };
+    for (name, plan) in [("hybrid", &hybrid), ("lattice", &lattice)] {
+        let samples = truth.tile_samples(&plan.pair_tuples(), rect);
+        for interp in [Interpolation::CUBIC, Interpolation::Natural] {
+            let est = estimate_error(
+                &truth.layout,
+                plan,
+                &samples.data,
+                rect.pixels(),
+                interp,
+                ValueClamp::Local,
+                EstimateConfig::default(),
+            )
+            .unwrap();
+            let opts = ReconstructOptions {
+                interpolation: interp,
+                ..ReconstructOptions::default()
+            };
+            let true_rmse = plan_error(&truth, plan, &opts).unwrap().rmse_unmeasured;
+            let ratio = est.estimated_rmse / true_rmse;
+            println!("{name} {interp}: {est:?}, true {true_rmse:.5}, ratio {ratio:.2}");
+            assert!((0.67..=1.5).contains(&ratio), "{name} {interp}: {ratio:.2}");
+            if name == "hybrid" {
+                assert!(
+                    est.plain_rmse > 3.0 * true_rmse,
+                    "plain cross-validation is biased here"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn the_command_picks_the_lowest_estimate_and_refuses_bad_options() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::shared_file("leather-dark-32.ubo2003.zip");
+    let plan = dir.path().join("plan.json");
+    let btf = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_btf")).args(args).output().unwrap();
+    let o = btf(&["plan", "--input", input.to_str().unwrap(), "-o", plan.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = btf(&[
+        "estimate",
+        "-i",
+        input.to_str().unwrap(),
+        "-p",
+        plan.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8(o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    let per = v["per_interpolation"].as_object().unwrap();
+    assert_eq!(per.len(), 3, "{v}");
+    let best = per
+        .iter()
+        .min_by(|a, b| a.1.as_f64().unwrap().total_cmp(&b.1.as_f64().unwrap()))
+        .unwrap();
+    assert_eq!(v["interpolation"], best.0.as_str(), "{v}");
+    assert_eq!(v["estimated_rmse"], *best.1);
+    assert_eq!(v["folds"], 10);
+    assert!(v["seconds"].as_f64().unwrap() > 0.0);
+    let o = btf(&[
+        "estimate",
+        "-i",
+        input.to_str().unwrap(),
+        "-p",
+        plan.to_str().unwrap(),
+        "--folds",
+        "1",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--folds"));
+    let o = btf(&[
+        "estimate",
+        "-i",
+        input.to_str().unwrap(),
+        "-p",
+        plan.to_str().unwrap(),
+        "--interpolation",
+        "cubik",
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cubik"));
+}
