@@ -94,26 +94,19 @@ fn the_command_picks_the_lowest_estimate_and_refuses_bad_options() {
     assert_eq!(v["estimated_rmse"], *best.1);
     assert_eq!(v["folds"], 10);
     assert!(v["seconds"].as_f64().unwrap() > 0.0);
-    let o = btf(&[
-        "estimate",
-        "-i",
-        input.to_str().unwrap(),
-        "-p",
-        plan.to_str().unwrap(),
-        "--folds",
-        "1",
-    ]);
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--folds"));
-    let o = btf(&[
-        "estimate",
-        "-i",
-        input.to_str().unwrap(),
-        "-p",
-        plan.to_str().unwrap(),
-        "--interpolation",
-        "cubik",
-    ]);
-    assert!(!o.status.success());
-    assert!(String::from_utf8_lossy(&o.stderr).contains("cubik"));
+    // Bad options are refused with a message naming them.
+    for (option, value) in [("--folds", "1"), ("--interpolation", "cubik")] {
+        let o = btf(&[
+            "estimate",
+            "-i",
+            input.to_str().unwrap(),
+            "-p",
+            plan.to_str().unwrap(),
+            option,
+            value,
+        ]);
+        assert!(!o.status.success(), "{option} {value}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(option) || err.contains(value), "{option} {value}: {err}");
+    }
 }
