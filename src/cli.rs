@@ -438,7 +438,9 @@ pub struct SliceDirectionsArgs {
 pub struct InterpolationArgs {
     /// cubic (= cubic-local: Clough–Tocher C1 with least-squares vertex gradients, one sparse
     /// operator), cubic-global (Clough–Tocher with scipy's global gradients, solved exactly),
-    /// linear (barycentric) or natural (Sibson natural neighbour).
+    /// linear (barycentric) or natural (Sibson natural neighbour); for `reconstruct`
+    /// also auto: the one of linear, natural and cubic-local with the lowest error
+    /// estimated from the planned images (as `btf estimate` reports it).
     #[arg(long, default_value = "cubic")]
     pub interpolation: String,
     /// Targets outside the samples' convex hull: error, or nearest (copy the nearest sample).

@@ -94,6 +94,24 @@ fn the_command_picks_the_lowest_estimate_and_refuses_bad_options() {
     assert_eq!(v["estimated_rmse"], *best.1);
     assert_eq!(v["folds"], 10);
     assert!(v["seconds"].as_f64().unwrap() > 0.0);
+    // reconstruct --interpolation auto reconstructs with the same choice.
+    let out_dir = dir.path().join("rec");
+    let o = btf(&[
+        "reconstruct",
+        "-i",
+        input.to_str().unwrap(),
+        "-p",
+        plan.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--interpolation",
+        "auto",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let chosen = v["interpolation"].as_str().unwrap();
+    assert!(text.starts_with(&format!("auto: {chosen} ")), "{text}");
+    assert!(text.contains(&format!("with {chosen} in")), "{text}");
     // Bad options are refused with a message naming them.
     for (option, value) in [("--folds", "1"), ("--interpolation", "cubik")] {
         let o = btf(&[

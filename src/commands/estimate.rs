@@ -28,6 +28,35 @@ pub fn estimate_rect(width: usize, height: usize) -> Rect {
     }
 }
 
+/// The planned images over the estimate's pixels ([`estimate_rect`]).
+fn read_samples(archive: &BtfArchive, plan: &planner::SamplingPlan) -> Result<(Rect, btfio::TileSamples)> {
+    let pairs = plan.pairs_for(archive.layout())?;
+    archive.require_pairs(&pairs)?;
+    let (w, h) = archive.image_size();
+    let rect = estimate_rect(w, h);
+    let samples = archive
+        .read_tile(&pairs, rect)
+        .with_context(|| format!("reading the {} planned images", pairs.len()))?;
+    Ok((rect, samples))
+}
+
+/// Estimates every candidate of `auto` on an archive's planned images and
+/// returns the estimates (lowest first).
+pub fn estimate_candidates(
+    archive: &BtfArchive,
+    plan: &planner::SamplingPlan,
+    clamp: ValueClamp,
+    cfg: EstimateConfig,
+) -> Result<Vec<ErrorEstimate>> {
+    let (rect, samples) = read_samples(archive, plan)?;
+    let mut out = AUTO_CANDIDATES
+        .iter()
+        .map(|&i| estimate_error(archive.layout(), plan, &samples.data, rect.pixels(), i, clamp, cfg))
+        .collect::<Result<Vec<_>, _>>()?;
+    out.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
+    Ok(out)
+}
+
 pub fn run(args: EstimateArgs) -> Result<()> {
     let t0 = Instant::now();
     ensure!(args.folds >= 2, "--folds must be at least 2");
@@ -43,13 +72,8 @@ pub fn run(args: EstimateArgs) -> Result<()> {
     };
     let plan = super::reconstruct::read_plan(&args.plan)?;
     let archive = BtfArchive::open(&args.input, None)?;
-    let pairs = plan.pairs_for(archive.layout())?;
-    archive.require_pairs(&pairs)?;
     let (w, h) = archive.image_size();
-    let rect = estimate_rect(w, h);
-    let samples = archive
-        .read_tile(&pairs, rect)
-        .with_context(|| format!("reading the {} planned images of {}", pairs.len(), args.input.display()))?;
+    let (rect, samples) = read_samples(&archive, &plan).with_context(|| format!("archive {}", args.input.display()))?;
     let cfg = EstimateConfig {
         folds: args.folds,
         max_pixels: args.max_pixels,
