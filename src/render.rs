@@ -108,17 +108,9 @@ impl BtfLookup for SparseLookup<'_> {
                 }
             }
             planner::ValueClamp::Local => {
-                for c in 0..3 {
-                    let (lo, hi) =
-                        self.op
-                            .support(pair)
-                            .iter()
-                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
-                                let x = s[k as usize * 3 + c] as f64;
-                                (lo.min(x), hi.max(x))
-                            });
-                    if lo <= hi {
-                        v[c] = v[c].clamp(lo, hi);
+                for (c, x) in v.iter_mut().enumerate() {
+                    if let Some((lo, hi)) = self.op.local_bounds(pair, s, 3, c) {
+                        *x = x.clamp(lo as f64, hi as f64);
                     }
                 }
             }

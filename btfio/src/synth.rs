@@ -328,6 +328,8 @@ fn shade(t: &Texel, wi: [f64; 3], wo: [f64; 3], p: &SynthParams) -> [f64; 3] {
     let hl = dot(h, h).sqrt();
     let cos_d = (dot(wi, h) / hl).clamp(0.0, 1.0);
     let schlick = (1.0 - cos_d).powi(5);
+    // The isotropic form for isotropic materials keeps their values bit for
+    // bit what they were before the anisotropic lobe existed.
     let spec_g = if p.anisotropy == 1.0 {
         ggx(t.normal, wi, wo, p.glossy_roughness)
     } else {

@@ -6,8 +6,7 @@
 //! compiled on the rest (with the plan's specular pre-interpolation), the
 //! held-out pairs are predicted for every pixel (or an even subsample of
 //! the pixels), and each held-out pair `j` gets its mean squared error
-//! `e_j` over pixels and channels and its index-grid distance `d_j` to the
-//! nearest pair that stayed in.
+//! `e_j` over pixels and channels.
 //!
 //! Plain averaging of the `e_j` over-estimates where plans cluster, by up
 //! to 50–80× on sharp materials (a held-out highlight sample is the peak
@@ -26,7 +25,7 @@
 //! range and a large error; an unmeasured pair beside the cluster has a
 //! small range; the ratio carries over.
 
-use crate::interp::{Interpolation, OutsideHull, ValueClamp};
+use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
 use crate::plan::SamplingPlan;
 use crate::PlanError;
@@ -62,19 +61,15 @@ pub struct ErrorEstimate {
     pub pixels: usize,
 }
 
-/// Mean over pixels and channels of the squared range (max − min) of the
-/// samples `support` (indices into `values`: pixels × `ns` × 3).
-fn support_range2(support: &[u32], values: &[f32], ns: usize, pixels: usize) -> f64 {
+/// Mean over pixels and channels of the squared range (max − min) of
+/// target `t`'s [`ValueClamp::Local`] support in `op`, over `values`
+/// (pixels × `op.n_samples()` × 3).
+fn support_range2(op: &InterpolationOperator, t: usize, values: &[f32], pixels: usize) -> f64 {
+    let per_pixel = op.n_samples() * 3;
     let mut acc = 0.0;
-    for p in 0..pixels {
+    for pixel in values.chunks_exact(per_pixel).take(pixels) {
         for c in 0..3 {
-            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-            for &k in support {
-                let v = values[(p * ns + k as usize) * 3 + c];
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-            if lo <= hi {
+            if let Some((lo, hi)) = op.local_bounds(t, pixel, 3, c) {
                 acc += ((hi - lo) as f64).powi(2);
             }
         }
@@ -155,13 +150,15 @@ pub fn estimate_error(
                 }
             }
             held.push(se / (picked.len() * 3) as f64);
-            ranges.push(support_range2(op.support(t), &train, nk, picked.len()));
+            ranges.push(support_range2(&op, t, &train, picked.len()));
         }
     }
 
     let plain = (held.iter().sum::<f64>() / held.len() as f64).sqrt();
-    // The full plan's support range at every unmeasured pair.
-    let full = plan.compile_operator(layout, interpolation, OutsideHull::Nearest, clamp)?;
+    // The full plan's support range at every unmeasured pair. The support
+    // is the triangulation's, the same for every interpolation: the linear
+    // operator is the cheapest that carries it.
+    let full = plan.compile_operator(layout, Interpolation::Linear, OutsideHull::Nearest, clamp)?;
     let mut chosen = vec![0f32; picked.len() * ns * 3];
     for (pi, &p) in picked.iter().enumerate() {
         chosen[pi * ns * 3..(pi + 1) * ns * 3].copy_from_slice(&samples[p * ns * 3..(p + 1) * ns * 3]);
@@ -169,7 +166,7 @@ pub fn estimate_error(
     let unmeasured: Vec<usize> = (0..n * n).filter(|&t| !measured.contains(&[t / n, t % n])).collect();
     let unmeasured_r2 = unmeasured
         .iter()
-        .map(|&t| support_range2(full.support(t), &chosen, ns, picked.len()))
+        .map(|&t| support_range2(&full, t, &chosen, picked.len()))
         .sum::<f64>()
         / unmeasured.len().max(1) as f64;
     let held_r2: f64 = ranges.iter().sum();

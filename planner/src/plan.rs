@@ -290,14 +290,29 @@ fn masked_lattice(
             break;
         }
     }
+    let count = target.saturating_sub(set.len());
+    let set = farthest_fill(n, set, count, &keep);
+    (set.into_iter().collect(), border, target)
+}
+
+/// Adds up to `count` pairs of the `n × n` HU image to `set`, among those
+/// `keep` accepts, each where the index-grid distance to the nearest pair
+/// already in is largest (ties: lowest index): the farthest-point lattice
+/// that completes a lattice, or fills the gaps a prior or a border leaves.
+pub fn farthest_fill(
+    n: usize,
+    mut set: BTreeSet<[usize; 2]>,
+    count: usize,
+    keep: impl Fn([usize; 2]) -> bool,
+) -> BTreeSet<[usize; 2]> {
+    let target = (set.len() + count).min(n * n);
+    let d2 = |t: usize, p: [usize; 2]| (p[0] as f64 - (t / n) as f64).powi(2) + (p[1] as f64 - (t % n) as f64).powi(2);
     let mut dist: Vec<f64> = (0..n * n)
         .map(|t| {
             if !keep([t / n, t % n]) {
                 return f64::NEG_INFINITY;
             }
-            set.iter()
-                .map(|p| (p[0] as f64 - (t / n) as f64).powi(2) + (p[1] as f64 - (t % n) as f64).powi(2))
-                .fold(f64::INFINITY, f64::min)
+            set.iter().map(|&p| d2(t, p)).fold(f64::INFINITY, f64::min)
         })
         .collect();
     while set.len() < target {
@@ -308,11 +323,10 @@ fn masked_lattice(
         let p = [t / n, t % n];
         set.insert(p);
         for (u, d) in dist.iter_mut().enumerate() {
-            let e = (p[0] as f64 - (u / n) as f64).powi(2) + (p[1] as f64 - (u % n) as f64).powi(2);
-            *d = d.min(e);
+            *d = d.min(d2(u, p));
         }
     }
-    (set.into_iter().collect(), border, target)
+    set
 }
 
 /// `k` evenly spaced indices from 0 to n − 1 (both included), k ≥ 2.

@@ -40,21 +40,38 @@ fn read_samples(archive: &BtfArchive, plan: &planner::SamplingPlan) -> Result<(R
     Ok((rect, samples))
 }
 
-/// Estimates every candidate of `auto` on an archive's planned images and
-/// returns the estimates (lowest first).
+/// Estimates each of `candidates` on an archive's planned images, in the
+/// candidates' order.
 pub fn estimate_candidates(
     archive: &BtfArchive,
     plan: &planner::SamplingPlan,
+    candidates: &[Interpolation],
     clamp: ValueClamp,
     cfg: EstimateConfig,
 ) -> Result<Vec<ErrorEstimate>> {
     let (rect, samples) = read_samples(archive, plan)?;
-    let mut out = AUTO_CANDIDATES
+    candidates
         .iter()
-        .map(|&i| estimate_error(archive.layout(), plan, &samples.data, rect.pixels(), i, clamp, cfg))
-        .collect::<Result<Vec<_>, _>>()?;
-    out.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
-    Ok(out)
+        .map(|&interp| {
+            let t = Instant::now();
+            let e = estimate_error(archive.layout(), plan, &samples.data, rect.pixels(), interp, clamp, cfg)
+                .with_context(|| format!("estimating the {interp} reconstruction"))?;
+            tracing::info!(
+                "{interp}: estimated RMSE {:.5} in {:.2} s",
+                e.estimated_rmse,
+                t.elapsed().as_secs_f64()
+            );
+            Ok(e)
+        })
+        .collect()
+}
+
+/// The estimate with the lowest error.
+pub fn lowest(estimates: &[ErrorEstimate]) -> &ErrorEstimate {
+    estimates
+        .iter()
+        .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))
+        .expect("at least one candidate")
 }
 
 pub fn run(args: EstimateArgs) -> Result<()> {
@@ -73,35 +90,13 @@ pub fn run(args: EstimateArgs) -> Result<()> {
     let plan = super::reconstruct::read_plan(&args.plan)?;
     let archive = BtfArchive::open(&args.input, None)?;
     let (w, h) = archive.image_size();
-    let (rect, samples) = read_samples(&archive, &plan).with_context(|| format!("archive {}", args.input.display()))?;
     let cfg = EstimateConfig {
         folds: args.folds,
         max_pixels: args.max_pixels,
     };
-    let mut estimates: Vec<ErrorEstimate> = Vec::new();
-    for interp in &candidates {
-        let t = Instant::now();
-        let e = estimate_error(
-            archive.layout(),
-            &plan,
-            &samples.data,
-            rect.pixels(),
-            *interp,
-            clamp,
-            cfg,
-        )
-        .with_context(|| format!("estimating the {interp} reconstruction of plan {}", args.plan.display()))?;
-        tracing::info!(
-            "{interp}: estimated RMSE {:.5} in {:.2} s",
-            e.estimated_rmse,
-            t.elapsed().as_secs_f64()
-        );
-        estimates.push(e);
-    }
-    let best = estimates
-        .iter()
-        .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))
-        .expect("at least one candidate");
+    let estimates = estimate_candidates(&archive, &plan, &candidates, clamp, cfg)
+        .with_context(|| format!("archive {}, plan {}", args.input.display(), args.plan.display()))?;
+    let best = lowest(&estimates);
     let seconds = t0.elapsed().as_secs_f64();
     if args.json {
         let per: serde_json::Map<String, serde_json::Value> = estimates

@@ -46,7 +46,12 @@ pub fn run(cli: Cli) -> Result<()> {
 
 impl InterpolationArgs {
     pub fn options(&self) -> Result<ReconstructOptions> {
-        let interpolation: Interpolation = self.interpolation.parse()?;
+        self.options_for(self.interpolation.parse()?)
+    }
+
+    /// The options with `interpolation` in place of the parsed one (for
+    /// choices made later, like `auto`).
+    pub fn options_for(&self, interpolation: Interpolation) -> Result<ReconstructOptions> {
         let outside = match self.outside.as_str() {
             "error" => OutsideHull::Error,
             "nearest" => OutsideHull::Nearest,

@@ -15,35 +15,37 @@ pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
     SamplingPlan::from_json(&text).with_context(|| format!("plan {}", path.display()))
 }
 
-pub fn run(mut args: ReconstructArgs) -> Result<()> {
+pub fn run(args: ReconstructArgs) -> Result<()> {
     let plan = read_plan(&args.plan)?;
-    // `auto`: the interpolation with the lowest error estimated from the
-    // planned images themselves.
-    let auto = args.interp.interpolation == "auto";
-    if auto {
-        args.interp.interpolation = "cubic".into();
-    }
-    let mut opts = args.interp.options()?;
-    if auto {
+    let opts = if args.interp.interpolation == "auto" {
+        // The interpolation with the lowest error estimated from the planned
+        // images themselves.
+        let mut opts = args.interp.options_for(planner::Interpolation::CUBIC)?;
         let archive = BtfArchive::open(&args.input, None)?;
         let estimates = super::estimate::estimate_candidates(
             &archive,
             &plan,
+            &super::estimate::AUTO_CANDIDATES,
             opts.clamp,
             planner::estimate::EstimateConfig::default(),
         )
         .context("choosing the interpolation (--interpolation auto)")?;
-        opts.interpolation = estimates[0].interpolation.parse()?;
+        opts.interpolation = super::estimate::lowest(&estimates).interpolation.parse()?;
+        let mut sorted: Vec<_> = estimates.iter().collect();
+        sorted.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
         println!(
             "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images)",
             opts.interpolation,
-            estimates
+            sorted
                 .iter()
                 .map(|e| format!("{} {:.5}", e.interpolation, e.estimated_rmse))
                 .collect::<Vec<_>>()
                 .join(", ")
         );
-    }
+        opts
+    } else {
+        args.interp.options()?
+    };
     if args.workers > 0 {
         return run_on_cluster(&args, &plan, &opts);
     }

@@ -349,18 +349,7 @@ impl InterpolationOperator {
             return;
         }
         if self.clamp == ValueClamp::Local {
-            for t in 0..self.n_targets {
-                let (cols, _) = self.support.row(t);
-                for c in 0..ch {
-                    let (lo, hi) = cols.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &k| {
-                        let v = samples[k as usize * ch + c];
-                        (lo.min(v), hi.max(v))
-                    });
-                    if lo <= hi {
-                        out[t * ch + c] = out[t * ch + c].clamp(lo, hi);
-                    }
-                }
-            }
+            self.clamp_local(samples, ch, out);
             return;
         }
         for c in 0..ch {
@@ -411,7 +400,7 @@ impl InterpolationOperator {
                     ValueClamp::Local if self.global.is_none() && ch == 3 && nb == PIXEL_BLOCK => {}
                     ValueClamp::Local => {
                         for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
-                            self.clamp_pixel_local(i, ch, o);
+                            self.clamp_local(i, ch, o);
                         }
                     }
                     ValueClamp::None => {}
@@ -420,43 +409,19 @@ impl InterpolationOperator {
         Ok(())
     }
 
-    /// [`ValueClamp::Local`] on one pixel (f32 values).
-    fn clamp_pixel_local(&self, inp: &[f32], ch: usize, out: &mut [f32]) {
-        let sup = &self.support;
-        if ch == 3 {
-            // RGB: one pass over each target's support, three channels at once.
-            for (t, o) in out.chunks_exact_mut(3).enumerate() {
-                let cols = &sup.cols[sup.row_ptr[t]..sup.row_ptr[t + 1]];
-                let Some((&first, rest)) = cols.split_first() else {
-                    continue;
-                };
-                let f = first as usize * 3;
-                let (mut lo, mut hi) = ([inp[f], inp[f + 1], inp[f + 2]], [inp[f], inp[f + 1], inp[f + 2]]);
-                for &k in rest {
-                    let i = k as usize * 3;
-                    for c in 0..3 {
-                        lo[c] = lo[c].min(inp[i + c]);
-                        hi[c] = hi[c].max(inp[i + c]);
-                    }
-                }
-                for c in 0..3 {
-                    o[c] = o[c].max(lo[c]).min(hi[c]);
-                }
-            }
-            return;
-        }
-        for t in 0..self.n_targets {
-            let (cols, _) = sup.row(t);
-            let o = &mut out[t * ch..(t + 1) * ch];
+    /// [`ValueClamp::Local`] on one pixel (`samples`: n_samples × ch,
+    /// `out`: n_targets × ch); the blocked RGB kernel does the same inline.
+    fn clamp_local<T: Copy + PartialOrd>(&self, samples: &[T], ch: usize, out: &mut [T]) {
+        for (t, o) in out.chunks_exact_mut(ch).enumerate() {
             for (c, oc) in o.iter_mut().enumerate() {
-                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-                for &k in cols {
-                    let v = inp[k as usize * ch + c];
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                }
-                if lo <= hi {
-                    *oc = oc.clamp(lo, hi);
+                if let Some((lo, hi)) = self.local_bounds(t, samples, ch, c) {
+                    *oc = if *oc < lo {
+                        lo
+                    } else if *oc > hi {
+                        hi
+                    } else {
+                        *oc
+                    };
                 }
             }
         }
@@ -465,6 +430,17 @@ impl InterpolationOperator {
     /// The measured samples bounding target `t` under [`ValueClamp::Local`].
     pub fn support(&self, t: usize) -> &[u32] {
         self.support.row(t).0
+    }
+
+    /// The [`ValueClamp::Local`] bounds of target `t` in channel `c`: the
+    /// smallest and largest of its support's values in `samples`
+    /// (n_samples × ch, interleaved); None for an empty support.
+    pub fn local_bounds<T: Copy + PartialOrd>(&self, t: usize, samples: &[T], ch: usize, c: usize) -> Option<(T, T)> {
+        let mut values = self.support(t).iter().map(|&k| samples[k as usize * ch + c]);
+        let first = values.next()?;
+        Some(values.fold((first, first), |(lo, hi), v| {
+            (if v < lo { v } else { lo }, if v > hi { v } else { hi })
+        }))
     }
 
     /// Eight RGB pixels at once: each operator weight is loaded once and

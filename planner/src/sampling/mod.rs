@@ -337,7 +337,7 @@ pub(crate) fn hybrid_budget(cfg: &PlannerConfig, paper_count: usize, n: usize, b
         .clamp(border.max(3), n * n)
 }
 
-/// The hybrid seed, and the prior rings it took.
+/// The hybrid seed, and the priors it took (none with a scene).
 ///
 /// * Without a scene: border, the physical priors ([`priors`]: mirror and
 ///   retro-reflection neighbourhoods sized from the slices, at most
@@ -358,7 +358,7 @@ pub(crate) fn hybrid_seed(
     narrow: &[usize],
     scene: Option<&SceneWeights>,
     lattice_share: f64,
-) -> (Vec<[usize; 2]>, Vec<priors::Prior>) {
+) -> (Vec<[usize; 2]>, Option<priors::SeedPriors>) {
     let n = layout.len();
     let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
     let Some(s) = scene else {
@@ -376,10 +376,10 @@ pub(crate) fn hybrid_seed(
         seed.extend(retro.pairs.iter().copied());
         let rest = budget.saturating_sub(seed.len());
         let lattice_count = (rest as f64 * lattice_share.clamp(0.0, 1.0)).round() as usize;
-        let seed = farthest_fill(n, seed, lattice_count);
+        let seed = crate::plan::farthest_fill(n, seed, lattice_count, |_| true);
         return (
             seed.into_iter().take(budget.max(mandatory.len())).collect(),
-            vec![mirror, retro],
+            Some(priors::SeedPriors { mirror, retro }),
         );
     };
     let mut hood = specular::specular_neighbourhoods(layout, narrow);
@@ -395,33 +395,7 @@ pub(crate) fn hybrid_seed(
     if lattice_count > 0 {
         seed.extend(lattice(n, lattice_count));
     }
-    (seed.into_iter().take(budget.max(mandatory.len())).collect(), Vec::new())
-}
-
-/// Adds `count` pairs to `set`, each where the (index-grid) distance to the
-/// nearest pair already in is largest (ties: lowest index): a lattice that
-/// fills the gaps a prior or a border leaves.
-pub fn farthest_fill(n: usize, mut set: BTreeSet<[usize; 2]>, count: usize) -> BTreeSet<[usize; 2]> {
-    let target = (set.len() + count).min(n * n);
-    let d2 = |a: usize, b: [usize; 2]| {
-        let (dl, dv) = ((a / n) as f64 - b[0] as f64, (a % n) as f64 - b[1] as f64);
-        dl * dl + dv * dv
-    };
-    let mut dist: Vec<f64> = (0..n * n)
-        .map(|t| set.iter().map(|&p| d2(t, p)).fold(f64::INFINITY, f64::min))
-        .collect();
-    while set.len() < target {
-        let t = (0..n * n).fold(0, |b, t| if dist[t] > dist[b] { t } else { b });
-        if dist[t] <= 0.0 {
-            break;
-        }
-        let p = [t / n, t % n];
-        set.insert(p);
-        for (u, d) in dist.iter_mut().enumerate() {
-            *d = d.min(d2(u, p));
-        }
-    }
-    set
+    (seed.into_iter().take(budget.max(mandatory.len())).collect(), None)
 }
 
 /// Plans from measured (or cut) slices, for any use of the BTF.
@@ -536,7 +510,7 @@ pub(crate) fn plan_steps(
         .collect();
     lap(&mut report, "specular detection");
 
-    let mut prior_rings: Vec<priors::Prior> = Vec::new();
+    let mut seed_priors: Option<priors::SeedPriors> = None;
     let model_contrast = priors::model_contrast(slices);
     let model_weight = priors::model_weight(model_contrast);
     let pairs = match cfg.method {
@@ -559,7 +533,7 @@ pub(crate) fn plan_steps(
                 scene,
                 cfg.lattice_fraction,
             );
-            prior_rings = taken;
+            seed_priors = taken;
             seed
         }
         Method::Hybrid => {
@@ -568,7 +542,7 @@ pub(crate) fn plan_steps(
             // say their model carries nothing a lattice lacks.
             let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction) * model_weight;
             let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
-            prior_rings = taken;
+            seed_priors = taken;
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
             // The greedy target: the approximate ABRDF from the mean slices. (Tried and
             // dropped: adding the slices' per-pixel spread as a second channel, and one
@@ -637,10 +611,8 @@ pub(crate) fn plan_steps(
             "prior_share": cfg.prior_share,
             "model_contrast": model_contrast,
             "model_weight": (cfg.method == Method::Hybrid && scene.is_none()).then_some(model_weight),
-            "mirror_prior": prior_rings.first().map(|p| serde_json::json!({
-                "rings_half_width": p.rings, "pairs": p.pairs.len()})),
-            "retro_prior": prior_rings.get(1).map(|p| serde_json::json!({
-                "rings_half_width": p.rings, "pairs": p.pairs.len()})),
+            "mirror_prior": seed_priors.as_ref().map(|p| p.mirror.summary()),
+            "retro_prior": seed_priors.as_ref().map(|p| p.retro.summary()),
         }),
         planner_version: PLANNER_VERSION.to_string(),
     };

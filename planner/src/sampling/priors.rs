@@ -71,7 +71,7 @@ pub fn slice_peak(p: &[f64; STEPS]) -> SlicePeak {
     let median = 0.5 * (sorted[STEPS / 2 - 1] + sorted[STEPS / 2]);
     let hi = p[kmax];
     // NaN and non-positive peaks alike have no prominence.
-    let prominence = if hi.is_nan() || hi <= 0.0 || !hi.is_finite() {
+    let prominence = if !hi.is_finite() || hi <= 0.0 {
         0.0
     } else if median > 0.0 {
         hi / median
@@ -191,8 +191,14 @@ pub fn retro_lines(layout: &Layout) -> Vec<Vec<(usize, usize)>> {
         .collect()
 }
 
-/// The pairs of `line` with their index-grid neighbours out to `h`.
-fn neighbourhood(n: usize, line: &[(usize, usize)], h: usize, out: &mut std::collections::BTreeSet<[usize; 2]>) {
+/// Adds the pairs of `line` with their index-grid neighbours out to `h`
+/// (clipped to the `n × n` image) to `out`.
+pub(crate) fn neighbourhood(
+    n: usize,
+    line: &[(usize, usize)],
+    h: usize,
+    out: &mut std::collections::BTreeSet<[usize; 2]>,
+) {
     let (n, h) = (n as i64, h as i64);
     for &(l, v) in line {
         for dl in -h..=h {
@@ -212,6 +218,20 @@ pub struct Prior {
     /// (ring, half-width) of every ring taken.
     pub rings: Vec<(usize, usize)>,
     pub pairs: Vec<[usize; 2]>,
+}
+
+impl Prior {
+    /// What a plan records of it.
+    pub fn summary(&self) -> serde_json::Value {
+        serde_json::json!({"rings_half_width": self.rings, "pairs": self.pairs.len()})
+    }
+}
+
+/// The priors a one-shot seed took.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SeedPriors {
+    pub mirror: Prior,
+    pub retro: Prior,
 }
 
 /// The prior at `site` (mirror or retro lines) within `cap` pairs beyond

@@ -97,24 +97,17 @@ pub fn specular_lines(layout: &Layout) -> Vec<Vec<(usize, usize)>> {
 /// The specular pairs of the given rings with their 8 HU index-grid
 /// neighbours (clipped to the image), as `[light, view]`.
 pub fn specular_neighbourhoods(layout: &Layout, rings: &[usize]) -> Vec<[usize; 2]> {
-    let n = layout.len() as i64;
     let lines = specular_lines(layout);
-    let mut out = Vec::new();
+    let mut out = std::collections::BTreeSet::new();
     for &r in rings {
-        for &(l, v) in lines.get(r).map(Vec::as_slice).unwrap_or(&[]) {
-            for dl in -1..=1 {
-                for dv in -1..=1 {
-                    let (a, b) = (l as i64 + dl, v as i64 + dv);
-                    if (0..n).contains(&a) && (0..n).contains(&b) {
-                        out.push([a as usize, b as usize]);
-                    }
-                }
-            }
-        }
+        super::priors::neighbourhood(
+            layout.len(),
+            lines.get(r).map(Vec::as_slice).unwrap_or(&[]),
+            1,
+            &mut out,
+        );
     }
-    out.sort_unstable();
-    out.dedup();
-    out
+    out.into_iter().collect()
 }
 
 /// A sample that is not measured but interpolated from measured ones:
