@@ -21,6 +21,8 @@ btf=$root/target/release/btf
 token=$work/cluster-token
 head -c 32 /dev/urandom | base64 | tr -d '/+=\n' > "$token"
 cp "$token" deploy/cluster-token
+BTF_S3_SECRET_KEY=$(head -c 24 /dev/urandom | base64 | tr -d '/+=\n')
+export BTF_S3_SECRET_KEY
 export BTF_DATA=$data BTF_COORDINATOR_PORT=${BTF_COORDINATOR_PORT:-50151} BTF_S3_PORT=${BTF_S3_PORT:-8114}
 dc() { docker-compose -p btfci -f deploy/docker-compose.yml "$@"; }
 cleanup() {
@@ -40,7 +42,7 @@ for i in $(seq 1 60); do
 done
 # The host talks to the same S3 server through its published port.
 export AWS_ENDPOINT_URL=http://127.0.0.1:$BTF_S3_PORT AWS_ACCESS_KEY_ID=btfaccess \
-       AWS_SECRET_ACCESS_KEY=btfsecret-change-me AWS_REGION=us-east-1
+       AWS_SECRET_ACCESS_KEY=$BTF_S3_SECRET_KEY AWS_REGION=us-east-1
 input=leather-dark-32.ubo2003.zip
 "$btf" plan --input "$data/$input" -o "$work/plan.json"
 

@@ -4,7 +4,13 @@
 #
 #   ./build-images.sh
 #   head -c 32 /dev/urandom | base64 | tr -d '/+=' > cluster-token
+#   export BTF_S3_SECRET_KEY=$(head -c 24 /dev/urandom | base64 | tr -d '/+=')
 #   BTF_DATA=/path/to/archives docker-compose up -d --scale worker=2
+#
+# There is no default S3 secret (compose refuses to start without one), and
+# the published ports listen on the host's loopback only. s3s-fs takes its
+# keys only as flags, so its secret is visible to `ps` inside the s3
+# container; keep that container to this host.
 #
 # Stores: s3://btf/... (the s3 service; the default, also for job state) or
 # /store/... (a volume shared by coordinator and workers: the local-filesystem
@@ -13,7 +19,7 @@
 x-s3-env: &s3-env
   AWS_ENDPOINT_URL: http://s3:8014
   AWS_ACCESS_KEY_ID: ${BTF_S3_ACCESS_KEY:-btfaccess}
-  AWS_SECRET_ACCESS_KEY: ${BTF_S3_SECRET_KEY:-btfsecret-change-me}
+  AWS_SECRET_ACCESS_KEY: ${BTF_S3_SECRET_KEY:?set BTF_S3_SECRET_KEY to a generated secret}
   AWS_REGION: us-east-1
   AWS_ALLOW_HTTP: "true"
   BTF_TOKEN_FILE: /run/secrets/cluster_token
@@ -23,11 +29,11 @@ services:
     image: btf-s3:local
     command: ["--host", "0.0.0.0", "--port", "8014",
               "--access-key", "${BTF_S3_ACCESS_KEY:-btfaccess}",
-              "--secret-key", "${BTF_S3_SECRET_KEY:-btfsecret-change-me}", "/data"]
+              "--secret-key", "${BTF_S3_SECRET_KEY:?set BTF_S3_SECRET_KEY to a generated secret}", "/data"]
     volumes:
       - s3-data:/data
     ports:
-      - "${BTF_S3_PORT:-8014}:8014"
+      - "127.0.0.1:${BTF_S3_PORT:-8014}:8014"
     healthcheck:
       test: ["CMD", "/usr/local/bin/btf", "health", "--tcp", "127.0.0.1:8014"]
       interval: 2s
@@ -41,6 +47,8 @@ services:
     environment:
       <<: *s3-env
       BTF_LISTEN: 0.0.0.0:50051
+      # The compose network is private; the host sees the port on loopback only.
+      BTF_ALLOW_PLAINTEXT_NETWORK: "true"
       BTF_STATE: ${BTF_STATE:-s3://btf/state}
     secrets:
       - cluster_token
@@ -48,7 +56,7 @@ services:
       - ${BTF_DATA:-./data}:/data:ro
       - store:/store
     ports:
-      - "${BTF_COORDINATOR_PORT:-50051}:50051"
+      - "127.0.0.1:${BTF_COORDINATOR_PORT:-50051}:50051"
     depends_on:
       s3:
         condition: service_healthy
@@ -66,6 +74,8 @@ services:
       <<: *s3-env
       BTF_COORDINATOR: coordinator:50051
       BTF_WORKER_THREADS: ${BTF_WORKER_THREADS:-1}
+      # A worker writes only to the cluster's own stores.
+      BTF_ALLOW_STORES: s3://btf,/store
     secrets:
       - cluster_token
     volumes:

@@ -138,9 +138,14 @@ pub struct ConnectArgs {
 
 #[derive(Args, Debug)]
 pub struct CoordinatorArgs {
-    /// Address to listen on.
-    #[arg(long, env = "BTF_LISTEN", default_value = "0.0.0.0:50051")]
+    /// Address to listen on. Loopback by default; another interface without TLS also needs
+    /// --allow-plaintext-network (the token would cross the network in the clear).
+    #[arg(long, env = "BTF_LISTEN", default_value = "127.0.0.1:50051")]
     pub listen: String,
+    /// Listen on a non-loopback address without TLS (a private container network, say);
+    /// logged as a warning.
+    #[arg(long, env = "BTF_ALLOW_PLAINTEXT_NETWORK")]
+    pub allow_plaintext_network: bool,
     /// Store URL for job records (file path, file:// or s3://bucket/prefix); a coordinator
     /// restarted with the same state resumes unfinished jobs.
     #[arg(long, env = "BTF_STATE", default_value = "btf-cluster-state")]
@@ -159,6 +164,16 @@ pub struct CoordinatorArgs {
     /// Seconds a lease lasts unless a heartbeat extends it.
     #[arg(long, default_value_t = 30.0)]
     pub lease_timeout_s: f64,
+    /// Seconds an unreachable or failing object store pauses a job (ingest, commits, resume,
+    /// tiles) before the job fails; a fault found at submit fails at once.
+    #[arg(long, env = "BTF_STORE_OUTAGE_BUDGET_S", default_value_t = 300.0)]
+    pub store_outage_budget_s: f64,
+    /// Leases one worker may hold at once, whatever it asks for.
+    #[arg(long, default_value_t = 4)]
+    pub max_leases_per_worker: usize,
+    /// Ingests that run at once (each holds a band of images in memory); later jobs wait.
+    #[arg(long, default_value_t = 2)]
+    pub max_concurrent_ingests: usize,
 }
 
 #[derive(Args, Debug)]
@@ -171,6 +186,15 @@ pub struct WorkerArgs {
     /// Name shown in the coordinator's logs (default: the host name).
     #[arg(long, env = "BTF_WORKER_NAME")]
     pub name: Option<String>,
+    /// Store URL this worker may write to (the store or anything below it); repeat, or
+    /// comma-separate in BTF_ALLOW_STORES. Without one the worker writes wherever the
+    /// coordinator sends it, and says so at start.
+    #[arg(long = "allow-store", env = "BTF_ALLOW_STORES", value_delimiter = ',')]
+    pub allow_stores: Vec<String>,
+    /// Seconds a failing store operation is retried (the lease kept alive) before the tile
+    /// is reported as failed for storage.
+    #[arg(long, env = "BTF_STORE_OUTAGE_BUDGET_S", default_value_t = 300.0)]
+    pub store_outage_budget_s: f64,
 }
 
 #[derive(Args, Debug)]
@@ -210,6 +234,11 @@ pub struct SubmitArgs {
     /// or none.
     #[arg(long, default_value = "rle")]
     pub tile_compression: String,
+    /// Replace an earlier job's reconstruction at --output (its objects are removed once this
+    /// job's manifest is written), and write beside files this tool did not write (they are
+    /// never removed). Without it such an output is refused and nothing is changed.
+    #[arg(long)]
+    pub overwrite: bool,
     /// Return after submitting instead of following the job.
     #[arg(long)]
     pub no_wait: bool,

@@ -273,7 +273,9 @@ async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
     let fraction = s.pairs_planned as f64 / 6561.0;
     assert!((0.12..=0.30).contains(&fraction), "planned {} pairs", s.pairs_planned);
     let planned = StoreLocation::open("s3://btf-test/jobs/planned").unwrap();
-    let plan = SamplingPlan::from_json(std::str::from_utf8(&planned.get(keys::PLAN).await.unwrap()).unwrap()).unwrap();
+    let plan =
+        SamplingPlan::from_json(std::str::from_utf8(&planned.get(&keys::plan(&s.job_id)).await.unwrap()).unwrap())
+            .unwrap();
     assert_eq!(plan.pairs.len() as u32, s.pairs_planned);
     assert_eq!(plan.parameters["strategy"], "hybrid", "{}", plan.parameters);
     // The adaptive planner measures its rounds from the same input.
@@ -289,7 +291,9 @@ async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
         .unwrap();
     assert_eq!((s.tiles_done, s.tiles_total), (4, 4));
     let adaptive = StoreLocation::open("s3://btf-test/jobs/adaptive").unwrap();
-    let plan = SamplingPlan::from_json(std::str::from_utf8(&adaptive.get(keys::PLAN).await.unwrap()).unwrap()).unwrap();
+    let plan =
+        SamplingPlan::from_json(std::str::from_utf8(&adaptive.get(&keys::plan(&s.job_id)).await.unwrap()).unwrap())
+            .unwrap();
     assert_eq!(plan.parameters["strategy"], "adaptive", "{}", plan.parameters);
     assert_eq!(plan.parameters["complete"], true);
     assert_eq!(plan.pairs.len() as u32, s.pairs_planned);
@@ -392,7 +396,7 @@ async fn a_restarted_coordinator_resumes_without_recomputing_finished_tiles() {
     // What is committed now is what the restarted coordinator must not redo.
     let committed = StoreLocation::open(&store)
         .unwrap()
-        .list(keys::DONE_PREFIX)
+        .list(&keys::done_prefix(&id))
         .await
         .unwrap()
         .len() as u32;
@@ -429,7 +433,7 @@ async fn a_corrupt_tile_input_fails_the_job_naming_the_tile() {
     let s = wait_until(&mut client, &id, |s| s.state == JobState::Running as i32).await;
     assert_eq!(s.tiles_total, 16);
     let loc = StoreLocation::open(&store).unwrap();
-    let key = keys::tile_input(1, 2);
+    let key = keys::tile_input(&id, 1, 2);
     let mut bytes = loc.get(&key).await.unwrap().to_vec();
     bytes[100] ^= 0xff;
     loc.put(&key, bytes.into()).await.unwrap();
@@ -441,6 +445,7 @@ async fn a_corrupt_tile_input_fails_the_job_naming_the_tile() {
             tls: None,
             threads: 2,
             name: "w".into(),
+            stores: Default::default(),
         },
         async move {
             let _ = rx.await;
@@ -454,7 +459,7 @@ async fn a_corrupt_tile_input_fails_the_job_naming_the_tile() {
         s.message
     );
     // Nothing else lost: every tile reported done is committed with its output.
-    let done = loc.list(keys::DONE_PREFIX).await.unwrap();
+    let done = loc.list(&keys::done_prefix(&id)).await.unwrap();
     assert_eq!(done.len() as u32, s.tiles_done);
     for d in &done {
         let c: btfstore::manifest::TileCommit = serde_json::from_slice(&loc.get(d).await.unwrap()).unwrap();
@@ -479,6 +484,7 @@ async fn a_wrong_token_is_refused() {
             tls: None,
             threads: 1,
             name: "intruder".into(),
+            stores: Default::default(),
         },
         std::future::pending(),
     )
@@ -597,6 +603,7 @@ async fn tls_with_certificate_files_works_and_plaintext_is_refused() {
             tls: Some(client_tls),
             threads: 1,
             name: "tls".into(),
+            stores: Default::default(),
         },
         async move {
             let _ = rx.await;

@@ -24,6 +24,15 @@ pub struct CoordinatorConfig {
     pub tick: Duration,
     /// Memory for one ingest band (the tile rows read together).
     pub ingest_band_bytes: usize,
+    /// How long an unreachable or failing object store pauses a job (its
+    /// ingest, commits, resume, and tiles whose workers report storage
+    /// trouble) before the job fails. Faults found at submit (no such
+    /// bucket, no permission) fail at once.
+    pub store_outage_budget: Duration,
+    /// Leases one worker may hold at once (whatever it asks for).
+    pub max_leases_per_worker: usize,
+    /// Ingests that run at once; later jobs wait in the ingesting state.
+    pub max_concurrent_ingests: usize,
 }
 
 impl Default for CoordinatorConfig {
@@ -38,6 +47,9 @@ impl Default for CoordinatorConfig {
             max_retry_backoff: Duration::from_secs(10),
             tick: Duration::from_millis(200),
             ingest_band_bytes: 512 << 20,
+            store_outage_budget: Duration::from_secs(300),
+            max_leases_per_worker: 4,
+            max_concurrent_ingests: 2,
         }
     }
 }

@@ -109,16 +109,15 @@ fn rows_per_band(width: usize, tile: usize, samples: usize, budget: usize) -> us
     (budget / row_bytes.max(1)).max(1)
 }
 
-/// Runs the ingest of one job into `location`; `progress` gets the
-/// fraction of tiles written. Returns the manifest (state `running`, no
-/// tile done), already written to the store.
-pub async fn ingest(
-    spec: &JobSpec,
-    location: &StoreLocation,
-    band_bytes: usize,
-    progress: impl Fn(f64) + Send + Sync,
-) -> Result<JobManifest> {
-    let t0 = Instant::now();
+/// What an ingest has checked before it writes anything: the archive
+/// opens, the plan is made and fits it, every planned image is there.
+struct Prepared {
+    archive: std::sync::Arc<BtfArchive>,
+    plan: SamplingPlan,
+    pairs: std::sync::Arc<Vec<(usize, usize)>>,
+}
+
+async fn prepare(spec: &JobSpec) -> Result<(Prepared, LocalInput)> {
     let input = local_input(&spec.input).await?;
     let path = input.path.clone();
     let archive = tokio::task::spawn_blocking(move || BtfArchive::open(&path, None))
@@ -129,14 +128,142 @@ pub async fn ingest(
         let spec = spec.clone();
         tokio::task::spawn_blocking(move || make_plan(&spec, &archive).map(|p| (p, archive))).await??
     };
-    let layout = archive.layout().clone();
     let pairs = plan
-        .pairs_for(&layout)
+        .pairs_for(archive.layout())
         .with_context(|| format!("the plan and {}", spec.input))?;
     archive.require_pairs(&pairs)?;
+    Ok((
+        Prepared {
+            archive,
+            plan,
+            pairs: std::sync::Arc::new(pairs),
+        },
+        input,
+    ))
+}
+
+/// What an output holds before a job writes to it.
+#[derive(Debug, Default)]
+pub struct OutputContents {
+    /// The manifest of the job that owns the output, if any.
+    pub owner: Option<JobManifest>,
+    /// Objects the tool did not write (the user's files), a few of them.
+    pub foreign: Vec<String>,
+    pub foreign_count: usize,
+}
+
+/// Lists an output and reads its manifest: who owns it, and whether it
+/// holds anything this tool did not write.
+pub async fn inspect_output(location: &StoreLocation) -> Result<OutputContents> {
+    let mut out = OutputContents::default();
+    for (key, _) in location.list_all().await? {
+        if !keys::is_tool_key(&key) {
+            out.foreign_count += 1;
+            if out.foreign.len() < 3 {
+                out.foreign.push(key);
+            }
+        }
+    }
+    if let Some(bytes) = location.get_opt(keys::MANIFEST).await? {
+        let m = JobManifest::from_json(&bytes, keys::MANIFEST).with_context(|| {
+            format!(
+                "{} holds a {} this tool cannot read; choose another output (nothing was changed)",
+                location.url(),
+                keys::MANIFEST
+            )
+        })?;
+        out.owner = Some(m);
+    }
+    Ok(out)
+}
+
+/// Checks, before a job writes anything, that it may write to its output:
+/// the output holds nothing of the user's and no other job's
+/// reconstruction (unless `overwrite`; even then the user's files are left
+/// alone), and the store takes a write. Returns the job it replaces.
+pub async fn check_output(spec: &JobSpec, location: &StoreLocation) -> Result<Option<JobManifest>> {
+    let contents = inspect_output(location).await?;
+    if contents.foreign_count > 0 && !spec.overwrite {
+        anyhow::bail!(
+            "output {} already holds {} file{} this tool did not write ({}{}); choose an empty output, \
+             or pass --overwrite to write beside them (they are never removed)",
+            location.url(),
+            contents.foreign_count,
+            if contents.foreign_count == 1 { "" } else { "s" },
+            contents.foreign.join(", "),
+            if contents.foreign_count > contents.foreign.len() {
+                ", …"
+            } else {
+                ""
+            }
+        );
+    }
+    let replaces = contents.owner.filter(|m| m.job_id != spec.job_id);
+    if let Some(m) = &replaces {
+        if !spec.overwrite {
+            anyhow::bail!(
+                "output {} holds job {}'s reconstruction ({:?}, {} of {} tiles); choose another output, \
+                 or pass --overwrite to replace it (nothing was changed)",
+                location.url(),
+                m.job_id,
+                m.state,
+                m.tiles_done(),
+                m.tiles.len()
+            );
+        }
+    }
+    // The store takes a write now, or the job fails at once with the cause.
+    let probe = format!("{}/.probe", keys::run_prefix(&spec.job_id));
+    location
+        .put(&probe, Bytes::from_static(b"probe"))
+        .await
+        .with_context(|| format!("output {} does not take a write", location.url()))?;
+    location.delete(&probe).await?;
+    Ok(replaces)
+}
+
+/// Removes what a replaced job owned: its run folder, and the keys its
+/// manifest lists (outputs of versions before run folders). Nothing else.
+pub async fn remove_replaced(location: &StoreLocation, replaced: &JobManifest) -> Result<usize> {
+    let mut keys_owned: Vec<String> = location
+        .list(&keys::run_prefix(&replaced.job_id))
+        .await?
+        .into_iter()
+        .collect();
+    let legacy = keys::run_of(&replaced.plan_key).is_none();
+    if legacy {
+        keys_owned.push(replaced.plan_key.clone());
+        for t in &replaced.tiles {
+            keys_owned.push(t.input_key.clone());
+            keys_owned.push(t.output_key.clone());
+            keys_owned.push(format!("done/r{}_c{}.json", t.row, t.col));
+        }
+    }
+    for k in &keys_owned {
+        location.delete(k).await?;
+    }
+    Ok(keys_owned.len())
+}
+
+/// Runs the ingest of one job into `location`; `progress` gets the
+/// fraction of tiles written. Everything is validated (archive, plan,
+/// images) before the first write, and the job writes only below its own
+/// run folder until its manifest replaces the output's. Returns the
+/// manifest (state `running`, no tile done), already written to the store.
+pub async fn ingest(
+    spec: &JobSpec,
+    location: &StoreLocation,
+    band_bytes: usize,
+    progress: impl Fn(f64) + Send + Sync,
+) -> Result<JobManifest> {
+    let t0 = Instant::now();
+    let (prepared, _input) = prepare(spec).await?;
+    let Prepared { archive, plan, pairs } = prepared;
+    let layout = archive.layout().clone();
+    let job = spec.job_id.as_str();
     let plan_text = plan.to_json();
     let plan_sha256 = sha256_hex(plan_text.as_bytes());
-    location.put(keys::PLAN, Bytes::from(plan_text)).await?;
+    location.put(&keys::plan(job), Bytes::from(plan_text)).await?;
 
     let (width, height) = archive.image_size();
     let tile = spec.tile_size;
@@ -186,7 +313,7 @@ pub async fn ingest(
             .await??
         };
         for ((row, col, rect), blob) in rects.into_iter().zip(blobs) {
-            let input_key = keys::tile_input(row, col);
+            let input_key = keys::tile_input(job, row, col);
             let input_sha256 = sha256_hex(&blob);
             location.put(&input_key, Bytes::from(blob)).await?;
             tiles.push(ManifestTile {
@@ -198,7 +325,7 @@ pub async fn ingest(
                 height: rect.height,
                 input_key,
                 input_sha256,
-                output_key: keys::tile_output(row, col),
+                output_key: keys::tile_output(job, row, col),
                 output_sha256: None,
                 output_bytes: 0,
             });
@@ -219,7 +346,7 @@ pub async fn ingest(
         tile_size: tile,
         grid_rows,
         grid_cols,
-        plan_key: keys::PLAN.into(),
+        plan_key: keys::plan(job),
         plan_sha256,
         pairs_planned: pairs.len(),
         settings: spec.settings.clone(),
@@ -286,6 +413,7 @@ mod tests {
             tile_size: 8,
             settings: crate::spec::settings_from_wire(None).unwrap(),
             max_attempts: 3,
+            overwrite: false,
         };
         let e = make_plan(&spec, &archive).unwrap_err().to_string();
         assert!(

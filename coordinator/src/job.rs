@@ -81,6 +81,9 @@ pub struct Job {
     pub ended_recorded: bool,
     /// The ingest task, aborted when the job is cancelled.
     pub ingest_task: Option<tokio::task::AbortHandle>,
+    /// Since when the object store has been failing this job's tiles (reset
+    /// by every committed tile).
+    pub store_trouble_since: Option<Instant>,
 }
 
 impl Job {
@@ -104,6 +107,7 @@ impl Job {
             written: 0,
             ended_recorded: false,
             ingest_task: None,
+            store_trouble_since: None,
         }
     }
 
@@ -176,7 +180,7 @@ impl Job {
         pb::JobStatusResponse {
             job_id: self.spec.job_id.clone(),
             state: self.phase.wire() as i32,
-            message: if self.phase == JobPhase::Ingesting {
+            message: if self.phase == JobPhase::Ingesting && self.message.is_empty() {
                 format!("ingesting ({:.0} % of tiles written)", 100.0 * self.ingest_progress)
             } else {
                 self.message.clone()
@@ -212,8 +216,9 @@ impl Job {
 /// The commit markers of a job's finished tiles, checked against its
 /// manifest (a marker for another grid or key is ignored with a warning).
 pub async fn read_commits(location: &StoreLocation, manifest: &JobManifest) -> Result<Vec<(usize, TileCommit)>> {
+    let job = manifest.job_id.as_str();
     let mut out = Vec::new();
-    for key in location.list(keys::DONE_PREFIX).await? {
+    for key in location.list(&keys::done_prefix(job)).await? {
         let bytes = location.get(&key).await?;
         let commit: TileCommit = match serde_json::from_slice(&bytes) {
             Ok(c) => c,
@@ -229,8 +234,8 @@ pub async fn read_commits(location: &StoreLocation, manifest: &JobManifest) -> R
             0
         };
         let fits = in_grid
-            && keys::is_tile_output(&commit.output_key, commit.row, commit.col)
-            && key == keys::tile_done(commit.row, commit.col);
+            && keys::is_tile_output(job, &commit.output_key, commit.row, commit.col)
+            && key == keys::tile_done(job, commit.row, commit.col);
         if fits {
             out.push((idx, commit));
         } else {
@@ -240,12 +245,27 @@ pub async fn read_commits(location: &StoreLocation, manifest: &JobManifest) -> R
     Ok(out)
 }
 
-/// Removes commit markers left by an earlier job at the same output.
-pub async fn clear_commits(location: &StoreLocation) -> Result<()> {
-    for key in location.list(keys::DONE_PREFIX).await? {
-        location.delete(&key).await?;
-    }
-    Ok(())
+/// The committed tiles whose output is not in the store as committed
+/// (missing, or of another size): one listing of the job's tile folder.
+/// `committed` is `(tile index, output key, output bytes)`.
+pub async fn missing_outputs(
+    location: &StoreLocation,
+    job: &str,
+    committed: &[(usize, String, u64)],
+) -> Result<Vec<(usize, String)>> {
+    let present: std::collections::HashMap<String, u64> = location
+        .list_sizes(&keys::tiles_prefix(job))
+        .await?
+        .into_iter()
+        .collect();
+    Ok(committed
+        .iter()
+        .filter_map(|(i, key, bytes)| match present.get(key) {
+            Some(size) if size == bytes => None,
+            Some(size) => Some((*i, format!("{key} holds {size} bytes, {bytes} were committed"))),
+            None => Some((*i, format!("{key} is missing"))),
+        })
+        .collect())
 }
 
 /// Loads a job's manifest, if the ingest got that far.

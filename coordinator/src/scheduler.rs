@@ -28,6 +28,8 @@ pub struct TileSlot {
     pub state: TileState,
     /// Attempts started (the current one included).
     pub attempts: u32,
+    /// Failed attempts that were not counted (storage outages).
+    pub uncounted: u32,
     pub last_error: Option<String>,
 }
 
@@ -67,6 +69,7 @@ impl TileTable {
                 .map(|_| TileSlot {
                     state: TileState::Pending { not_before: now },
                     attempts: 0,
+                    uncounted: 0,
                     last_error: None,
                 })
                 .collect(),
@@ -157,6 +160,36 @@ impl TileTable {
             not_before: now + after,
         };
         AttemptOutcome::Retry { after }
+    }
+
+    /// A failed attempt that does not count against the tile's attempts
+    /// (the object store was unreachable): back to pending after a backoff
+    /// that grows with the tile's run of such failures.
+    pub fn fail_uncounted(&mut self, idx: usize, lease_id: &str, message: String, now: Instant) -> AttemptOutcome {
+        if !self.is_current(idx, lease_id) {
+            return AttemptOutcome::Stale;
+        }
+        let slot = &mut self.tiles[idx];
+        slot.last_error = Some(message);
+        slot.attempts -= 1;
+        slot.uncounted += 1;
+        let after = self
+            .backoff
+            .saturating_mul(1 << slot.uncounted.min(16))
+            .min(self.max_backoff);
+        slot.state = TileState::Pending {
+            not_before: now + after,
+        };
+        AttemptOutcome::Retry { after }
+    }
+
+    /// A done tile whose committed output was lost: pending again, with a
+    /// fresh attempt budget.
+    pub fn reopen(&mut self, idx: usize, now: Instant, message: String) {
+        let slot = &mut self.tiles[idx];
+        slot.state = TileState::Pending { not_before: now };
+        slot.attempts = 0;
+        slot.last_error = Some(message);
     }
 
     /// Hands a lease back without counting the attempt (graceful shutdown).
@@ -288,6 +321,24 @@ mod tests {
         assert!(t.release(1, "L2", now));
         assert_eq!(t.tiles[1].attempts, 0);
         assert_eq!(t.lease(now, "w", "L3", T), Some((1, 1)));
+    }
+
+    #[test]
+    fn storage_failures_do_not_use_up_attempts_and_lost_outputs_reopen() {
+        let (mut t, now) = table(1, 1);
+        for i in 0..5 {
+            let lease = format!("L{i}");
+            assert_eq!(t.lease(now + 10 * T, "w", &lease, T), Some((0, 1)));
+            assert!(matches!(
+                t.fail_uncounted(0, &lease, "store down".into(), now),
+                AttemptOutcome::Retry { .. }
+            ));
+        }
+        assert_eq!(t.tiles[0].uncounted, 5);
+        t.lease(now + 10 * T, "w", "L9", T);
+        t.complete(0);
+        t.reopen(0, now, "lost".into());
+        assert_eq!(t.lease(now, "w", "L10", T), Some((0, 1)));
     }
 
     #[test]

@@ -79,6 +79,7 @@ pub async fn serve(
                 interval.tick().await;
                 shared.tick();
                 shared.flush_manifests().await;
+                shared.finalize_ready().await;
             }
         })
     };

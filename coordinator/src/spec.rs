@@ -28,6 +28,9 @@ pub struct JobSpec {
     pub tile_size: usize,
     pub settings: Settings,
     pub max_attempts: u32,
+    /// Replace an earlier job's output (see `SubmitJobRequest.overwrite`).
+    #[serde(default)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -128,6 +131,7 @@ impl JobSpec {
             tile_size,
             settings: settings_from_wire(req.settings.as_ref())?,
             max_attempts,
+            overwrite: req.overwrite,
         })
     }
 }

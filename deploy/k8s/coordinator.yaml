@@ -28,6 +28,8 @@ spec:
             - {name: grpc, containerPort: 50051}
           env:
             - {name: BTF_LISTEN, value: "0.0.0.0:50051"}
+            # In-cluster traffic only (a ClusterIP service); use --tls-cert/--tls-key across networks.
+            - {name: BTF_ALLOW_PLAINTEXT_NETWORK, value: "true"}
             - {name: BTF_TOKEN_FILE, value: /run/secrets/btf/token}
           envFrom:
             - configMapRef: {name: btf-s3}

@@ -40,6 +40,12 @@ impl EmbeddedCluster {
                     tls: None,
                     threads: per_worker,
                     name: format!("embedded-{i}"),
+                    // In-process workers of an in-process coordinator: any
+                    // store it names is one this process chose.
+                    stores: worker::execute::StorePolicy {
+                        allowed: Vec::new(),
+                        outage_budget: std::time::Duration::from_secs(60),
+                    },
                 };
                 tokio::spawn(worker::run(cfg, stopped(rx.clone())))
             })

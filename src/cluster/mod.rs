@@ -102,6 +102,9 @@ pub fn reconstruct_embedded(
                 clamp: opts.clamp.to_string(),
                 tile_compression: tile_compression.into(),
             }),
+            // A store given for the embedded run is scratch space: a rerun
+            // replaces the previous run's tiles (never other files).
+            overwrite: true,
             ..Default::default()
         };
         let t = std::time::Instant::now();

@@ -46,6 +46,9 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
         state: Some(state),
         heartbeat_timeout: seconds(args.heartbeat_timeout_s, "--heartbeat-timeout-s")?,
         lease_timeout: seconds(args.lease_timeout_s, "--lease-timeout-s")?,
+        store_outage_budget: seconds(args.store_outage_budget_s, "--store-outage-budget-s")?,
+        max_leases_per_worker: args.max_leases_per_worker.max(1),
+        max_concurrent_ingests: args.max_concurrent_ingests.max(1),
         ..CoordinatorConfig::default()
     };
     let tls = match (args.tls_cert, args.tls_key) {
@@ -56,6 +59,16 @@ pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
         let listener = tokio::net::TcpListener::bind(&args.listen)
             .await
             .with_context(|| format!("binding {}", args.listen))?;
+        let addr = listener.local_addr()?;
+        if !addr.ip().is_loopback() && tls.is_none() {
+            anyhow::ensure!(
+                args.allow_plaintext_network,
+                "refusing to listen on {addr} without TLS: the cluster token and every job would cross the \
+                 network in the clear. Pass --tls-cert/--tls-key, listen on loopback, or pass \
+                 --allow-plaintext-network for a private network"
+            );
+            tracing::warn!(%addr, "listening on a non-loopback address without TLS (--allow-plaintext-network)");
+        }
         let handle = coordinator::serve(cfg, listener, token, tls, shutdown_signal()).await?;
         // Scripts and tests read the bound address (useful with port 0).
         println!("coordinator listening on {}", handle.addr);
@@ -83,7 +96,20 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
         }),
         threads,
         name,
+        stores: worker::execute::StorePolicy {
+            allowed: args
+                .allow_stores
+                .iter()
+                .filter(|u| !u.trim().is_empty())
+                .map(|u| StoreLocation::open(u).map(|l| l.url().to_string()))
+                .collect::<Result<_, _>>()
+                .context("--allow-store")?,
+            outage_budget: seconds(args.store_outage_budget_s, "--store-outage-budget-s")?,
+        },
     };
+    if cfg.stores.allowed.is_empty() {
+        tracing::warn!("this worker writes to any store the coordinator names; restrict it with --allow-store");
+    }
     let stats = runtime()?.block_on(worker::run(cfg, shutdown_signal()))?;
     eprintln!(
         "worker stopped: {} tiles done, {} failed",
@@ -114,6 +140,7 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             tile_compression: args.tile_compression.clone(),
         }),
         max_attempts: args.max_attempts,
+        overwrite: args.overwrite,
     };
     runtime()?.block_on(async move {
         let mut c = client(&args.connect).await?;

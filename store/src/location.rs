@@ -25,8 +25,12 @@ use crate::error::{Result, StoreError};
 use crate::keys;
 
 /// Attempts per operation for errors other than "not found" (storage
-/// hiccups). S3 requests are also retried inside object_store.
+/// hiccups). S3 requests are also retried inside object_store. A location
+/// with an outage budget ([`StoreLocation::with_outage_budget`]) goes on
+/// retrying beyond these until the budget is spent.
 const ATTEMPTS: u32 = 3;
+/// The longest pause between two retries during an outage.
+const MAX_RETRY_PAUSE: Duration = Duration::from_secs(2);
 
 /// An opened store URL: the store and the key prefix inside it.
 #[derive(Clone)]
@@ -34,6 +38,7 @@ pub struct StoreLocation {
     url: String,
     store: Arc<dyn ObjectStore>,
     prefix: Option<Path>,
+    outage_budget: Duration,
 }
 
 impl std::fmt::Debug for StoreLocation {
@@ -86,7 +91,49 @@ impl StoreLocation {
             url: file_url.trim_end_matches('/').to_string(),
             store: Arc::new(fs),
             prefix: None,
+            outage_budget: Duration::ZERO,
         })
+    }
+
+    /// The canonical URL `open` would give, worked out without touching the
+    /// store or creating a folder: local paths made absolute with `.` and
+    /// `..` resolved lexically (symlinks are not followed; check the
+    /// opened location's [`url`](Self::url) again for those).
+    pub fn lexical_url(url: &str) -> Result<String> {
+        let url = url.trim();
+        if url.starts_with("s3://") {
+            return Ok(url.trim_end_matches('/').to_string());
+        }
+        let path = match url.strip_prefix("file://") {
+            Some(_) => url::Url::parse(url)
+                .ok()
+                .and_then(|u| u.to_file_path().ok())
+                .ok_or_else(|| url_error(url, "not a local file URL"))?,
+            None if url.contains("://") || url.is_empty() => return Err(url_error(url, "not a store URL")),
+            None => std::path::PathBuf::from(url),
+        };
+        let abs = if path.is_absolute() {
+            path
+        } else {
+            std::env::current_dir()
+                .map_err(|e| url_error(url, e.to_string()))?
+                .join(path)
+        };
+        let mut clean = std::path::PathBuf::from("/");
+        for c in abs.components() {
+            match c {
+                std::path::Component::ParentDir => {
+                    clean.pop();
+                }
+                std::path::Component::Normal(p) => clean.push(p),
+                _ => {}
+            }
+        }
+        Ok(url::Url::from_file_path(&clean)
+            .map_err(|_| url_error(url, "not an absolute local path"))?
+            .to_string()
+            .trim_end_matches('/')
+            .to_string())
     }
 
     fn open_s3(url: &str, rest: &str) -> Result<Self> {
@@ -128,12 +175,31 @@ impl StoreLocation {
             url: url.trim_end_matches('/').to_string(),
             store: Arc::new(store),
             prefix: (!prefix.is_empty()).then(|| Path::from(prefix)),
+            outage_budget: Duration::ZERO,
         })
     }
 
-    /// The URL as given (file URLs resolved to an absolute path).
+    /// The URL in canonical form: local paths (plain, `file://`, with `.`
+    /// or `..` segments or symlinks) resolved to one `file:///abs` URL, S3
+    /// URLs without a trailing slash. Two spellings of one folder compare
+    /// equal.
     pub fn url(&self) -> &str {
         &self.url
+    }
+
+    /// The same location, retrying failed operations (other than "not
+    /// found") for up to `budget` before giving up: a store that is down or
+    /// read-only for a while pauses the work instead of failing it.
+    pub fn with_outage_budget(mut self, budget: Duration) -> Self {
+        self.outage_budget = budget;
+        self
+    }
+
+    /// The same location with the default, short retry (no outage budget):
+    /// for checks that should fail at once, and for writes that are
+    /// retried at a higher level anyway.
+    pub fn impatient(&self) -> Self {
+        self.clone().with_outage_budget(Duration::ZERO)
     }
 
     /// A location below this one (`s3://b/p` + `job` → `s3://b/p/job`).
@@ -143,6 +209,7 @@ impl StoreLocation {
             url: format!("{}/{sub}", self.url),
             store: self.store.clone(),
             prefix: Some(self.path(sub)?),
+            outage_budget: self.outage_budget,
         })
     }
 
@@ -180,14 +247,22 @@ impl StoreLocation {
         Fut: std::future::Future<Output = object_store::Result<T>>,
     {
         let mut attempt = 1;
+        let started = std::time::Instant::now();
         loop {
             match f().await {
                 Ok(v) => return Ok(v),
-                Err(e @ object_store::Error::NotFound { .. }) => return Err(self.storage_error(op, key, attempt, e)),
-                Err(e) if attempt >= ATTEMPTS => return Err(self.storage_error(op, key, attempt, e)),
+                Err(e @ (object_store::Error::NotFound { .. } | object_store::Error::AlreadyExists { .. })) => {
+                    return Err(self.storage_error(op, key, attempt, e))
+                }
+                Err(e) if attempt >= ATTEMPTS && started.elapsed() >= self.outage_budget => {
+                    return Err(self.storage_error(op, key, attempt, e))
+                }
                 Err(e) => {
-                    tracing::warn!(store = %self.url, key, attempt, error = %e, "{op} failed; retrying");
-                    tokio::time::sleep(Duration::from_millis(100 << attempt)).await;
+                    if attempt < ATTEMPTS || attempt % 10 == 0 {
+                        tracing::warn!(store = %self.url, key, attempt, error = %e, "{op} failed; retrying");
+                    }
+                    let pause = Duration::from_millis(100 << attempt.min(5)).min(MAX_RETRY_PAUSE);
+                    tokio::time::sleep(pause).await;
                     attempt += 1;
                 }
             }
@@ -221,6 +296,46 @@ impl StoreLocation {
         .await
     }
 
+    /// Writes an object only if none exists at `key` (a conditional PUT);
+    /// `Ok(false)` when one does.
+    pub async fn put_if_absent(&self, key: &str, bytes: Bytes) -> Result<bool> {
+        let path = self.path(key)?;
+        let r = self
+            .retrying("creating", key, || {
+                let payload = PutPayload::from(bytes.clone());
+                let path = path.clone();
+                async move {
+                    self.store
+                        .put_opts(&path, payload, object_store::PutMode::Create.into())
+                        .await
+                        .map(|_| ())
+                }
+            })
+            .await;
+        match r {
+            Ok(()) => Ok(true),
+            Err(StoreError::Storage { source, .. })
+                if matches!(
+                    source.downcast_ref::<object_store::Error>(),
+                    Some(object_store::Error::AlreadyExists { .. })
+                ) =>
+            {
+                Ok(false)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// An object's size, or `None` if it does not exist.
+    pub async fn size(&self, key: &str) -> Result<Option<u64>> {
+        let path = self.path(key)?;
+        match self.retrying("checking", key, || self.store.head(&path)).await {
+            Ok(m) => Ok(Some(m.size)),
+            Err(StoreError::NotFound { .. }) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
     pub async fn exists(&self, key: &str) -> Result<bool> {
         let path = self.path(key)?;
         match self.retrying("checking", key, || self.store.head(&path)).await {
@@ -232,7 +347,25 @@ impl StoreLocation {
 
     /// Keys (relative to this location) of the objects below `prefix`.
     pub async fn list(&self, prefix: &str) -> Result<Vec<String>> {
+        Ok(self.list_sizes(prefix).await?.into_iter().map(|(k, _)| k).collect())
+    }
+
+    /// Every object of this location: keys and sizes.
+    pub async fn list_all(&self) -> Result<Vec<(String, u64)>> {
+        self.list_below(None, "").await
+    }
+
+    /// Keys (relative to this location) and sizes of the objects below `prefix`.
+    pub async fn list_sizes(&self, prefix: &str) -> Result<Vec<(String, u64)>> {
         let path = self.path(prefix)?;
+        self.list_below(Some(path), prefix).await
+    }
+
+    async fn list_below(&self, path: Option<Path>, prefix: &str) -> Result<Vec<(String, u64)>> {
+        let path = match (path, &self.prefix) {
+            (Some(p), _) => Some(p),
+            (None, p) => p.clone(),
+        };
         let base: Vec<String> = self
             .prefix
             .iter()
@@ -241,14 +374,14 @@ impl StoreLocation {
             .collect();
         let metas: Vec<_> = self
             .retrying("listing", prefix, || {
-                self.store.list(Some(&path)).try_collect::<Vec<_>>()
+                self.store.list(path.as_ref()).try_collect::<Vec<_>>()
             })
             .await?;
         Ok(metas
             .into_iter()
             .map(|m| {
                 let parts: Vec<String> = m.location.parts().map(|p| p.as_ref().to_string()).collect();
-                parts[base.len().min(parts.len())..].join("/")
+                (parts[base.len().min(parts.len())..].join("/"), m.size)
             })
             .collect())
     }

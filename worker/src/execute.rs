@@ -23,6 +23,8 @@ pub const MAX_TILE_OUTPUT_BYTES: usize = 2 << 30;
 #[error("{message}")]
 pub struct TileError {
     pub retryable: bool,
+    /// The object store was unreachable (after the store's outage budget).
+    pub storage: bool,
     pub message: String,
 }
 
@@ -30,12 +32,14 @@ impl TileError {
     pub fn fatal(message: impl Into<String>) -> Self {
         Self {
             retryable: false,
+            storage: false,
             message: message.into(),
         }
     }
     pub fn retry(message: impl Into<String>) -> Self {
         Self {
             retryable: true,
+            storage: false,
             message: message.into(),
         }
     }
@@ -43,7 +47,10 @@ impl TileError {
 
 impl From<StoreError> for TileError {
     fn from(e: StoreError) -> Self {
-        TileError::retry(e.to_string())
+        TileError {
+            storage: matches!(e, StoreError::Storage { .. }),
+            ..TileError::retry(e.to_string())
+        }
     }
 }
 
@@ -52,10 +59,37 @@ pub struct Executor {
     pub pool: Arc<rayon::ThreadPool>,
     pub cache: OperatorCache,
     stores: Mutex<HashMap<String, StoreLocation>>,
+    policy: StorePolicy,
+}
+
+/// Which stores a worker writes to, and how long it waits out an outage.
+#[derive(Debug, Clone, Default)]
+pub struct StorePolicy {
+    /// Store URLs (canonical, see `StoreLocation::url`) a task's store must
+    /// equal or lie below; empty: any store the coordinator names.
+    pub allowed: Vec<String>,
+    /// How long a failing store operation is retried before the tile is
+    /// reported as failed for storage (the lease is kept alive meanwhile).
+    pub outage_budget: std::time::Duration,
+}
+
+impl StorePolicy {
+    /// Whether `url` (canonical) is one of the allowed stores or below one.
+    pub fn allows(&self, url: &str) -> bool {
+        self.allowed.is_empty()
+            || self
+                .allowed
+                .iter()
+                .any(|a| url == a || url.strip_prefix(a.as_str()).is_some_and(|rest| rest.starts_with('/')))
+    }
 }
 
 impl Executor {
     pub fn new(threads: usize) -> anyhow::Result<Self> {
+        Self::with_policy(threads, StorePolicy::default())
+    }
+
+    pub fn with_policy(threads: usize, policy: StorePolicy) -> anyhow::Result<Self> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))
             .thread_name(|i| format!("btf-worker-{i}"))
@@ -64,6 +98,7 @@ impl Executor {
             pool: Arc::new(pool),
             cache: OperatorCache::default(),
             stores: Mutex::new(HashMap::new()),
+            policy,
         })
     }
 
@@ -72,7 +107,24 @@ impl Executor {
         if let Some(s) = stores.get(url) {
             return Ok(s.clone());
         }
-        let s = StoreLocation::open(url).map_err(|e| TileError::retry(e.to_string()))?;
+        // Checked before the store is opened (opening a local path creates
+        // its folder) and again after (a symlink may lead elsewhere).
+        let refuse = |u: &str| {
+            TileError::fatal(format!(
+                "store {u} is not one this worker may write to (--allow-store: {})",
+                self.policy.allowed.join(", ")
+            ))
+        };
+        let lexical = StoreLocation::lexical_url(url).map_err(|e| TileError::fatal(e.to_string()))?;
+        if !self.policy.allows(&lexical) {
+            return Err(refuse(&lexical));
+        }
+        let s = StoreLocation::open(url)
+            .map_err(|e| TileError::retry(e.to_string()))?
+            .with_outage_budget(self.policy.outage_budget);
+        if !self.policy.allows(s.url()) {
+            return Err(refuse(s.url()));
+        }
         stores.insert(url.to_string(), s.clone());
         Ok(s)
     }

@@ -24,6 +24,8 @@ pub struct WorkerConfig {
     /// Threads of the reconstruction pool.
     pub threads: usize,
     pub name: String,
+    /// Stores this worker writes to, and how long it waits out an outage.
+    pub stores: crate::execute::StorePolicy,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -44,7 +46,7 @@ struct Shared {
 /// hand, reports it, and deregisters). Fails only when the coordinator
 /// refuses the token or the worker cannot start.
 pub async fn run(cfg: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<WorkerStats> {
-    let exec = Arc::new(Executor::new(cfg.threads)?);
+    let exec = Arc::new(Executor::with_policy(cfg.threads, cfg.stores.clone())?);
     let shared = Arc::new(Shared::default());
     let notify = Arc::new(tokio::sync::Notify::new());
     {
@@ -77,6 +79,14 @@ pub async fn run(cfg: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 
             Err(s) if s.code() == Code::Unauthenticated => {
                 bail!(
                     "the coordinator at {} refused this worker's token: {}",
+                    cfg.coordinator,
+                    s.message()
+                )
+            }
+            Err(s) if s.message().contains("h2 protocol error") || s.message().contains("invalid HTTP version") => {
+                bail!(
+                    "the coordinator at {} does not speak this worker's protocol ({}): \
+                     a TLS coordinator needs --tls-ca, a plaintext one must not get it",
                     cfg.coordinator,
                     s.message()
                 )
@@ -148,7 +158,6 @@ pub async fn run(cfg: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 
             *shared.current.lock().unwrap_or_else(|e| e.into_inner()) = Some(task.lease_id.clone());
             tracing::debug!(job = %task.job_id, row = task.tile_row, col = task.tile_col, attempt = task.attempt, "tile leased");
             let outcome = exec.execute(&task).await;
-            *shared.current.lock().unwrap_or_else(|e| e.into_inner()) = None;
             if shared
                 .cancelled
                 .lock()
@@ -168,10 +177,22 @@ pub async fn run(cfg: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 
                     pb::report_tile_request::Outcome::Failed(pb::TileFailed {
                         retryable: e.retryable,
                         message: e.message,
+                        storage: e.storage,
                     })
                 }
             };
-            report(&mut client, &worker_id, &task.lease_id, outcome).await;
+            // The lease stays in the heartbeats until the report is in, so
+            // a coordinator that is slow to commit (its store is down) does
+            // not see it expire.
+            report(
+                &mut client,
+                &worker_id,
+                &task.lease_id,
+                outcome,
+                cfg.stores.outage_budget,
+            )
+            .await;
+            *shared.current.lock().unwrap_or_else(|e| e.into_inner()) = None;
         }
     }
 }
@@ -201,8 +222,10 @@ async fn report(
     worker_id: &str,
     lease_id: &str,
     outcome: pb::report_tile_request::Outcome,
+    budget: Duration,
 ) {
-    for attempt in 1..=5u32 {
+    let started = std::time::Instant::now();
+    for attempt in 1u32.. {
         let req = pb::ReportTileRequest {
             worker_id: worker_id.into(),
             lease_id: lease_id.into(),
@@ -215,9 +238,19 @@ async fn report(
                 }
                 return;
             }
+            Err(s) if s.code() == Code::InvalidArgument || s.code() == Code::Unauthenticated => {
+                tracing::error!(lease = lease_id, error = %s, "the coordinator refused the report");
+                return;
+            }
+            Err(s) if attempt < 5 || started.elapsed() < budget => {
+                if attempt < 5 || attempt % 10 == 0 {
+                    tracing::warn!(lease = lease_id, attempt, error = %s, "reporting failed; retrying");
+                }
+                tokio::time::sleep(Duration::from_millis(200 << attempt.min(5))).await;
+            }
             Err(s) => {
-                tracing::warn!(lease = lease_id, attempt, error = %s, "reporting failed; retrying");
-                tokio::time::sleep(Duration::from_millis(200 << attempt)).await;
+                tracing::warn!(lease = lease_id, attempt, error = %s, "reporting failed");
+                break;
             }
         }
     }
