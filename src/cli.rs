@@ -153,6 +153,10 @@ pub struct CoordinatorArgs {
     /// File holding the shared cluster token (default: the BTF_CLUSTER_TOKEN variable).
     #[arg(long, env = "BTF_TOKEN_FILE")]
     pub token_file: Option<PathBuf>,
+    /// File holding the clients' token (submit, cancel). With it the cluster token only lets
+    /// workers work, and a worker cannot submit jobs; without it one token does both.
+    #[arg(long, env = "BTF_CLIENT_TOKEN_FILE")]
+    pub client_token_file: Option<PathBuf>,
     /// TLS certificate (PEM); with --tls-key enables TLS.
     #[arg(long, requires = "tls_key")]
     pub tls_cert: Option<PathBuf>,

@@ -112,9 +112,13 @@ struct Coord {
 
 impl Coord {
     async fn start(cfg: CoordinatorConfig, port: u16) -> anyhow::Result<Self> {
+        Self::start_with(cfg, port, proto::TokenCheck::new(token())).await
+    }
+
+    async fn start_with(cfg: CoordinatorConfig, port: u16, check: proto::TokenCheck) -> anyhow::Result<Self> {
         let listener = tokio::net::TcpListener::bind(("127.0.0.1", port)).await?;
         let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-        let handle = coordinator::serve(cfg, listener, token(), None, async move {
+        let handle = coordinator::serve(cfg, listener, check, None, async move {
             let _ = rx.await;
         })
         .await?;
@@ -701,6 +705,19 @@ async fn store_outages_pause_jobs_instead_of_failing_them() {
     }
     w.stop().await;
 
+    // An object-store state claim: a live holder keeps it, a gone one loses it.
+    let s3_state = StoreLocation::open("s3://chaos/state").unwrap();
+    let stale = Duration::from_secs(2);
+    let held = coordinator::claim::claim(&s3_state, stale).await.unwrap();
+    let e = match coordinator::claim::claim(&s3_state, stale).await {
+        Ok(_) => panic!("a live claim was taken over"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("in use by another coordinator"), "{e}");
+    drop(held); // stops refreshing, as a killed coordinator would
+    tokio::time::sleep(stale + Duration::from_millis(500)).await;
+    let _taken = coordinator::claim::claim(&s3_state, stale).await.unwrap();
+
     // A bucket that does not exist fails the submit at once, with the cause.
     let t = Instant::now();
     let e = submit(&mut c, request("s3://no-such-bucket/x")).await.unwrap_err();
@@ -921,5 +938,57 @@ async fn a_corrupt_job_record_is_listed_as_failed() {
         s.message
     );
     assert_eq!(state_of(&status(&mut c, "good").await), JobState::Succeeded);
+    coord.stop().await;
+}
+
+/// Two coordinators on one state would both run its jobs: the second is
+/// refused, naming the state; once the first stops, a new one starts and
+/// resumes. On an object store the claim of a coordinator that is gone
+/// (not refreshed) is taken over; a live one is not.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_coordinators_cannot_share_one_state() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let first = Coord::start(fast(Some(&state)), 0).await.unwrap();
+    let e = match Coord::start(fast(Some(&state)), 0).await {
+        Ok(_) => panic!("a second coordinator started on the same state"),
+        Err(e) => format!("{e:#}"),
+    };
+    assert!(e.contains("in use by another coordinator") && e.contains("state"), "{e}");
+    first.stop().await;
+    let again = Coord::start(fast(Some(&state)), 0).await.unwrap();
+    again.stop().await;
+}
+
+/// With a client token, the workers' token cannot submit or cancel, and
+/// the client token cannot lease tiles; each does its own part.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn worker_and_client_tokens_keep_their_roles() {
+    let dir = tempfile::tempdir().unwrap();
+    let client_token = ClusterToken::new("client-only-token-abcdefghijklmnop", "test").unwrap();
+    let coord = Coord::start_with(fast(None), 0, proto::TokenCheck::with_roles(token(), client_token.clone()))
+        .await
+        .unwrap();
+    let store = dir.path().join("out").display().to_string();
+    let mut as_worker = coord.client().await;
+    let e = submit(&mut as_worker, request(&store)).await.unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    let mut as_client = proto::connect(&coord.addr(), &client_token, None).await.unwrap();
+    let e = as_client
+        .register_worker(pb::RegisterWorkerRequest::default())
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    let id = submit(&mut as_client, request(&store)).await.unwrap();
+    let e = as_worker
+        .cancel_job(pb::CancelJobRequest { job_id: id.clone() })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    let w = Worker::start(&coord.addr(), "w");
+    let s = wait_until(&mut as_client, &id, |_| false).await;
+    w.stop().await;
+    assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
+    assert_matches_reference(&export(&store, dir.path(), "x").await.unwrap(), "with separate tokens");
     coord.stop().await;
 }

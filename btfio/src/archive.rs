@@ -157,6 +157,15 @@ impl BtfArchive {
             let names: Vec<(String, usize)> = (0..zip.len())
                 .filter_map(|i| zip.name_for_index(i).map(|n| (n.to_string(), i)))
                 .collect();
+            if let Some((bad, _)) = names.iter().find(|(n, _)| is_unsafe_entry_name(n)) {
+                return Err(BtfError::NotAnArchive {
+                    path: path.clone(),
+                    reason: format!(
+                        "entry {:?} has an absolute path or a '..' segment; an archive that points outside itself is refused",
+                        bad.chars().take(200).collect::<String>()
+                    ),
+                });
+            }
             (Container::Zip(Mutex::new(Vec::new()), zip), names)
         };
         let mut archive = BtfArchive {
@@ -397,6 +406,18 @@ impl BtfArchive {
                     if size > (1 << 31) {
                         return Err(unreadable(format!("entry claims {size} bytes, over the 2 GiB limit")));
                     }
+                    // Images are compressed already: an entry that inflates far
+                    // beyond its compressed size is a bomb, refused before it is
+                    // inflated.
+                    let packed = f.compressed_size().max(1);
+                    if size > MAX_SMALL_ENTRY && size / packed > MAX_INFLATION {
+                        return Err(unreadable(format!(
+                            "entry inflates {packed} bytes to {size} ({}×, over the {MAX_INFLATION}× limit for entries \
+                             over {} MiB): a zip bomb, not an image",
+                            size / packed,
+                            MAX_SMALL_ENTRY >> 20
+                        )));
+                    }
                     // The declared size is a claim: cap what is reserved and what is read
                     // (a zip bomb must not exhaust memory).
                     let mut bytes = Vec::with_capacity((size as usize).min(1 << 24));
@@ -535,4 +556,65 @@ fn list_folder(root: &Path, dir: &Path, out: &mut Vec<String>) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Entries up to this size are read whatever their compression ratio.
+const MAX_SMALL_ENTRY: u64 = 64 << 20;
+/// Largest inflation accepted for bigger entries.
+const MAX_INFLATION: u64 = 200;
+
+/// A zip entry name that is absolute or climbs out of the archive.
+fn is_unsafe_entry_name(name: &str) -> bool {
+    name.starts_with('/')
+        || name.starts_with('\\')
+        || name.get(1..3).is_some_and(|s| s == ":\\" || s == ":/")
+        || name.split(['/', '\\']).any(|seg| seg == "..")
+}
+
+#[cfg(test)]
+mod entry_name_tests {
+    use super::*;
+
+    #[test]
+    fn entries_pointing_outside_the_archive_are_refused() {
+        for bad in ["../x.jpg", "/abs/x.jpg", "a/../../x", "C:\\x", "..\\x", "\\\\host\\x"] {
+            assert!(is_unsafe_entry_name(bad), "{bad}");
+        }
+        for good in ["tl000 pl000 tv000 pv000.jpg", "a/b/layout.json", "x..y.jpg"] {
+            assert!(!is_unsafe_entry_name(good), "{good}");
+        }
+    }
+
+    #[test]
+    fn an_archive_with_a_traversal_entry_is_refused_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("evil.zip");
+        let mut w = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+        w.start_file("../evil.jpg", zip::write::SimpleFileOptions::default()).unwrap();
+        std::io::Write::write_all(&mut w, b"x").unwrap();
+        w.finish().unwrap();
+        let e = BtfArchive::open(&path, None).unwrap_err().to_string();
+        assert!(e.contains("../evil.jpg") && e.contains("evil.zip"), "{e}");
+    }
+
+    #[test]
+    fn a_zip_bomb_is_refused_before_it_is_inflated() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bomb.zip");
+        let mut w = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
+        let name = crate::naming::pair_entry_name(&Layout::ubo2003(), 0, 0, "jpg");
+        let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+        w.start_file(name.as_str(), opts).unwrap();
+        let zeros = vec![0u8; 1 << 20];
+        for _ in 0..100 {
+            std::io::Write::write_all(&mut w, &zeros).unwrap();
+        }
+        w.finish().unwrap();
+        assert!(std::fs::metadata(&path).unwrap().len() < 1 << 20);
+        let e = match BtfArchive::open(&path, None).and_then(|a| a.read_image(0, 0).map(|_| ())) {
+            Ok(()) => panic!("a zip bomb was read"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains("zip bomb") && e.contains("bomb.zip"), "{e}");
+    }
 }

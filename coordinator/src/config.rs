@@ -33,6 +33,9 @@ pub struct CoordinatorConfig {
     pub max_leases_per_worker: usize,
     /// Ingests that run at once; later jobs wait in the ingesting state.
     pub max_concurrent_ingests: usize,
+    /// An object-store state claim not refreshed for this long belongs to
+    /// a coordinator that is gone (see `claim`).
+    pub state_claim_stale_after: Duration,
 }
 
 impl Default for CoordinatorConfig {
@@ -50,6 +53,7 @@ impl Default for CoordinatorConfig {
             store_outage_budget: Duration::from_secs(300),
             max_leases_per_worker: 4,
             max_concurrent_ingests: 2,
+            state_claim_stale_after: Duration::from_secs(15),
         }
     }
 }

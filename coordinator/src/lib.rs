@@ -8,6 +8,7 @@
 //! up to a bound) → commit markers and the manifest in the object store
 //! ([`job`]), from which a restarted coordinator resumes.
 
+pub mod claim;
 pub mod config;
 pub mod ingest;
 pub mod job;

@@ -12,7 +12,7 @@ use tokio::task::JoinHandle;
 use tonic::transport::server::TcpIncoming;
 
 use proto::pb::coordinator_server::CoordinatorServer;
-use proto::{ClusterToken, ServerTls, TokenCheck, MAX_MESSAGE_BYTES};
+use proto::{ServerTls, TokenCheck, MAX_MESSAGE_BYTES};
 
 use crate::config::CoordinatorConfig;
 use crate::service::{CoordinatorService, Shared};
@@ -23,6 +23,8 @@ pub struct CoordinatorHandle {
     pub shared: Arc<Shared>,
     pub server: JoinHandle<Result<()>>,
     ticker: JoinHandle<()>,
+    /// The exclusive claim on the state location, released at the end.
+    _claim: Option<crate::claim::StateClaim>,
 }
 
 impl CoordinatorHandle {
@@ -41,17 +43,21 @@ impl CoordinatorHandle {
 pub async fn serve(
     cfg: CoordinatorConfig,
     listener: TcpListener,
-    token: ClusterToken,
+    token: impl Into<TokenCheck>,
     tls: Option<ServerTls>,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<CoordinatorHandle> {
     let addr = listener.local_addr()?;
+    let claim = match &cfg.state {
+        Some(state) => Some(crate::claim::claim(state, cfg.state_claim_stale_after).await?),
+        None => None,
+    };
     let shared = Shared::new(cfg);
     shared.resume().await.context("resuming jobs from the state store")?;
     let svc = CoordinatorServer::new(CoordinatorService(shared.clone()))
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
-    let svc = tonic::service::interceptor::InterceptedService::new(svc, TokenCheck::new(token));
+    let svc = tonic::service::interceptor::InterceptedService::new(svc, token.into());
     let mut builder = tonic::transport::Server::builder();
     if let Some(tls) = &tls {
         builder = builder.tls_config(tls.config()?).context("TLS configuration")?;
@@ -89,5 +95,6 @@ pub async fn serve(
         shared,
         server,
         ticker,
+        _claim: claim,
     })
 }

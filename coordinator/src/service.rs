@@ -663,6 +663,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
         &self,
         req: Request<pb::RegisterWorkerRequest>,
     ) -> Result<Response<pb::RegisterWorkerResponse>, Status> {
+        worker_only(&req)?;
         let r = req.into_inner();
         let name: String = r.name.chars().filter(|c| !c.is_control()).take(100).collect();
         let mut inner = self.0.lock();
@@ -685,6 +686,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
     }
 
     async fn heartbeat(&self, req: Request<pb::HeartbeatRequest>) -> Result<Response<pb::HeartbeatResponse>, Status> {
+        worker_only(&req)?;
         let r = req.into_inner();
         let mut inner = self.0.lock();
         let Some(w) = inner.workers.get_mut(&r.worker_id) else {
@@ -720,6 +722,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
     }
 
     async fn lease_tile(&self, req: Request<pb::LeaseTileRequest>) -> Result<Response<pb::LeaseTileResponse>, Status> {
+        worker_only(&req)?;
         let r = req.into_inner();
         let idle = Response::new(pb::LeaseTileResponse {
             task: None,
@@ -791,6 +794,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
         &self,
         req: Request<pb::ReportTileRequest>,
     ) -> Result<Response<pb::ReportTileResponse>, Status> {
+        worker_only(&req)?;
         let r = req.into_inner();
         let rejected = Response::new(pb::ReportTileResponse { accepted: false });
         let lease = {
@@ -921,6 +925,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
         &self,
         req: Request<pb::ReleaseLeasesRequest>,
     ) -> Result<Response<pb::ReleaseLeasesResponse>, Status> {
+        worker_only(&req)?;
         let r = req.into_inner();
         let mut inner = self.0.lock();
         let now = Instant::now();
@@ -946,6 +951,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
     }
 
     async fn submit_job(&self, req: Request<pb::SubmitJobRequest>) -> Result<Response<pb::SubmitJobResponse>, Status> {
+        client_only(&req)?;
         let generated = self.0.lock().id("job");
         let spec =
             JobSpec::from_request(req.into_inner(), generated).map_err(|e| Status::invalid_argument(e.to_string()))?;
@@ -1039,6 +1045,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
     }
 
     async fn cancel_job(&self, req: Request<pb::CancelJobRequest>) -> Result<Response<pb::CancelJobResponse>, Status> {
+        client_only(&req)?;
         let id = req.into_inner().job_id;
         checked_job_id(&id)?;
         let mut inner = self.0.lock();
@@ -1170,4 +1177,25 @@ fn check_input_exists(input: &str) -> anyhow::Result<()> {
         anyhow::bail!("the input archive {input} does not exist on the coordinator's machine");
     }
     Ok(())
+}
+
+/// Worker RPCs need the workers' token.
+fn worker_only<T>(req: &Request<T>) -> Result<(), Status> {
+    if proto::role_of(req).may_work() {
+        Ok(())
+    } else {
+        Err(Status::permission_denied("this token is a client's: worker calls need the workers' token"))
+    }
+}
+
+/// Submitting and cancelling need a client's token (a worker's is refused
+/// when the coordinator has a separate client token).
+fn client_only<T>(req: &Request<T>) -> Result<(), Status> {
+    if proto::role_of(req).may_submit() {
+        Ok(())
+    } else {
+        Err(Status::permission_denied(
+            "this token is the workers': submitting and cancelling jobs need the client token",
+        ))
+    }
 }

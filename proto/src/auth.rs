@@ -11,6 +11,9 @@ use tonic::{Request, Status};
 pub const TOKEN_ENV: &str = "BTF_CLUSTER_TOKEN";
 /// Shortest token accepted: a guessable token is no protection.
 pub const MIN_TOKEN_LEN: usize = 16;
+/// Fewest distinct characters accepted (16 random base64 characters have
+/// about 14; `aaaaaaaaaaaaaaaa` has one).
+pub const MIN_DISTINCT: usize = 8;
 
 #[derive(Debug, thiserror::Error)]
 pub enum TokenError {
@@ -22,6 +25,8 @@ pub enum TokenError {
     TooShort(String),
     #[error("the cluster token from {0} contains characters not allowed in a gRPC header")]
     BadCharacters(String),
+    #[error("the cluster token from {0} uses fewer than {MIN_DISTINCT} distinct characters: it is guessable (generate one, e.g. head -c 32 /dev/urandom | base64)")]
+    Weak(String),
 }
 
 /// A validated shared secret.
@@ -34,6 +39,12 @@ impl std::fmt::Debug for ClusterToken {
     }
 }
 
+impl PartialEq for ClusterToken {
+    fn eq(&self, other: &Self) -> bool {
+        self.matches(other.0.as_bytes())
+    }
+}
+
 impl ClusterToken {
     pub fn new(token: impl Into<String>, origin: &str) -> Result<Self, TokenError> {
         let token = token.into().trim().to_string();
@@ -42,6 +53,10 @@ impl ClusterToken {
         }
         if !token.bytes().all(|b| b.is_ascii_graphic()) {
             return Err(TokenError::BadCharacters(origin.into()));
+        }
+        let distinct = token.bytes().collect::<std::collections::HashSet<u8>>().len();
+        if distinct < MIN_DISTINCT {
+            return Err(TokenError::Weak(origin.into()));
         }
         Ok(Self(token))
     }
@@ -113,31 +128,81 @@ impl Interceptor for TokenInterceptor {
     }
 }
 
-/// Server side: rejects requests without the right token.
+/// What a presented token lets its holder do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// Register, heartbeat, lease and report tiles.
+    Worker,
+    /// Submit, watch and cancel jobs.
+    Client,
+    /// Both (a cluster with one shared token).
+    Both,
+}
+
+impl Role {
+    pub fn may_work(self) -> bool {
+        matches!(self, Role::Worker | Role::Both)
+    }
+    pub fn may_submit(self) -> bool {
+        matches!(self, Role::Client | Role::Both)
+    }
+}
+
+/// Server side: rejects requests without a known token, and tags the
+/// others with the token's [`Role`] (a request extension the handlers
+/// check). With a client token the cluster token is the workers' only.
 #[derive(Clone)]
 pub struct TokenCheck {
     token: ClusterToken,
+    client: Option<ClusterToken>,
 }
 
 impl TokenCheck {
     pub fn new(token: ClusterToken) -> Self {
-        Self { token }
+        Self { token, client: None }
+    }
+
+    /// Workers present `worker`, clients `client`.
+    pub fn with_roles(worker: ClusterToken, client: ClusterToken) -> Self {
+        Self {
+            token: worker,
+            client: Some(client),
+        }
     }
 }
 
 impl Interceptor for TokenCheck {
-    fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
-        let ok = req
+    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
+        let presented = req
             .metadata()
             .get("authorization")
             .and_then(|v| v.as_bytes().strip_prefix(b"Bearer "))
-            .is_some_and(|t| self.token.matches(t));
-        if ok {
-            Ok(req)
-        } else {
-            Err(Status::unauthenticated("missing or wrong cluster token"))
+            .map(|t| t.to_vec());
+        let role = presented.and_then(|t| match &self.client {
+            None => self.token.matches(&t).then_some(Role::Both),
+            Some(c) if c.matches(&t) => Some(Role::Client),
+            Some(_) => self.token.matches(&t).then_some(Role::Worker),
+        });
+        match role {
+            Some(r) => {
+                req.extensions_mut().insert(r);
+                Ok(req)
+            }
+            None => Err(Status::unauthenticated("missing or wrong cluster token")),
         }
     }
+}
+
+impl From<ClusterToken> for TokenCheck {
+    fn from(token: ClusterToken) -> Self {
+        TokenCheck::new(token)
+    }
+}
+
+/// The role a request was let in with (requests that reach a handler
+/// without the interceptor, as in unit tests, count as `Both`).
+pub fn role_of<T>(req: &Request<T>) -> Role {
+    req.extensions().get::<Role>().copied().unwrap_or(Role::Both)
 }
 
 #[cfg(test)]
@@ -163,6 +228,10 @@ mod tests {
     #[test]
     fn short_or_odd_tokens_are_refused() {
         assert!(matches!(ClusterToken::new("short", "t"), Err(TokenError::TooShort(_))));
+        assert!(matches!(
+            ClusterToken::new("aaaaaaaaaaaaaaaaaaaa", "t"),
+            Err(TokenError::Weak(_))
+        ));
         assert!(matches!(
             ClusterToken::new("0123456789abcdef ghi", "t"),
             Err(TokenError::BadCharacters(_))

@@ -12,5 +12,5 @@ pub mod pb {
     tonic::include_proto!("btf.cluster.v1");
 }
 
-pub use auth::{ClusterToken, TokenCheck, TokenInterceptor};
+pub use auth::{role_of, ClusterToken, Role, TokenCheck, TokenInterceptor};
 pub use transport::{connect, ClientTls, CoordinatorClient, ServerTls, MAX_MESSAGE_BYTES};

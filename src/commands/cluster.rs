@@ -40,7 +40,21 @@ async fn client(c: &ConnectArgs) -> Result<proto::CoordinatorClient> {
 }
 
 pub fn coordinator(args: CoordinatorArgs) -> Result<()> {
-    let token = ClusterToken::load(args.token_file.as_deref())?;
+    let worker_token = ClusterToken::load(args.token_file.as_deref())?;
+    let token = match &args.client_token_file {
+        Some(f) => {
+            let client = ClusterToken::load(Some(f))?;
+            anyhow::ensure!(
+                client != worker_token,
+                "--client-token-file holds the cluster (worker) token: give clients a token of their own"
+            );
+            proto::TokenCheck::with_roles(worker_token, client)
+        }
+        None => {
+            tracing::info!("one token for workers and clients (--client-token-file separates them)");
+            proto::TokenCheck::new(worker_token)
+        }
+    };
     let state = StoreLocation::open(&args.state)?;
     let cfg = CoordinatorConfig {
         state: Some(state),

@@ -187,6 +187,14 @@ impl StoreLocation {
         &self.url
     }
 
+    /// The folder of a local-file-system location (`None` for S3).
+    pub fn local_path(&self) -> Option<std::path::PathBuf> {
+        if !self.url.starts_with("file://") {
+            return None;
+        }
+        url::Url::parse(&self.url).ok()?.to_file_path().ok()
+    }
+
     /// The same location, retrying failed operations (other than "not
     /// found") for up to `budget` before giving up: a store that is down or
     /// read-only for a while pauses the work instead of failing it.
