@@ -954,7 +954,10 @@ async fn two_coordinators_cannot_share_one_state() {
         Ok(_) => panic!("a second coordinator started on the same state"),
         Err(e) => format!("{e:#}"),
     };
-    assert!(e.contains("in use by another coordinator") && e.contains("state"), "{e}");
+    assert!(
+        e.contains("in use by another coordinator") && e.contains("state"),
+        "{e}"
+    );
     first.stop().await;
     let again = Coord::start(fast(Some(&state)), 0).await.unwrap();
     again.stop().await;
@@ -966,9 +969,13 @@ async fn two_coordinators_cannot_share_one_state() {
 async fn worker_and_client_tokens_keep_their_roles() {
     let dir = tempfile::tempdir().unwrap();
     let client_token = ClusterToken::new("client-only-token-abcdefghijklmnop", "test").unwrap();
-    let coord = Coord::start_with(fast(None), 0, proto::TokenCheck::with_roles(token(), client_token.clone()))
-        .await
-        .unwrap();
+    let coord = Coord::start_with(
+        fast(None),
+        0,
+        proto::TokenCheck::with_roles(token(), client_token.clone()),
+    )
+    .await
+    .unwrap();
     let store = dir.path().join("out").display().to_string();
     let mut as_worker = coord.client().await;
     let e = submit(&mut as_worker, request(&store)).await.unwrap_err();
@@ -990,5 +997,221 @@ async fn worker_and_client_tokens_keep_their_roles() {
     w.stop().await;
     assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
     assert_matches_reference(&export(&store, dir.path(), "x").await.unwrap(), "with separate tokens");
+    coord.stop().await;
+}
+
+// ---------------------------------------------------------------------------
+// Processes killed, stopped and terminated (the faults that already passed
+// before issue 17, kept passing).
+// ---------------------------------------------------------------------------
+
+/// A child process killed when dropped.
+struct Process(Child);
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Process {
+    fn signal(&self, sig: &str) {
+        assert!(Command::new("kill")
+            .args([sig, &self.0.id().to_string()])
+            .status()
+            .unwrap()
+            .success());
+    }
+}
+
+fn token_file(dir: &Path) -> PathBuf {
+    let p = dir.join("token");
+    std::fs::write(&p, format!("{TOKEN}\n")).unwrap();
+    p
+}
+
+fn worker_process(addr: &str, tf: &Path, name: &str) -> Process {
+    Process(
+        Command::new(env!("CARGO_BIN_EXE_btf"))
+            .args([
+                "worker",
+                "--coordinator",
+                addr,
+                "--threads",
+                "1",
+                "--name",
+                name,
+                "--token-file",
+            ])
+            .arg(tf)
+            .env("BTF_LOG", "error")
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+fn coordinator_process(port: u16, state: &Path, tf: &Path) -> Process {
+    Process(
+        Command::new(env!("CARGO_BIN_EXE_btf"))
+            .args([
+                "coordinator",
+                "--listen",
+                &format!("127.0.0.1:{port}"),
+                "--heartbeat-timeout-s",
+                "2",
+            ])
+            .arg("--state")
+            .arg(state)
+            .arg("--token-file")
+            .arg(tf)
+            .env("BTF_LOG", "error")
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    )
+}
+
+async fn connect_retrying(addr: &str) -> proto::CoordinatorClient {
+    let t = Instant::now();
+    loop {
+        if let Ok(mut c) = proto::connect(addr, &token(), None).await {
+            if c.list_jobs(pb::ListJobsRequest {}).await.is_ok() {
+                return c;
+            }
+        }
+        assert!(t.elapsed() < Duration::from_secs(60), "coordinator unreachable");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+}
+
+/// A worker SIGSTOPped mid-tile loses its lease (the other worker finishes
+/// the job), and when it wakes its late write lands on its own key and is
+/// not committed; a worker SIGTERMed mid-tile finishes its tile and leaves.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stopped_and_terminated_workers_lose_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let tf = token_file(dir.path());
+    let coord = Coord::start(fast(None), 0).await.unwrap();
+    let addr = coord.addr();
+    let mut c = coord.client().await;
+    let store = dir.path().join("stop").display().to_string();
+    let frozen = worker_process(&addr, &tf, "frozen");
+    let other = worker_process(&addr, &tf, "other");
+    let id = submit(&mut c, request(&store)).await.unwrap();
+    wait_until(&mut c, &id, |s| s.tiles_done >= 2).await;
+    frozen.signal("-STOP");
+    let s = wait_until(&mut c, &id, |_| false).await;
+    assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
+    frozen.signal("-CONT");
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    assert_matches_reference(
+        &export(&store, dir.path(), "x-stop").await.unwrap(),
+        "after a SIGSTOPped worker",
+    );
+
+    let store = dir.path().join("term").display().to_string();
+    let id = submit(&mut c, request(&store)).await.unwrap();
+    wait_until(&mut c, &id, |s| s.tiles_done >= 2).await;
+    frozen.signal("-TERM");
+    let mut frozen = frozen;
+    let t = Instant::now();
+    let code = loop {
+        if let Some(code) = frozen.0.try_wait().unwrap() {
+            break code;
+        }
+        assert!(t.elapsed() < Duration::from_secs(60), "a SIGTERMed worker did not stop");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert!(code.success(), "{code:?}");
+    let s = wait_until(&mut c, &id, |_| false).await;
+    assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
+    assert_matches_reference(
+        &export(&store, dir.path(), "x-term").await.unwrap(),
+        "after a SIGTERMed worker",
+    );
+    drop(other);
+    coord.stop().await;
+}
+
+/// The coordinator killed mid-ingest re-ingests at restart; the coordinator
+/// and its only worker killed together mid-job resume from the committed
+/// tiles. Both jobs export byte-identically.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn killed_coordinators_resume_mid_ingest_and_mid_job() {
+    let dir = tempfile::tempdir().unwrap();
+    let tf = token_file(dir.path());
+    let state = dir.path().join("state");
+    let port = free_port();
+    let addr = format!("127.0.0.1:{port}");
+    let coord = coordinator_process(port, &state, &tf);
+    let mut c = connect_retrying(&addr).await;
+    let ingest_store = dir.path().join("ingest").display().to_string();
+    let ingesting = submit(&mut c, request(&ingest_store)).await.unwrap();
+    assert_eq!(state_of(&status(&mut c, &ingesting).await), JobState::Ingesting);
+    drop(coord); // SIGKILL mid-ingest
+    let coord = coordinator_process(port, &state, &tf);
+    let mut c = connect_retrying(&addr).await;
+    let w = worker_process(&addr, &tf, "w1");
+    let s = wait_until(&mut c, &ingesting, |_| false).await;
+    assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
+    assert_matches_reference(
+        &export(&ingest_store, dir.path(), "x-ingest").await.unwrap(),
+        "after a kill mid-ingest",
+    );
+
+    let job_store = dir.path().join("job").display().to_string();
+    let id = submit(&mut c, request(&job_store)).await.unwrap();
+    wait_until(&mut c, &id, |s| s.tiles_done >= 3).await;
+    drop(w);
+    drop(coord); // both SIGKILLed
+    let _coord = coordinator_process(port, &state, &tf);
+    let mut c = connect_retrying(&addr).await;
+    let _w = worker_process(&addr, &tf, "w2");
+    let s = wait_until(&mut c, &id, |_| false).await;
+    assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
+    assert!(
+        s.tiles_computed_here < s.tiles_total,
+        "committed tiles were recomputed: {s:?}"
+    );
+    assert_matches_reference(
+        &export(&job_store, dir.path(), "x-job").await.unwrap(),
+        "after both were killed",
+    );
+}
+
+/// Many jobs at once (more than the ingest slots), submitted before any
+/// worker exists, a duplicate submit of one of them, and more workers than
+/// cores: every job succeeds byte-identically.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn many_jobs_late_workers_and_saturated_cores() {
+    let dir = tempfile::tempdir().unwrap();
+    let coord = Coord::start(fast(None), 0).await.unwrap();
+    let mut c = coord.client().await;
+    let mut jobs = Vec::new();
+    for i in 0..5 {
+        let store = dir.path().join(format!("o{i}")).display().to_string();
+        let req = pb::SubmitJobRequest {
+            job_id: format!("many-{i}"),
+            ..request(&store)
+        };
+        let id = submit(&mut c, req.clone()).await.unwrap();
+        // The same request again is the same job; a different one under its id is refused.
+        assert_eq!(submit(&mut c, req.clone()).await.unwrap(), id);
+        let other = pb::SubmitJobRequest { tile_size: 16, ..req };
+        assert_eq!(submit(&mut c, other).await.unwrap_err().code(), Code::AlreadyExists);
+        jobs.push((id, store));
+    }
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let workers: Vec<Worker> = (0..6).map(|i| Worker::start(&coord.addr(), &format!("w{i}"))).collect();
+    for (id, store) in &jobs {
+        let s = wait_until(&mut c, id, |_| false).await;
+        assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
+        assert_matches_reference(&export(store, dir.path(), &format!("x-{id}")).await.unwrap(), id);
+    }
+    for w in workers {
+        w.stop().await;
+    }
     coord.stop().await;
 }

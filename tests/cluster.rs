@@ -594,6 +594,26 @@ async fn tls_with_certificate_files_works_and_plaintext_is_refused() {
         Err(_) => true,
     };
     assert!(plain, "a plaintext request was answered by a TLS coordinator");
+    // A plaintext worker stops with the reason instead of retrying forever.
+    let err = tokio::time::timeout(
+        Duration::from_secs(60),
+        worker::run(
+            worker::WorkerConfig {
+                coordinator: addr.clone(),
+                token: token(),
+                tls: None,
+                threads: 1,
+                name: "plain".into(),
+                stores: Default::default(),
+            },
+            std::future::pending(),
+        ),
+    )
+    .await
+    .expect("a plaintext worker kept retrying against a TLS coordinator")
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("does not speak") && err.contains("--tls-ca"), "{err}");
     // A worker over TLS does real work: it registers (its heartbeat needs it).
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let w = tokio::spawn(worker::run(

@@ -590,7 +590,8 @@ mod entry_name_tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("evil.zip");
         let mut w = zip::ZipWriter::new(std::fs::File::create(&path).unwrap());
-        w.start_file("../evil.jpg", zip::write::SimpleFileOptions::default()).unwrap();
+        w.start_file("../evil.jpg", zip::write::SimpleFileOptions::default())
+            .unwrap();
         std::io::Write::write_all(&mut w, b"x").unwrap();
         w.finish().unwrap();
         let e = BtfArchive::open(&path, None).unwrap_err().to_string();

@@ -1184,7 +1184,9 @@ fn worker_only<T>(req: &Request<T>) -> Result<(), Status> {
     if proto::role_of(req).may_work() {
         Ok(())
     } else {
-        Err(Status::permission_denied("this token is a client's: worker calls need the workers' token"))
+        Err(Status::permission_denied(
+            "this token is a client's: worker calls need the workers' token",
+        ))
     }
 }
 

@@ -266,7 +266,7 @@ impl StoreLocation {
                     return Err(self.storage_error(op, key, attempt, e))
                 }
                 Err(e) => {
-                    if attempt < ATTEMPTS || attempt % 10 == 0 {
+                    if attempt < ATTEMPTS || attempt.is_multiple_of(10) {
                         tracing::warn!(store = %self.url, key, attempt, error = %e, "{op} failed; retrying");
                     }
                     let pause = Duration::from_millis(100 << attempt.min(5)).min(MAX_RETRY_PAUSE);

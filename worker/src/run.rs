@@ -207,7 +207,7 @@ async fn connect(cfg: &WorkerConfig, shared: &Shared, notify: &tokio::sync::Noti
         match proto::connect(&cfg.coordinator, &cfg.token, cfg.tls.as_ref()).await {
             Ok(c) => return Some(c),
             Err(e) => {
-                if attempt % 10 == 0 {
+                if attempt.is_multiple_of(10) {
                     tracing::warn!(error = %e, "coordinator not reachable yet; retrying");
                 }
                 attempt += 1;
@@ -243,7 +243,7 @@ async fn report(
                 return;
             }
             Err(s) if attempt < 5 || started.elapsed() < budget => {
-                if attempt < 5 || attempt % 10 == 0 {
+                if attempt < 5 || attempt.is_multiple_of(10) {
                     tracing::warn!(lease = lease_id, attempt, error = %s, "reporting failed; retrying");
                 }
                 tokio::time::sleep(Duration::from_millis(200 << attempt.min(5))).await;

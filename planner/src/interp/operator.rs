@@ -365,7 +365,7 @@ impl InterpolationOperator {
     /// in parallel on the current rayon pool.
     pub fn apply_tile(&self, input: &[f32], ch: usize, output: &mut [f32]) -> Result<(), PlanError> {
         let (ins, outs) = (self.n_samples * ch, self.n_targets * ch);
-        if ins == 0 || input.len() % ins != 0 || output.len() != input.len() / ins * outs {
+        if ins == 0 || !input.len().is_multiple_of(ins) || output.len() != input.len() / ins * outs {
             return Err(PlanError::SizeMismatch(format!(
                 "tile of {} input values with {} samples × {ch} channels and {} output values for {} targets",
                 input.len(),
@@ -635,7 +635,7 @@ mod tests {
         for l in 0..n {
             for v in 0..n {
                 let border = l == 0 || v == 0 || l == n - 1 || v == n - 1;
-                if border || (l % step == 0 && v % step == 0) {
+                if border || (l.is_multiple_of(step) && v.is_multiple_of(step)) {
                     pairs.push((l, v));
                 }
             }
@@ -802,7 +802,7 @@ mod tests {
         // it; both must give the double-precision reference's values.
         let n = 12;
         let pairs: Vec<(usize, usize)> = (0..n * n)
-            .filter(|t| t % 5 == 0 || t % n == 0 || t % n == n - 1 || t / n == 0 || t / n == n - 1)
+            .filter(|t| t.is_multiple_of(5) || t.is_multiple_of(n) || t % n == n - 1 || t / n == 0 || t / n == n - 1)
             .map(|t| (t / n, t % n))
             .collect();
         let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Error)

@@ -83,7 +83,7 @@ pub fn specular_lines(layout: &Layout) -> Vec<Vec<(usize, usize)>> {
         .map(|r| {
             if r.len == 1 {
                 vec![(r.start, r.start)]
-            } else if r.len % 2 == 0 {
+            } else if r.len.is_multiple_of(2) {
                 (0..r.len)
                     .map(|j| (r.start + j, r.start + (j + r.len / 2) % r.len))
                     .collect()
