@@ -1215,3 +1215,26 @@ async fn many_jobs_late_workers_and_saturated_cores() {
     }
     coord.stop().await;
 }
+
+/// A coordinator does not listen on a network interface in plaintext
+/// unless told to (the token would cross the network in the clear).
+#[test]
+fn plaintext_on_a_network_interface_needs_an_explicit_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let tf = token_file(dir.path());
+    let out = Command::new(env!("CARGO_BIN_EXE_btf"))
+        .args(["coordinator", "--listen", "0.0.0.0:0", "--token-file"])
+        .arg(&tf)
+        .arg("--state")
+        .arg(dir.path().join("state"))
+        .env("BTF_LOG", "error")
+        .env_remove("BTF_ALLOW_PLAINTEXT_NETWORK")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("without TLS") && err.contains("--allow-plaintext-network"),
+        "{err}"
+    );
+}

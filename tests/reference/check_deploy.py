@@ -64,6 +64,16 @@ check("BTF_TOKEN_FILE" in env_of["worker"] and "BTF_TOKEN_FILE" in env_of["coord
 s3_port = int(svc["s3"]["command"][svc["s3"]["command"].index("--port") + 1])
 check(svc["coordinator"]["environment"]["AWS_ENDPOINT_URL"] == f"http://s3:{s3_port}", "compose: S3 endpoint matches the s3 service")
 check("restart" in svc["worker"], "compose: workers have a restart policy")
+# Issue 17: nothing published beyond the host's loopback, no default secret.
+for name, s in svc.items():
+    for p in s.get("ports", []):
+        check(str(p).startswith("127.0.0.1:"), f"compose {name}: port {p} is published on every interface")
+compose_text = (root / "deploy/docker-compose.yml").read_text()
+check("change-me" not in compose_text and "BTF_S3_SECRET_KEY:?" in compose_text,
+      "compose: the S3 secret has no default (compose refuses to start without one)")
+check(svc["coordinator"]["environment"].get("BTF_ALLOW_PLAINTEXT_NETWORK") == "true",
+      "compose: the coordinator on the private network says so explicitly")
+check("BTF_ALLOW_STORES" in svc["worker"]["environment"], "compose: workers write only to the cluster's stores")
 
 # --- Kubernetes -----------------------------------------------------------
 docs = []

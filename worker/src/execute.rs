@@ -250,3 +250,36 @@ fn verify(key: &str, bytes: &[u8], expected: &str) -> Result<(), TileError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_worker_writes_only_where_it_is_allowed() {
+        let dir = tempfile::tempdir().unwrap();
+        let allowed = StoreLocation::open(dir.path().join("jobs").to_str().unwrap())
+            .unwrap()
+            .url()
+            .to_string();
+        let exec = Executor::with_policy(
+            1,
+            StorePolicy {
+                allowed: vec![allowed.clone()],
+                outage_budget: std::time::Duration::ZERO,
+            },
+        )
+        .unwrap();
+        assert!(exec.store(&format!("{allowed}/job-1")).is_ok());
+        for outside in [
+            dir.path().join("jobsX").display().to_string(),
+            dir.path().join("jobs/../elsewhere").display().to_string(),
+            "s3://other-bucket/x".to_string(),
+        ] {
+            let e = exec.store(&outside).unwrap_err();
+            assert!(!e.retryable && e.message.contains("may write to"), "{outside}: {e}");
+        }
+        // Refused before anything is created.
+        assert!(!dir.path().join("elsewhere").exists() && !dir.path().join("jobsX").exists());
+    }
+}
