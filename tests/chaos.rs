@@ -1238,3 +1238,93 @@ fn plaintext_on_a_network_interface_needs_an_explicit_flag() {
         "{err}"
     );
 }
+
+/// A tmpfs mounted for one test (unmounted when dropped).
+struct SmallDisk(PathBuf);
+
+impl SmallDisk {
+    /// `None` (the test says why) where mounting is not permitted.
+    fn mount(path: &Path, size: &str) -> Option<Self> {
+        std::fs::create_dir_all(path).unwrap();
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(path)
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("SKIPPED: mounting a tmpfs is not permitted here; the disk-full and read-only scenarios need it");
+            return None;
+        }
+        Some(Self(path.to_path_buf()))
+    }
+
+    fn remount(&self, opts: &str) {
+        let ok = Command::new("mount")
+            .args(["-o", &format!("remount,{opts}")])
+            .arg(&self.0)
+            .status()
+            .unwrap();
+        assert!(ok.success(), "remount {opts}");
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+/// The output's disk fills up mid-job, and later turns read-only for 8 s:
+/// the job pauses (nothing is retried to exhaustion), and goes on when
+/// space is freed or writes come back; both exports are identical.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_full_or_read_only_disk_pauses_the_job() {
+    let dir = tempfile::tempdir().unwrap();
+    // Room for the ingest (~11 MB of tile inputs) but not for the outputs.
+    let Some(disk) = SmallDisk::mount(&dir.path().join("disk"), "16m") else {
+        return;
+    };
+    let coord = Coord::start(fast(None), 0).await.unwrap();
+    let mut c = coord.client().await;
+    let store = dir.path().join("disk/out").display().to_string();
+    let id = submit(&mut c, request(&store)).await.unwrap();
+    let w = Worker::start(&coord.addr(), "w");
+    // Wait until the disk is full: the job is running and stops making progress.
+    let t = Instant::now();
+    let mut last = (0, Instant::now());
+    loop {
+        let s = status(&mut c, &id).await;
+        assert!(!ended(&s), "the job ended on a full disk: {s:?}");
+        if s.tiles_done != last.0 {
+            last = (s.tiles_done, Instant::now());
+        } else if state_of(&s) == JobState::Running && last.1.elapsed() > Duration::from_secs(4) {
+            break;
+        }
+        assert!(t.elapsed() < Duration::from_secs(120), "the disk never filled: {s:?}");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    let stalled = status(&mut c, &id).await;
+    assert!(stalled.tiles_done < stalled.tiles_total, "{stalled:?}");
+    disk.remount("size=400m");
+    let s = wait_until(&mut c, &id, |_| false).await;
+    assert_eq!(state_of(&s), JobState::Succeeded, "after the disk was grown: {s:?}");
+    assert_matches_reference(
+        &export(&store, dir.path(), "x-full").await.unwrap(),
+        "after a full disk",
+    );
+
+    let store = dir.path().join("disk/ro").display().to_string();
+    let id = submit(&mut c, request(&store)).await.unwrap();
+    wait_until(&mut c, &id, |s| s.tiles_done >= 2).await;
+    disk.remount("ro");
+    tokio::time::sleep(Duration::from_secs(8)).await;
+    disk.remount("rw");
+    let s = wait_until(&mut c, &id, |_| false).await;
+    assert_eq!(state_of(&s), JobState::Succeeded, "after 8 s read-only: {s:?}");
+    assert_matches_reference(
+        &export(&store, dir.path(), "x-ro").await.unwrap(),
+        "after a read-only disk",
+    );
+    w.stop().await;
+    coord.stop().await;
+}

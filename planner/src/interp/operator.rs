@@ -802,7 +802,9 @@ mod tests {
         // it; both must give the double-precision reference's values.
         let n = 12;
         let pairs: Vec<(usize, usize)> = (0..n * n)
-            .filter(|&t| t.is_multiple_of(5) || t.is_multiple_of(n) || t % n == n - 1 || t / n == 0 || t / n == n - 1)
+            .filter(|&t: &usize| {
+                t.is_multiple_of(5) || t.is_multiple_of(n) || t % n == n - 1 || t / n == 0 || t / n == n - 1
+            })
             .map(|t| (t / n, t % n))
             .collect();
         let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::CUBIC, OutsideHull::Error)
