@@ -520,6 +520,10 @@ pub struct ReconstructArgs {
     /// to encode) or none.
     #[arg(long, default_value = "rle")]
     pub tile_compression: String,
+    /// Skip the error estimate printed after the reconstruction (cross-validated from the
+    /// planned images; about a second).
+    #[arg(long)]
+    pub no_estimate: bool,
 }
 
 #[derive(Args, Debug)]

@@ -228,6 +228,9 @@ async fn run_to_success(coord: &Coord, store: &str, job_id: &str) -> pb::JobStat
     let s = wait_until(&mut c, &id, |_| false).await;
     w.stop().await;
     assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
+    // The error estimated at ingest is in the status and the manifest.
+    assert!(s.estimated_rmse > 0.0 && s.estimated_rmse < 1.0, "{s:?}");
+    assert_eq!(manifest(store).estimated_rmse, Some(s.estimated_rmse));
     s
 }
 

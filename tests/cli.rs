@@ -444,6 +444,16 @@ fn sweep_reports_speed_against_error_with_plots() {
     for r in runs {
         assert!(r["pixels_per_s"].as_f64().unwrap() > 0.0);
         assert!(r["render_psnr"].as_f64().unwrap() > 10.0, "{r}");
+        // Scene-free figures and the estimate beside them.
+        let (whole, unmeasured, est) = (
+            r["btf_rmse"].as_f64().unwrap(),
+            r["btf_rmse_unmeasured"].as_f64().unwrap(),
+            r["estimated_rmse"].as_f64().unwrap(),
+        );
+        assert!(
+            whole > 0.0 && unmeasured >= whole && (0.3..3.0).contains(&(est / unmeasured)),
+            "{r}"
+        );
         let pct = r["samples"].as_f64().unwrap() / 6561.0 * 100.0;
         assert!((pct - r["fraction_pct"].as_f64().unwrap()).abs() < 1.0, "{r}");
     }

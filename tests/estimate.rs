@@ -128,3 +128,62 @@ fn the_command_picks_the_lowest_estimate_and_refuses_bad_options() {
         assert!(err.contains(option) || err.contains(value), "{option} {value}: {err}");
     }
 }
+
+/// The estimate is printed where a lab needs it: after `reconstruct`
+/// (beside the truth with --reference) and in `simulate` beside the
+/// scene-free figures; the printed ratio is the estimate over the truth.
+#[test]
+fn reconstruct_and_simulate_report_the_estimate_beside_the_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::shared_file("leather-dark-32.ubo2003.zip");
+    let plan = dir.path().join("plan.json");
+    let btf = |args: &[&str]| Command::new(env!("CARGO_BIN_EXE_btf")).args(args).output().unwrap();
+    let o = btf(&["plan", "--input", input.to_str().unwrap(), "-o", plan.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out_dir = dir.path().join("rec");
+    let o = btf(&[
+        "reconstruct",
+        "-i",
+        input.to_str().unwrap(),
+        "-p",
+        plan.to_str().unwrap(),
+        "-o",
+        out_dir.to_str().unwrap(),
+        "--reference",
+        input.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        text.contains("estimated RMSE of the unmeasured pairs with cubic"),
+        "{text}"
+    );
+    let ratio: f64 = text
+        .split("× the truth")
+        .next()
+        .and_then(|s| s.rsplit(", ").next())
+        .and_then(|s| s.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no ratio in {text}"));
+    assert!((0.5..=2.0).contains(&ratio), "estimate / truth = {ratio}: {text}");
+    let o = btf(&[
+        "simulate",
+        "--input",
+        input.to_str().unwrap(),
+        "--plan",
+        plan.to_str().unwrap(),
+        "--render-size",
+        "16",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8(o.stdout).unwrap();
+    assert!(out.contains("whole BTF (every pixel and pair)"), "{out}");
+    let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    let b = &v["btf"];
+    let r = b["estimate_over_true"].as_f64().unwrap();
+    assert!((0.5..=2.0).contains(&r), "{b}");
+    assert!(
+        b["rmse_unmeasured"].as_f64().unwrap() > 0.0 && b["rmse"].as_f64().unwrap() > 0.0,
+        "{b}"
+    );
+}

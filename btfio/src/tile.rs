@@ -23,6 +23,19 @@ impl std::fmt::Display for Rect {
 }
 
 impl Rect {
+    /// The central `edge`×`edge` px of a `width`×`height` image (all of it
+    /// when smaller): the pixels an error estimate reads (the images are
+    /// seamless textures, so a central crop stands for the rest).
+    pub fn centred(width: usize, height: usize, edge: usize) -> Self {
+        let (w, h) = (width.min(edge), height.min(edge));
+        Rect {
+            x: (width - w) / 2,
+            y: (height - h) / 2,
+            width: w,
+            height: h,
+        }
+    }
+
     pub fn full(width: usize, height: usize) -> Self {
         Self {
             x: 0,

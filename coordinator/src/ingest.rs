@@ -103,6 +103,40 @@ pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
     })
 }
 
+/// The job's error estimated from its planned images (a central crop),
+/// or `None` with a warning when it cannot be made (the job goes on).
+fn estimate(
+    archive: &BtfArchive,
+    plan: &SamplingPlan,
+    pairs: &[(usize, usize)],
+    settings: &btfstore::manifest::Settings,
+) -> Option<f64> {
+    let run = || -> Result<f64> {
+        let interpolation: planner::Interpolation = settings.interpolation.parse()?;
+        let clamp: planner::ValueClamp = settings.clamp.parse()?;
+        let (w, h) = archive.image_size();
+        let rect = Rect::centred(w, h, 64);
+        let samples = archive.read_tile(pairs, rect)?;
+        let e = planner::estimate::estimate_error(
+            archive.layout(),
+            plan,
+            &samples.data,
+            rect.pixels(),
+            interpolation,
+            clamp,
+            planner::estimate::EstimateConfig::default(),
+        )?;
+        Ok(e.estimated_rmse)
+    };
+    match run() {
+        Ok(e) => Some(e),
+        Err(e) => {
+            tracing::warn!(error = %format!("{e:#}"), "no error estimate for this job");
+            None
+        }
+    }
+}
+
 /// Tile rows per band for a memory budget.
 fn rows_per_band(width: usize, tile: usize, samples: usize, budget: usize) -> usize {
     let row_bytes = width * tile * samples * 3 * 4;
@@ -261,6 +295,10 @@ pub async fn ingest(
     let Prepared { archive, plan, pairs } = prepared;
     let layout = archive.layout().clone();
     let job = spec.job_id.as_str();
+    let estimated_rmse = {
+        let (archive, plan, pairs, settings) = (archive.clone(), plan.clone(), pairs.clone(), spec.settings.clone());
+        tokio::task::spawn_blocking(move || estimate(&archive, &plan, &pairs, &settings)).await?
+    };
     let plan_text = plan.to_json();
     let plan_sha256 = sha256_hex(plan_text.as_bytes());
     location.put(&keys::plan(job), Bytes::from(plan_text)).await?;
@@ -354,6 +392,7 @@ pub async fn ingest(
         tile_encoding: manifest::TILE_ENCODING.into(),
         input: spec.input.clone(),
         ingest_s: t0.elapsed().as_secs_f64(),
+        estimated_rmse,
         tiles,
     };
     location.put(keys::MANIFEST, Bytes::from(manifest.to_json())).await?;

@@ -209,6 +209,7 @@ impl Job {
             workers: workers as u32,
             output: self.location.url().to_string(),
             pairs_planned: self.manifest.as_ref().map_or(0, |m| m.pairs_planned as u32),
+            estimated_rmse: self.manifest.as_ref().and_then(|m| m.estimated_rmse).unwrap_or(0.0),
         }
     }
 }

@@ -179,6 +179,7 @@ fn status_json(s: &pb::JobStatusResponse) -> serde_json::Value {
                   "done": s.tiles_done, "failed": s.tiles_failed, "computed_here": s.tiles_computed_here,
                   "retries": s.retries},
         "pairs_planned": s.pairs_planned,
+        "estimated_rmse": (s.estimated_rmse > 0.0).then_some(s.estimated_rmse),
         "workers": s.workers,
         "elapsed_s": s.elapsed_s,
         "ingest_s": s.ingest_s,
@@ -201,7 +202,7 @@ fn print_status(s: &pb::JobStatusResponse, json: bool) {
     println!(
         "job {}: {} — tiles {}/{} done ({} pending, {} leased, {} failed, {} retries), {} workers, \
          {:.2} tiles/s, {:.0} px/s, ETA {}; ingest {:.2} s; worker time: read {:.2} s, operator {:.2} s, \
-         interpolate {:.2} s, EXR encode {:.2} s, store write {:.2} s; output {}{}",
+         interpolate {:.2} s, EXR encode {:.2} s, store write {:.2} s; estimated RMSE of the unmeasured pairs {}; output {}{}",
         s.job_id,
         state.as_str_name().trim_start_matches("JOB_STATE_").to_lowercase(),
         s.tiles_done,
@@ -224,6 +225,11 @@ fn print_status(s: &pb::JobStatusResponse, json: bool) {
         t.interpolate_s,
         t.encode_s,
         t.write_s,
+        if s.estimated_rmse > 0.0 {
+            format!("{:.5}", s.estimated_rmse)
+        } else {
+            "–".into()
+        },
         s.output,
         if s.message.is_empty() {
             String::new()

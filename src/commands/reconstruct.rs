@@ -17,6 +17,7 @@ pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
 
 pub fn run(args: ReconstructArgs) -> Result<()> {
     let plan = read_plan(&args.plan)?;
+    let mut estimated: Option<f64> = None;
     let opts = if args.interp.interpolation == "auto" {
         // The interpolation with the lowest error estimated from the planned
         // images themselves.
@@ -30,7 +31,9 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
             planner::estimate::EstimateConfig::default(),
         )
         .context("choosing the interpolation (--interpolation auto)")?;
-        opts.interpolation = super::estimate::lowest(&estimates).interpolation.parse()?;
+        let best = super::estimate::lowest(&estimates);
+        opts.interpolation = best.interpolation.parse()?;
+        estimated = Some(best.estimated_rmse);
         let mut sorted: Vec<_> = estimates.iter().collect();
         sorted.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
         println!(
@@ -46,8 +49,27 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     } else {
         args.interp.options()?
     };
+    if estimated.is_none() && !args.no_estimate {
+        let archive = BtfArchive::open(&args.input, None)?;
+        let e = super::estimate::estimate_candidates(
+            &archive,
+            &plan,
+            &[opts.interpolation],
+            opts.clamp,
+            planner::estimate::EstimateConfig::default(),
+        )
+        .context("estimating the reconstruction's error (--no-estimate skips it)")?;
+        estimated = Some(e[0].estimated_rmse);
+    }
+    if let Some(e) = estimated {
+        println!(
+            "estimated RMSE of the unmeasured pairs with {}: {e:.5} (cross-validated from the planned images; \
+             within 0.67–1.5× of the truth in 88 % of the tested cases, docs/results/2026-12-15-error-estimate.md)",
+            opts.interpolation
+        );
+    }
     if args.workers > 0 {
-        return run_on_cluster(&args, &plan, &opts);
+        return run_on_cluster(&args, &plan, &opts, estimated);
     }
     let archive = BtfArchive::open(&args.input, None)?;
     let t = Instant::now();
@@ -81,7 +103,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         );
     }
     if let Some(r) = &args.reference {
-        print_error_against(r, &out, &plan, opts.memory_limit)?;
+        print_error_against(r, &out, &plan, opts.memory_limit, estimated)?;
     }
     Ok(())
 }
@@ -92,6 +114,7 @@ fn run_on_cluster(
     args: &ReconstructArgs,
     plan: &SamplingPlan,
     opts: &crate::reconstruct::ReconstructOptions,
+    estimated: Option<f64>,
 ) -> Result<()> {
     let run = crate::cluster::reconstruct_embedded(
         &args.input,
@@ -127,20 +150,31 @@ fn run_on_cluster(
     );
     if let Some(r) = &args.reference {
         let out = FullBtf::load(&BtfArchive::open(&args.output, None)?, opts.memory_limit)?;
-        print_error_against(r, &out, plan, opts.memory_limit)?;
+        print_error_against(r, &out, plan, opts.memory_limit, estimated)?;
     }
     Ok(())
 }
 
 /// `--reference`: RMSE and PSNR of a reconstruction against a full archive.
-fn print_error_against(r: &std::path::Path, out: &FullBtf, plan: &SamplingPlan, memory_limit: u64) -> Result<()> {
+fn print_error_against(
+    r: &std::path::Path,
+    out: &FullBtf,
+    plan: &SamplingPlan,
+    memory_limit: u64,
+    estimated: Option<f64>,
+) -> Result<()> {
     let reference = FullBtf::load(&BtfArchive::open(r, None)?, memory_limit)?;
     let e = compare(&reference, out, &plan.pair_tuples())?;
     println!(
-        "error against {}: RMSE {:.5} (unmeasured pairs {:.5}), relative {:.4}, PSNR {:.2} dB",
+        "error against {}: RMSE {:.5} (unmeasured pairs {:.5}{}), relative {:.4}, PSNR {:.2} dB",
         r.display(),
         e.rmse,
         e.rmse_unmeasured,
+        match estimated {
+            Some(est) if e.rmse_unmeasured > 0.0 =>
+                format!("; estimated {est:.5}, {:.2}× the truth", est / e.rmse_unmeasured),
+            _ => String::new(),
+        },
         e.relative_rmse,
         e.psnr_db
     );

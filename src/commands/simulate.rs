@@ -137,6 +137,31 @@ impl Reference {
     }
 }
 
+/// The scene-free figures of a reconstruction (every pixel and pair
+/// against the truth) and the error estimated from the planned images
+/// alone, as a lab without the truth would get it.
+pub fn whole_btf_and_estimate(
+    truth: &FullBtf,
+    rec: &FullBtf,
+    plan: &SamplingPlan,
+    interpolation: Interpolation,
+    clamp: planner::ValueClamp,
+) -> Result<(crate::full_btf::BtfError, planner::estimate::ErrorEstimate)> {
+    let whole = crate::full_btf::compare(truth, rec, &plan.pair_tuples())?;
+    let rect = super::estimate::estimate_rect(truth.width, truth.height);
+    let samples = truth.tile_samples(&plan.pair_tuples(), rect);
+    let estimate = planner::estimate::estimate_error(
+        &truth.layout,
+        plan,
+        &samples.data,
+        rect.pixels(),
+        interpolation,
+        clamp,
+        planner::estimate::EstimateConfig::default(),
+    )?;
+    Ok((whole, estimate))
+}
+
 /// The full BTF to evaluate against: an archive, or the synthetic material.
 /// Returns it, whether it is 8-bit (JPEG), and a name for reports.
 pub fn load_truth(
@@ -217,6 +242,10 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, &opts)?;
     let reconstruct_s = t.elapsed().as_secs_f64();
 
+    // The scene-free figures beside the renders: every pixel and pair, and
+    // the error estimated from the planned images alone (how far a lab
+    // without the truth may trust it).
+    let (whole, estimate) = whole_btf_and_estimate(&truth, &rec, &plan, opts.interpolation, opts.clamp)?;
     let reference = Reference::new(&truth, eight_bit, args.render_size)?;
     let scored = reference.score(&rec)?;
     let (exposure, render_metrics, abrdf) = (reference.exposure, &scored.renders, &scored.abrdf);
@@ -232,6 +261,14 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         "render": mean_metrics(render_metrics),
         "render_per_light": LIGHTS.iter().zip(render_metrics).map(|(l, m)| json!({"light": l, "metrics": m})).collect::<Vec<_>>(),
         "mean_abrdf": {"mse": abrdf.mse, "psnr": abrdf.psnr, "ssim": abrdf.ssim},
+        "btf": {
+            "rmse": whole.rmse,
+            "rmse_unmeasured": whole.rmse_unmeasured,
+            "relative_rmse": whole.relative_rmse,
+            "psnr_db": whole.psnr_db,
+            "estimated_rmse_unmeasured": estimate.estimated_rmse,
+            "estimate_over_true": if whole.rmse_unmeasured > 0.0 { Some(estimate.estimated_rmse / whole.rmse_unmeasured) } else { None },
+        },
         "exposure": exposure,
         "timing": {"plan_s": plan_s, "reconstruct_s": reconstruct_s, "pixels_per_s": truth.pixels() as f64 / reconstruct_s.max(1e-9)},
     });
@@ -265,6 +302,16 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         abrdf.ssim,
         plan_s,
         reconstruct_s
+    );
+    println!(
+        "whole BTF (every pixel and pair): RMSE {:.5}, unmeasured pairs {:.5} (estimated from the planned images {:.5}, {}), PSNR {:.2} dB",
+        whole.rmse,
+        whole.rmse_unmeasured,
+        estimate.estimated_rmse,
+        result["btf"]["estimate_over_true"]
+            .as_f64()
+            .map_or_else(|| "no unmeasured pair".into(), |r| format!("{r:.2}× the truth")),
+        whole.psnr_db
     );
     if args.json {
         println!("{result}");

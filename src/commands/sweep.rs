@@ -33,6 +33,11 @@ struct Row {
     render_delta_e2000: f64,
     render_ssim: f64,
     abrdf_psnr: Option<f64>,
+    /// Scene-free: per-pixel RMSE over every pair, and over the unmeasured ones.
+    btf_rmse: f64,
+    btf_rmse_unmeasured: f64,
+    /// The unmeasured-pair RMSE estimated from the planned images alone.
+    estimated_rmse: f64,
 }
 
 fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec<T>> {
@@ -124,6 +129,8 @@ pub fn run(args: SweepArgs) -> Result<()> {
                 let reconstruct_s = t.elapsed().as_secs_f64();
                 let scored = reference.score(&rec)?;
                 let r = scored.render_mean();
+                let (whole, estimate) =
+                    super::simulate::whole_btf_and_estimate(&truth, &rec, &plan, interp, opts.clamp)?;
                 rows.push(Row {
                     strategy: strategy.clone(),
                     fraction_pct: fraction,
@@ -136,6 +143,9 @@ pub fn run(args: SweepArgs) -> Result<()> {
                     render_delta_e2000: r["delta_e2000"].as_f64().unwrap_or(0.0),
                     render_ssim: r["ssim"].as_f64().unwrap_or(0.0),
                     abrdf_psnr: scored.abrdf.psnr,
+                    btf_rmse: whole.rmse,
+                    btf_rmse_unmeasured: whole.rmse_unmeasured,
+                    estimated_rmse: estimate.estimated_rmse,
                 });
                 bar.inc(1);
             }
@@ -289,13 +299,15 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
          and `random` for every pair alike.\n\n\
          ![PSNR against throughput](psnr-vs-throughput.svg)\n![ΔE2000 against throughput](de2000-vs-throughput.svg)\n\
          ![PSNR against planning time](psnr-vs-plan-time.svg)\n![PSNR against samples](psnr-vs-samples.svg)\n\n\
-         | strategy | target % | pairs | interpolation | plan s | reconstruct s | px/s | render PSNR dB | ΔE2000 | SSIM | mean-ABRDF PSNR dB |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|\n"
+         Scene-free columns: per-pixel RMSE of the whole BTF over every pair, over the unmeasured pairs, \
+         and the unmeasured-pair RMSE estimated from the planned images alone (`btf estimate`).\n\n\
+         | strategy | target % | pairs | interpolation | plan s | reconstruct s | px/s | render PSNR dB | ΔE2000 | SSIM | mean-ABRDF PSNR dB | BTF RMSE | unmeasured RMSE | estimated | estimate / true |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     );
     let f = |v: Option<f64>| v.map_or("∞".into(), |p| format!("{p:.2}"));
     for r in rows {
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.0} | {} | {:.3} | {:.4} | {} |\n",
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.0} | {} | {:.3} | {:.4} | {} | {:.5} | {:.5} | {:.5} | {} |\n",
             r.strategy,
             r.fraction_pct,
             r.samples,
@@ -306,7 +318,15 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
             f(r.render_psnr),
             r.render_delta_e2000,
             r.render_ssim,
-            f(r.abrdf_psnr)
+            f(r.abrdf_psnr),
+            r.btf_rmse,
+            r.btf_rmse_unmeasured,
+            r.estimated_rmse,
+            if r.btf_rmse_unmeasured > 0.0 {
+                format!("{:.2}", r.estimated_rmse / r.btf_rmse_unmeasured)
+            } else {
+                "–".into()
+            }
         ));
     }
     // Best strategy per (fraction, interpolation) by render PSNR.

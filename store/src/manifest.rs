@@ -79,6 +79,11 @@ pub struct JobManifest {
     pub tile_encoding: String,
     pub input: String,
     pub ingest_s: f64,
+    /// The reconstruction's per-pixel RMSE over the unmeasured pairs,
+    /// estimated at ingest from the planned images alone (cross-validated
+    /// on a central crop of at most 64×64 px; `planner::estimate`).
+    #[serde(default)]
+    pub estimated_rmse: Option<f64>,
     pub tiles: Vec<ManifestTile>,
 }
 
