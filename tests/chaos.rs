@@ -6,6 +6,8 @@
 
 mod common;
 
+use common::cluster::{free_port, Process};
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
@@ -55,22 +57,7 @@ fn reference() -> &'static FullBtf {
 }
 
 fn assert_matches_reference(b: &FullBtf, what: &str) {
-    let a = reference();
-    assert_eq!(
-        (a.width, a.height, a.data.len()),
-        (b.width, b.height, b.data.len()),
-        "{what}"
-    );
-    let differing = a
-        .data
-        .iter()
-        .zip(&b.data)
-        .filter(|(x, y)| x.to_bits() != y.to_bits())
-        .count();
-    assert_eq!(
-        differing, 0,
-        "{what}: {differing} values differ from the single-process reconstruction"
-    );
+    common::cluster::assert_bitwise_equal(reference(), b, what);
 }
 
 async fn export(store: &str, dir: &Path, name: &str) -> anyhow::Result<FullBtf> {
@@ -313,14 +300,6 @@ impl FakeWorker {
             .await
             .map(|r| r.into_inner().accepted)
     }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
@@ -1008,32 +987,6 @@ async fn worker_and_client_tokens_keep_their_roles() {
 // before issue 17, kept passing).
 // ---------------------------------------------------------------------------
 
-/// A child process killed when dropped.
-struct Process(Child);
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-impl Process {
-    fn signal(&self, sig: &str) {
-        assert!(Command::new("kill")
-            .args([sig, &self.0.id().to_string()])
-            .status()
-            .unwrap()
-            .success());
-    }
-}
-
-fn token_file(dir: &Path) -> PathBuf {
-    let p = dir.join("token");
-    std::fs::write(&p, format!("{TOKEN}\n")).unwrap();
-    p
-}
-
 fn worker_process(addr: &str, tf: &Path, name: &str) -> Process {
     Process(
         Command::new(env!("CARGO_BIN_EXE_btf"))
@@ -1095,7 +1048,7 @@ async fn connect_retrying(addr: &str) -> proto::CoordinatorClient {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stopped_and_terminated_workers_lose_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let tf = token_file(dir.path());
+    let tf = common::cluster::token_file(dir.path(), TOKEN);
     let coord = Coord::start(fast(None), 0).await.unwrap();
     let addr = coord.addr();
     let mut c = coord.client().await;
@@ -1144,7 +1097,7 @@ async fn stopped_and_terminated_workers_lose_nothing() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn killed_coordinators_resume_mid_ingest_and_mid_job() {
     let dir = tempfile::tempdir().unwrap();
-    let tf = token_file(dir.path());
+    let tf = common::cluster::token_file(dir.path(), TOKEN);
     let state = dir.path().join("state");
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");
@@ -1224,7 +1177,7 @@ async fn many_jobs_late_workers_and_saturated_cores() {
 #[test]
 fn plaintext_on_a_network_interface_needs_an_explicit_flag() {
     let dir = tempfile::tempdir().unwrap();
-    let tf = token_file(dir.path());
+    let tf = common::cluster::token_file(dir.path(), TOKEN);
     let out = Command::new(env!("CARGO_BIN_EXE_btf"))
         .args(["coordinator", "--listen", "0.0.0.0:0", "--token-file"])
         .arg(&tf)

@@ -7,6 +7,8 @@
 
 mod common;
 
+use common::cluster::{assert_bitwise_equal, free_port, Process};
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -50,24 +52,6 @@ fn single_process(dir: &Path) -> FullBtf {
     let path = dir.join("single");
     write_btf(&path, &out.layout, ArchiveForm::ExrFolder, |l, v| Ok(out.image(l, v))).unwrap();
     FullBtf::load(&BtfArchive::open(&path, None).unwrap(), 1 << 34).unwrap()
-}
-
-fn assert_bitwise_equal(a: &FullBtf, b: &FullBtf, what: &str) {
-    assert_eq!(
-        (a.width, a.height, a.data.len()),
-        (b.width, b.height, b.data.len()),
-        "{what}: sizes"
-    );
-    let differing = a
-        .data
-        .iter()
-        .zip(&b.data)
-        .filter(|(x, y)| x.to_bits() != y.to_bits())
-        .count();
-    assert_eq!(
-        differing, 0,
-        "{what}: {differing} values differ from the single-process reconstruction"
-    );
 }
 
 fn token() -> ClusterToken {
@@ -144,16 +128,6 @@ async fn exported(store: &str, dir: &Path, name: &str) -> FullBtf {
     FullBtf::load(&BtfArchive::open(&out, None).unwrap(), 1 << 34).unwrap()
 }
 
-/// A child process killed when dropped (a failing test leaks nothing).
-struct Process(Child);
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 fn spawn_worker(addr: &str, token_file: &Path, name: &str) -> Process {
     Process(
         Command::new(btf_bin())
@@ -175,12 +149,6 @@ fn spawn_worker(addr: &str, token_file: &Path, name: &str) -> Process {
     )
 }
 
-fn token_file(dir: &Path) -> PathBuf {
-    let p = dir.join("token");
-    std::fs::write(&p, format!("{TOKEN}\n")).unwrap();
-    p
-}
-
 /// A real S3 server on loopback: `s3s-fs` (installed by .ci/run).
 struct S3Server {
     child: Child,
@@ -193,14 +161,6 @@ impl Drop for S3Server {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
 }
 
 fn start_s3() -> S3Server {
@@ -320,7 +280,7 @@ async fn a_killed_worker_process_does_not_lose_the_job() {
         .await
         .unwrap();
     let addr = coord.addr.to_string();
-    let tf = token_file(dir.path());
+    let tf = common::cluster::token_file(dir.path(), TOKEN);
     let mut doomed = spawn_worker(&addr, &tf, "doomed");
     let survivor = spawn_worker(&addr, &tf, "survivor");
     let mut client = proto::connect(&addr, &token(), None).await.unwrap();
@@ -380,7 +340,7 @@ async fn connect_retrying(addr: &str) -> proto::CoordinatorClient {
 async fn a_restarted_coordinator_resumes_without_recomputing_finished_tiles() {
     let dir = tempfile::tempdir().unwrap();
     let reference = single_process(dir.path());
-    let tf = token_file(dir.path());
+    let tf = common::cluster::token_file(dir.path(), TOKEN);
     let state = dir.path().join("state");
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");

@@ -51,15 +51,18 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     };
     if estimated.is_none() && !args.no_estimate {
         let archive = BtfArchive::open(&args.input, None)?;
-        let e = super::estimate::estimate_candidates(
+        // Best effort: a plan the estimate cannot judge (every pair, or
+        // too few to hold out) is still reconstructed.
+        match super::estimate::estimate_candidates(
             &archive,
             &plan,
             &[opts.interpolation],
             opts.clamp,
             planner::estimate::EstimateConfig::default(),
-        )
-        .context("estimating the reconstruction's error (--no-estimate skips it)")?;
-        estimated = Some(e[0].estimated_rmse);
+        ) {
+            Ok(e) => estimated = Some(e[0].estimated_rmse),
+            Err(e) => eprintln!("no error estimate for this plan: {:#}", e),
+        }
     }
     if let Some(e) = estimated {
         println!(

@@ -139,14 +139,15 @@ impl Reference {
 
 /// The scene-free figures of a reconstruction (every pixel and pair
 /// against the truth) and the error estimated from the planned images
-/// alone, as a lab without the truth would get it.
+/// alone, as a lab without the truth would get it (`None` for a plan the
+/// estimate cannot judge: every pair measured, or too few to hold out).
 pub fn whole_btf_and_estimate(
     truth: &FullBtf,
     rec: &FullBtf,
     plan: &SamplingPlan,
     interpolation: Interpolation,
     clamp: planner::ValueClamp,
-) -> Result<(crate::full_btf::BtfError, planner::estimate::ErrorEstimate)> {
+) -> Result<(crate::full_btf::BtfError, Option<planner::estimate::ErrorEstimate>)> {
     let whole = crate::full_btf::compare(truth, rec, &plan.pair_tuples())?;
     let rect = super::estimate::estimate_rect(truth.width, truth.height);
     let samples = truth.tile_samples(&plan.pair_tuples(), rect);
@@ -158,7 +159,8 @@ pub fn whole_btf_and_estimate(
         interpolation,
         clamp,
         planner::estimate::EstimateConfig::default(),
-    )?;
+    )
+    .ok();
     Ok((whole, estimate))
 }
 
@@ -246,6 +248,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     // the error estimated from the planned images alone (how far a lab
     // without the truth may trust it).
     let (whole, estimate) = whole_btf_and_estimate(&truth, &rec, &plan, opts.interpolation, opts.clamp)?;
+    let estimated = estimate.as_ref().map(|e| e.estimated_rmse);
     let reference = Reference::new(&truth, eight_bit, args.render_size)?;
     let scored = reference.score(&rec)?;
     let (exposure, render_metrics, abrdf) = (reference.exposure, &scored.renders, &scored.abrdf);
@@ -266,8 +269,8 @@ pub fn run(args: SimulateArgs) -> Result<()> {
             "rmse_unmeasured": whole.rmse_unmeasured,
             "relative_rmse": whole.relative_rmse,
             "psnr_db": whole.psnr_db,
-            "estimated_rmse_unmeasured": estimate.estimated_rmse,
-            "estimate_over_true": if whole.rmse_unmeasured > 0.0 { Some(estimate.estimated_rmse / whole.rmse_unmeasured) } else { None },
+            "estimated_rmse_unmeasured": estimated,
+            "estimate_over_true": estimated.filter(|_| whole.rmse_unmeasured > 0.0).map(|e| e / whole.rmse_unmeasured),
         },
         "exposure": exposure,
         "timing": {"plan_s": plan_s, "reconstruct_s": reconstruct_s, "pixels_per_s": truth.pixels() as f64 / reconstruct_s.max(1e-9)},
@@ -304,13 +307,13 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         reconstruct_s
     );
     println!(
-        "whole BTF (every pixel and pair): RMSE {:.5}, unmeasured pairs {:.5} (estimated from the planned images {:.5}, {}), PSNR {:.2} dB",
+        "whole BTF (every pixel and pair): RMSE {:.5}, unmeasured pairs {:.5} ({}), PSNR {:.2} dB",
         whole.rmse,
         whole.rmse_unmeasured,
-        estimate.estimated_rmse,
-        result["btf"]["estimate_over_true"]
-            .as_f64()
-            .map_or_else(|| "no unmeasured pair".into(), |r| format!("{r:.2}× the truth")),
+        match (estimated, result["btf"]["estimate_over_true"].as_f64()) {
+            (Some(e), Some(r)) => format!("estimated from the planned images {e:.5}, {r:.2}× the truth"),
+            _ => "no estimate for this plan".into(),
+        },
         whole.psnr_db
     );
     if args.json {

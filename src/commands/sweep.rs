@@ -37,7 +37,7 @@ struct Row {
     btf_rmse: f64,
     btf_rmse_unmeasured: f64,
     /// The unmeasured-pair RMSE estimated from the planned images alone.
-    estimated_rmse: f64,
+    estimated_rmse: Option<f64>,
 }
 
 fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec<T>> {
@@ -145,7 +145,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
                     abrdf_psnr: scored.abrdf.psnr,
                     btf_rmse: whole.rmse,
                     btf_rmse_unmeasured: whole.rmse_unmeasured,
-                    estimated_rmse: estimate.estimated_rmse,
+                    estimated_rmse: estimate.map(|e| e.estimated_rmse),
                 });
                 bar.inc(1);
             }
@@ -307,7 +307,7 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
     let f = |v: Option<f64>| v.map_or("∞".into(), |p| format!("{p:.2}"));
     for r in rows {
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.0} | {} | {:.3} | {:.4} | {} | {:.5} | {:.5} | {:.5} | {} |\n",
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {:.0} | {} | {:.3} | {:.4} | {} | {:.5} | {:.5} | {} | {} |\n",
             r.strategy,
             r.fraction_pct,
             r.samples,
@@ -321,11 +321,10 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
             f(r.abrdf_psnr),
             r.btf_rmse,
             r.btf_rmse_unmeasured,
-            r.estimated_rmse,
-            if r.btf_rmse_unmeasured > 0.0 {
-                format!("{:.2}", r.estimated_rmse / r.btf_rmse_unmeasured)
-            } else {
-                "–".into()
+            r.estimated_rmse.map_or("–".into(), |e| format!("{e:.5}")),
+            match r.estimated_rmse {
+                Some(e) if r.btf_rmse_unmeasured > 0.0 => format!("{:.2}", e / r.btf_rmse_unmeasured),
+                _ => "–".into(),
             }
         ));
     }

@@ -2,6 +2,8 @@
 //! Python reference environment are.
 #![allow(dead_code)]
 
+pub mod cluster;
+
 use std::path::PathBuf;
 use std::process::Command;
 
