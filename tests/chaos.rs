@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::cluster::{free_port, Process};
+use common::cluster::{free_port, spawn_coordinator, spawn_worker};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -987,61 +987,6 @@ async fn worker_and_client_tokens_keep_their_roles() {
 // before issue 17, kept passing).
 // ---------------------------------------------------------------------------
 
-fn worker_process(addr: &str, tf: &Path, name: &str) -> Process {
-    Process(
-        Command::new(env!("CARGO_BIN_EXE_btf"))
-            .args([
-                "worker",
-                "--coordinator",
-                addr,
-                "--threads",
-                "1",
-                "--name",
-                name,
-                "--token-file",
-            ])
-            .arg(tf)
-            .env("BTF_LOG", "error")
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
-    )
-}
-
-fn coordinator_process(port: u16, state: &Path, tf: &Path) -> Process {
-    Process(
-        Command::new(env!("CARGO_BIN_EXE_btf"))
-            .args([
-                "coordinator",
-                "--listen",
-                &format!("127.0.0.1:{port}"),
-                "--heartbeat-timeout-s",
-                "2",
-            ])
-            .arg("--state")
-            .arg(state)
-            .arg("--token-file")
-            .arg(tf)
-            .env("BTF_LOG", "error")
-            .stdout(Stdio::null())
-            .spawn()
-            .unwrap(),
-    )
-}
-
-async fn connect_retrying(addr: &str) -> proto::CoordinatorClient {
-    let t = Instant::now();
-    loop {
-        if let Ok(mut c) = proto::connect(addr, &token(), None).await {
-            if c.list_jobs(pb::ListJobsRequest {}).await.is_ok() {
-                return c;
-            }
-        }
-        assert!(t.elapsed() < Duration::from_secs(60), "coordinator unreachable");
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
-}
-
 /// A worker SIGSTOPped mid-tile loses its lease (the other worker finishes
 /// the job), and when it wakes its late write lands on its own key and is
 /// not committed; a worker SIGTERMed mid-tile finishes its tile and leaves.
@@ -1053,8 +998,8 @@ async fn stopped_and_terminated_workers_lose_nothing() {
     let addr = coord.addr();
     let mut c = coord.client().await;
     let store = dir.path().join("stop").display().to_string();
-    let frozen = worker_process(&addr, &tf, "frozen");
-    let other = worker_process(&addr, &tf, "other");
+    let frozen = spawn_worker(&addr, &tf, "frozen");
+    let other = spawn_worker(&addr, &tf, "other");
     let id = submit(&mut c, request(&store)).await.unwrap();
     wait_until(&mut c, &id, |s| s.tiles_done >= 2).await;
     frozen.signal("-STOP");
@@ -1101,15 +1046,15 @@ async fn killed_coordinators_resume_mid_ingest_and_mid_job() {
     let state = dir.path().join("state");
     let port = free_port();
     let addr = format!("127.0.0.1:{port}");
-    let coord = coordinator_process(port, &state, &tf);
-    let mut c = connect_retrying(&addr).await;
+    let coord = spawn_coordinator(port, &state, &tf);
+    let mut c = common::cluster::connect_retrying(&addr, &token()).await;
     let ingest_store = dir.path().join("ingest").display().to_string();
     let ingesting = submit(&mut c, request(&ingest_store)).await.unwrap();
     assert_eq!(state_of(&status(&mut c, &ingesting).await), JobState::Ingesting);
     drop(coord); // SIGKILL mid-ingest
-    let coord = coordinator_process(port, &state, &tf);
-    let mut c = connect_retrying(&addr).await;
-    let w = worker_process(&addr, &tf, "w1");
+    let coord = spawn_coordinator(port, &state, &tf);
+    let mut c = common::cluster::connect_retrying(&addr, &token()).await;
+    let w = spawn_worker(&addr, &tf, "w1");
     let s = wait_until(&mut c, &ingesting, |_| false).await;
     assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
     assert_matches_reference(
@@ -1122,9 +1067,9 @@ async fn killed_coordinators_resume_mid_ingest_and_mid_job() {
     wait_until(&mut c, &id, |s| s.tiles_done >= 3).await;
     drop(w);
     drop(coord); // both SIGKILLed
-    let _coord = coordinator_process(port, &state, &tf);
-    let mut c = connect_retrying(&addr).await;
-    let _w = worker_process(&addr, &tf, "w2");
+    let _coord = spawn_coordinator(port, &state, &tf);
+    let mut c = common::cluster::connect_retrying(&addr, &token()).await;
+    let _w = spawn_worker(&addr, &tf, "w2");
     let s = wait_until(&mut c, &id, |_| false).await;
     assert_eq!(state_of(&s), JobState::Succeeded, "{s:?}");
     assert!(

@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::cluster::{assert_bitwise_equal, free_port, Process};
+use common::cluster::{assert_bitwise_equal, free_port, spawn_coordinator, spawn_worker};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -24,10 +24,6 @@ use proto::ClusterToken;
 
 const TILE: usize = 8;
 const TOKEN: &str = "integration-test-token-0123456789";
-
-fn btf_bin() -> &'static str {
-    env!("CARGO_BIN_EXE_btf")
-}
 
 fn input() -> PathBuf {
     common::shared_file("leather-dark-32.ubo2003.zip")
@@ -126,27 +122,6 @@ async fn exported(store: &str, dir: &Path, name: &str) -> FullBtf {
     .await
     .unwrap();
     FullBtf::load(&BtfArchive::open(&out, None).unwrap(), 1 << 34).unwrap()
-}
-
-fn spawn_worker(addr: &str, token_file: &Path, name: &str) -> Process {
-    Process(
-        Command::new(btf_bin())
-            .args([
-                "worker",
-                "--coordinator",
-                addr,
-                "--threads",
-                "1",
-                "--name",
-                name,
-                "--token-file",
-            ])
-            .arg(token_file)
-            .env("BTF_LOG", "error")
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("start a worker process"),
-    )
 }
 
 /// A real S3 server on loopback: `s3s-fs` (installed by .ci/run).
@@ -302,40 +277,6 @@ async fn a_killed_worker_process_does_not_lose_the_job() {
     drop(survivor);
 }
 
-fn spawn_coordinator(port: u16, state: &Path, token_file: &Path) -> Process {
-    Process(
-        Command::new(btf_bin())
-            .args([
-                "coordinator",
-                "--listen",
-                &format!("127.0.0.1:{port}"),
-                "--heartbeat-timeout-s",
-                "2",
-            ])
-            .arg("--state")
-            .arg(state)
-            .arg("--token-file")
-            .arg(token_file)
-            .env("BTF_LOG", "error")
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("start the coordinator process"),
-    )
-}
-
-async fn connect_retrying(addr: &str) -> proto::CoordinatorClient {
-    let t = Instant::now();
-    loop {
-        match proto::connect(addr, &token(), None).await {
-            Ok(c) => return c,
-            Err(e) => {
-                assert!(t.elapsed() < Duration::from_secs(30), "coordinator unreachable: {e}");
-                tokio::time::sleep(Duration::from_millis(100)).await;
-            }
-        }
-    }
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_restarted_coordinator_resumes_without_recomputing_finished_tiles() {
     let dir = tempfile::tempdir().unwrap();
@@ -346,7 +287,7 @@ async fn a_restarted_coordinator_resumes_without_recomputing_finished_tiles() {
     let addr = format!("127.0.0.1:{port}");
     let mut first = spawn_coordinator(port, &state, &tf);
     let worker = spawn_worker(&addr, &tf, "w");
-    let mut client = connect_retrying(&addr).await;
+    let mut client = common::cluster::connect_retrying(&addr, &token()).await;
     let store = dir.path().join("store").display().to_string();
     let id = submit(&mut client, &store).await;
     let s = wait_until(&mut client, &id, |s| s.tiles_done >= 3).await;
@@ -362,7 +303,7 @@ async fn a_restarted_coordinator_resumes_without_recomputing_finished_tiles() {
         .len() as u32;
     assert!(committed >= 3);
     let _second = spawn_coordinator(port, &state, &tf);
-    let mut client = connect_retrying(&addr).await;
+    let mut client = common::cluster::connect_retrying(&addr, &token()).await;
     let s = wait_until(&mut client, &id, |_| false).await;
     assert_eq!(JobState::try_from(s.state).unwrap(), JobState::Succeeded, "{s:?}");
     assert_eq!(

@@ -115,7 +115,7 @@ fn estimate(
         let interpolation: planner::Interpolation = settings.interpolation.parse()?;
         let clamp: planner::ValueClamp = settings.clamp.parse()?;
         let (w, h) = archive.image_size();
-        let rect = Rect::centred(w, h, 64);
+        let rect = Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE);
         let samples = archive.read_tile(pairs, rect)?;
         let e = planner::estimate::estimate_error(
             archive.layout(),
@@ -259,11 +259,7 @@ pub async fn check_output(spec: &JobSpec, location: &StoreLocation) -> Result<Op
 /// Removes what a replaced job owned: its run folder, and the keys its
 /// manifest lists (outputs of versions before run folders). Nothing else.
 pub async fn remove_replaced(location: &StoreLocation, replaced: &JobManifest) -> Result<usize> {
-    let mut keys_owned: Vec<String> = location
-        .list(&keys::run_prefix(&replaced.job_id))
-        .await?
-        .into_iter()
-        .collect();
+    let mut keys_owned = location.list(&keys::run_prefix(&replaced.job_id)).await?;
     let legacy = keys::run_of(&replaced.plan_key).is_none();
     if legacy {
         keys_owned.push(replaced.plan_key.clone());

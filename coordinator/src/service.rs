@@ -205,15 +205,7 @@ impl Shared {
             let location = match self.open_output(&spec.output) {
                 Ok(l) => l,
                 Err(e) => {
-                    let mut inner = self.lock();
-                    inner.next_id += 1;
-                    let seq = inner.next_id;
-                    let fallback = StoreLocation::open(std::env::temp_dir().to_str().unwrap_or("/tmp"));
-                    let Ok(fallback) = fallback else { continue };
-                    let mut job = Job::new(spec.clone(), fallback, seq);
-                    job.finish(JobPhase::Failed, format!("cannot open the job's output: {e}"));
-                    job.ended_recorded = true;
-                    inner.jobs.insert(spec.job_id.clone(), job);
+                    self.insert_failed(spec, format!("cannot open the job's output: {e}"));
                     continue;
                 }
             };
@@ -247,10 +239,6 @@ impl Shared {
     /// Lists a job whose record cannot be read as failed, with the reason
     /// (it stays visible; nothing of it is touched).
     fn insert_unreadable(&self, id: &str, message: String) {
-        tracing::error!(job = %id, "{message}");
-        let Ok(location) = StoreLocation::open(std::env::temp_dir().to_str().unwrap_or("/tmp")) else {
-            return;
-        };
         let spec = JobSpec {
             job_id: id.chars().take(64).collect(),
             input: String::new(),
@@ -264,14 +252,27 @@ impl Shared {
             max_attempts: 1,
             overwrite: false,
         };
+        self.insert_failed(spec, message);
+    }
+
+    /// Lists a job that cannot be resumed as failed, with the reason. Its
+    /// output is never opened, so the job gets a placeholder location (the
+    /// temporary folder) that nothing writes to: a job without a manifest
+    /// writes no manifest, and its end is not recorded again.
+    fn insert_failed(&self, spec: JobSpec, message: String) {
+        tracing::error!(job = %spec.job_id, "{message}");
+        let Ok(placeholder) = StoreLocation::open(std::env::temp_dir().to_str().unwrap_or("/tmp")) else {
+            return;
+        };
         let mut inner = self.lock();
         inner.next_id += 1;
         let seq = inner.next_id;
-        let mut job = Job::new(spec, location, seq);
+        let id = spec.job_id.clone();
+        let mut job = Job::new(spec, placeholder, seq);
         job.finish(JobPhase::Failed, message);
         job.ended_recorded = true;
         job.written = job.version;
-        inner.jobs.insert(id.to_string(), job);
+        inner.jobs.insert(id, job);
     }
 
     /// Brings a job back from its output store: its manifest, and the

@@ -30,6 +30,10 @@ use crate::layout::Layout;
 use crate::plan::SamplingPlan;
 use crate::PlanError;
 
+/// The edge (px) of the central crop an estimate reads from larger images:
+/// the images are seamless textures, so one crop stands for the rest.
+pub const ESTIMATE_EDGE: usize = 64;
+
 /// Cross-validation settings.
 #[derive(Debug, Clone, Copy)]
 pub struct EstimateConfig {

@@ -19,11 +19,8 @@ pub const AUTO_CANDIDATES: [Interpolation; 3] = [Interpolation::Linear, Interpol
 /// central 64×64 crop (the images are seamless textures: a crop of one
 /// period's worth of structure stands for the rest).
 pub fn estimate_rect(width: usize, height: usize) -> Rect {
-    Rect::centred(width, height, ESTIMATE_EDGE)
+    Rect::centred(width, height, planner::estimate::ESTIMATE_EDGE)
 }
-
-/// The edge of the central crop an estimate reads.
-pub const ESTIMATE_EDGE: usize = 64;
 
 /// The planned images over the estimate's pixels ([`estimate_rect`]).
 fn read_samples(archive: &BtfArchive, plan: &planner::SamplingPlan) -> Result<(Rect, btfio::TileSamples)> {

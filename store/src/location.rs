@@ -345,12 +345,7 @@ impl StoreLocation {
     }
 
     pub async fn exists(&self, key: &str) -> Result<bool> {
-        let path = self.path(key)?;
-        match self.retrying("checking", key, || self.store.head(&path)).await {
-            Ok(_) => Ok(true),
-            Err(StoreError::NotFound { .. }) => Ok(false),
-            Err(e) => Err(e),
-        }
+        Ok(self.size(key).await?.is_some())
     }
 
     /// Keys (relative to this location) of the objects below `prefix`.
