@@ -67,6 +67,10 @@ pub enum Command {
     Cancel(CancelArgs),
     /// Turn a finished job's output (tile EXRs + manifest in object storage) into a full BTF.
     Export(ExportArgs),
+    /// Learned bases: learn one from full archives, write the built-in one, or describe a
+    /// basis file.
+    #[command(subcommand)]
+    Basis(BasisCommand),
     /// Speed against error: strategies × sample fractions × interpolations through the
     /// simulated measurement, with SVG plots, a table (report.md) and report.json.
     Sweep(SweepArgs),
@@ -378,6 +382,9 @@ pub enum Strategy {
     Adaptive,
     /// A regular lattice on the HU image plus the 40 border samples.
     Uniform,
+    /// For a learned basis (--basis, default the built-in): the border, the pairs that pin
+    /// the basis fit down best (pivoted QR on the basis), then a lattice fill.
+    Basis,
     /// Every pair (reconstruction returns the input exactly).
     All,
 }
@@ -447,6 +454,12 @@ pub struct PlanArgs {
     /// Interpolation the plan is placed for (hybrid) and judged with first (--verbose).
     #[arg(long, default_value = "cubic")]
     pub interpolation: String,
+    /// Basis file for --strategy basis (default: the built-in basis).
+    #[arg(long)]
+    pub basis: Option<PathBuf>,
+    /// --strategy basis: pivoted-QR pairs (the rest of the budget is a lattice fill).
+    #[arg(long, default_value_t = 64)]
+    pub basis_pivots: usize,
     /// Plan file to write.
     #[arg(long, short)]
     pub output: PathBuf,
@@ -471,9 +484,11 @@ pub struct SliceDirectionsArgs {
 pub struct InterpolationArgs {
     /// cubic (= cubic-local: Clough–Tocher C1 with least-squares vertex gradients, one sparse
     /// operator), cubic-global (Clough–Tocher with scipy's global gradients, solved exactly),
-    /// linear (barycentric) or natural (Sibson natural neighbour); for `reconstruct`
-    /// also auto: the one of linear, natural and cubic-local with the lowest error
-    /// estimated from the planned images (as `btf estimate` reports it).
+    /// linear (barycentric), natural (Sibson natural neighbour), basis (a learned basis
+    /// fitted per pixel, see --basis) or basis+residual (the basis plus a linear
+    /// interpolation of its residual); for `reconstruct` and `simulate` also auto: the one of
+    /// linear, natural, cubic-local, basis and basis+residual with the lowest error estimated
+    /// from the planned images (as `btf estimate` reports it).
     #[arg(long, default_value = "cubic")]
     pub interpolation: String,
     /// Targets outside the samples' convex hull: error, or nearest (copy the nearest sample).
@@ -491,6 +506,19 @@ pub struct InterpolationArgs {
     /// Largest in-memory output, in GiB.
     #[arg(long, default_value_t = 12.0)]
     pub max_memory_gib: f64,
+    /// Basis file (`btf basis learn`) for --interpolation basis / basis+residual (and
+    /// auto); default: the built-in basis (learned from procedural materials on first use,
+    /// then cached).
+    #[arg(long)]
+    pub basis: Option<PathBuf>,
+    /// Basis vectors the fit uses (default: chosen by cross-validation over the measured
+    /// pairs among 8–128).
+    #[arg(long)]
+    pub basis_rank: Option<usize>,
+    /// Relative ridge weight of the basis fit (default: chosen by cross-validation among
+    /// 1e-5–1e-1).
+    #[arg(long)]
+    pub basis_ridge: Option<f64>,
 }
 
 #[derive(Args, Debug)]
@@ -573,6 +601,8 @@ pub enum SimStrategy {
     UniformScene,
     /// Seeded random pairs plus the border.
     Random,
+    /// For the learned basis (--basis): pivoted-QR pairs, then a lattice fill.
+    Basis,
     /// Every pair.
     All,
 }
@@ -618,10 +648,13 @@ pub struct EstimateArgs {
     /// The plan (JSON) the images were measured for.
     #[arg(long, short)]
     pub plan: PathBuf,
-    /// Interpolation to estimate, or auto: estimate linear, natural and cubic-local and
-    /// report the one with the lowest estimate.
+    /// Interpolation to estimate, or auto: estimate linear, natural, cubic-local, basis
+    /// and basis+residual and report the one with the lowest estimate.
     #[arg(long, default_value = "auto")]
     pub interpolation: String,
+    /// Basis file for the basis reconstructions (default: the built-in basis).
+    #[arg(long)]
+    pub basis: Option<PathBuf>,
     /// Clamp of the reconstruction being estimated (local, sample-range, none).
     #[arg(long, default_value = "local")]
     pub clamp: String,
@@ -703,6 +736,52 @@ pub struct BenchArgs {
     #[arg(long)]
     pub no_scipy: bool,
     /// Print the results as one JSON line at the end.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum BasisCommand {
+    /// Learn a basis from full archives (every pixel and channel of each is one library
+    /// ABRDF): the leading right singular vectors of the unit-normalised ABRDFs.
+    Learn(BasisLearnArgs),
+    /// Write the built-in basis (learned from twelve procedural materials) to a file.
+    Builtin(BasisBuiltinArgs),
+    /// Describe a basis file: layout, vectors, captured energy, provenance.
+    Info(BasisInfoArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct BasisLearnArgs {
+    /// Full archives (all pairs present, one layout), any format `btf` reads.
+    #[arg(long, short, num_args = 1.., required = true)]
+    pub input: Vec<PathBuf>,
+    /// Basis vectors to keep.
+    #[arg(long, default_value_t = 128)]
+    pub k: usize,
+    /// At most this many pixels per archive (an even subsample).
+    #[arg(long, default_value_t = 1024)]
+    pub max_pixels: usize,
+    /// Seed of the randomised SVD.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Basis file to write (.btfbasis).
+    #[arg(long, short)]
+    pub output: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct BasisBuiltinArgs {
+    /// Layout: ubo2003, or elevation rings "θ:count,…".
+    #[arg(long, default_value = "ubo2003")]
+    pub layout: String,
+    #[arg(long, short)]
+    pub output: PathBuf,
+}
+
+#[derive(Args, Debug)]
+pub struct BasisInfoArgs {
+    pub basis: PathBuf,
     #[arg(long)]
     pub json: bool,
 }

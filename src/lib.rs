@@ -2,6 +2,7 @@
 //! reconstruction) so each can run from one command. The numeric core is
 //! the `planner` crate, archive input/output is `btfio`.
 
+pub mod basis;
 pub mod cli;
 pub mod cluster;
 pub mod commands;

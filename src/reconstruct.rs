@@ -17,6 +17,8 @@ pub struct ReconstructOptions {
     pub outside: OutsideHull,
     pub clamp: ValueClamp,
     pub memory_limit: u64,
+    /// The basis fit of a basis reconstruction (`basis`, `basis+residual`).
+    pub basis: Option<planner::basis::BasisFit>,
 }
 
 impl Default for ReconstructOptions {
@@ -27,6 +29,7 @@ impl Default for ReconstructOptions {
             outside: OutsideHull::Error,
             clamp: ValueClamp::Local,
             memory_limit: crate::full_btf::DEFAULT_MEMORY_LIMIT,
+            basis: None,
         }
     }
 }
@@ -50,8 +53,14 @@ pub fn plan_pairs_for(plan: &SamplingPlan, layout: &Layout) -> Result<Vec<(usize
 /// Compiles the plan's operator for a layout, with the plan's specular
 /// pre-interpolation (virtual samples folded into the operator).
 pub fn compile(plan: &SamplingPlan, layout: &Layout, opts: &ReconstructOptions) -> Result<InterpolationOperator> {
-    plan.compile_operator(layout, opts.interpolation, opts.outside, opts.clamp)
-        .context("compiling the interpolation operator")
+    plan.compile_operator_with_basis(
+        layout,
+        opts.interpolation,
+        opts.outside,
+        opts.clamp,
+        opts.basis.as_ref(),
+    )
+    .context("compiling the interpolation operator")
 }
 
 /// Reconstructs every pair of every pixel from a source of tile samples.

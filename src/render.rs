@@ -62,6 +62,8 @@ pub struct SparseLookup<'a> {
     cache: HashMap<(usize, usize), [f64; 3]>,
     /// Per texel and channel: the clamp range of the operator.
     ranges: HashMap<usize, [(f64, f64); 3]>,
+    /// Per texel: the basis coefficients (basis reconstructions).
+    coefficients: HashMap<usize, Vec<f64>>,
 }
 
 impl<'a> SparseLookup<'a> {
@@ -74,6 +76,7 @@ impl<'a> SparseLookup<'a> {
             height: size.1,
             cache: HashMap::new(),
             ranges: HashMap::new(),
+            coefficients: HashMap::new(),
         }
     }
 
@@ -101,6 +104,18 @@ impl BtfLookup for SparseLookup<'_> {
                 v[c] += w * s[k as usize * 3 + c] as f64;
             }
         }
+        if let Some(u) = self.op.basis_row(pair) {
+            let op = self.op;
+            let coef = self
+                .coefficients
+                .entry(texel)
+                .or_insert_with(|| op.basis_coefficients(s, 3).unwrap_or_default());
+            for (j, &uj) in u.iter().enumerate() {
+                for c in 0..3 {
+                    v[c] += uj as f64 * coef[j * 3 + c];
+                }
+            }
+        }
         match self.op.clamp {
             planner::ValueClamp::SampleRange => {
                 for c in 0..3 {
@@ -114,6 +129,7 @@ impl BtfLookup for SparseLookup<'_> {
                     }
                 }
             }
+            planner::ValueClamp::NonNegative => v.iter_mut().for_each(|x| *x = x.max(0.0)),
             planner::ValueClamp::None => {}
         }
         self.cache.insert((pair, texel), v);

@@ -472,3 +472,118 @@ mod tests {
         assert!(s.visibility[0].iter().all(|&v| v == 1.0), "none from the pole");
     }
 }
+
+/// The family of procedural materials the built-in basis is learned from
+/// (`btf basis builtin`): sharp and broad, isotropic and anisotropic,
+/// metal-like and dielectric, coated and bare, shallow and deep relief.
+/// Seeds 101–112 are reserved for it, so tests and benchmarks that use
+/// other seeds score the basis on materials it has not seen.
+pub fn basis_library(size: usize) -> Vec<(&'static str, SynthParams)> {
+    let base = |seed: u64| SynthParams {
+        size,
+        seed,
+        ..SynthParams::default()
+    };
+    vec![
+        (
+            "metal-sharp",
+            SynthParams {
+                glossy_roughness: 0.05,
+                glossy_coverage: 1.0,
+                relief: 0.05,
+                ..base(101)
+            },
+        ),
+        (
+            "metal-mixed",
+            SynthParams {
+                glossy_roughness: 0.15,
+                relief: 0.1,
+                ..base(102)
+            },
+        ),
+        (
+            "metal-broad",
+            SynthParams {
+                glossy_roughness: 0.3,
+                glossy_coverage: 1.0,
+                relief: 0.02,
+                ..base(103)
+            },
+        ),
+        (
+            "lacquer-sharp",
+            SynthParams {
+                glossy_coverage: 0.0,
+                coat_roughness: Some(0.02),
+                relief: 0.03,
+                ..base(104)
+            },
+        ),
+        (
+            "glaze-glossy",
+            SynthParams {
+                glossy_coverage: 0.0,
+                coat_roughness: Some(0.08),
+                relief: 0.1,
+                ..base(105)
+            },
+        ),
+        (
+            "brushed-fine",
+            SynthParams {
+                glossy_roughness: 0.04,
+                anisotropy: 4.0,
+                glossy_coverage: 1.0,
+                relief: 0.03,
+                ..base(106)
+            },
+        ),
+        (
+            "brushed-coarse",
+            SynthParams {
+                glossy_roughness: 0.1,
+                anisotropy: 8.0,
+                glossy_coverage: 0.7,
+                relief: 0.06,
+                ..base(107)
+            },
+        ),
+        (
+            "fabric-deep",
+            SynthParams {
+                glossy_coverage: 0.0,
+                rough_roughness: 0.6,
+                relief: 0.3,
+                ..base(108)
+            },
+        ),
+        (
+            "matte-medium",
+            SynthParams {
+                glossy_coverage: 0.0,
+                rough_roughness: 0.9,
+                relief: 0.15,
+                ..base(109)
+            },
+        ),
+        ("default-like", base(110)),
+        (
+            "broad-all",
+            SynthParams {
+                glossy_roughness: 0.35,
+                rough_roughness: 0.7,
+                ..base(111)
+            },
+        ),
+        (
+            "coated-brushed",
+            SynthParams {
+                coat_roughness: Some(0.04),
+                glossy_roughness: 0.2,
+                anisotropy: 3.0,
+                ..base(112)
+            },
+        ),
+    ]
+}

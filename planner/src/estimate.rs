@@ -93,6 +93,23 @@ pub fn estimate_error(
     clamp: ValueClamp,
     cfg: EstimateConfig,
 ) -> Result<ErrorEstimate, PlanError> {
+    estimate_error_with_basis(layout, plan, samples, pixels, interpolation, clamp, cfg, None)
+}
+
+/// [`estimate_error`] for any reconstruction, the basis ones included
+/// (they need `fit`; each fold refits the same rank and ridge on its
+/// training pairs).
+#[allow(clippy::too_many_arguments)]
+pub fn estimate_error_with_basis(
+    layout: &Layout,
+    plan: &SamplingPlan,
+    samples: &[f32],
+    pixels: usize,
+    interpolation: Interpolation,
+    clamp: ValueClamp,
+    cfg: EstimateConfig,
+    fit: Option<&crate::basis::BasisFit>,
+) -> Result<ErrorEstimate, PlanError> {
     let n = layout.len();
     let ns = plan.pairs.len();
     if samples.len() != pixels * ns * 3 {
@@ -133,7 +150,7 @@ pub fn estimate_error(
         let mut sub = plan.clone();
         sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
         sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
-        let op = sub.compile_operator(layout, interpolation, OutsideHull::Nearest, clamp)?;
+        let op = sub.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
         let nk = keep.len();
         let mut train = vec![0f32; picked.len() * nk * 3];
         for (pi, &p) in picked.iter().enumerate() {

@@ -5,6 +5,7 @@
 //! * [`interp`]: Delaunay triangulation of sample positions and the
 //!   interpolation operators (Clough–Tocher cubic, linear, natural neighbour);
 //! * [`plan`]: the sampling plan as data;
+//! * [`basis`]: reconstruction from a learned basis (a low-rank operator);
 //! * [`estimate`]: the reconstruction error estimated from the measured samples alone.
 //!
 //! This crate knows nothing about files, networks or storage.
@@ -13,6 +14,8 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod abrdf;
+pub mod basis;
+mod dense;
 pub mod estimate;
 pub mod interp;
 pub mod layout;

@@ -90,6 +90,52 @@ impl SamplingPlan {
         outside: crate::OutsideHull,
         clamp: crate::ValueClamp,
     ) -> Result<crate::InterpolationOperator, PlanError> {
+        self.compile_operator_with_basis(layout, interpolation, outside, clamp, None)
+    }
+
+    /// [`Self::compile_operator`] for any reconstruction, the basis ones
+    /// included (they need `fit`). A basis reconstruction clamps only
+    /// negative values (`local` and `sample-range` become `non-negative`:
+    /// the basis may rightly predict a peak above every measured value);
+    /// its residual interpolation is linear, with the plan's specular
+    /// pre-interpolation.
+    pub fn compile_operator_with_basis(
+        &self,
+        layout: &Layout,
+        interpolation: crate::Interpolation,
+        outside: crate::OutsideHull,
+        clamp: crate::ValueClamp,
+        fit: Option<&crate::basis::BasisFit>,
+    ) -> Result<crate::InterpolationOperator, PlanError> {
+        if interpolation.needs_basis() {
+            let fit = fit.ok_or_else(|| {
+                PlanError::InvalidArgument(format!(
+                    "interpolation {interpolation} needs a learned basis (the built-in one or --basis FILE)"
+                ))
+            })?;
+            fit.basis.check_layout(layout)?;
+            let n = layout.len();
+            let virtuals = if interpolation == crate::Interpolation::Basis {
+                Vec::new()
+            } else {
+                self.virtual_samples(layout)
+            };
+            let clamp = match clamp {
+                crate::ValueClamp::None => crate::ValueClamp::None,
+                _ => crate::ValueClamp::NonNegative,
+            };
+            let index: Vec<usize> = self.pairs.iter().map(|p| p[0] * n + p[1]).collect();
+            return crate::InterpolationOperator::for_hu_grid_with_virtual(
+                n,
+                n,
+                &self.pair_tuples(),
+                &virtuals,
+                interpolation,
+                outside,
+            )?
+            .with_clamp(clamp)
+            .with_basis(fit, &index);
+        }
         let n = layout.len();
         let virtuals = self.virtual_samples(layout);
         Ok(crate::InterpolationOperator::for_hu_grid_with_virtual(
@@ -236,6 +282,17 @@ impl SamplingPlan {
             .into_iter()
             .map(|v| (v.pair, v.weights))
             .collect()
+    }
+
+    /// A plan of exactly these pairs, `mandatory` (the border) among them:
+    /// for placements made outside this module (the basis design).
+    pub fn from_pair_set(
+        layout: &Layout,
+        pairs: Vec<[usize; 2]>,
+        mandatory: Vec<[usize; 2]>,
+        parameters: serde_json::Value,
+    ) -> Self {
+        Self::from_parts(layout, pairs, mandatory, parameters)
     }
 
     fn from_parts(

@@ -33,6 +33,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let plan = match args.strategy {
         Strategy::Uniform => SamplingPlan::uniform(&synth.layout, args.samples.unwrap_or(1500)),
         Strategy::All => SamplingPlan::all_pairs(&synth.layout),
+        Strategy::Basis => planner::basis::design::plan_for_basis(
+            &synth.layout,
+            &*crate::basis::builtin(&synth.layout)?,
+            64,
+            args.samples.unwrap_or(328),
+        )?,
         Strategy::Hybrid => {
             super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, None)?
         }

@@ -7,13 +7,32 @@ use std::time::Instant;
 
 use anyhow::{ensure, Context, Result};
 use btfio::{BtfArchive, Rect};
-use planner::estimate::{estimate_error, ErrorEstimate, EstimateConfig};
+use planner::estimate::{estimate_error_with_basis, ErrorEstimate, EstimateConfig};
 use planner::{Interpolation, ValueClamp};
 
 use crate::cli::EstimateArgs;
 
-/// The interpolations `auto` chooses between.
-pub const AUTO_CANDIDATES: [Interpolation; 3] = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
+/// The reconstructions `auto` chooses between.
+pub const AUTO_CANDIDATES: [Interpolation; 5] = [
+    Interpolation::Linear,
+    Interpolation::Natural,
+    Interpolation::CUBIC,
+    Interpolation::Basis,
+    Interpolation::BasisResidual,
+];
+
+/// The basis fit for a plan on an archive's planned images (the estimate's
+/// pixels): a basis file, or the built-in basis.
+pub fn fit_for_archive(
+    archive: &BtfArchive,
+    plan: &planner::SamplingPlan,
+    basis: Option<&std::path::Path>,
+    overrides: (Option<usize>, Option<f64>),
+) -> Result<planner::basis::BasisFit> {
+    let b = crate::basis::load(basis, archive.layout())?;
+    let (rect, samples) = read_samples(archive, plan)?;
+    crate::basis::choose_with(b, archive.layout(), plan, &samples.data, rect.pixels(), overrides)
+}
 
 /// The pixels an estimate reads: the whole image up to 64×64 px, else a
 /// central 64×64 crop (the images are seamless textures: a crop of one
@@ -42,14 +61,25 @@ pub fn estimate_candidates(
     candidates: &[Interpolation],
     clamp: ValueClamp,
     cfg: EstimateConfig,
+    fit: Option<&planner::basis::BasisFit>,
 ) -> Result<Vec<ErrorEstimate>> {
     let (rect, samples) = read_samples(archive, plan)?;
     candidates
         .iter()
+        .filter(|i| fit.is_some() || !i.needs_basis())
         .map(|&interp| {
             let t = Instant::now();
-            let e = estimate_error(archive.layout(), plan, &samples.data, rect.pixels(), interp, clamp, cfg)
-                .with_context(|| format!("estimating the {interp} reconstruction"))?;
+            let e = estimate_error_with_basis(
+                archive.layout(),
+                plan,
+                &samples.data,
+                rect.pixels(),
+                interp,
+                clamp,
+                cfg,
+                fit,
+            )
+            .with_context(|| format!("estimating the {interp} reconstruction"))?;
             tracing::info!(
                 "{interp}: estimated RMSE {:.5} in {:.2} s",
                 e.estimated_rmse,
@@ -88,7 +118,15 @@ pub fn run(args: EstimateArgs) -> Result<()> {
         folds: args.folds,
         max_pixels: args.max_pixels,
     };
-    let estimates = estimate_candidates(&archive, &plan, &candidates, clamp, cfg)
+    let fit = if candidates.iter().any(|i| i.needs_basis()) {
+        Some(fit_for_archive(&archive, &plan, args.basis.as_deref(), (None, None))?)
+    } else {
+        None
+    };
+    if let Some(f) = &fit {
+        eprintln!("{}", crate::basis::describe(f));
+    }
+    let estimates = estimate_candidates(&archive, &plan, &candidates, clamp, cfg, fit.as_ref())
         .with_context(|| format!("archive {}, plan {}", args.input.display(), args.plan.display()))?;
     let best = lowest(&estimates);
     let seconds = t0.elapsed().as_secs_f64();

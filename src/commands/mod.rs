@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+mod basis;
 mod bench;
 mod cluster;
 mod compare;
@@ -41,6 +42,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Export(a) => cluster::export(a),
         Command::Health(a) => cluster::health(a),
         Command::Sweep(a) => sweep::run(a),
+        Command::Basis(a) => basis::run(a),
     }
 }
 
@@ -73,6 +75,7 @@ impl InterpolationArgs {
             outside,
             clamp,
             memory_limit: (self.max_memory_gib * (1u64 << 30) as f64) as u64,
+            basis: None,
         })
     }
 }

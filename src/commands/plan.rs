@@ -163,6 +163,14 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
             None,
         ),
         Strategy::All => (SamplingPlan::all_pairs(&layout), None),
+        Strategy::Basis => {
+            let basis = crate::basis::load(args.basis.as_deref(), &layout)?;
+            let count = args.target_samples.unwrap_or(328);
+            (
+                planner::basis::design::plan_for_basis(&layout, &basis, args.basis_pivots, count)?,
+                None,
+            )
+        }
         Strategy::Hybrid | Strategy::Paper => {
             let slices = match (&full, &args.slices) {
                 (Some(f), _) => cut_slices(f)?,

@@ -23,12 +23,19 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         // images themselves.
         let mut opts = args.interp.options_for(planner::Interpolation::CUBIC)?;
         let archive = BtfArchive::open(&args.input, None)?;
+        opts.basis = Some(super::estimate::fit_for_archive(
+            &archive,
+            &plan,
+            args.interp.basis.as_deref(),
+            (args.interp.basis_rank, args.interp.basis_ridge),
+        )?);
         let estimates = super::estimate::estimate_candidates(
             &archive,
             &plan,
             &super::estimate::AUTO_CANDIDATES,
             opts.clamp,
             planner::estimate::EstimateConfig::default(),
+            opts.basis.as_ref(),
         )
         .context("choosing the interpolation (--interpolation auto)")?;
         let best = super::estimate::lowest(&estimates);
@@ -47,8 +54,21 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         );
         opts
     } else {
-        args.interp.options()?
+        let mut opts = args.interp.options()?;
+        if opts.interpolation.needs_basis() {
+            let archive = BtfArchive::open(&args.input, None)?;
+            opts.basis = Some(super::estimate::fit_for_archive(
+                &archive,
+                &plan,
+                args.interp.basis.as_deref(),
+                (args.interp.basis_rank, args.interp.basis_ridge),
+            )?);
+        }
+        opts
     };
+    if let Some(f) = opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
+        println!("{}", crate::basis::describe(f));
+    }
     if estimated.is_none() && !args.no_estimate {
         let archive = BtfArchive::open(&args.input, None)?;
         // Best effort: a plan the estimate cannot judge (every pair, or
@@ -59,6 +79,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
             &[opts.interpolation],
             opts.clamp,
             planner::estimate::EstimateConfig::default(),
+            opts.basis.as_ref(),
         ) {
             Ok(e) => estimated = Some(e[0].estimated_rmse),
             Err(e) => eprintln!("no error estimate for this plan: {:#}", e),

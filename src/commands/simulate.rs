@@ -147,11 +147,12 @@ pub fn whole_btf_and_estimate(
     plan: &SamplingPlan,
     interpolation: Interpolation,
     clamp: planner::ValueClamp,
+    fit: Option<&planner::basis::BasisFit>,
 ) -> Result<(crate::full_btf::BtfError, Option<planner::estimate::ErrorEstimate>)> {
     let whole = crate::full_btf::compare(truth, rec, &plan.pair_tuples())?;
     let rect = super::estimate::estimate_rect(truth.width, truth.height);
     let samples = truth.tile_samples(&plan.pair_tuples(), rect);
-    let estimate = planner::estimate::estimate_error(
+    let estimate = planner::estimate::estimate_error_with_basis(
         &truth.layout,
         plan,
         &samples.data,
@@ -159,9 +160,30 @@ pub fn whole_btf_and_estimate(
         interpolation,
         clamp,
         planner::estimate::EstimateConfig::default(),
+        fit,
     )
     .ok();
     Ok((whole, estimate))
+}
+
+/// The basis fit for a plan, chosen from the planned images of the truth
+/// over the estimate's pixels (what a lab's measurement would give).
+pub fn basis_fit_from_truth(
+    truth: &FullBtf,
+    plan: &SamplingPlan,
+    interp: &crate::cli::InterpolationArgs,
+) -> Result<planner::basis::BasisFit> {
+    let basis = crate::basis::load(interp.basis.as_deref(), &truth.layout)?;
+    let rect = super::estimate::estimate_rect(truth.width, truth.height);
+    let samples = truth.tile_samples(&plan.pair_tuples(), rect);
+    crate::basis::choose_with(
+        basis,
+        &truth.layout,
+        plan,
+        &samples.data,
+        rect.pixels(),
+        (interp.basis_rank, interp.basis_ridge),
+    )
 }
 
 /// The full BTF to evaluate against: an archive, or the synthetic material.
@@ -211,6 +233,10 @@ pub fn plan_by_strategy(
         },
         SimStrategy::Random => SamplingPlan::random(layout, count, random_seed),
         SimStrategy::All => SamplingPlan::all_pairs(layout),
+        SimStrategy::Basis => {
+            let basis = crate::basis::builtin(layout)?;
+            planner::basis::design::plan_for_basis(layout, &basis, 64, count)?
+        }
         SimStrategy::Hybrid => super::plan::plan_from_truth(truth, Method::Hybrid, samples, interpolation, scene)?,
         SimStrategy::Paper => super::plan::plan_from_truth(truth, Method::Paper, samples, interpolation, None)?,
         SimStrategy::Adaptive => super::plan::plan_from_truth(truth, Method::Adaptive, samples, interpolation, None)?,
@@ -218,7 +244,7 @@ pub fn plan_by_strategy(
 }
 
 pub fn run(args: SimulateArgs) -> Result<()> {
-    let opts = args.interp.options()?;
+    let mut opts = args.interp.options()?;
     let (truth, eight_bit, source) = load_truth(args.input.as_deref(), &args.material)?;
     let layout = truth.layout.clone();
     let n = layout.len();
@@ -240,6 +266,11 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         )?,
     };
     let plan_s = t.elapsed().as_secs_f64();
+    if opts.interpolation.needs_basis() {
+        // The fit from the planned images alone, as `reconstruct` chooses it.
+        opts.basis = Some(basis_fit_from_truth(&truth, &plan, &args.interp)?);
+        println!("{}", crate::basis::describe(opts.basis.as_ref().expect("set")));
+    }
     let t = Instant::now();
     let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, &opts)?;
     let reconstruct_s = t.elapsed().as_secs_f64();
@@ -247,7 +278,8 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     // The scene-free figures beside the renders: every pixel and pair, and
     // the error estimated from the planned images alone (how far a lab
     // without the truth may trust it).
-    let (whole, estimate) = whole_btf_and_estimate(&truth, &rec, &plan, opts.interpolation, opts.clamp)?;
+    let (whole, estimate) =
+        whole_btf_and_estimate(&truth, &rec, &plan, opts.interpolation, opts.clamp, opts.basis.as_ref())?;
     let estimated = estimate.as_ref().map(|e| e.estimated_rmse);
     let reference = Reference::new(&truth, eight_bit, args.render_size)?;
     let scored = reference.score(&rec)?;

@@ -130,7 +130,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
                 let scored = reference.score(&rec)?;
                 let r = scored.render_mean();
                 let (whole, estimate) =
-                    super::simulate::whole_btf_and_estimate(&truth, &rec, &plan, interp, opts.clamp)?;
+                    super::simulate::whole_btf_and_estimate(&truth, &rec, &plan, interp, opts.clamp, None)?;
                 rows.push(Row {
                     strategy: strategy.clone(),
                     fraction_pct: fraction,

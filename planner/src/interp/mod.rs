@@ -35,6 +35,13 @@ pub enum Interpolation {
     Natural,
     /// Clough–Tocher C1 cubic with the given gradient estimator.
     Cubic(GradientEstimator),
+    /// A learned basis fitted to the measured pairs (ridge least squares),
+    /// measured pairs kept exactly (`crate::basis`). Needs a basis.
+    Basis,
+    /// The basis fit plus a linear interpolation of its residual at the
+    /// measured pairs: falls back towards interpolation where the basis
+    /// does not span the material. Needs a basis.
+    BasisResidual,
 }
 
 impl Interpolation {
@@ -42,7 +49,15 @@ impl Interpolation {
     /// behind the choice of gradient estimator).
     pub const CUBIC: Interpolation = Interpolation::Cubic(GradientEstimator::Local);
 
+    /// The interpolations (the schemes that need nothing but the samples).
     pub const ALL_NAMES: &'static [&'static str] = &["cubic", "cubic-local", "cubic-global", "linear", "natural"];
+    /// The reconstructions from a learned basis.
+    pub const BASIS_NAMES: &'static [&'static str] = &["basis", "basis+residual"];
+
+    /// Whether this reconstruction needs a learned basis.
+    pub fn needs_basis(self) -> bool {
+        matches!(self, Interpolation::Basis | Interpolation::BasisResidual)
+    }
 }
 
 impl fmt::Display for Interpolation {
@@ -52,6 +67,8 @@ impl fmt::Display for Interpolation {
             Interpolation::Natural => "natural",
             Interpolation::Cubic(GradientEstimator::Local) => "cubic-local",
             Interpolation::Cubic(GradientEstimator::Global) => "cubic-global",
+            Interpolation::Basis => "basis",
+            Interpolation::BasisResidual => "basis+residual",
         })
     }
 }
@@ -65,9 +82,12 @@ impl FromStr for Interpolation {
             "cubic-global" | "cubic-scipy" => Ok(Self::Cubic(GradientEstimator::Global)),
             "linear" | "barycentric" => Ok(Self::Linear),
             "natural" | "natural-neighbour" | "natural-neighbor" => Ok(Self::Natural),
+            "basis" => Ok(Self::Basis),
+            "basis+residual" | "basis-residual" => Ok(Self::BasisResidual),
             other => Err(PlanError::InvalidArgument(format!(
-                "unknown interpolation {other:?}; choose one of {}",
-                Self::ALL_NAMES.join(", ")
+                "unknown interpolation {other:?}; choose one of {}, {}",
+                Self::ALL_NAMES.join(", "),
+                Self::BASIS_NAMES.join(", ")
             ))),
         }
     }

@@ -43,10 +43,14 @@ pub enum ValueClamp {
     /// The default.
     #[default]
     Local,
+    /// Clamp negative values to zero, nothing else: what a basis
+    /// reconstruction uses (it may rightly exceed every measured value
+    /// between samples, at an unmeasured highlight peak).
+    NonNegative,
 }
 
 impl ValueClamp {
-    pub const NAMES: &'static [&'static str] = &["sample-range", "local", "none"];
+    pub const NAMES: &'static [&'static str] = &["sample-range", "local", "none", "non-negative"];
 }
 
 impl std::fmt::Display for ValueClamp {
@@ -55,6 +59,7 @@ impl std::fmt::Display for ValueClamp {
             ValueClamp::None => "none",
             ValueClamp::SampleRange => "sample-range",
             ValueClamp::Local => "local",
+            ValueClamp::NonNegative => "non-negative",
         })
     }
 }
@@ -66,8 +71,9 @@ impl std::str::FromStr for ValueClamp {
             "sample-range" => Ok(ValueClamp::SampleRange),
             "local" => Ok(ValueClamp::Local),
             "none" => Ok(ValueClamp::None),
+            "non-negative" => Ok(ValueClamp::NonNegative),
             o => Err(PlanError::InvalidArgument(format!(
-                "unknown clamp {o:?}: choose sample-range, local or none"
+                "unknown clamp {o:?}: choose sample-range, local, none or non-negative"
             ))),
         }
     }
@@ -94,6 +100,8 @@ pub struct InterpolationOperator {
     /// (the bounds of [`ValueClamp::Local`]; weights unused).
     support: Csr,
     pub clamp: ValueClamp,
+    /// The basis part `U · (V · s)` (basis reconstructions only).
+    low_rank: Option<crate::basis::lowrank::LowRank>,
 }
 
 impl InterpolationOperator {
@@ -143,7 +151,11 @@ impl InterpolationOperator {
                     Location::Triangle(t, b) => {
                         let v = tri.triangles[t];
                         match interpolation {
-                            Interpolation::Linear => direct.extend((0..3).map(|k| (v[k], b[k]))),
+                            Interpolation::Linear | Interpolation::BasisResidual => {
+                                direct.extend((0..3).map(|k| (v[k], b[k])))
+                            }
+                            // The basis predicts what is not measured (the low-rank part).
+                            Interpolation::Basis => {}
                             Interpolation::Natural => direct.extend(tri.natural_neighbor_weights(q)),
                             Interpolation::Cubic(_) => {
                                 let p = v.map(|i| tri.points[i]);
@@ -207,6 +219,7 @@ impl InterpolationOperator {
             global,
             support,
             clamp: ValueClamp::default(),
+            low_rank: None,
         })
     }
 
@@ -300,6 +313,62 @@ impl InterpolationOperator {
         self
     }
 
+    /// Adds the low-rank part of a basis reconstruction (see
+    /// [`crate::basis::lowrank`]): `pairs` are the measured pairs' indices
+    /// (`light · n + view`) in sample order, the operator's sparse part the
+    /// selection of measured pairs ([`Interpolation::Basis`]) or the
+    /// residual interpolation ([`Interpolation::BasisResidual`]).
+    pub fn with_basis(mut self, fit: &crate::basis::BasisFit, pairs: &[usize]) -> Result<Self, PlanError> {
+        if self.global.is_some() || !self.interpolation.needs_basis() {
+            return Err(PlanError::InvalidArgument(format!(
+                "a basis part belongs to a basis reconstruction, not to {}",
+                self.interpolation
+            )));
+        }
+        if pairs.len() != self.n_samples {
+            return Err(PlanError::SizeMismatch(format!(
+                "{} pair indices for an operator on {} samples",
+                pairs.len(),
+                self.n_samples
+            )));
+        }
+        let direct = &self.direct;
+        let lr = crate::basis::lowrank::compile(fit, pairs, self.n_targets, |t| {
+            let (c, w) = direct.row(t);
+            (c.to_vec(), w.to_vec())
+        })?;
+        self.low_rank = Some(lr);
+        Ok(self)
+    }
+
+    /// The basis coefficients `V · s` of one pixel (`samples`: n_samples × ch),
+    /// rank × ch; None for interpolations.
+    pub fn basis_coefficients(&self, samples: &[f32], ch: usize) -> Option<Vec<f64>> {
+        let lr = self.low_rank.as_ref()?;
+        let ns = self.n_samples;
+        let mut coef = vec![0f64; lr.rank * ch];
+        for j in 0..lr.rank {
+            for i in 0..ns {
+                let w = lr.v[j * ns + i] as f64;
+                for c in 0..ch {
+                    coef[j * ch + c] += w * samples[i * ch + c] as f64;
+                }
+            }
+        }
+        Some(coef)
+    }
+
+    /// Row `t` of the basis part's U (rank values); None for interpolations.
+    pub fn basis_row(&self, t: usize) -> Option<&[f32]> {
+        let lr = self.low_rank.as_ref()?;
+        Some(&lr.u[t * lr.rank..(t + 1) * lr.rank])
+    }
+
+    /// The rank of the basis part (0 for interpolations).
+    pub fn basis_rank(&self) -> usize {
+        self.low_rank.as_ref().map_or(0, |l| l.rank)
+    }
+
     pub fn n_samples(&self) -> usize {
         self.n_samples
     }
@@ -341,6 +410,17 @@ impl InterpolationOperator {
                 *o += e;
             }
         }
+        if let Some(lr) = &self.low_rank {
+            let (r, ns) = (lr.rank, self.n_samples);
+            for c in 0..ch {
+                let coef: Vec<f64> = (0..r)
+                    .map(|j| (0..ns).map(|i| lr.v[j * ns + i] as f64 * samples[i * ch + c]).sum())
+                    .collect();
+                for t in 0..self.n_targets {
+                    out[t * ch + c] += (0..r).map(|j| lr.u[t * r + j] as f64 * coef[j]).sum::<f64>();
+                }
+            }
+        }
         self.clamp_pixel_f64(samples, ch, out);
     }
 
@@ -350,6 +430,10 @@ impl InterpolationOperator {
         }
         if self.clamp == ValueClamp::Local {
             self.clamp_local(samples, ch, out);
+            return;
+        }
+        if self.clamp == ValueClamp::NonNegative {
+            out.iter_mut().for_each(|o| *o = o.max(0.0));
             return;
         }
         for c in 0..ch {
@@ -373,6 +457,10 @@ impl InterpolationOperator {
                 output.len(),
                 self.n_targets
             )));
+        }
+        if let Some(lr) = &self.low_rank {
+            self.apply_tile_low_rank(lr, input, ch, output);
+            return Ok(());
         }
         let block_in = ins * PIXEL_BLOCK;
         let block_out = outs * PIXEL_BLOCK;
@@ -403,10 +491,64 @@ impl InterpolationOperator {
                             self.clamp_local(i, ch, o);
                         }
                     }
+                    ValueClamp::NonNegative => out.iter_mut().for_each(|o| *o = o.max(0.0)),
                     ValueClamp::None => {}
                 }
             });
         Ok(())
+    }
+
+    /// [`Self::apply_tile`] for a basis reconstruction: the sparse part per
+    /// block of 8 pixels, then `U · (V · s)` for 64 pixels at a time as two
+    /// blocked matrix products per channel, then the clamp.
+    fn apply_tile_low_rank(&self, lr: &crate::basis::lowrank::LowRank, input: &[f32], ch: usize, output: &mut [f32]) {
+        const LR_BLOCK: usize = 64;
+        let (ins, outs, ns, nt, r) = (
+            self.n_samples * ch,
+            self.n_targets * ch,
+            self.n_samples,
+            self.n_targets,
+            lr.rank,
+        );
+        output
+            .par_chunks_mut(outs * LR_BLOCK)
+            .zip(input.par_chunks(ins * LR_BLOCK))
+            .for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(scratch, coef), (out, inp)| {
+                    let nb = inp.len() / ins;
+                    for (o, i) in out.chunks_mut(outs * PIXEL_BLOCK).zip(inp.chunks(ins * PIXEL_BLOCK)) {
+                        if ch == 3 && i.len() == ins * PIXEL_BLOCK && self.clamp != ValueClamp::Local {
+                            self.apply_block_rgb(i, o, scratch);
+                        } else {
+                            for (o, i) in o.chunks_mut(outs).zip(i.chunks(ins)) {
+                                self.apply_pixel_f32(i, ch, o);
+                            }
+                        }
+                    }
+                    coef.resize(nb * r, 0f32);
+                    for c in 0..ch {
+                        // coef (nb × r) = samples_c (nb × ns) · Vᵀ (ns × r)
+                        crate::dense::gemm(nb, ns, r, &inp[c..], (ins, ch), &lr.v, (1, ns), coef, (r, 1));
+                        // out_c (nb × nt) += coef · Uᵀ (r × nt)
+                        crate::dense::gemm_beta(nb, r, nt, coef, (r, 1), &lr.u, (1, r), 1.0, &mut out[c..], (outs, ch));
+                    }
+                    match self.clamp {
+                        ValueClamp::None => {}
+                        ValueClamp::Local => {
+                            for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
+                                self.clamp_local(i, ch, o);
+                            }
+                        }
+                        ValueClamp::SampleRange => {
+                            for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
+                                clamp_pixel(i, ch, o);
+                            }
+                        }
+                        ValueClamp::NonNegative => out.iter_mut().for_each(|o| *o = o.max(0.0)),
+                    }
+                },
+            );
     }
 
     /// [`ValueClamp::Local`] on one pixel (`samples`: n_samples × ch,

@@ -1,0 +1,86 @@
+//! Pairs chosen for a basis: the pairs whose basis rows are the most
+//! independent pin the fit down best. Greedy column-pivoted QR on Bᵀ
+//! (Businger–Golub; the choice of Nielsen et al., TOG 2015, for BRDF
+//! bases): after the border (always measured), repeatedly take the pair
+//! whose basis row has the largest component outside the span of the rows
+//! already taken, until `rank` pairs are in; then fill the rest of the
+//! budget with the farthest-point lattice fill, so the plan still covers
+//! the HU image for a residual interpolation and for materials the basis
+//! does not span.
+
+use std::collections::BTreeSet;
+
+use super::Basis;
+use crate::layout::Layout;
+use crate::plan::{border_samples, farthest_fill, SamplingPlan};
+use crate::PlanError;
+
+/// A plan of `target` pairs for `basis` on `layout`: the border, up to
+/// `rank` pivoted-QR pairs, then a lattice fill.
+pub fn plan_for_basis(layout: &Layout, basis: &Basis, rank: usize, target: usize) -> Result<SamplingPlan, PlanError> {
+    basis.check_layout(layout)?;
+    let n = layout.len();
+    let np = n * n;
+    let border = border_samples(n, n, 40);
+    let target = target.clamp(border.len().min(np), np);
+    let r = rank.clamp(1, basis.k);
+    // Residual rows, one per pair (r values), and their squared norms.
+    let mut res: Vec<f64> = basis.vectors_truncated(r);
+    let mut norm2: Vec<f64> = res.chunks_exact(r).map(|x| x.iter().map(|v| v * v).sum()).collect();
+    let mut chosen: BTreeSet<[usize; 2]> = BTreeSet::new();
+    let project_out = |res: &mut Vec<f64>, norm2: &mut Vec<f64>, p: usize| {
+        let pn = norm2[p].sqrt();
+        if pn <= 1e-12 {
+            return;
+        }
+        let q: Vec<f64> = res[p * r..(p + 1) * r].iter().map(|v| v / pn).collect();
+        for (row, n2) in res.chunks_exact_mut(r).zip(norm2.iter_mut()) {
+            let d: f64 = row.iter().zip(&q).map(|(a, b)| a * b).sum();
+            for (x, y) in row.iter_mut().zip(&q) {
+                *x -= d * y;
+            }
+            *n2 = row.iter().map(|v| v * v).sum();
+        }
+    };
+    for b in &border {
+        chosen.insert(*b);
+        project_out(&mut res, &mut norm2, b[0] * n + b[1]);
+    }
+    let budget = target.saturating_sub(chosen.len()).min(r);
+    let mut pivots = 0;
+    while pivots < budget {
+        let p = (0..np)
+            .filter(|&p| !chosen.contains(&[p / n, p % n]))
+            .max_by(|&a, &b| norm2[a].total_cmp(&norm2[b]).then(b.cmp(&a)));
+        let Some(p) = p else { break };
+        if norm2[p] <= 1e-12 {
+            break; // the rows taken already span the basis
+        }
+        chosen.insert([p / n, p % n]);
+        project_out(&mut res, &mut norm2, p);
+        pivots += 1;
+    }
+    let fill = target.saturating_sub(chosen.len());
+    let set = farthest_fill(n, chosen, fill, |_| true);
+    Ok(SamplingPlan::from_pair_set(
+        layout,
+        set.into_iter().collect(),
+        border,
+        serde_json::json!({
+            "strategy": "basis",
+            "target_samples": target,
+            "pivots": pivots,
+            "rank": r,
+            "basis": basis.provenance.get("name").cloned().unwrap_or(serde_json::Value::Null),
+        }),
+    ))
+}
+
+impl Basis {
+    /// The first `r` columns as f64, pair-major.
+    fn vectors_truncated(&self, r: usize) -> Vec<f64> {
+        (0..self.n_pairs)
+            .flat_map(|p| self.row(p)[..r].iter().map(|&v| v as f64))
+            .collect()
+    }
+}
