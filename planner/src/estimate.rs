@@ -171,11 +171,34 @@ pub fn estimate_error_with_basis(
                 }
             }
             held.push(se / (picked.len() * 3) as f64);
-            ranges.push(support_range2(&op, t, &train, picked.len()));
+            ranges.push(if interpolation.needs_basis() {
+                1.0 + op.row_norm2(t)
+            } else {
+                support_range2(&op, t, &train, picked.len())
+            });
         }
     }
 
     let plain = (held.iter().sum::<f64>() / held.len() as f64).sqrt();
+    let unmeasured: Vec<usize> = (0..n * n).filter(|&t| !measured.contains(&[t / n, t % n])).collect();
+    if interpolation.needs_basis() {
+        // A least-squares fit's prediction error at t is about σ² (1 + ‖w_t‖²),
+        // with w_t the target's operator row and σ² the model's misfit at a
+        // pair: held-out pairs give σ², the full plan's rows the rest. Where
+        // the plan leaves the basis unconstrained (a lattice missing the
+        // highlights), ‖w_t‖ is large there and so is the estimate.
+        let full = plan.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
+        let g_u = unmeasured.iter().map(|&t| 1.0 + full.row_norm2(t)).sum::<f64>() / unmeasured.len().max(1) as f64;
+        let sigma2 = held.iter().sum::<f64>() / ranges.iter().sum::<f64>().max(1e-300);
+        return Ok(ErrorEstimate {
+            interpolation: interpolation.to_string(),
+            estimated_rmse: (sigma2 * g_u).sqrt(),
+            plain_rmse: plain,
+            folds: cfg.folds,
+            held_out: held.len(),
+            pixels: picked.len(),
+        });
+    }
     // The full plan's support range at every unmeasured pair. The support
     // is the triangulation's, the same for every interpolation: the linear
     // operator is the cheapest that carries it.
@@ -184,7 +207,6 @@ pub fn estimate_error_with_basis(
     for (pi, &p) in picked.iter().enumerate() {
         chosen[pi * ns * 3..(pi + 1) * ns * 3].copy_from_slice(&samples[p * ns * 3..(p + 1) * ns * 3]);
     }
-    let unmeasured: Vec<usize> = (0..n * n).filter(|&t| !measured.contains(&[t / n, t % n])).collect();
     let unmeasured_r2 = unmeasured
         .iter()
         .map(|&t| support_range2(&full, t, &chosen, picked.len()))

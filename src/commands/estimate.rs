@@ -21,6 +21,22 @@ pub const AUTO_CANDIDATES: [Interpolation; 5] = [
     Interpolation::BasisResidual,
 ];
 
+/// The candidates of `auto` for a plan: the interpolations, and the basis
+/// reconstructions only for a plan made for the basis (`plan --strategy
+/// basis`). On a plain lattice the basis is fitted from pairs that miss the
+/// highlights and mispredicts them, while the held-out lattice pairs look
+/// fine: at 5 % on the glazed tile it measured 0.115 against linear's 0.093,
+/// estimated 0.018 (docs/results/2026-12-16-basis.md). Until an estimate
+/// sees that, auto does not offer the basis where it can lose unseen.
+pub fn auto_candidates(plan: &planner::SamplingPlan) -> Vec<Interpolation> {
+    let for_basis = plan.parameters.get("strategy").and_then(|s| s.as_str()) == Some("basis");
+    AUTO_CANDIDATES
+        .iter()
+        .copied()
+        .filter(|i| for_basis || !i.needs_basis())
+        .collect()
+}
+
 /// The basis fit for a plan on an archive's planned images (the estimate's
 /// pixels): a basis file, or the built-in basis.
 pub fn fit_for_archive(
@@ -106,12 +122,12 @@ pub fn run(args: EstimateArgs) -> Result<()> {
         .clamp
         .parse()
         .map_err(|_| anyhow::anyhow!("--clamp {:?}: choose local, sample-range or none", args.clamp))?;
+    let plan = super::reconstruct::read_plan(&args.plan)?;
     let candidates: Vec<Interpolation> = if args.interpolation == "auto" {
-        AUTO_CANDIDATES.to_vec()
+        auto_candidates(&plan)
     } else {
         vec![args.interpolation.parse()?]
     };
-    let plan = super::reconstruct::read_plan(&args.plan)?;
     let archive = BtfArchive::open(&args.input, None)?;
     let (w, h) = archive.image_size();
     let cfg = EstimateConfig {

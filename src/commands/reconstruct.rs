@@ -23,16 +23,19 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         // images themselves.
         let mut opts = args.interp.options_for(planner::Interpolation::CUBIC)?;
         let archive = BtfArchive::open(&args.input, None)?;
-        opts.basis = Some(super::estimate::fit_for_archive(
-            &archive,
-            &plan,
-            args.interp.basis.as_deref(),
-            (args.interp.basis_rank, args.interp.basis_ridge),
-        )?);
+        let candidates = super::estimate::auto_candidates(&plan);
+        if candidates.iter().any(|i| i.needs_basis()) {
+            opts.basis = Some(super::estimate::fit_for_archive(
+                &archive,
+                &plan,
+                args.interp.basis.as_deref(),
+                (args.interp.basis_rank, args.interp.basis_ridge),
+            )?);
+        }
         let estimates = super::estimate::estimate_candidates(
             &archive,
             &plan,
-            &super::estimate::AUTO_CANDIDATES,
+            &candidates,
             opts.clamp,
             planner::estimate::EstimateConfig::default(),
             opts.basis.as_ref(),

@@ -364,6 +364,29 @@ impl InterpolationOperator {
         Some(&lr.u[t * lr.rank..(t + 1) * lr.rank])
     }
 
+    /// The squared norm of target `t`'s whole row (sparse part plus the
+    /// basis part `U[t] · V`): how much the samples' own deviations from
+    /// the model are amplified at `t`.
+    pub fn row_norm2(&self, t: usize) -> f64 {
+        let (cols, weights) = self.direct.row(t);
+        let Some(lr) = &self.low_rank else {
+            return weights.iter().map(|w| w * w).sum();
+        };
+        let ns = self.n_samples;
+        let mut row = vec![0f64; ns];
+        for (j, &u) in lr.u[t * lr.rank..(t + 1) * lr.rank].iter().enumerate() {
+            if u != 0.0 {
+                for (r, &v) in row.iter_mut().zip(&lr.v[j * ns..(j + 1) * ns]) {
+                    *r += u as f64 * v as f64;
+                }
+            }
+        }
+        for (&c, &w) in cols.iter().zip(weights) {
+            row[c as usize] += w;
+        }
+        row.iter().map(|x| x * x).sum()
+    }
+
     /// The rank of the basis part (0 for interpolations).
     pub fn basis_rank(&self) -> usize {
         self.low_rank.as_ref().map_or(0, |l| l.rank)
