@@ -89,7 +89,7 @@ pub struct SweepArgs {
     /// Output folder for report.md, report.json and the plots.
     #[arg(long)]
     pub report: PathBuf,
-    /// Strategies, comma-separated: paper (the published planner), hybrid (this project's
+    /// Strategies, comma-separated: basis (for the learned basis), paper (the published planner), hybrid (this project's
     /// planner, for --scene), hybrid-generic (the same for no scene), adaptive (measured in
     /// rounds, for no scene), uniform, uniform-scene (a lattice over the pairs the scene
     /// uses), random.
@@ -103,6 +103,10 @@ pub struct SweepArgs {
     /// Interpolations, comma-separated.
     #[arg(long, default_value = "linear,natural,cubic")]
     pub interpolations: String,
+    /// Basis file for the basis and basis+residual interpolations and the basis strategy
+    /// (default: the built-in basis).
+    #[arg(long)]
+    pub basis: Option<PathBuf>,
     /// Render size in pixels.
     #[arg(long, default_value_t = 64)]
     pub render_size: usize,

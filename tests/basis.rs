@@ -184,3 +184,44 @@ fn a_basis_is_learned_described_used_and_damage_is_named() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--basis-rank 99"));
 }
+
+#[test]
+fn the_cluster_reconstructs_with_the_basis_bit_for_bit_like_the_single_process() {
+    use btf::full_btf::FullBtf;
+    use btfio::BtfArchive;
+    let dir = tempfile::tempdir().unwrap();
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let input = common::shared_file("leather-dark-32.ubo2003.zip");
+    let input = input.to_str().unwrap();
+    ok(&btf(
+        &cache(),
+        &["plan", "--strategy", "basis", "--samples", "400", "-o", &p("plan.json")],
+    ));
+    let run = |out: &str, workers: &str| {
+        ok(&btf(
+            &cache(),
+            &[
+                "reconstruct",
+                "-i",
+                input,
+                "-p",
+                &p("plan.json"),
+                "-o",
+                out,
+                "--interpolation",
+                "basis+residual",
+                "--tile",
+                "16",
+                "--workers",
+                workers,
+                "--no-estimate",
+            ],
+        ))
+    };
+    let single = run(&p("single"), "0");
+    let cluster = run(&p("cluster"), "2");
+    assert!(single.contains("basis builtin-v1 (rank "), "{single}");
+    assert!(cluster.contains("reconstructed 4 tiles on 2 workers"), "{cluster}");
+    let load = |d: &str| FullBtf::load(&BtfArchive::open(d, None).unwrap(), 1 << 34).unwrap();
+    common::cluster::assert_bitwise_equal(&load(&p("single")), &load(&p("cluster")), "basis+residual");
+}

@@ -22,8 +22,36 @@ fn direct_sparse_rendering_equals_rendering_the_reconstruction() {
     );
     let truth = FullBtf::from_synth(&s).unwrap();
     let plan = SamplingPlan::uniform(&truth.layout, 1200);
-    let opts = ReconstructOptions::default();
-    let rec = btf::evaluate::reconstruct_from_truth(&truth, &plan, &opts).unwrap();
+    // A basis learned from the material itself, for the basis variant.
+    let (basis, _) = planner::basis::learn(
+        &truth.layout,
+        &btf::basis::rows_of(&truth, 1),
+        planner::basis::LearnConfig {
+            k: 16,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let fit = planner::basis::BasisFit {
+        basis: std::sync::Arc::new(basis),
+        rank: 12,
+        ridge: 1e-3,
+    };
+    for opts in [
+        ReconstructOptions::default(),
+        ReconstructOptions {
+            interpolation: planner::Interpolation::BasisResidual,
+            basis: Some(fit.clone()),
+            ..ReconstructOptions::default()
+        },
+    ] {
+        check_direct_rendering(&truth, &plan, &opts);
+    }
+}
+
+fn check_direct_rendering(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) {
+    let (plan, opts) = (plan.clone(), opts.clone());
+    let rec = btf::evaluate::reconstruct_from_truth(truth, &plan, &opts).unwrap();
     let dirs = DirectionInterpolator::new(&truth.layout).unwrap();
     let op = compile(&plan, &truth.layout, &opts).unwrap();
     let samples = truth.tile_samples(&plan.pair_tuples(), Rect::full(8, 8));
@@ -35,7 +63,11 @@ fn direct_sparse_rendering_equals_rendering_the_reconstruction() {
         let peak = a.data.iter().fold(0.0f64, |m, &v| m.max(v));
         assert!(peak > 0.0, "light {light} lights the sphere");
         for (x, y) in a.data.iter().zip(&b.data) {
-            assert!((x - y).abs() <= 1e-5 * peak, "light {light}: {x} vs {y}");
+            assert!(
+                (x - y).abs() <= 1e-5 * peak,
+                "{}, light {light}: {x} vs {y}",
+                opts.interpolation
+            );
         }
     }
     let total = 6561 * 64;

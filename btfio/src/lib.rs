@@ -15,6 +15,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod archive;
+pub mod basis;
 pub mod codec;
 pub mod error;
 pub mod measured;

@@ -9,6 +9,7 @@
 //! archive in memory.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -103,6 +104,69 @@ pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
     })
 }
 
+/// A basis job's basis, loaded (the built-in one, a file, or an object),
+/// its fit chosen on the planned images' central crop unless the submit
+/// fixed it, and a copy (the fit's vectors only) put into the run folder,
+/// where the workers read it. Returns the settings with the basis filled in
+/// and the fit. An unreadable or unfitting basis fails the ingest.
+async fn resolve_basis(
+    spec: &JobSpec,
+    archive: &Arc<BtfArchive>,
+    plan: &SamplingPlan,
+    pairs: &[(usize, usize)],
+    location: &StoreLocation,
+) -> Result<(btfstore::manifest::Settings, Option<planner::basis::BasisFit>)> {
+    let mut settings = spec.settings.clone();
+    let Some(b) = settings.basis.clone() else {
+        return Ok((settings, None));
+    };
+    let layout = archive.layout().clone();
+    let source = b.source.clone();
+    let local = if source == btfio::basis::BUILTIN {
+        None
+    } else {
+        Some(
+            local_input(&source)
+                .await
+                .with_context(|| format!("the basis {source}"))?,
+        )
+    };
+    let (archive, plan, pairs) = (archive.clone(), plan.clone(), pairs.to_vec());
+    let fit = tokio::task::spawn_blocking(move || -> Result<planner::basis::BasisFit> {
+        let basis = btfio::basis::load(local.as_ref().map(|l| l.path.as_path()), &layout)?;
+        let (samples, pixels) = if b.rank.is_some() && b.ridge.is_some() {
+            (Vec::new(), 0)
+        } else {
+            let (w, h) = archive.image_size();
+            let rect = Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE);
+            (archive.read_tile(&pairs, rect)?.data, rect.pixels())
+        };
+        Ok(
+            planner::basis::choose_fit_with(basis, &layout, &plan, &samples, pixels, b.rank, b.ridge)
+                .context("choosing the basis fit")?,
+        )
+    })
+    .await??;
+    let truncated = fit.basis.truncated(fit.rank);
+    let bytes = truncated.to_bytes();
+    let key = keys::basis(&spec.job_id);
+    let sha256 = sha256_hex(&bytes);
+    location.put(&key, Bytes::from(bytes)).await?;
+    tracing::info!(job = %spec.job_id, rank = fit.rank, ridge = fit.ridge, source = %source, "basis fit chosen");
+    settings.basis = Some(btfstore::manifest::BasisSettings {
+        source,
+        rank: Some(fit.rank),
+        ridge: Some(fit.ridge),
+        key,
+        sha256,
+    });
+    let fit = planner::basis::BasisFit {
+        basis: Arc::new(truncated),
+        ..fit
+    };
+    Ok((settings, Some(fit)))
+}
+
 /// The job's error estimated from its planned images (a central crop),
 /// or `None` with a warning when it cannot be made (the job goes on).
 fn estimate(
@@ -110,6 +174,7 @@ fn estimate(
     plan: &SamplingPlan,
     pairs: &[(usize, usize)],
     settings: &btfstore::manifest::Settings,
+    fit: Option<&planner::basis::BasisFit>,
 ) -> Option<f64> {
     let run = || -> Result<f64> {
         let interpolation: planner::Interpolation = settings.interpolation.parse()?;
@@ -117,7 +182,7 @@ fn estimate(
         let (w, h) = archive.image_size();
         let rect = Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE);
         let samples = archive.read_tile(pairs, rect)?;
-        let e = planner::estimate::estimate_error(
+        let e = planner::estimate::estimate_error_with_basis(
             archive.layout(),
             plan,
             &samples.data,
@@ -125,6 +190,7 @@ fn estimate(
             interpolation,
             clamp,
             planner::estimate::EstimateConfig::default(),
+            fit,
         )?;
         Ok(e.estimated_rmse)
     };
@@ -291,9 +357,10 @@ pub async fn ingest(
     let Prepared { archive, plan, pairs } = prepared;
     let layout = archive.layout().clone();
     let job = spec.job_id.as_str();
+    let (settings, fit) = resolve_basis(spec, &archive, &plan, &pairs, location).await?;
     let estimated_rmse = {
-        let (archive, plan, pairs, settings) = (archive.clone(), plan.clone(), pairs.clone(), spec.settings.clone());
-        tokio::task::spawn_blocking(move || estimate(&archive, &plan, &pairs, &settings)).await?
+        let (archive, plan, pairs, settings) = (archive.clone(), plan.clone(), pairs.clone(), settings.clone());
+        tokio::task::spawn_blocking(move || estimate(&archive, &plan, &pairs, &settings, fit.as_ref())).await?
     };
     let plan_text = plan.to_json();
     let plan_sha256 = sha256_hex(plan_text.as_bytes());
@@ -383,7 +450,7 @@ pub async fn ingest(
         plan_key: keys::plan(job),
         plan_sha256,
         pairs_planned: pairs.len(),
-        settings: spec.settings.clone(),
+        settings,
         max_attempts: spec.max_attempts,
         tile_encoding: manifest::TILE_ENCODING.into(),
         input: spec.input.clone(),

@@ -50,13 +50,48 @@ fn check_setting(value: &str, default: &str, allowed: &[&str], what: &str) -> Re
 pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Settings, SpecError> {
     let d = pb::ReconstructionSettings::default();
     let s = s.unwrap_or(&d);
+    let names: Vec<&str> = planner::Interpolation::ALL_NAMES
+        .iter()
+        .chain(planner::Interpolation::BASIS_NAMES)
+        .copied()
+        .collect();
+    let interpolation = check_setting(&s.interpolation, "cubic", &names, "interpolation")?;
+    let needs_basis = interpolation
+        .parse::<planner::Interpolation>()
+        .map_err(|e| SpecError(e.to_string()))?
+        .needs_basis();
+    let basis = if needs_basis {
+        if s.basis_rank > 1024 {
+            return Err(SpecError(format!("basis_rank {} over 1024", s.basis_rank)));
+        }
+        if s.basis_ridge.is_nan() || s.basis_ridge > 1e6 {
+            return Err(SpecError(format!(
+                "basis_ridge {} is not a ridge weight",
+                s.basis_ridge
+            )));
+        }
+        Some(btfstore::manifest::BasisSettings {
+            source: if s.basis.is_empty() {
+                btfio::basis::BUILTIN.into()
+            } else {
+                s.basis.clone()
+            },
+            rank: (s.basis_rank > 0).then_some(s.basis_rank as usize),
+            ridge: (s.basis_ridge > 0.0).then_some(s.basis_ridge),
+            key: s.basis_key.clone(),
+            sha256: s.basis_sha256.clone(),
+        })
+    } else {
+        if !s.basis.is_empty() {
+            return Err(SpecError(format!(
+                "a basis ({:?}) is given but interpolation {interpolation} does not use one",
+                s.basis
+            )));
+        }
+        None
+    };
     Ok(Settings {
-        interpolation: check_setting(
-            &s.interpolation,
-            "cubic",
-            planner::Interpolation::ALL_NAMES,
-            "interpolation",
-        )?,
+        interpolation,
         outside_hull: check_setting(&s.outside_hull, "error", &["error", "nearest"], "outside_hull")?,
         clamp: check_setting(&s.clamp, "local", planner::ValueClamp::NAMES, "clamp")?,
         tile_compression: check_setting(
@@ -65,6 +100,7 @@ pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Sett
             btfstore::tile_output::TileCompression::NAMES,
             "tile_compression",
         )?,
+        basis,
     })
 }
 
@@ -74,6 +110,11 @@ pub fn settings_to_wire(s: &Settings) -> pb::ReconstructionSettings {
         outside_hull: s.outside_hull.clone(),
         clamp: s.clamp.clone(),
         tile_compression: s.tile_compression.clone(),
+        basis: s.basis.as_ref().map_or_else(String::new, |b| b.source.clone()),
+        basis_rank: s.basis.as_ref().and_then(|b| b.rank).unwrap_or(0) as u32,
+        basis_ridge: s.basis.as_ref().and_then(|b| b.ridge).unwrap_or(0.0),
+        basis_key: s.basis.as_ref().map_or_else(String::new, |b| b.key.clone()),
+        basis_sha256: s.basis.as_ref().map_or_else(String::new, |b| b.sha256.clone()),
     }
 }
 

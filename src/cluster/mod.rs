@@ -84,6 +84,19 @@ pub fn reconstruct_embedded(
         }
     };
     let input = std::fs::canonicalize(input).with_context(|| format!("input archive {}", input.display()))?;
+    // A basis reconstruction ships the fit chosen here: the basis (its
+    // first `rank` vectors) as a file the coordinator reads, rank and
+    // ridge fixed, so the cluster computes what the single process does.
+    let basis_dir = tempfile::tempdir().context("creating a temporary folder for the basis")?;
+    let (basis, basis_rank, basis_ridge) = match opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
+        Some(fit) => {
+            let path = basis_dir.path().join("basis.btfbasis");
+            std::fs::write(&path, fit.basis.truncated(fit.rank).to_bytes())
+                .with_context(|| format!("writing {}", path.display()))?;
+            (path.display().to_string(), fit.rank as u32, fit.ridge)
+        }
+        None => (String::new(), 0, 0.0),
+    };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     runtime()?.block_on(async {
         let cluster = EmbeddedCluster::start(workers, threads, coordinator::CoordinatorConfig::default()).await?;
@@ -101,6 +114,10 @@ pub fn reconstruct_embedded(
                 },
                 clamp: opts.clamp.to_string(),
                 tile_compression: tile_compression.into(),
+                basis,
+                basis_rank,
+                basis_ridge,
+                ..Default::default()
             }),
             // A store given for the embedded run is scratch space: a rerun
             // replaces the previous run's tiles (never other files).

@@ -73,7 +73,8 @@ fn run_learn(args: BasisLearnArgs) -> Result<()> {
         p.insert("sources".into(), serde_json::json!(sources));
         p.insert("captured_energy".into(), stats.captured_energy.into());
     }
-    crate::basis::write_atomically(&args.output, &basis.to_bytes())?;
+    crate::basis::write_atomically(&args.output, &basis.to_bytes())
+        .with_context(|| format!("writing {}", args.output.display()))?;
     println!(
         "learned {} basis vectors over {} pairs from {} rows ({} skipped) of {} archive(s): {:.4} of the energy; \
          wrote {} in {:.1} s",
@@ -96,7 +97,8 @@ fn run_builtin(args: BasisBuiltinArgs) -> Result<()> {
         Layout::from_ring_spec("rings", &super::synth::parse_rings(&args.layout)?)?
     };
     let basis = crate::basis::builtin(&layout)?;
-    crate::basis::write_atomically(&args.output, &basis.to_bytes())?;
+    crate::basis::write_atomically(&args.output, &basis.to_bytes())
+        .with_context(|| format!("writing {}", args.output.display()))?;
     println!(
         "wrote the built-in basis ({} vectors over {} pairs) to {}",
         basis.k,

@@ -152,6 +152,15 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             outside_hull: args.interp.outside.clone(),
             clamp: args.interp.clamp.clone(),
             tile_compression: args.tile_compression.clone(),
+            basis: args
+                .interp
+                .basis
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+            basis_rank: args.interp.basis_rank.unwrap_or(0) as u32,
+            basis_ridge: args.interp.basis_ridge.unwrap_or(0.0),
+            ..Default::default()
         }),
         max_attempts: args.max_attempts,
         overwrite: args.overwrite,

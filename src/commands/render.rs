@@ -27,7 +27,19 @@ pub fn run(args: RenderArgs) -> Result<()> {
         }
         Some(plan_path) => {
             let plan = super::reconstruct::read_plan(plan_path)?;
-            let opts = args.interp.options()?;
+            let mut opts = args.interp.options()?;
+            anyhow::ensure!(
+                args.interp.interpolation != "auto",
+                "render takes one interpolation; `btf estimate` says which has the lowest estimated error"
+            );
+            if opts.interpolation.needs_basis() {
+                opts.basis = Some(super::estimate::fit_for_archive(
+                    &archive,
+                    &plan,
+                    args.interp.basis.as_deref(),
+                    (args.interp.basis_rank, args.interp.basis_ridge),
+                )?);
+            }
             let pairs = crate::reconstruct::plan_pairs_for(&plan, &layout)?;
             let op = crate::reconstruct::compile(&plan, &layout, &opts)?;
             let (w, h) = archive.image_size();

@@ -171,19 +171,13 @@ pub fn whole_btf_and_estimate(
 pub fn basis_fit_from_truth(
     truth: &FullBtf,
     plan: &SamplingPlan,
-    interp: &crate::cli::InterpolationArgs,
+    basis: Option<&std::path::Path>,
+    overrides: (Option<usize>, Option<f64>),
 ) -> Result<planner::basis::BasisFit> {
-    let basis = crate::basis::load(interp.basis.as_deref(), &truth.layout)?;
+    let basis = crate::basis::load(basis, &truth.layout)?;
     let rect = super::estimate::estimate_rect(truth.width, truth.height);
     let samples = truth.tile_samples(&plan.pair_tuples(), rect);
-    crate::basis::choose_with(
-        basis,
-        &truth.layout,
-        plan,
-        &samples.data,
-        rect.pixels(),
-        (interp.basis_rank, interp.basis_ridge),
-    )
+    crate::basis::choose_with(basis, &truth.layout, plan, &samples.data, rect.pixels(), overrides)
 }
 
 /// The full BTF to evaluate against: an archive, or the synthetic material.
@@ -268,7 +262,12 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let plan_s = t.elapsed().as_secs_f64();
     if opts.interpolation.needs_basis() {
         // The fit from the planned images alone, as `reconstruct` chooses it.
-        opts.basis = Some(basis_fit_from_truth(&truth, &plan, &args.interp)?);
+        opts.basis = Some(basis_fit_from_truth(
+            &truth,
+            &plan,
+            args.interp.basis.as_deref(),
+            (args.interp.basis_rank, args.interp.basis_ridge),
+        )?);
         println!("{}", crate::basis::describe(opts.basis.as_ref().expect("set")));
     }
     let t = Instant::now();

@@ -53,7 +53,8 @@ fn list<T>(s: &str, what: &str, parse: impl Fn(&str) -> Result<T>) -> Result<Vec
 }
 
 /// Strategies the sweep knows.
-const STRATEGIES: [&str; 7] = [
+const STRATEGIES: [&str; 8] = [
+    "basis",
     "paper",
     "hybrid",
     "hybrid-generic",
@@ -121,6 +122,16 @@ pub fn run(args: SweepArgs) -> Result<()> {
                 let plan_s = t.elapsed().as_secs_f64();
                 let opts = ReconstructOptions {
                     interpolation: interp,
+                    basis: if interp.needs_basis() {
+                        Some(super::simulate::basis_fit_from_truth(
+                            &truth,
+                            &plan,
+                            args.basis.as_deref(),
+                            (None, None),
+                        )?)
+                    } else {
+                        None
+                    },
                     ..ReconstructOptions::default()
                 };
                 let t = Instant::now();
@@ -129,8 +140,14 @@ pub fn run(args: SweepArgs) -> Result<()> {
                 let reconstruct_s = t.elapsed().as_secs_f64();
                 let scored = reference.score(&rec)?;
                 let r = scored.render_mean();
-                let (whole, estimate) =
-                    super::simulate::whole_btf_and_estimate(&truth, &rec, &plan, interp, opts.clamp, None)?;
+                let (whole, estimate) = super::simulate::whole_btf_and_estimate(
+                    &truth,
+                    &rec,
+                    &plan,
+                    interp,
+                    opts.clamp,
+                    opts.basis.as_ref(),
+                )?;
                 rows.push(Row {
                     strategy: strategy.clone(),
                     fraction_pct: fraction,

@@ -29,6 +29,11 @@ pub fn plan(job: &str) -> String {
     format!("{RUNS_PREFIX}/{job}/plan.json")
 }
 
+/// The basis of a basis reconstruction (truncated to the fit's rank).
+pub fn basis(job: &str) -> String {
+    format!("{RUNS_PREFIX}/{job}/basis.btfbasis")
+}
+
 pub fn tile_input(job: &str, row: usize, col: usize) -> String {
     format!("{RUNS_PREFIX}/{job}/input/r{row}_c{col}.tile")
 }

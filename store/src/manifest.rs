@@ -26,6 +26,27 @@ pub struct Settings {
     pub clamp: String,
     /// Compression of the tile EXRs (see [`crate::tile_output::TileCompression`]).
     pub tile_compression: String,
+    /// The basis of a basis reconstruction (None for interpolations).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub basis: Option<BasisSettings>,
+}
+
+/// Where a basis reconstruction's basis comes from and how it is fitted.
+/// As submitted, `rank`/`ridge` may be None (chosen at ingest) and `key`
+/// empty; in a manifest all are set: the basis (truncated to `rank`
+/// vectors) lies at `key` in the job's run folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BasisSettings {
+    /// "builtin", a path on the coordinator's file system, or an object-store URL.
+    pub source: String,
+    #[serde(default)]
+    pub rank: Option<usize>,
+    #[serde(default)]
+    pub ridge: Option<f64>,
+    #[serde(default)]
+    pub key: String,
+    #[serde(default)]
+    pub sha256: String,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -66,7 +66,10 @@ impl OperatorCache {
     pub fn key(store_url: &str, plan_sha256: &str, s: &proto::pb::ReconstructionSettings) -> Key {
         (
             format!("{store_url}#{plan_sha256}"),
-            s.interpolation.clone(),
+            format!(
+                "{}|{}|{}|{}",
+                s.interpolation, s.basis_sha256, s.basis_rank, s.basis_ridge
+            ),
             s.outside_hull.clone(),
             s.clamp.clone(),
         )
@@ -74,12 +77,33 @@ impl OperatorCache {
 }
 
 /// Parses and compiles a plan (blocking: call off the async runtime).
-pub fn compile(plan_json: &str, s: &proto::pb::ReconstructionSettings) -> Result<CompiledPlan, TileError> {
+pub fn compile(
+    plan_json: &str,
+    s: &proto::pb::ReconstructionSettings,
+    basis: Option<&[u8]>,
+) -> Result<CompiledPlan, TileError> {
     let plan = SamplingPlan::from_json(plan_json).map_err(|e| TileError::fatal(format!("plan: {e}")))?;
     let layout = plan.validate().map_err(|e| TileError::fatal(format!("plan: {e}")))?;
     let (interpolation, outside, clamp) = parse_settings(s)?;
+    let fit = match (interpolation.needs_basis(), basis) {
+        (false, _) => None,
+        (true, None) => {
+            return Err(TileError::fatal(format!(
+                "interpolation {interpolation} needs a basis, and the task names none"
+            )))
+        }
+        (true, Some(bytes)) => {
+            let basis =
+                btfio::basis::parse(&s.basis_key, bytes, &layout).map_err(|e| TileError::fatal(e.to_string()))?;
+            Some(planner::basis::BasisFit {
+                basis: Arc::new(basis),
+                rank: s.basis_rank as usize,
+                ridge: s.basis_ridge,
+            })
+        }
+    };
     let operator = plan
-        .compile_operator(&layout, interpolation, outside, clamp)
+        .compile_operator_with_basis(&layout, interpolation, outside, clamp, fit.as_ref())
         .map_err(|e| TileError::fatal(format!("compiling the plan's operator: {e}")))?;
     Ok(CompiledPlan {
         n_samples: plan.pairs.len(),

@@ -156,9 +156,18 @@ impl Executor {
                 verify(&task.plan_key, &text, &task.plan_sha256)?;
                 let text = String::from_utf8(text.to_vec())
                     .map_err(|_| TileError::fatal(format!("plan {} is not UTF-8", task.plan_key)))?;
+                // A basis reconstruction's basis: fetched once per
+                // (store, basis hash), like the plan, and checked.
+                let basis = if settings.basis_key.is_empty() {
+                    None
+                } else {
+                    let bytes = store.get(&settings.basis_key).await?;
+                    verify(&settings.basis_key, &bytes, &settings.basis_sha256)?;
+                    Some(bytes)
+                };
                 let s = settings.clone();
                 let c = Arc::new(
-                    self.run_blocking(move || compile(&text, &s))
+                    self.run_blocking(move || compile(&text, &s, basis.as_deref()))
                         .await?
                         .map_err(|e| TileError::fatal(format!("plan {}: {}", task.plan_key, e.message)))?,
                 );

@@ -161,3 +161,56 @@ pub fn choose_fit(
         grid,
     })
 }
+
+/// [`choose_fit`] with the rank and/or the ridge fixed where given (the
+/// other chosen by cross-validation among the candidates with the fixed
+/// value; both given: no cross-validation, no samples read).
+pub fn choose_fit_with(
+    basis: Arc<Basis>,
+    layout: &Layout,
+    plan: &SamplingPlan,
+    samples: &[f32],
+    pixels: usize,
+    rank: Option<usize>,
+    ridge: Option<f64>,
+) -> Result<BasisFit, PlanError> {
+    if let Some(r) = rank {
+        if !(1..=basis.k).contains(&r) {
+            return Err(PlanError::InvalidArgument(format!(
+                "basis rank {r} is outside 1..={} (the basis's vectors)",
+                basis.k
+            )));
+        }
+    }
+    if let Some(l) = ridge {
+        if !(l.is_finite() && l >= 0.0) {
+            return Err(PlanError::InvalidArgument(format!(
+                "basis ridge {l} must be a non-negative number"
+            )));
+        }
+    }
+    if let (Some(rank), Some(ridge)) = (rank, ridge) {
+        basis.check_layout(layout)?;
+        return Ok(BasisFit { basis, rank, ridge });
+    }
+    let choice = choose_fit(basis, layout, plan, samples, pixels)?;
+    let best = choice
+        .grid
+        .iter()
+        .filter(|g| rank.is_none_or(|r| g.0 == r) && ridge.is_none_or(|l| g.1 == l))
+        .min_by(|a, b| a.2.total_cmp(&b.2))
+        .copied();
+    Ok(match best {
+        Some((rank, ridge, _)) => BasisFit {
+            basis: choice.fit.basis,
+            rank,
+            ridge,
+        },
+        // A fixed value off the candidate grid: keep it, choose the other.
+        None => BasisFit {
+            rank: rank.unwrap_or(choice.fit.rank),
+            ridge: ridge.unwrap_or(choice.fit.ridge),
+            basis: choice.fit.basis,
+        },
+    })
+}
