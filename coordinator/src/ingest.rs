@@ -141,10 +141,8 @@ async fn resolve_basis(
             let rect = Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE);
             (archive.read_tile(&pairs, rect)?.data, rect.pixels())
         };
-        Ok(
-            planner::basis::choose_fit_with(basis, &layout, &plan, &samples, pixels, b.rank, b.ridge)
-                .context("choosing the basis fit")?,
-        )
+        planner::basis::choose_fit_with(basis, &layout, &plan, &samples, pixels, b.rank, b.ridge)
+            .context("choosing the basis fit")
     })
     .await??;
     let truncated = fit.basis.truncated(fit.rank);
