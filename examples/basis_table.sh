@@ -4,7 +4,8 @@
 # of the unmeasured pairs for the basis plan reconstructed with basis,
 # basis+residual, linear and auto, a lattice of the same size (linear,
 # natural), and the hybrid plan with natural neighbours.
-# Usage: examples/basis_table.sh [data dir] (default ../shared/data); about 6 min.
+# Usage: examples/basis_table.sh [data dir] (default ../shared/data); about 20 min
+# (BASIS_TABLE_SHARED_ONLY=1: the shared materials only, about 6 min).
 set -euo pipefail
 here="$(cd "$(dirname "$0")/.." && pwd)"
 data="${1:-$here/../shared/data}"
@@ -26,8 +27,24 @@ rmse() { # archive plan interpolation → "unmeasured RMSE" (and the auto choice
 }
 echo "| material | pairs | basis plan: basis | basis+residual | linear | auto (choice) | lattice: linear | lattice: natural | hybrid: natural |"
 echo "|---|---|---|---|---|---|---|---|---|"
-for m in glazed-tile-32.ubo2003.zip glazed-tile-32.exr.zip leather-dark-32.ubo2003.zip weave-gold-32.ubo2003.zip weave-gold-16.exr.zip; do
-  a="$data/$m"
+# The shared materials, then a dozen procedural ones outside the built-in
+# library (seeds 1–12; the library uses 101–112), 24 px.
+materials=(glazed-tile-32.ubo2003.zip glazed-tile-32.exr.zip leather-dark-32.ubo2003.zip weave-gold-32.ubo2003.zip weave-gold-16.exr.zip)
+synth=(
+  "default --seed 1" "sharp --seed 2" "broad --seed 3" "anisotropic --seed 4" "diffuse --seed 5"
+  "default --seed 6 --roughness 0.06" "sharp --seed 7 --roughness 0.08" "anisotropic --seed 8 --anisotropy 3"
+  "diffuse --seed 9 --relief 0.15" "default --seed 10 --relief 0.2" "broad --seed 11 --relief 0.02"
+  "sharp --seed 12 --relief 0.1"
+)
+if [ "${BASIS_TABLE_SHARED_ONLY:-0}" = 1 ]; then synth=(); fi
+for spec in "${synth[@]}"; do
+  name="synth-$(tr ' ' '_' <<<"${spec//--/}").exr.zip"
+  # shellcheck disable=SC2086
+  "$btf" synth --size 24 --material $spec -o "$work/$name" >/dev/null
+  materials+=("$work/$name")
+done
+for m in "${materials[@]}"; do
+  case "$m" in /*) a="$m"; m="$(basename "$m")";; *) a="$data/$m";; esac
   for n in 328 788 1312; do
     "$btf" plan --strategy basis --samples "$n" -o "$work/b.json" >/dev/null
     "$btf" plan --strategy uniform --samples "$n" -o "$work/u.json" >/dev/null

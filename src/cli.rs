@@ -721,10 +721,19 @@ pub struct BenchArgs {
     pub input: Option<PathBuf>,
     #[command(flatten)]
     pub material: MaterialArgs,
-    /// Pairs in the (uniform) plan.
+    /// Pairs in the plan.
     #[arg(long, default_value_t = 1500)]
     pub samples: usize,
-    /// Interpolations to measure, comma-separated.
+    /// The plan: uniform (a lattice) or basis (pivoted QR on the basis, then a lattice fill).
+    #[arg(long, default_value = "uniform")]
+    pub strategy: String,
+    /// Basis file for basis, basis+residual and --strategy basis (default: the built-in basis).
+    #[arg(long)]
+    pub basis: Option<PathBuf>,
+    /// Basis vectors of the fit (default: chosen by cross-validation).
+    #[arg(long)]
+    pub basis_rank: Option<usize>,
+    /// Interpolations to measure, comma-separated (also basis, basis+residual).
     #[arg(long, default_value = "linear,natural,cubic-local,cubic-global")]
     pub interpolations: String,
     /// Repeat each kernel run until at least this many seconds have passed.

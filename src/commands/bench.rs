@@ -30,17 +30,42 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
     };
     let n = truth.layout.len();
-    let plan = SamplingPlan::uniform(&truth.layout, args.samples);
+    let plan = match args.strategy.as_str() {
+        "uniform" => SamplingPlan::uniform(&truth.layout, args.samples),
+        "basis" => planner::basis::design::plan_for_basis(
+            &truth.layout,
+            &*crate::basis::load(args.basis.as_deref(), &truth.layout)?,
+            64,
+            args.samples,
+        )?,
+        s => bail!("--strategy {s:?}: choose uniform or basis"),
+    };
     let pairs = plan.pair_tuples();
     let rect = Rect::full(truth.width, truth.height);
     let samples = truth.tile_samples(&pairs, rect);
+    // The basis fit (basis reconstructions only), chosen as `reconstruct` does.
+    let needs_basis = args
+        .interpolations
+        .split(',')
+        .any(|n| n.trim().parse::<Interpolation>().is_ok_and(|i| i.needs_basis()));
+    let fit = if needs_basis {
+        Some(super::simulate::basis_fit_from_truth(
+            &truth,
+            &plan,
+            args.basis.as_deref(),
+            (args.basis_rank, None),
+        )?)
+    } else {
+        None
+    };
     let px = rect.pixels();
     println!(
-        "bench: {source}, {}×{} px, {} of {} pairs (uniform plan), rayon threads {}",
+        "bench: {source}, {}×{} px, {} of {} pairs ({} plan), rayon threads {}",
         truth.width,
         truth.height,
         pairs.len(),
         n * n,
+        args.strategy,
         rayon::current_num_threads()
     );
 
@@ -52,7 +77,17 @@ pub fn run(args: BenchArgs) -> Result<()> {
         let mut op = None;
         for _ in 0..3 {
             let t = Instant::now();
-            let o = InterpolationOperator::for_hu_grid(n, n, &pairs, interp, OutsideHull::Error)?;
+            let o = if interp.needs_basis() {
+                plan.compile_operator_with_basis(
+                    &truth.layout,
+                    interp,
+                    OutsideHull::Error,
+                    planner::ValueClamp::Local,
+                    fit.as_ref(),
+                )?
+            } else {
+                InterpolationOperator::for_hu_grid(n, n, &pairs, interp, OutsideHull::Error)?
+            };
             build_s = build_s.min(t.elapsed().as_secs_f64());
             op = Some(o);
         }
@@ -74,6 +109,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "interpolation": interp.to_string(),
             "operator_build_s": build_s,
             "operator_nnz": op.nnz(),
+            "basis_rank": op.basis_rank(),
             "pixels_per_s": px as f64 / secs,
             "rmse": err.rmse,
             "rmse_unmeasured": err.rmse_unmeasured,

@@ -525,7 +525,11 @@ impl InterpolationOperator {
     /// block of 8 pixels, then `U · (V · s)` for 64 pixels at a time as two
     /// blocked matrix products per channel, then the clamp.
     fn apply_tile_low_rank(&self, lr: &crate::basis::lowrank::LowRank, input: &[f32], ch: usize, output: &mut [f32]) {
-        const LR_BLOCK: usize = 64;
+        // 16 pixels × 6561 pairs × 3 channels of output (1.3 MB) stay in
+        // cache between the sparse and the low-rank pass; 512 targets keep
+        // one chunk's three channel passes in L2.
+        const LR_BLOCK: usize = 16;
+        const LR_TARGETS: usize = 512;
         let (ins, outs, ns, nt, r) = (
             self.n_samples * ch,
             self.n_targets * ch,
@@ -549,12 +553,39 @@ impl InterpolationOperator {
                             }
                         }
                     }
-                    coef.resize(nb * r, 0f32);
+                    coef.resize(nb * r * ch, 0f32);
                     for c in 0..ch {
-                        // coef (nb × r) = samples_c (nb × ns) · Vᵀ (ns × r)
-                        crate::dense::gemm(nb, ns, r, &inp[c..], (ins, ch), &lr.v, (1, ns), coef, (r, 1));
-                        // out_c (nb × nt) += coef · Uᵀ (r × nt)
-                        crate::dense::gemm_beta(nb, r, nt, coef, (r, 1), &lr.u, (1, r), 1.0, &mut out[c..], (outs, ch));
+                        // coef_c (nb × r) = samples_c (nb × ns) · Vᵀ (ns × r)
+                        crate::dense::gemm(
+                            nb,
+                            ns,
+                            r,
+                            &inp[c..],
+                            (ins, ch),
+                            &lr.v,
+                            (1, ns),
+                            &mut coef[c * nb * r..],
+                            (r, 1),
+                        );
+                    }
+                    // out_c (nb × nt) += coef_c · Uᵀ (r × nt), a chunk of targets at a
+                    // time so the three channels' passes over it stay in cache.
+                    for t0 in (0..nt).step_by(LR_TARGETS) {
+                        let tn = LR_TARGETS.min(nt - t0);
+                        for c in 0..ch {
+                            crate::dense::gemm_beta(
+                                nb,
+                                r,
+                                tn,
+                                &coef[c * nb * r..],
+                                (r, 1),
+                                &lr.u[t0 * r..],
+                                (1, r),
+                                1.0,
+                                &mut out[t0 * ch + c..],
+                                (outs, ch),
+                            );
+                        }
                     }
                     match self.clamp {
                         ValueClamp::None => {}
