@@ -2,7 +2,8 @@
 # The learned-basis table of docs/results/2026-12-16-basis.md: per shared
 # material and budget (5/12/20 % of the 6561 pairs), the true per-pixel RMSE
 # of the unmeasured pairs for the basis plan reconstructed with basis,
-# basis+residual, linear and auto, a lattice of the same size (linear,
+# basis+residual, linear and auto, the basis plan with the slices' priors
+# (basis, auto), a lattice of the same size (linear,
 # natural), and the hybrid plan with natural neighbours.
 # Usage: examples/basis_table.sh [data dir] (default ../shared/data); about 20 min
 # (BASIS_TABLE_SHARED_ONLY=1: the shared materials only, about 6 min).
@@ -25,8 +26,8 @@ rmse() { # archive plan interpolation → "unmeasured RMSE" (and the auto choice
     echo "$r"
   fi
 }
-echo "| material | pairs | basis plan: basis | basis+residual | linear | auto (choice) | lattice: linear | lattice: natural | hybrid: natural |"
-echo "|---|---|---|---|---|---|---|---|---|"
+echo "| material | pairs | basis plan: basis | basis+residual | linear | auto (choice) | with slices: basis | auto (choice) | lattice: linear | lattice: natural | hybrid: natural |"
+echo "|---|---|---|---|---|---|---|---|---|---|---|"
 # The shared materials, then a dozen procedural ones outside the built-in
 # library (seeds 1–12; the library uses 101–112), 24 px.
 materials=(glazed-tile-32.ubo2003.zip glazed-tile-32.exr.zip leather-dark-32.ubo2003.zip weave-gold-32.ubo2003.zip weave-gold-16.exr.zip)
@@ -45,10 +46,13 @@ for spec in "${synth[@]}"; do
 done
 for m in "${materials[@]}"; do
   case "$m" in /*) a="$m"; m="$(basename "$m")";; *) a="$data/$m";; esac
-  for n in 328 788 1312; do
+  counts="328 788 1312"
+  case "$m" in synth-*) counts="328 1312";; esac
+  for n in $counts; do
     "$btf" plan --strategy basis --samples "$n" -o "$work/b.json" >/dev/null
+    "$btf" plan --strategy basis --input "$a" --samples "$n" -o "$work/bs.json" >/dev/null
     "$btf" plan --strategy uniform --samples "$n" -o "$work/u.json" >/dev/null
     "$btf" plan --input "$a" --samples "$n" -o "$work/h.json" >/dev/null 2>&1
-    echo "| $m | $n | $(rmse "$a" "$work/b.json" basis) | $(rmse "$a" "$work/b.json" basis+residual) | $(rmse "$a" "$work/b.json" linear) | $(rmse "$a" "$work/b.json" auto) | $(rmse "$a" "$work/u.json" linear) | $(rmse "$a" "$work/u.json" natural) | $(rmse "$a" "$work/h.json" natural) |"
+    echo "| $m | $n | $(rmse "$a" "$work/b.json" basis) | $(rmse "$a" "$work/b.json" basis+residual) | $(rmse "$a" "$work/b.json" linear) | $(rmse "$a" "$work/b.json" auto) | $(rmse "$a" "$work/bs.json" basis) | $(rmse "$a" "$work/bs.json" auto) | $(rmse "$a" "$work/u.json" linear) | $(rmse "$a" "$work/u.json" natural) | $(rmse "$a" "$work/h.json" natural) |"
   done
 done

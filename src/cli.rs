@@ -464,6 +464,11 @@ pub struct PlanArgs {
     /// --strategy basis: pivoted-QR pairs (the rest of the budget is a lattice fill).
     #[arg(long, default_value_t = 64)]
     pub basis_pivots: usize,
+    /// --strategy basis with slices (--input or --slices): at most this share of the budget
+    /// goes to the mirror / retro-reflection neighbourhoods the slices show, before the pivots
+    /// (docs/results/2026-12-16-basis.md).
+    #[arg(long, default_value_t = planner::basis::design::DEFAULT_PRIOR_SHARE)]
+    pub basis_prior_share: f64,
     /// Plan file to write.
     #[arg(long, short)]
     pub output: PathBuf,

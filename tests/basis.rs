@@ -69,6 +69,48 @@ fn the_basis_beats_interpolation_of_the_same_sparse_plan_and_auto_takes_it() {
     let auto = run("auto");
     assert!(auto.starts_with("auto: basis"), "{auto}");
     assert!(unmeasured_rmse(&auto) < 0.5 * l, "{auto}");
+    // With the slices, the mirror neighbourhoods they show are measured
+    // first: measured 0.020 against 0.030 without.
+    let seeded = dir.path().join("seeded.json");
+    let seeded = seeded.to_str().unwrap();
+    ok(&btf(
+        &cache(),
+        &[
+            "plan",
+            "--strategy",
+            "basis",
+            "--input",
+            input,
+            "--samples",
+            "328",
+            "-o",
+            seeded,
+        ],
+    ));
+    let plan: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(seeded).unwrap()).unwrap();
+    assert_eq!(plan["pairs"].as_array().unwrap().len(), 328);
+    assert!(
+        plan["parameters"]["priors"]["mirror"]["pairs"].as_u64().unwrap() > 0,
+        "{}",
+        plan["parameters"]
+    );
+    let with_slices = ok(&btf(
+        &cache(),
+        &[
+            "reconstruct",
+            "-i",
+            input,
+            "-p",
+            seeded,
+            "-o",
+            out,
+            "--interpolation",
+            "basis",
+            "--reference",
+            input,
+        ],
+    ));
+    assert!(unmeasured_rmse(&with_slices) < 0.8 * b, "{with_slices}");
 }
 
 #[test]

@@ -37,6 +37,20 @@ pub fn auto_candidates(plan: &planner::SamplingPlan) -> Vec<Interpolation> {
         .collect()
 }
 
+/// [`fit_for_archive`] with the basis and overrides of the command line.
+pub fn fit_for_args(
+    archive: &BtfArchive,
+    plan: &planner::SamplingPlan,
+    args: &crate::cli::InterpolationArgs,
+) -> Result<planner::basis::BasisFit> {
+    fit_for_archive(
+        archive,
+        plan,
+        args.basis.as_deref(),
+        (args.basis_rank, args.basis_ridge),
+    )
+}
+
 /// The basis fit for a plan on an archive's planned images (the estimate's
 /// pixels): a basis file, or the built-in basis.
 pub fn fit_for_archive(

@@ -166,10 +166,24 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         Strategy::Basis => {
             let basis = crate::basis::load(args.basis.as_deref(), &layout)?;
             let count = args.target_samples.unwrap_or(328);
-            (
-                planner::basis::design::plan_for_basis(&layout, &basis, args.basis_pivots, count)?,
-                None,
-            )
+            // With slices, their highlights are measured first.
+            let slices = match (&full, &args.slices) {
+                (Some(f), _) => Some(cut_slices(f)?),
+                (None, Some(s)) => Some(btfio::slices::read_slice_archive(s)?),
+                (None, None) => None,
+            };
+            let plan = match &slices {
+                Some(sl) => planner::basis::design::plan_for_basis_from_slices(
+                    &layout,
+                    &basis,
+                    args.basis_pivots,
+                    count,
+                    sl,
+                    args.basis_prior_share,
+                )?,
+                None => planner::basis::design::plan_for_basis(&layout, &basis, args.basis_pivots, count)?,
+            };
+            (plan, None)
         }
         Strategy::Hybrid | Strategy::Paper => {
             let slices = match (&full, &args.slices) {

@@ -25,12 +25,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         let archive = BtfArchive::open(&args.input, None)?;
         let candidates = super::estimate::auto_candidates(&plan);
         if candidates.iter().any(|i| i.needs_basis()) {
-            opts.basis = Some(super::estimate::fit_for_archive(
-                &archive,
-                &plan,
-                args.interp.basis.as_deref(),
-                (args.interp.basis_rank, args.interp.basis_ridge),
-            )?);
+            opts.basis = Some(super::estimate::fit_for_args(&archive, &plan, &args.interp)?);
         }
         let estimates = super::estimate::estimate_candidates(
             &archive,
@@ -60,12 +55,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         let mut opts = args.interp.options()?;
         if opts.interpolation.needs_basis() {
             let archive = BtfArchive::open(&args.input, None)?;
-            opts.basis = Some(super::estimate::fit_for_archive(
-                &archive,
-                &plan,
-                args.interp.basis.as_deref(),
-                (args.interp.basis_rank, args.interp.basis_ridge),
-            )?);
+            opts.basis = Some(super::estimate::fit_for_args(&archive, &plan, &args.interp)?);
         }
         opts
     };

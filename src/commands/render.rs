@@ -33,12 +33,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
                 "render takes one interpolation; `btf estimate` says which has the lowest estimated error"
             );
             if opts.interpolation.needs_basis() {
-                opts.basis = Some(super::estimate::fit_for_archive(
-                    &archive,
-                    &plan,
-                    args.interp.basis.as_deref(),
-                    (args.interp.basis_rank, args.interp.basis_ridge),
-                )?);
+                opts.basis = Some(super::estimate::fit_for_args(&archive, &plan, &args.interp)?);
             }
             let pairs = crate::reconstruct::plan_pairs_for(&plan, &layout)?;
             let op = crate::reconstruct::compile(&plan, &layout, &opts)?;

@@ -228,8 +228,16 @@ pub fn plan_by_strategy(
         SimStrategy::Random => SamplingPlan::random(layout, count, random_seed),
         SimStrategy::All => SamplingPlan::all_pairs(layout),
         SimStrategy::Basis => {
+            // As `plan --strategy basis --input`: the slices' highlights first.
             let basis = crate::basis::builtin(layout)?;
-            planner::basis::design::plan_for_basis(layout, &basis, 64, count)?
+            planner::basis::design::plan_for_basis_from_slices(
+                layout,
+                &basis,
+                64,
+                count,
+                &super::plan::cut_slices(truth)?,
+                planner::basis::design::DEFAULT_PRIOR_SHARE,
+            )?
         }
         SimStrategy::Hybrid => super::plan::plan_from_truth(truth, Method::Hybrid, samples, interpolation, scene)?,
         SimStrategy::Paper => super::plan::plan_from_truth(truth, Method::Paper, samples, interpolation, None)?,

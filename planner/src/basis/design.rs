@@ -15,9 +15,54 @@ use crate::layout::Layout;
 use crate::plan::{border_samples, farthest_fill, SamplingPlan};
 use crate::PlanError;
 
+/// The share of a basis plan's budget the slices' priors may take: the
+/// smallest measured share that samples a sharp highlight (glazed tile at
+/// 5 %: 0.15 → 0.020, 0.3 → 0.021, 0.5 → 0.022; at 0.5 the leather takes
+/// priors it does not need and loses, 0.043 → 0.069).
+pub const DEFAULT_PRIOR_SHARE: f64 = 0.15;
+
 /// A plan of `target` pairs for `basis` on `layout`: the border, up to
 /// `rank` pivoted-QR pairs, then a lattice fill.
 pub fn plan_for_basis(layout: &Layout, basis: &Basis, rank: usize, target: usize) -> Result<SamplingPlan, PlanError> {
+    plan_for_basis_seeded(layout, basis, rank, target, &BTreeSet::new(), serde_json::Value::Null)
+}
+
+/// The basis plan with the slices' evidence (the paper's spirit): the
+/// mirror and retro-reflection neighbourhoods the slices show
+/// (`crate::sampling::priors`, up to `prior_share` of the budget) are
+/// measured first, then the pivots where the basis is still free, then the
+/// fill. A sharp highlight is then sampled where it is, not only where the
+/// basis' own shapes point.
+pub fn plan_for_basis_from_slices(
+    layout: &Layout,
+    basis: &Basis,
+    rank: usize,
+    target: usize,
+    slices: &crate::SliceSet,
+    prior_share: f64,
+) -> Result<SamplingPlan, PlanError> {
+    let n = layout.len();
+    let mut seed: BTreeSet<[usize; 2]> = border_samples(n, n, 40).into_iter().collect();
+    let taken = crate::sampling::priors::seed_priors(layout, slices, prior_share, target, &mut seed);
+    let (mirror, retro) = (taken.mirror, taken.retro);
+    plan_for_basis_seeded(
+        layout,
+        basis,
+        rank,
+        target,
+        &seed,
+        serde_json::json!({"priors": {"mirror": mirror.summary(), "retro": retro.summary()}, "prior_share": prior_share}),
+    )
+}
+
+fn plan_for_basis_seeded(
+    layout: &Layout,
+    basis: &Basis,
+    rank: usize,
+    target: usize,
+    seed: &BTreeSet<[usize; 2]>,
+    extra: serde_json::Value,
+) -> Result<SamplingPlan, PlanError> {
     basis.check_layout(layout)?;
     let n = layout.len();
     let np = n * n;
@@ -42,9 +87,13 @@ pub fn plan_for_basis(layout: &Layout, basis: &Basis, rank: usize, target: usize
             *n2 = row.iter().map(|v| v * v).sum();
         }
     };
-    for b in &border {
-        chosen.insert(*b);
-        project_out(&mut res, &mut norm2, b[0] * n + b[1]);
+    for b in border
+        .iter()
+        .chain(seed.iter().take(target.saturating_sub(border.len())))
+    {
+        if chosen.insert(*b) {
+            project_out(&mut res, &mut norm2, b[0] * n + b[1]);
+        }
     }
     let budget = target.saturating_sub(chosen.len()).min(r);
     let mut pivots = 0;
@@ -62,17 +111,21 @@ pub fn plan_for_basis(layout: &Layout, basis: &Basis, rank: usize, target: usize
     }
     let fill = target.saturating_sub(chosen.len());
     let set = farthest_fill(n, chosen, fill, |_| true);
+    let mut parameters = serde_json::json!({
+        "strategy": "basis",
+        "target_samples": target,
+        "pivots": pivots,
+        "rank": r,
+        "basis": basis.provenance.get("name").cloned().unwrap_or(serde_json::Value::Null),
+    });
+    if let (Some(p), serde_json::Value::Object(e)) = (parameters.as_object_mut(), extra) {
+        p.extend(e);
+    }
     Ok(SamplingPlan::from_pair_set(
         layout,
         set.into_iter().collect(),
         border,
-        serde_json::json!({
-            "strategy": "basis",
-            "target_samples": target,
-            "pivots": pivots,
-            "rank": r,
-            "basis": basis.provenance.get("name").cloned().unwrap_or(serde_json::Value::Null),
-        }),
+        parameters,
     ))
 }
 

@@ -362,24 +362,13 @@ pub(crate) fn hybrid_seed(
     let n = layout.len();
     let mut seed: BTreeSet<[usize; 2]> = mandatory.clone();
     let Some(s) = scene else {
-        let evidence = priors::ring_evidence(slices, layout);
-        let cap = ((cfg.prior_share.clamp(0.0, 1.0) * budget as f64) as usize).min(budget.saturating_sub(seed.len()));
-        let mirror = priors::prior(layout, &evidence, priors::PeakSite::Mirror, cap, &seed);
-        seed.extend(mirror.pairs.iter().copied());
-        let retro = priors::prior(
-            layout,
-            &evidence,
-            priors::PeakSite::Retro,
-            cap - mirror.pairs.len(),
-            &seed,
-        );
-        seed.extend(retro.pairs.iter().copied());
+        let taken = priors::seed_priors(layout, slices, cfg.prior_share, budget, &mut seed);
         let rest = budget.saturating_sub(seed.len());
         let lattice_count = (rest as f64 * lattice_share.clamp(0.0, 1.0)).round() as usize;
         let seed = crate::plan::farthest_fill(n, seed, lattice_count, |_| true);
         return (
             seed.into_iter().take(budget.max(mandatory.len())).collect(),
-            Some(priors::SeedPriors { mirror, retro }),
+            Some(taken),
         );
     };
     let mut hood = specular::specular_neighbourhoods(layout, narrow);

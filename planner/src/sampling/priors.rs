@@ -234,6 +234,25 @@ pub struct SeedPriors {
     pub retro: Prior,
 }
 
+/// The mirror prior, then the retro-reflection prior, within `share` of
+/// `budget` pairs (and what `seed` leaves of it), added to `seed`: the
+/// priors of a one-shot plan (the hybrid's seed, the basis plan).
+pub fn seed_priors(
+    layout: &Layout,
+    slices: &SliceSet,
+    share: f64,
+    budget: usize,
+    seed: &mut std::collections::BTreeSet<[usize; 2]>,
+) -> SeedPriors {
+    let evidence = ring_evidence(slices, layout);
+    let cap = ((share.clamp(0.0, 1.0) * budget as f64) as usize).min(budget.saturating_sub(seed.len()));
+    let mirror = prior(layout, &evidence, PeakSite::Mirror, cap, seed);
+    seed.extend(mirror.pairs.iter().copied());
+    let retro = prior(layout, &evidence, PeakSite::Retro, cap - mirror.pairs.len(), seed);
+    seed.extend(retro.pairs.iter().copied());
+    SeedPriors { mirror, retro }
+}
+
 /// The prior at `site` (mirror or retro lines) within `cap` pairs beyond
 /// those already in `taken`: rings with a narrow, prominent peak there,
 /// most prominent first (ties: sharper, then lower ring), each whole.
