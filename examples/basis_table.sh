@@ -50,7 +50,7 @@ for m in "${materials[@]}"; do
   case "$m" in synth-*) counts="328 1312";; esac
   for n in $counts; do
     "$btf" plan --strategy basis --samples "$n" -o "$work/b.json" >/dev/null
-    "$btf" plan --strategy basis --input "$a" --samples "$n" -o "$work/bs.json" >/dev/null
+    "$btf" plan --strategy basis --input "$a" --basis-prior-share 0.15 --samples "$n" -o "$work/bs.json" >/dev/null
     "$btf" plan --strategy uniform --samples "$n" -o "$work/u.json" >/dev/null
     "$btf" plan --input "$a" --samples "$n" -o "$work/h.json" >/dev/null 2>&1
     echo "| $m | $n | $(rmse "$a" "$work/b.json" basis) | $(rmse "$a" "$work/b.json" basis+residual) | $(rmse "$a" "$work/b.json" linear) | $(rmse "$a" "$work/b.json" auto) | $(rmse "$a" "$work/bs.json" basis) | $(rmse "$a" "$work/bs.json" auto) | $(rmse "$a" "$work/u.json" linear) | $(rmse "$a" "$work/u.json" natural) | $(rmse "$a" "$work/h.json" natural) |"

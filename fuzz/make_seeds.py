@@ -77,4 +77,10 @@ put("cluster_objects", "manifest", json.dumps({
     "max_attempts": 3, "tile_encoding": "", "input": "in.zip", "ingest_s": 0.1,
     "tiles": [{"row": 0, "col": 0, "x": 0, "y": 0, "width": 2, "height": 2, "input_key": "input/r0_c0.tile",
                "input_sha256": "0" * 64, "output_key": "tiles/r0_c0.exr"}]}).encode())
+# A tiny basis file (planner/src/basis/format.rs): 5 directions, 25 pairs, 2 vectors.
+basis_dirs = [{"theta_deg": 0.0, "phi_deg": 0.0}] + [{"theta_deg": 45.0, "phi_deg": 90.0 * i} for i in range(4)]
+basis_header = json.dumps({"layout": {"name": "rings", "directions": basis_dirs}, "pairs": 25, "k": 2,
+                           "singular_values": [2.0, 1.0], "provenance": {"seed": "fuzz"}}).encode()
+put("cluster_objects", "basis", b"BTFBASIS" + struct.pack("<II", 1, len(basis_header)) + basis_header
+    + b"".join(struct.pack("<f", 0.1 * i) for i in range(50)))
 print(f"seeds in {out}: " + ", ".join(f"{d.name} {sum(f.stat().st_size for f in d.iterdir())} B" for d in sorted(out.iterdir())))

@@ -466,7 +466,8 @@ pub struct PlanArgs {
     pub basis_pivots: usize,
     /// --strategy basis with slices (--input or --slices): at most this share of the budget
     /// goes to the mirror / retro-reflection neighbourhoods the slices show, before the pivots
-    /// (docs/results/2026-12-16-basis.md).
+    /// (default none: at 0.15 it helped on 16 and hurt on 12 of 39 measured cells,
+    /// docs/results/2026-12-16-basis.md).
     #[arg(long, default_value_t = planner::basis::design::DEFAULT_PRIOR_SHARE)]
     pub basis_prior_share: f64,
     /// Plan file to write.

@@ -69,8 +69,8 @@ fn the_basis_beats_interpolation_of_the_same_sparse_plan_and_auto_takes_it() {
     let auto = run("auto");
     assert!(auto.starts_with("auto: basis"), "{auto}");
     assert!(unmeasured_rmse(&auto) < 0.5 * l, "{auto}");
-    // With the slices, the mirror neighbourhoods they show are measured
-    // first: measured 0.020 against 0.030 without.
+    // With the slices and a prior share, the mirror neighbourhoods they
+    // show are measured first: measured 0.020 against 0.030 without.
     let seeded = dir.path().join("seeded.json");
     let seeded = seeded.to_str().unwrap();
     ok(&btf(
@@ -83,6 +83,8 @@ fn the_basis_beats_interpolation_of_the_same_sparse_plan_and_auto_takes_it() {
             input,
             "--samples",
             "328",
+            "--basis-prior-share",
+            "0.15",
             "-o",
             seeded,
         ],

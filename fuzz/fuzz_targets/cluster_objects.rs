@@ -1,5 +1,6 @@
-//! What the cluster reads back from object storage: tile inputs, tile EXRs
-//! and manifests (a corrupt or hostile store must give errors, not crashes).
+//! What the cluster reads back from object storage: tile inputs, tile EXRs,
+//! manifests and basis files (a corrupt or hostile store must give errors,
+//! not crashes).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 
@@ -8,4 +9,7 @@ fuzz_target!(|data: &[u8]| {
     let _ = btfstore::tile_input::decode(data, "k", rect, 3);
     let _ = btfstore::tile_output::decode(data, "k", 2, 2, 4);
     let _ = btfstore::JobManifest::from_json(data, "k");
+    if let Ok(b) = planner::basis::Basis::from_bytes(data) {
+        let _ = b.truncated(3).to_bytes();
+    }
 });

@@ -15,11 +15,13 @@ use crate::layout::Layout;
 use crate::plan::{border_samples, farthest_fill, SamplingPlan};
 use crate::PlanError;
 
-/// The share of a basis plan's budget the slices' priors may take: the
-/// smallest measured share that samples a sharp highlight (glazed tile at
-/// 5 %: 0.15 → 0.020, 0.3 → 0.021, 0.5 → 0.022; at 0.5 the leather takes
-/// priors it does not need and loses, 0.043 → 0.069).
-pub const DEFAULT_PRIOR_SHARE: f64 = 0.15;
+/// The share of a basis plan's budget the slices' priors may take: none
+/// by default. At 0.15 (the best of 0.15 / 0.3 / 0.5 on the glazed tile)
+/// the glazed tile at 5 % went 0.030 → 0.020, but over 39 cells (17
+/// materials × 2–3 budgets, docs/results/2026-12-16-basis.md) it was better
+/// in 16, worse in 12 (glazed EXR at 5 %: 0.21 → 0.39), even on average
+/// (geometric-mean ratio 1.003). `--basis-prior-share 0.15` selects it.
+pub const DEFAULT_PRIOR_SHARE: f64 = 0.0;
 
 /// A plan of `target` pairs for `basis` on `layout`: the border, up to
 /// `rank` pivoted-QR pairs, then a lattice fill.
