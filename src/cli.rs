@@ -496,7 +496,7 @@ pub struct InterpolationArgs {
     /// operator), cubic-global (Clough–Tocher with scipy's global gradients, solved exactly),
     /// linear (barycentric), natural (Sibson natural neighbour), basis (a learned basis
     /// fitted per pixel, see --basis) or basis+residual (the basis plus a linear
-    /// interpolation of its residual); for `reconstruct` and `simulate` also auto: the one of
+    /// interpolation of its residual); for `reconstruct` also auto: the one of
     /// linear, natural, cubic-local, basis and basis+residual with the lowest error estimated
     /// from the planned images (as `btf estimate` reports it).
     #[arg(long, default_value = "cubic")]
@@ -521,6 +521,11 @@ pub struct InterpolationArgs {
     /// then cached).
     #[arg(long)]
     pub basis: Option<PathBuf>,
+    /// When auto also considers the basis reconstructions: basis-plans (plans made with
+    /// `plan --strategy basis`; on a lattice the basis mispredicts unseen highlights and its
+    /// estimate cannot tell), always, or never.
+    #[arg(long, value_enum, default_value_t = AutoBasis::BasisPlans)]
+    pub auto_basis: AutoBasis,
     /// Basis vectors the fit uses (default: chosen by cross-validation over the measured
     /// pairs among 8–128).
     #[arg(long)]
@@ -665,6 +670,9 @@ pub struct EstimateArgs {
     /// Basis file for the basis reconstructions (default: the built-in basis).
     #[arg(long)]
     pub basis: Option<PathBuf>,
+    /// When auto also estimates the basis reconstructions (as for `reconstruct`).
+    #[arg(long, value_enum, default_value_t = AutoBasis::BasisPlans)]
+    pub auto_basis: AutoBasis,
     /// Clamp of the reconstruction being estimated (local, sample-range, none).
     #[arg(long, default_value = "local")]
     pub clamp: String,
@@ -803,4 +811,12 @@ pub struct BasisInfoArgs {
     pub basis: PathBuf,
     #[arg(long)]
     pub json: bool,
+}
+
+/// When `--interpolation auto` considers the basis reconstructions.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
+pub enum AutoBasis {
+    BasisPlans,
+    Always,
+    Never,
 }

@@ -28,12 +28,17 @@ pub const AUTO_CANDIDATES: [Interpolation; 5] = [
 /// fine: at 5 % on the glazed tile it measured 0.115 against linear's 0.093,
 /// estimated 0.018 (docs/results/2026-12-16-basis.md). Until an estimate
 /// sees that, auto does not offer the basis where it can lose unseen.
-pub fn auto_candidates(plan: &planner::SamplingPlan) -> Vec<Interpolation> {
-    let for_basis = plan.parameters.get("strategy").and_then(|s| s.as_str()) == Some("basis");
+pub fn auto_candidates(plan: &planner::SamplingPlan, with_basis: crate::cli::AutoBasis) -> Vec<Interpolation> {
+    use crate::cli::AutoBasis;
+    let offer = match with_basis {
+        AutoBasis::BasisPlans => plan.parameters.get("strategy").and_then(|s| s.as_str()) == Some("basis"),
+        AutoBasis::Always => true,
+        AutoBasis::Never => false,
+    };
     AUTO_CANDIDATES
         .iter()
         .copied()
-        .filter(|i| for_basis || !i.needs_basis())
+        .filter(|i| offer || !i.needs_basis())
         .collect()
 }
 
@@ -138,7 +143,7 @@ pub fn run(args: EstimateArgs) -> Result<()> {
         .map_err(|_| anyhow::anyhow!("--clamp {:?}: choose local, sample-range or none", args.clamp))?;
     let plan = super::reconstruct::read_plan(&args.plan)?;
     let candidates: Vec<Interpolation> = if args.interpolation == "auto" {
-        auto_candidates(&plan)
+        auto_candidates(&plan, args.auto_basis)
     } else {
         vec![args.interpolation.parse()?]
     };

@@ -23,7 +23,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         // images themselves.
         let mut opts = args.interp.options_for(planner::Interpolation::CUBIC)?;
         let archive = BtfArchive::open(&args.input, None)?;
-        let candidates = super::estimate::auto_candidates(&plan);
+        let candidates = super::estimate::auto_candidates(&plan, args.interp.auto_basis);
         if candidates.iter().any(|i| i.needs_basis()) {
             opts.basis = Some(super::estimate::fit_for_args(&archive, &plan, &args.interp)?);
         }
