@@ -521,10 +521,11 @@ pub struct InterpolationArgs {
     /// then cached).
     #[arg(long)]
     pub basis: Option<PathBuf>,
-    /// When auto also considers the basis reconstructions: basis-plans (plans made with
-    /// `plan --strategy basis`; on a lattice the basis mispredicts unseen highlights and its
-    /// estimate cannot tell), always, or never.
-    #[arg(long, value_enum, default_value_t = AutoBasis::BasisPlans)]
+    /// When auto also considers the basis reconstructions: material-plans (plans placed for
+    /// the material: basis, hybrid, adaptive, paper; on a sparse lattice the basis mispredicts
+    /// unseen highlights and its estimate cannot tell), always, or never. A basis is chosen
+    /// only when its estimate is at most 0.8× the best interpolation's.
+    #[arg(long, value_enum, default_value_t = AutoBasis::MaterialPlans)]
     pub auto_basis: AutoBasis,
     /// Basis vectors the fit uses (default: chosen by cross-validation over the measured
     /// pairs among 8–128).
@@ -671,7 +672,7 @@ pub struct EstimateArgs {
     #[arg(long)]
     pub basis: Option<PathBuf>,
     /// When auto also estimates the basis reconstructions (as for `reconstruct`).
-    #[arg(long, value_enum, default_value_t = AutoBasis::BasisPlans)]
+    #[arg(long, value_enum, default_value_t = AutoBasis::MaterialPlans)]
     pub auto_basis: AutoBasis,
     /// Clamp of the reconstruction being estimated (local, sample-range, none).
     #[arg(long, default_value = "local")]
@@ -816,7 +817,7 @@ pub struct BasisInfoArgs {
 /// When `--interpolation auto` considers the basis reconstructions.
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 pub enum AutoBasis {
-    BasisPlans,
+    MaterialPlans,
     Always,
     Never,
 }

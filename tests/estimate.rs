@@ -85,11 +85,21 @@ fn the_command_picks_the_lowest_estimate_and_refuses_bad_options() {
     let out = String::from_utf8(o.stdout).unwrap();
     let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
     let per = v["per_interpolation"].as_object().unwrap();
-    assert_eq!(per.len(), 3, "{v}");
-    let best = per
-        .iter()
-        .min_by(|a, b| a.1.as_f64().unwrap().total_cmp(&b.1.as_f64().unwrap()))
-        .unwrap();
+    // A hybrid plan: the interpolations and the two basis reconstructions.
+    assert_eq!(per.len(), 5, "{v}");
+    let best_of = |basis: bool| {
+        per.iter()
+            .filter(|(k, _)| k.starts_with("basis") == basis)
+            .min_by(|a, b| a.1.as_f64().unwrap().total_cmp(&b.1.as_f64().unwrap()))
+            .unwrap()
+    };
+    let (i, b) = (best_of(false), best_of(true));
+    // A basis must beat the best interpolation's estimate by the margin.
+    let best = if b.1.as_f64().unwrap() <= 0.8 * i.1.as_f64().unwrap() {
+        b
+    } else {
+        i
+    };
     assert_eq!(v["interpolation"], best.0.as_str(), "{v}");
     assert_eq!(v["estimated_rmse"], *best.1);
     assert_eq!(v["folds"], 10);
