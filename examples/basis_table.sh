@@ -28,22 +28,9 @@ rmse() { # archive plan interpolation → "unmeasured RMSE" (and the auto choice
 }
 echo "| material | pairs | basis plan: basis | basis+residual | linear | auto (choice) | with slices: basis | auto (choice) | lattice: linear | lattice: natural | hybrid: natural |"
 echo "|---|---|---|---|---|---|---|---|---|---|---|"
-# The shared materials, then a dozen procedural ones outside the built-in
-# library (seeds 1–12; the library uses 101–112), 24 px.
-materials=(glazed-tile-32.ubo2003.zip glazed-tile-32.exr.zip leather-dark-32.ubo2003.zip weave-gold-32.ubo2003.zip weave-gold-16.exr.zip)
-synth=(
-  "default --seed 1" "sharp --seed 2" "broad --seed 3" "anisotropic --seed 4" "diffuse --seed 5"
-  "default --seed 6 --roughness 0.06" "sharp --seed 7 --roughness 0.08" "anisotropic --seed 8 --anisotropy 3"
-  "diffuse --seed 9 --relief 0.15" "default --seed 10 --relief 0.2" "broad --seed 11 --relief 0.02"
-  "sharp --seed 12 --relief 0.1"
-)
-if [ "${BASIS_TABLE_SHARED_ONLY:-0}" = 1 ]; then synth=(); fi
-for spec in "${synth[@]}"; do
-  name="synth-$(tr ' ' '_' <<<"${spec//--/}").exr.zip"
-  # shellcheck disable=SC2086
-  "$btf" synth --size 24 --material $spec -o "$work/$name" >/dev/null
-  materials+=("$work/$name")
-done
+# shellcheck source=examples/basis_materials.sh
+source "$here/examples/basis_materials.sh"
+basis_materials "$btf" "$work" "${BASIS_TABLE_SHARED_ONLY:-0}"
 for m in "${materials[@]}"; do
   case "$m" in /*) a="$m"; m="$(basename "$m")";; *) a="$data/$m";; esac
   counts="328 788 1312"
