@@ -379,100 +379,6 @@ fn march_visibility(height: &impl Fn(f64, f64) -> f64, x: f64, y: f64, d: &Direc
     (1.0 - worst / 0.01).clamp(0.0, 1.0)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn synthetic_images_are_finite_nonnegative_and_deterministic() {
-        let p = SynthParams {
-            size: 8,
-            ..Default::default()
-        };
-        let a = SyntheticBtf::new(p.clone(), Layout::ubo2003());
-        let b = SyntheticBtf::new(p, Layout::ubo2003());
-        for (l, v) in [(0, 0), (40, 70), (80, 57)] {
-            let img = a.image(l, v);
-            assert!(img.data.iter().all(|x| x.is_finite() && *x >= 0.0));
-            assert_eq!(img, b.image(l, v));
-        }
-    }
-
-    #[test]
-    fn specular_configuration_is_brighter_than_off_specular() {
-        let s = SyntheticBtf::new(
-            SynthParams {
-                size: 8,
-                ..Default::default()
-            },
-            Layout::ubo2003(),
-        );
-        let l = Layout::ubo2003();
-        // Light at (45°, 0°), view at the mirror direction (45°, 180°) vs (45°, 0°) (retro).
-        let light = l.find(45.0, 0.0).unwrap();
-        let mirror = l.find(45.0, 180.0).unwrap();
-        let retro = l.find(45.0, 0.0).unwrap();
-        let mean = |img: RgbImage| img.data.iter().sum::<f32>() / img.data.len() as f32;
-        assert!(mean(s.image(light, mirror)) > 2.0 * mean(s.image(light, retro)));
-    }
-
-    #[test]
-    fn anisotropic_ggx_reduces_to_isotropic_and_stretches_across_x() {
-        let n = normalize([0.1, -0.2, 1.0]);
-        let wi = Layout::ubo2003().directions[30].unit_vector();
-        for wo in [[0.3, 0.1, 0.95], [-0.5, 0.2, 0.84], [0.0, 0.0, 1.0]] {
-            let wo = normalize(wo);
-            let (a, b) = (ggx(n, wi, wo, 0.2), ggx_aniso(n, wi, wo, 0.2, 0.2));
-            assert!((a - b).abs() <= 1e-9 * a.max(1e-12), "{a} vs {b}");
-        }
-        // A flat facet lit from +x: moving the view off the mirror direction
-        // along y falls off more slowly when the roughness across x is larger.
-        let flat = [0.0, 0.0, 1.0];
-        let wi = normalize([0.5, 0.0, 0.866]);
-        let off_y = normalize([-0.5, 0.15, 0.866]);
-        let iso = ggx_aniso(flat, wi, off_y, 0.05, 0.05);
-        let aniso = ggx_aniso(flat, wi, off_y, 0.05, 0.3);
-        assert!(aniso > 1.5 * iso, "{aniso} vs {iso}");
-        // … and peaks lower at the mirror direction (D(h = n) = 1 / (π αx αy)).
-        let mirror = normalize([-0.5, 0.0, 0.866]);
-        assert!(ggx_aniso(flat, wi, mirror, 0.05, 0.3) < 0.5 * ggx_aniso(flat, wi, mirror, 0.05, 0.05));
-    }
-
-    #[test]
-    fn every_built_in_material_is_finite_and_distinct() {
-        let l = Layout::ubo2003();
-        let (light, mirror) = (l.find(45.0, 0.0).unwrap(), l.find(45.0, 180.0).unwrap());
-        let mut seen = Vec::new();
-        for name in SynthMaterial::NAMES {
-            let m = SynthMaterial::parse(name).unwrap();
-            let s = SyntheticBtf::new(m.params(8, 3), l.clone());
-            let img = s.image(light, mirror);
-            assert!(img.data.iter().all(|x| x.is_finite() && *x >= 0.0), "{name}");
-            assert!(!seen.contains(&img.data), "{name} repeats another material");
-            seen.push(img.data);
-        }
-        assert_eq!(SynthMaterial::parse("velvet"), None);
-    }
-
-    #[test]
-    fn low_light_casts_shadows() {
-        let s = SyntheticBtf::new(
-            SynthParams {
-                size: 16,
-                relief: 0.2,
-                ..Default::default()
-            },
-            Layout::ubo2003(),
-        );
-        let low = s.layout.find(75.0, 0.0).unwrap();
-        assert!(
-            s.visibility[low].iter().any(|&v| v < 0.5),
-            "some texels are shadowed at θ = 75°"
-        );
-        assert!(s.visibility[0].iter().all(|&v| v == 1.0), "none from the pole");
-    }
-}
-
 /// The family of procedural materials the built-in basis is learned from
 /// (`btf basis builtin`): sharp and broad, isotropic and anisotropic,
 /// metal-like and dielectric, coated and bare, shallow and deep relief.
@@ -586,4 +492,98 @@ pub fn basis_library(size: usize) -> Vec<(&'static str, SynthParams)> {
             },
         ),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn synthetic_images_are_finite_nonnegative_and_deterministic() {
+        let p = SynthParams {
+            size: 8,
+            ..Default::default()
+        };
+        let a = SyntheticBtf::new(p.clone(), Layout::ubo2003());
+        let b = SyntheticBtf::new(p, Layout::ubo2003());
+        for (l, v) in [(0, 0), (40, 70), (80, 57)] {
+            let img = a.image(l, v);
+            assert!(img.data.iter().all(|x| x.is_finite() && *x >= 0.0));
+            assert_eq!(img, b.image(l, v));
+        }
+    }
+
+    #[test]
+    fn specular_configuration_is_brighter_than_off_specular() {
+        let s = SyntheticBtf::new(
+            SynthParams {
+                size: 8,
+                ..Default::default()
+            },
+            Layout::ubo2003(),
+        );
+        let l = Layout::ubo2003();
+        // Light at (45°, 0°), view at the mirror direction (45°, 180°) vs (45°, 0°) (retro).
+        let light = l.find(45.0, 0.0).unwrap();
+        let mirror = l.find(45.0, 180.0).unwrap();
+        let retro = l.find(45.0, 0.0).unwrap();
+        let mean = |img: RgbImage| img.data.iter().sum::<f32>() / img.data.len() as f32;
+        assert!(mean(s.image(light, mirror)) > 2.0 * mean(s.image(light, retro)));
+    }
+
+    #[test]
+    fn anisotropic_ggx_reduces_to_isotropic_and_stretches_across_x() {
+        let n = normalize([0.1, -0.2, 1.0]);
+        let wi = Layout::ubo2003().directions[30].unit_vector();
+        for wo in [[0.3, 0.1, 0.95], [-0.5, 0.2, 0.84], [0.0, 0.0, 1.0]] {
+            let wo = normalize(wo);
+            let (a, b) = (ggx(n, wi, wo, 0.2), ggx_aniso(n, wi, wo, 0.2, 0.2));
+            assert!((a - b).abs() <= 1e-9 * a.max(1e-12), "{a} vs {b}");
+        }
+        // A flat facet lit from +x: moving the view off the mirror direction
+        // along y falls off more slowly when the roughness across x is larger.
+        let flat = [0.0, 0.0, 1.0];
+        let wi = normalize([0.5, 0.0, 0.866]);
+        let off_y = normalize([-0.5, 0.15, 0.866]);
+        let iso = ggx_aniso(flat, wi, off_y, 0.05, 0.05);
+        let aniso = ggx_aniso(flat, wi, off_y, 0.05, 0.3);
+        assert!(aniso > 1.5 * iso, "{aniso} vs {iso}");
+        // … and peaks lower at the mirror direction (D(h = n) = 1 / (π αx αy)).
+        let mirror = normalize([-0.5, 0.0, 0.866]);
+        assert!(ggx_aniso(flat, wi, mirror, 0.05, 0.3) < 0.5 * ggx_aniso(flat, wi, mirror, 0.05, 0.05));
+    }
+
+    #[test]
+    fn every_built_in_material_is_finite_and_distinct() {
+        let l = Layout::ubo2003();
+        let (light, mirror) = (l.find(45.0, 0.0).unwrap(), l.find(45.0, 180.0).unwrap());
+        let mut seen = Vec::new();
+        for name in SynthMaterial::NAMES {
+            let m = SynthMaterial::parse(name).unwrap();
+            let s = SyntheticBtf::new(m.params(8, 3), l.clone());
+            let img = s.image(light, mirror);
+            assert!(img.data.iter().all(|x| x.is_finite() && *x >= 0.0), "{name}");
+            assert!(!seen.contains(&img.data), "{name} repeats another material");
+            seen.push(img.data);
+        }
+        assert_eq!(SynthMaterial::parse("velvet"), None);
+    }
+
+    #[test]
+    fn low_light_casts_shadows() {
+        let s = SyntheticBtf::new(
+            SynthParams {
+                size: 16,
+                relief: 0.2,
+                ..Default::default()
+            },
+            Layout::ubo2003(),
+        );
+        let low = s.layout.find(75.0, 0.0).unwrap();
+        assert!(
+            s.visibility[low].iter().any(|&v| v < 0.5),
+            "some texels are shadowed at θ = 75°"
+        );
+        assert!(s.visibility[0].iter().all(|&v| v == 1.0), "none from the pole");
+    }
 }
