@@ -7,27 +7,20 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use planner::basis::{choose_fit, Basis, BasisFit, FitChoice};
+use planner::basis::{Basis, BasisFit};
 use planner::{Layout, SamplingPlan};
 
 use crate::full_btf::FullBtf;
 
-pub use btfio::basis::{builtin, cache_dir, learn_builtin, write_atomically, BUILTIN_K, BUILTIN_VERSION};
+pub use btfio::basis::{builtin, write_atomically};
 
 /// The library rows of a full BTF: one row of n² values per pixel and
 /// channel, taking every `stride`-th pixel.
 pub fn rows_of(full: &FullBtf, stride: usize) -> Vec<f32> {
-    let (np, px) = (full.n_pairs(), full.pixels());
+    let (np, px, n) = (full.n_pairs(), full.pixels(), full.layout.len());
     let pixels: Vec<usize> = (0..px).step_by(stride.max(1)).collect();
-    let mut rows = vec![0f32; pixels.len() * 3 * np];
-    for p in 0..np {
-        let image = &full.data[p * px * 3..(p + 1) * px * 3];
-        for (k, &i) in pixels.iter().enumerate() {
-            for c in 0..3 {
-                rows[(k * 3 + c) * np + p] = image[i * 3 + c];
-            }
-        }
-    }
+    let mut rows = Vec::new();
+    btfio::basis::append_library_rows(&mut rows, np, &pixels, |p| full.pair_slice(p / n, p % n));
     rows
 }
 
@@ -36,29 +29,9 @@ pub fn load(path: Option<&Path>, layout: &Layout) -> Result<Arc<Basis>> {
     Ok(btfio::basis::load(path, layout)?)
 }
 
-/// The basis fit for a plan, chosen by cross-validation on measured
-/// samples (pixels × plan pairs × 3).
-pub fn choose(
-    basis: Arc<Basis>,
-    layout: &Layout,
-    plan: &SamplingPlan,
-    samples: &[f32],
-    pixels: usize,
-) -> Result<FitChoice> {
-    let t = Instant::now();
-    let choice = choose_fit(basis, layout, plan, samples, pixels).context("choosing the basis fit")?;
-    tracing::info!(
-        "basis fit: rank {}, ridge {:.0e} (held-out RMSE {:.5}) in {:.2} s",
-        choice.fit.rank,
-        choice.fit.ridge,
-        choice.cv_rmse,
-        t.elapsed().as_secs_f64()
-    );
-    Ok(choice)
-}
-
-/// [`choose`], with the rank and/or ridge fixed where given (the other
-/// chosen by cross-validation; both given: no cross-validation).
+/// The basis fit for a plan, with the rank and/or ridge fixed where given
+/// and the rest chosen by cross-validation on measured samples (pixels ×
+/// plan pairs × 3; both given: no cross-validation).
 pub fn choose_with(
     basis: Arc<Basis>,
     layout: &Layout,
@@ -68,13 +41,15 @@ pub fn choose_with(
     overrides: (Option<usize>, Option<f64>),
 ) -> Result<BasisFit> {
     let t = Instant::now();
-    let fit = planner::basis::choose_fit_with(basis, layout, plan, samples, pixels, overrides.0, overrides.1).map_err(
-        |e| match overrides {
-            (Some(r), _) if e.to_string().contains("basis rank") => anyhow::anyhow!("--basis-rank {r}: {e}"),
-            (_, Some(l)) if e.to_string().contains("basis ridge") => anyhow::anyhow!("--basis-ridge {l}: {e}"),
-            _ => anyhow::Error::new(e).context("choosing the basis fit"),
-        },
-    )?;
+    let fixed: String = [
+        overrides.0.map(|r| format!(" --basis-rank {r}")),
+        overrides.1.map(|l| format!(" --basis-ridge {l}")),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let fit = planner::basis::choose_fit_with(basis, layout, plan, samples, pixels, overrides.0, overrides.1)
+        .with_context(|| format!("choosing the basis fit{fixed}"))?;
     tracing::info!(
         "basis fit: rank {}, ridge {:.0e} in {:.2} s",
         fit.rank,

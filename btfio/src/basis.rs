@@ -38,27 +38,41 @@ pub enum BasisFileError {
     },
 }
 
+/// Appends the library rows of one material to `rows`: one row of
+/// `n_pairs` values per chosen pixel and channel, the pair-major images
+/// coming from `image(pair)` (RGB, pixel-major), of which `pixels` are used.
+pub fn append_library_rows<I: AsRef<[f32]>>(
+    rows: &mut Vec<f32>,
+    n_pairs: usize,
+    pixels: &[usize],
+    mut image: impl FnMut(usize) -> I,
+) {
+    let start = rows.len();
+    rows.resize(start + pixels.len() * 3 * n_pairs, 0.0);
+    let block = &mut rows[start..];
+    for p in 0..n_pairs {
+        let img = image(p);
+        let img = img.as_ref();
+        for (k, &i) in pixels.iter().enumerate() {
+            for c in 0..3 {
+                block[(k * 3 + c) * n_pairs + p] = img[i * 3 + c];
+            }
+        }
+    }
+}
+
 /// Learns the built-in basis for `layout` (about 5 s on two cores).
 pub fn learn_builtin(layout: &Layout) -> Result<Basis, planner::PlanError> {
     let t = Instant::now();
     let np = layout.len() * layout.len();
     let library = crate::synth::basis_library(BUILTIN_SIZE);
     let names: Vec<&str> = library.iter().map(|(n, _)| *n).collect();
-    let px = BUILTIN_SIZE * BUILTIN_SIZE;
-    let mut rows = Vec::with_capacity(library.len() * px * 3 * np);
+    let pixels: Vec<usize> = (0..BUILTIN_SIZE * BUILTIN_SIZE).collect();
+    let mut rows = Vec::with_capacity(library.len() * pixels.len() * 3 * np);
+    let n = layout.len();
     for (_, params) in library {
         let s = SyntheticBtf::new(params, layout.clone());
-        let n = layout.len();
-        let mut block = vec![0f32; px * 3 * np];
-        for p in 0..np {
-            let img = s.image(p / n, p % n);
-            for i in 0..px {
-                for c in 0..3 {
-                    block[(i * 3 + c) * np + p] = img.data[i * 3 + c];
-                }
-            }
-        }
-        rows.extend(block);
+        append_library_rows(&mut rows, np, &pixels, |p| s.image(p / n, p % n).data);
     }
     let (mut basis, stats) = learn(
         layout,

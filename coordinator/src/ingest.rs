@@ -113,7 +113,7 @@ async fn resolve_basis(
     spec: &JobSpec,
     archive: &Arc<BtfArchive>,
     plan: &SamplingPlan,
-    pairs: &[(usize, usize)],
+    crop: &Arc<Result<(Rect, TileSamples)>>,
     location: &StoreLocation,
 ) -> Result<(btfstore::manifest::Settings, Option<planner::basis::BasisFit>)> {
     let mut settings = spec.settings.clone();
@@ -131,17 +131,16 @@ async fn resolve_basis(
                 .with_context(|| format!("the basis {source}"))?,
         )
     };
-    let (archive, plan, pairs) = (archive.clone(), plan.clone(), pairs.to_vec());
+    let (plan, crop) = (plan.clone(), crop.clone());
     let fit = tokio::task::spawn_blocking(move || -> Result<planner::basis::BasisFit> {
         let basis = btfio::basis::load(local.as_ref().map(|l| l.path.as_path()), &layout)?;
-        let (samples, pixels) = if b.rank.is_some() && b.ridge.is_some() {
-            (Vec::new(), 0)
+        let (samples, pixels): (&[f32], usize) = if b.rank.is_some() && b.ridge.is_some() {
+            (&[], 0)
         } else {
-            let (w, h) = archive.image_size();
-            let rect = Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE);
-            (archive.read_tile(&pairs, rect)?.data, rect.pixels())
+            let (rect, samples) = crop.as_ref().as_ref().map_err(|e| anyhow::anyhow!("{e:#}"))?;
+            (&samples.data, rect.pixels())
         };
-        planner::basis::choose_fit_with(basis, &layout, &plan, &samples, pixels, b.rank, b.ridge)
+        planner::basis::choose_fit_with(basis, &layout, &plan, samples, pixels, b.rank, b.ridge)
             .context("choosing the basis fit")
     })
     .await??;
@@ -168,20 +167,18 @@ async fn resolve_basis(
 /// The job's error estimated from its planned images (a central crop),
 /// or `None` with a warning when it cannot be made (the job goes on).
 fn estimate(
-    archive: &BtfArchive,
+    layout: &planner::Layout,
     plan: &SamplingPlan,
-    pairs: &[(usize, usize)],
+    crop: &Result<(Rect, TileSamples)>,
     settings: &btfstore::manifest::Settings,
     fit: Option<&planner::basis::BasisFit>,
 ) -> Option<f64> {
     let run = || -> Result<f64> {
         let interpolation: planner::Interpolation = settings.interpolation.parse()?;
         let clamp: planner::ValueClamp = settings.clamp.parse()?;
-        let (w, h) = archive.image_size();
-        let rect = Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE);
-        let samples = archive.read_tile(pairs, rect)?;
+        let (rect, samples) = crop.as_ref().map_err(|e| anyhow::anyhow!("{e:#}"))?;
         let e = planner::estimate::estimate_error_with_basis(
-            archive.layout(),
+            layout,
             plan,
             &samples.data,
             rect.pixels(),
@@ -355,10 +352,23 @@ pub async fn ingest(
     let Prepared { archive, plan, pairs } = prepared;
     let layout = archive.layout().clone();
     let job = spec.job_id.as_str();
-    let (settings, fit) = resolve_basis(spec, &archive, &plan, &pairs, location).await?;
+    // The planned images of the estimate's central crop, decoded once for
+    // the basis fit and the error estimate.
+    let crop = {
+        let (archive, pairs) = (archive.clone(), pairs.clone());
+        Arc::new(
+            tokio::task::spawn_blocking(move || -> Result<(Rect, TileSamples)> {
+                let (w, h) = archive.image_size();
+                let rect = Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE);
+                Ok((rect, archive.read_tile(&pairs, rect)?))
+            })
+            .await?,
+        )
+    };
+    let (settings, fit) = resolve_basis(spec, &archive, &plan, &crop, location).await?;
     let estimated_rmse = {
-        let (archive, plan, pairs, settings) = (archive.clone(), plan.clone(), pairs.clone(), settings.clone());
-        tokio::task::spawn_blocking(move || estimate(&archive, &plan, &pairs, &settings, fit.as_ref())).await?
+        let (layout, plan, settings) = (layout.clone(), plan.clone(), settings.clone());
+        tokio::task::spawn_blocking(move || estimate(&layout, &plan, &crop, &settings, fit.as_ref())).await?
     };
     let plan_text = plan.to_json();
     let plan_sha256 = sha256_hex(plan_text.as_bytes());

@@ -78,8 +78,9 @@ pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Sett
             },
             rank: (s.basis_rank > 0).then_some(s.basis_rank as usize),
             ridge: (s.basis_ridge > 0.0).then_some(s.basis_ridge),
-            key: s.basis_key.clone(),
-            sha256: s.basis_sha256.clone(),
+            // The run folder's copy is made at ingest, never named by a client.
+            key: String::new(),
+            sha256: String::new(),
         })
     } else {
         if !s.basis.is_empty() {

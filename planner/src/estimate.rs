@@ -141,8 +141,22 @@ pub fn estimate_error_with_basis(
 
     let measured: std::collections::HashSet<[usize; 2]> = plan.pairs.iter().copied().collect();
 
+    // The calibration weight of a target: what its error scales with. For
+    // an interpolation the mean squared range of its support (`R²`); for a
+    // basis the least-squares prediction variance factor `1 + ‖w_t‖²` (w_t
+    // the target's operator row; the misfit σ² at a pair is what the
+    // held-out pairs measure). Where a plan leaves the basis unconstrained
+    // (a lattice missing the highlights), ‖w_t‖ is large and so is the
+    // estimate.
+    let weight = |op: &InterpolationOperator, t: usize, values: &[f32]| {
+        if interpolation.needs_basis() {
+            1.0 + op.row_norm2(t)
+        } else {
+            support_range2(op, t, values, picked.len())
+        }
+    };
     let mut held = Vec::new(); // e_j: mean squared error of each held-out pair
-    let mut ranges = Vec::new(); // R_j²: mean squared range of its support
+    let mut weights = Vec::new(); // its calibration weight (R_j² for an interpolation)
     for f in 0..cfg.folds {
         let out: Vec<usize> = candidates.iter().copied().skip(f).step_by(cfg.folds).collect();
         let is_out: std::collections::HashSet<usize> = out.iter().copied().collect();
@@ -171,50 +185,30 @@ pub fn estimate_error_with_basis(
                 }
             }
             held.push(se / (picked.len() * 3) as f64);
-            ranges.push(if interpolation.needs_basis() {
-                1.0 + op.row_norm2(t)
-            } else {
-                support_range2(&op, t, &train, picked.len())
-            });
+            weights.push(weight(&op, t, &train));
         }
     }
 
     let plain = (held.iter().sum::<f64>() / held.len() as f64).sqrt();
-    let unmeasured: Vec<usize> = (0..n * n).filter(|&t| !measured.contains(&[t / n, t % n])).collect();
-    if interpolation.needs_basis() {
-        // A least-squares fit's prediction error at t is about σ² (1 + ‖w_t‖²),
-        // with w_t the target's operator row and σ² the model's misfit at a
-        // pair: held-out pairs give σ², the full plan's rows the rest. Where
-        // the plan leaves the basis unconstrained (a lattice missing the
-        // highlights), ‖w_t‖ is large there and so is the estimate.
-        let full = plan.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
-        let g_u = unmeasured.iter().map(|&t| 1.0 + full.row_norm2(t)).sum::<f64>() / unmeasured.len().max(1) as f64;
-        let sigma2 = held.iter().sum::<f64>() / ranges.iter().sum::<f64>().max(1e-300);
-        return Ok(ErrorEstimate {
-            interpolation: interpolation.to_string(),
-            estimated_rmse: (sigma2 * g_u).sqrt(),
-            plain_rmse: plain,
-            folds: cfg.folds,
-            held_out: held.len(),
-            pixels: picked.len(),
-        });
-    }
-    // The full plan's support range at every unmeasured pair. The support
-    // is the triangulation's, the same for every interpolation: the linear
-    // operator is the cheapest that carries it.
-    let full = plan.compile_operator(layout, Interpolation::Linear, OutsideHull::Nearest, clamp)?;
+    // The full plan's weight at every unmeasured pair. For an interpolation
+    // the support is the triangulation's, the same for every scheme: the
+    // linear operator is the cheapest that carries it. A basis needs its own
+    // rows.
+    let full = if interpolation.needs_basis() {
+        plan.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?
+    } else {
+        plan.compile_operator(layout, Interpolation::Linear, OutsideHull::Nearest, clamp)?
+    };
     let mut chosen = vec![0f32; picked.len() * ns * 3];
     for (pi, &p) in picked.iter().enumerate() {
         chosen[pi * ns * 3..(pi + 1) * ns * 3].copy_from_slice(&samples[p * ns * 3..(p + 1) * ns * 3]);
     }
-    let unmeasured_r2 = unmeasured
-        .iter()
-        .map(|&t| support_range2(&full, t, &chosen, picked.len()))
-        .sum::<f64>()
-        / unmeasured.len().max(1) as f64;
-    let held_r2: f64 = ranges.iter().sum();
-    let estimated = if held_r2 > 0.0 {
-        (held.iter().sum::<f64>() / held_r2 * unmeasured_r2).sqrt()
+    let unmeasured: Vec<usize> = (0..n * n).filter(|&t| !measured.contains(&[t / n, t % n])).collect();
+    let unmeasured_w =
+        unmeasured.iter().map(|&t| weight(&full, t, &chosen)).sum::<f64>() / unmeasured.len().max(1) as f64;
+    let held_w: f64 = weights.iter().sum();
+    let estimated = if held_w > 0.0 {
+        (held.iter().sum::<f64>() / held_w * unmeasured_w).sqrt()
     } else {
         plain // every held-out support is flat: no scale to carry over
     };

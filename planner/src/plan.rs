@@ -107,38 +107,30 @@ impl SamplingPlan {
         clamp: crate::ValueClamp,
         fit: Option<&crate::basis::BasisFit>,
     ) -> Result<crate::InterpolationOperator, PlanError> {
-        if interpolation.needs_basis() {
-            let fit = fit.ok_or_else(|| {
-                PlanError::InvalidArgument(format!(
+        let fit = match (interpolation.needs_basis(), fit) {
+            (false, _) => None,
+            (true, None) => {
+                return Err(PlanError::InvalidArgument(format!(
                     "interpolation {interpolation} needs a learned basis (the built-in one or --basis FILE)"
-                ))
-            })?;
-            fit.basis.check_layout(layout)?;
-            let n = layout.len();
-            let virtuals = if interpolation == crate::Interpolation::Basis {
-                Vec::new()
-            } else {
-                self.virtual_samples(layout)
-            };
-            let clamp = match clamp {
-                crate::ValueClamp::None => crate::ValueClamp::None,
-                _ => crate::ValueClamp::NonNegative,
-            };
-            let index: Vec<usize> = self.pairs.iter().map(|p| p[0] * n + p[1]).collect();
-            return crate::InterpolationOperator::for_hu_grid_with_virtual(
-                n,
-                n,
-                &self.pair_tuples(),
-                &virtuals,
-                interpolation,
-                outside,
-            )?
-            .with_clamp(clamp)
-            .with_basis(fit, &index);
-        }
+                )))
+            }
+            (true, Some(f)) => {
+                f.basis.check_layout(layout)?;
+                Some(f)
+            }
+        };
         let n = layout.len();
-        let virtuals = self.virtual_samples(layout);
-        Ok(crate::InterpolationOperator::for_hu_grid_with_virtual(
+        // The basis alone has no interpolation to pre-interpolate for.
+        let virtuals = if interpolation == crate::Interpolation::Basis {
+            Vec::new()
+        } else {
+            self.virtual_samples(layout)
+        };
+        let clamp = match (fit, clamp) {
+            (Some(_), crate::ValueClamp::Local | crate::ValueClamp::SampleRange) => crate::ValueClamp::NonNegative,
+            (_, c) => c,
+        };
+        let op = crate::InterpolationOperator::for_hu_grid_with_virtual(
             n,
             n,
             &self.pair_tuples(),
@@ -146,7 +138,11 @@ impl SamplingPlan {
             interpolation,
             outside,
         )?
-        .with_clamp(clamp))
+        .with_clamp(clamp);
+        match fit {
+            Some(f) => op.with_basis(f, &self.pairs.iter().map(|p| p[0] * n + p[1]).collect::<Vec<_>>()),
+            None => Ok(op),
+        }
     }
 
     /// Parses and validates a plan from JSON text.

@@ -46,33 +46,6 @@ pub fn auto_candidates(plan: &planner::SamplingPlan, with_basis: crate::cli::Aut
         .collect()
 }
 
-/// [`fit_for_archive`] with the basis and overrides of the command line.
-pub fn fit_for_args(
-    archive: &BtfArchive,
-    plan: &planner::SamplingPlan,
-    args: &crate::cli::InterpolationArgs,
-) -> Result<planner::basis::BasisFit> {
-    fit_for_archive(
-        archive,
-        plan,
-        args.basis.as_deref(),
-        (args.basis_rank, args.basis_ridge),
-    )
-}
-
-/// The basis fit for a plan on an archive's planned images (the estimate's
-/// pixels): a basis file, or the built-in basis.
-pub fn fit_for_archive(
-    archive: &BtfArchive,
-    plan: &planner::SamplingPlan,
-    basis: Option<&std::path::Path>,
-    overrides: (Option<usize>, Option<f64>),
-) -> Result<planner::basis::BasisFit> {
-    let b = crate::basis::load(basis, archive.layout())?;
-    let (rect, samples) = read_samples(archive, plan)?;
-    crate::basis::choose_with(b, archive.layout(), plan, &samples.data, rect.pixels(), overrides)
-}
-
 /// The pixels an estimate reads: the whole image up to 64×64 px, else a
 /// central 64×64 crop (the images are seamless textures: a crop of one
 /// period's worth of structure stands for the rest).
@@ -80,53 +53,74 @@ pub fn estimate_rect(width: usize, height: usize) -> Rect {
     Rect::centred(width, height, planner::estimate::ESTIMATE_EDGE)
 }
 
-/// The planned images over the estimate's pixels ([`estimate_rect`]).
-fn read_samples(archive: &BtfArchive, plan: &planner::SamplingPlan) -> Result<(Rect, btfio::TileSamples)> {
-    let pairs = plan.pairs_for(archive.layout())?;
-    archive.require_pairs(&pairs)?;
-    let (w, h) = archive.image_size();
-    let rect = estimate_rect(w, h);
-    let samples = archive
-        .read_tile(&pairs, rect)
-        .with_context(|| format!("reading the {} planned images", pairs.len()))?;
-    Ok((rect, samples))
+/// The planned images over the estimate's pixels ([`estimate_rect`]):
+/// what the estimates and the basis fit read, decoded once per command.
+pub struct PlannedCrop {
+    pub rect: Rect,
+    pub samples: btfio::TileSamples,
 }
 
-/// Estimates each of `candidates` on an archive's planned images, in the
-/// candidates' order.
-pub fn estimate_candidates(
-    archive: &BtfArchive,
-    plan: &planner::SamplingPlan,
-    candidates: &[Interpolation],
-    clamp: ValueClamp,
-    cfg: EstimateConfig,
-    fit: Option<&planner::basis::BasisFit>,
-) -> Result<Vec<ErrorEstimate>> {
-    let (rect, samples) = read_samples(archive, plan)?;
-    candidates
-        .iter()
-        .filter(|i| fit.is_some() || !i.needs_basis())
-        .map(|&interp| {
-            let t = Instant::now();
-            let e = estimate_error_with_basis(
-                archive.layout(),
-                plan,
-                &samples.data,
-                rect.pixels(),
-                interp,
-                clamp,
-                cfg,
-                fit,
-            )
-            .with_context(|| format!("estimating the {interp} reconstruction"))?;
-            tracing::info!(
-                "{interp}: estimated RMSE {:.5} in {:.2} s",
-                e.estimated_rmse,
-                t.elapsed().as_secs_f64()
-            );
-            Ok(e)
-        })
-        .collect()
+impl PlannedCrop {
+    pub fn read(archive: &BtfArchive, plan: &planner::SamplingPlan) -> Result<Self> {
+        let pairs = plan.pairs_for(archive.layout())?;
+        archive.require_pairs(&pairs)?;
+        let (w, h) = archive.image_size();
+        let rect = estimate_rect(w, h);
+        let samples = archive
+            .read_tile(&pairs, rect)
+            .with_context(|| format!("reading the {} planned images", pairs.len()))?;
+        Ok(Self { rect, samples })
+    }
+
+    /// The basis fit for a plan: a basis file or the built-in basis, the
+    /// rank and ridge fixed where given, else cross-validated on the crop.
+    pub fn fit(
+        &self,
+        layout: &planner::Layout,
+        plan: &planner::SamplingPlan,
+        basis: Option<&std::path::Path>,
+        overrides: (Option<usize>, Option<f64>),
+    ) -> Result<planner::basis::BasisFit> {
+        let b = crate::basis::load(basis, layout)?;
+        crate::basis::choose_with(b, layout, plan, &self.samples.data, self.rect.pixels(), overrides)
+    }
+
+    /// Estimates each of `candidates` (those needing a basis only with
+    /// `fit`), in the candidates' order.
+    pub fn estimate(
+        &self,
+        layout: &planner::Layout,
+        plan: &planner::SamplingPlan,
+        candidates: &[Interpolation],
+        clamp: ValueClamp,
+        cfg: EstimateConfig,
+        fit: Option<&planner::basis::BasisFit>,
+    ) -> Result<Vec<ErrorEstimate>> {
+        candidates
+            .iter()
+            .filter(|i| fit.is_some() || !i.needs_basis())
+            .map(|&interp| {
+                let t = Instant::now();
+                let e = estimate_error_with_basis(
+                    layout,
+                    plan,
+                    &self.samples.data,
+                    self.rect.pixels(),
+                    interp,
+                    clamp,
+                    cfg,
+                    fit,
+                )
+                .with_context(|| format!("estimating the {interp} reconstruction"))?;
+                tracing::info!(
+                    "{interp}: estimated RMSE {:.5} in {:.2} s",
+                    e.estimated_rmse,
+                    t.elapsed().as_secs_f64()
+                );
+                Ok(e)
+            })
+            .collect()
+    }
 }
 
 /// A basis reconstruction is chosen over the best interpolation only when
@@ -138,7 +132,7 @@ pub const BASIS_MARGIN: f64 = 0.8;
 
 /// The estimate `auto` takes: the lowest, except that a basis
 /// reconstruction must beat the best interpolation by [`BASIS_MARGIN`].
-pub fn lowest(estimates: &[ErrorEstimate]) -> &ErrorEstimate {
+pub fn auto_choice(estimates: &[ErrorEstimate]) -> &ErrorEstimate {
     let is_basis = |e: &ErrorEstimate| e.interpolation.parse::<Interpolation>().is_ok_and(|i| i.needs_basis());
     let min = |basis: bool| {
         estimates
@@ -179,17 +173,20 @@ pub fn run(args: EstimateArgs) -> Result<()> {
         folds: args.folds,
         max_pixels: args.max_pixels,
     };
+    let context = || format!("archive {}, plan {}", args.input.display(), args.plan.display());
+    let crop = PlannedCrop::read(&archive, &plan).with_context(context)?;
     let fit = if candidates.iter().any(|i| i.needs_basis()) {
-        Some(fit_for_archive(&archive, &plan, args.basis.as_deref(), (None, None))?)
+        Some(crop.fit(archive.layout(), &plan, args.basis.as_deref(), (None, None))?)
     } else {
         None
     };
     if let Some(f) = &fit {
         eprintln!("{}", crate::basis::describe(f));
     }
-    let estimates = estimate_candidates(&archive, &plan, &candidates, clamp, cfg, fit.as_ref())
-        .with_context(|| format!("archive {}, plan {}", args.input.display(), args.plan.display()))?;
-    let best = lowest(&estimates);
+    let estimates = crop
+        .estimate(archive.layout(), &plan, &candidates, clamp, cfg, fit.as_ref())
+        .with_context(context)?;
+    let best = auto_choice(&estimates);
     let seconds = t0.elapsed().as_secs_f64();
     if args.json {
         let per: serde_json::Map<String, serde_json::Value> = estimates

@@ -47,6 +47,11 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 impl InterpolationArgs {
+    /// `--basis-rank` and `--basis-ridge` (None: chosen by cross-validation).
+    pub fn basis_overrides(&self) -> (Option<usize>, Option<f64>) {
+        (self.basis_rank, self.basis_ridge)
+    }
+
     pub fn options(&self) -> Result<ReconstructOptions> {
         self.options_for(self.interpolation.parse()?)
     }

@@ -16,27 +16,60 @@ pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
 }
 
 pub fn run(args: ReconstructArgs) -> Result<()> {
+    use super::estimate::PlannedCrop;
     let plan = read_plan(&args.plan)?;
+    let auto = args.interp.interpolation == "auto";
+    let mut opts = if auto {
+        args.interp.options_for(planner::Interpolation::CUBIC)?
+    } else {
+        args.interp.options()?
+    };
+    let archive = BtfArchive::open(&args.input, None)?;
+    let cfg = planner::estimate::EstimateConfig::default();
+    // The planned images of the estimate's crop: read once for the choice
+    // of auto, the basis fit and the estimate. When only the (best-effort)
+    // estimate wants them, a failure leaves the reconstruction to name what
+    // is missing.
+    let needs_crop = auto || opts.interpolation.needs_basis();
+    let crop = match (needs_crop || !args.no_estimate).then(|| PlannedCrop::read(&archive, &plan)) {
+        None => None,
+        Some(Ok(c)) => Some(c),
+        Some(Err(e)) if needs_crop => {
+            return Err(if auto {
+                e.context("choosing the interpolation (--interpolation auto)")
+            } else {
+                e
+            })
+        }
+        Some(Err(e)) => {
+            eprintln!("no error estimate for this plan: {e:#}");
+            None
+        }
+    };
     let mut estimated: Option<f64> = None;
-    let opts = if args.interp.interpolation == "auto" {
+    if let (true, Some(crop)) = (auto, &crop) {
         // The interpolation with the lowest error estimated from the planned
         // images themselves.
-        let mut opts = args.interp.options_for(planner::Interpolation::CUBIC)?;
-        let archive = BtfArchive::open(&args.input, None)?;
         let candidates = super::estimate::auto_candidates(&plan, args.interp.auto_basis);
         if candidates.iter().any(|i| i.needs_basis()) {
-            opts.basis = Some(super::estimate::fit_for_args(&archive, &plan, &args.interp)?);
+            opts.basis = Some(crop.fit(
+                archive.layout(),
+                &plan,
+                args.interp.basis.as_deref(),
+                args.interp.basis_overrides(),
+            )?);
         }
-        let estimates = super::estimate::estimate_candidates(
-            &archive,
-            &plan,
-            &candidates,
-            opts.clamp,
-            planner::estimate::EstimateConfig::default(),
-            opts.basis.as_ref(),
-        )
-        .context("choosing the interpolation (--interpolation auto)")?;
-        let best = super::estimate::lowest(&estimates);
+        let estimates = crop
+            .estimate(
+                archive.layout(),
+                &plan,
+                &candidates,
+                opts.clamp,
+                cfg,
+                opts.basis.as_ref(),
+            )
+            .context("choosing the interpolation (--interpolation auto)")?;
+        let best = super::estimate::auto_choice(&estimates);
         opts.interpolation = best.interpolation.parse()?;
         estimated = Some(best.estimated_rmse);
         let mut sorted: Vec<_> = estimates.iter().collect();
@@ -50,28 +83,26 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 .collect::<Vec<_>>()
                 .join(", ")
         );
-        opts
-    } else {
-        let mut opts = args.interp.options()?;
-        if opts.interpolation.needs_basis() {
-            let archive = BtfArchive::open(&args.input, None)?;
-            opts.basis = Some(super::estimate::fit_for_args(&archive, &plan, &args.interp)?);
-        }
-        opts
-    };
+    } else if let (true, Some(crop)) = (opts.interpolation.needs_basis(), &crop) {
+        opts.basis = Some(crop.fit(
+            archive.layout(),
+            &plan,
+            args.interp.basis.as_deref(),
+            args.interp.basis_overrides(),
+        )?);
+    }
     if let Some(f) = opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
         println!("{}", crate::basis::describe(f));
     }
-    if estimated.is_none() && !args.no_estimate {
-        let archive = BtfArchive::open(&args.input, None)?;
+    if let (None, false, Some(crop)) = (estimated, args.no_estimate, &crop) {
         // Best effort: a plan the estimate cannot judge (every pair, or
         // too few to hold out) is still reconstructed.
-        match super::estimate::estimate_candidates(
-            &archive,
+        match crop.estimate(
+            archive.layout(),
             &plan,
             &[opts.interpolation],
             opts.clamp,
-            planner::estimate::EstimateConfig::default(),
+            cfg,
             opts.basis.as_ref(),
         ) {
             Ok(e) => estimated = Some(e[0].estimated_rmse),
@@ -88,7 +119,6 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     if args.workers > 0 {
         return run_on_cluster(&args, &plan, &opts, estimated);
     }
-    let archive = BtfArchive::open(&args.input, None)?;
     let t = Instant::now();
     let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
     let t_rec = t.elapsed().as_secs_f64();

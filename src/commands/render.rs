@@ -33,7 +33,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
                 "render takes one interpolation; `btf estimate` says which has the lowest estimated error"
             );
             if opts.interpolation.needs_basis() {
-                opts.basis = Some(super::estimate::fit_for_args(&archive, &plan, &args.interp)?);
+                opts.basis = Some(super::estimate::PlannedCrop::read(&archive, &plan)?.fit(
+                    &layout,
+                    &plan,
+                    args.interp.basis.as_deref(),
+                    args.interp.basis_overrides(),
+                )?);
             }
             let pairs = crate::reconstruct::plan_pairs_for(&plan, &layout)?;
             let op = crate::reconstruct::compile(&plan, &layout, &opts)?;

@@ -195,17 +195,13 @@ mod tests {
                 (0..np).map(move |p| c[0] * g(0, p) + c[1] * g(1, p) + c[2] * g(2, p))
             })
             .collect();
-        let (basis, stats) = learn(
-            &layout,
-            &rows,
-            LearnConfig {
-                k: 3,
-                oversample: 4,
-                power_iterations: 2,
-                seed: 3,
-            },
-        )
-        .unwrap();
+        let cfg = LearnConfig {
+            k: 3,
+            oversample: 4,
+            power_iterations: 2,
+            seed: 3,
+        };
+        let (basis, stats) = learn(&layout, &rows, cfg).unwrap();
         assert!(stats.captured_energy > 0.9999, "{stats:?}");
         // Orthonormal columns.
         for i in 0..3 {
@@ -228,18 +224,7 @@ mod tests {
                 );
             }
         }
-        let again = learn(
-            &layout,
-            &rows,
-            LearnConfig {
-                k: 3,
-                oversample: 4,
-                power_iterations: 2,
-                seed: 3,
-            },
-        )
-        .unwrap()
-        .0;
+        let again = learn(&layout, &rows, cfg).unwrap().0;
         assert_eq!(again, basis, "learning is deterministic");
     }
 

@@ -82,11 +82,11 @@ pub fn ridge_map(fit: &BasisFit, pairs: &[usize]) -> Result<Vec<f64>, PlanError>
 /// The low-rank part for an operator whose sparse part has rows `w_row(t)`
 /// = (sample indices, weights) over the measured `pairs`, for targets
 /// `0..n_targets` (every pair of the basis, HU row-major).
-pub fn compile(
+pub fn compile<'a>(
     fit: &BasisFit,
     pairs: &[usize],
     n_targets: usize,
-    w_row: impl Fn(usize) -> (Vec<u32>, Vec<f64>),
+    w_row: impl Fn(usize) -> (&'a [u32], &'a [f64]),
 ) -> Result<LowRank, PlanError> {
     let b = &fit.basis;
     if n_targets != b.n_pairs {
@@ -104,7 +104,7 @@ pub fn compile(
             *a = x as f64;
         }
         let (cols, weights) = w_row(t);
-        for (&s, &w) in cols.iter().zip(&weights) {
+        for (&s, &w) in cols.iter().zip(weights) {
             for (a, &x) in acc.iter_mut().zip(&b.row(pairs[s as usize])[..r]) {
                 *a -= w * x as f64;
             }

@@ -333,10 +333,7 @@ impl InterpolationOperator {
             )));
         }
         let direct = &self.direct;
-        let lr = crate::basis::lowrank::compile(fit, pairs, self.n_targets, |t| {
-            let (c, w) = direct.row(t);
-            (c.to_vec(), w.to_vec())
-        })?;
+        let lr = crate::basis::lowrank::compile(fit, pairs, self.n_targets, |t| direct.row(t))?;
         self.low_rank = Some(lr);
         Ok(self)
     }
