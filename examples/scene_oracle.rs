@@ -17,13 +17,7 @@ use planner::{Interpolation, SamplingPlan};
 
 /// sRGB encoding × 255 of an exposed linear value (clipped).
 fn display(x: f64, exposure: f64) -> f64 {
-    let l = (x * exposure).clamp(0.0, 1.0);
-    255.0
-        * if l <= 0.0031308 {
-            12.92 * l
-        } else {
-            1.055 * l.powf(1.0 / 2.4) - 0.055
-        }
+    255.0 * planner::color::srgb_encode((x * exposure).clamp(0.0, 1.0))
 }
 
 fn main() -> Result<()> {
@@ -54,10 +48,7 @@ fn main() -> Result<()> {
             layout.directions[t / n].unit_vector(),
             layout.directions[t % n].unit_vector(),
         );
-        let sep = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
-            .clamp(-1.0, 1.0)
-            .acos()
-            .to_degrees();
+        let sep = planner::vec3::dot(a, b).clamp(-1.0, 1.0).acos().to_degrees();
         let bin = ((sep / 10.0) as usize).min(17);
         used[bin] += scene.weights[t] / (n * n) as f64;
         all[bin] += 1.0 / (n * n) as f64;

@@ -50,8 +50,8 @@ fn unit(theta: f64, phi: f64) -> [f64; 3] {
 /// Projected half vector of a direction pair.
 fn half(ti: f64, pi: f64, tv: f64, pv: f64) -> [f64; 2] {
     let (a, b) = (unit(ti, pi), unit(tv, pv));
-    let h = [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
-    let l = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+    let h = planner::vec3::add(a, b);
+    let l = planner::vec3::norm(h);
     [h[0] / l, h[1] / l]
 }
 

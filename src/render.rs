@@ -22,7 +22,7 @@
 use std::collections::HashMap;
 
 use anyhow::Result;
-use planner::{InterpolationOperator, Layout};
+use planner::{vec3, InterpolationOperator, Layout};
 use spade::{DelaunayTriangulation, FloatTriangulation, Point2};
 
 use crate::full_btf::FullBtf;
@@ -228,20 +228,10 @@ fn sphere_pixel(px: usize, py: usize, size: usize, lp: [f64; 3]) -> Option<Spher
     } else {
         t = [t[0] / tl, 0.0, t[2] / tl];
     }
-    let b = [
-        nrm[1] * t[2] - nrm[2] * t[1],
-        nrm[2] * t[0] - nrm[0] * t[2],
-        nrm[0] * t[1] - nrm[1] * t[0],
-    ];
-    let to_local = |w: [f64; 3]| {
-        [
-            w[0] * t[0] + w[1] * t[1] + w[2] * t[2],
-            w[0] * b[0] + w[1] * b[1] + w[2] * b[2],
-            w[0] * nrm[0] + w[1] * nrm[1] + w[2] * nrm[2],
-        ]
-    };
-    let l = [lp[0] - p[0], lp[1] - p[1], lp[2] - p[2]];
-    let dist2 = l[0] * l[0] + l[1] * l[1] + l[2] * l[2];
+    let b = vec3::cross(nrm, t);
+    let to_local = |w: [f64; 3]| [vec3::dot(w, t), vec3::dot(w, b), vec3::dot(w, nrm)];
+    let l = vec3::sub(lp, p);
+    let dist2 = vec3::dot(l, l);
     let dl = dist2.sqrt();
     Some(SpherePixel {
         p,
@@ -345,14 +335,10 @@ pub fn exposure_for(renders: &[Rendering]) -> f64 {
     exposure_of_values(renders.iter().flat_map(|r| r.data.iter().copied()).collect())
 }
 
-/// 0.92 / (99.5th percentile of the positive values); 1 when there are none.
+/// 0.92 / (99.5th percentile of the positive values); 1 when there are
+/// none: [`planner::color::display_exposure`].
 pub fn exposure_of_values(values: Vec<f64>) -> f64 {
-    let mut v: Vec<f64> = values.into_iter().filter(|&x| x > 0.0).collect();
-    if v.is_empty() {
-        return 1.0;
-    }
-    let k = ((v.len() as f64 * 0.995) as usize).min(v.len() - 1);
-    0.92 / *v.select_nth_unstable_by(k, f64::total_cmp).1
+    planner::color::display_exposure(values)
 }
 
 /// Exposes, clips and sRGB-encodes a rendering.

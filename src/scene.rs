@@ -159,10 +159,7 @@ mod tests {
                 layout.directions[t / n].unit_vector(),
                 layout.directions[t % n].unit_vector(),
             );
-            (a[0] * b[0] + a[1] * b[1] + a[2] * b[2])
-                .clamp(-1.0, 1.0)
-                .acos()
-                .to_degrees()
+            planner::vec3::dot(a, b).clamp(-1.0, 1.0).acos().to_degrees()
         };
         let (lo, hi) = (0..n * n)
             .filter(|&t| s.weights[t] > 0.0)

@@ -55,23 +55,11 @@ fn srgb_to_linear_lut() -> &'static [f32; 256] {
     })
 }
 
-/// The sRGB electro-optical transfer function (IEC 61966-2-1).
-pub fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// Inverse of [`srgb_to_linear`].
-pub fn linear_to_srgb(l: f32) -> f32 {
-    if l <= 0.0031308 {
-        12.92 * l
-    } else {
-        1.055 * l.powf(1.0 / 2.4) - 0.055
-    }
-}
+/// The sRGB electro-optical transfer function (IEC 61966-2-1), in f32:
+/// [`planner::color::srgb_decode_f32`].
+pub use planner::color::srgb_decode_f32 as srgb_to_linear;
+/// Inverse of [`srgb_to_linear`]: [`planner::color::srgb_encode_f32`].
+pub use planner::color::srgb_encode_f32 as linear_to_srgb;
 
 /// Width and height from a JPEG header, without decoding the image.
 pub fn jpeg_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {

@@ -10,6 +10,7 @@
 //! the periodic height field. Values are radiance under unit irradiance,
 //! cos θ of the facet included (as in measured BTFs).
 
+use planner::vec3::{add, dot, norm};
 use planner::{Direction, Layout};
 
 use crate::codec::RgbImage;
@@ -263,17 +264,13 @@ impl SyntheticBtf {
     }
 }
 
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
 fn ggx(n: [f64; 3], wi: [f64; 3], wo: [f64; 3], alpha: f64) -> f64 {
     let (ni, no) = (dot(n, wi), dot(n, wo));
     if ni <= 0.0 || no <= 0.0 {
         return 0.0;
     }
-    let h = [wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2]];
-    let hl = dot(h, h).sqrt();
+    let h = add(wi, wo);
+    let hl = norm(h);
     let h = [h[0] / hl, h[1] / hl, h[2] / hl];
     let nh = dot(n, h).max(0.0);
     let a2 = alpha * alpha;
@@ -283,7 +280,7 @@ fn ggx(n: [f64; 3], wi: [f64; 3], wo: [f64; 3], alpha: f64) -> f64 {
 }
 
 fn normalize(v: [f64; 3]) -> [f64; 3] {
-    let l = dot(v, v).sqrt();
+    let l = norm(v);
     [v[0] / l, v[1] / l, v[2] / l]
 }
 
@@ -324,8 +321,8 @@ fn shade(t: &Texel, wi: [f64; 3], wo: [f64; 3], p: &SynthParams) -> [f64; 3] {
     if cos_i <= 0.0 || dot(t.normal, wo) <= 0.0 {
         return [0.0; 3];
     }
-    let h = [wi[0] + wo[0], wi[1] + wo[1], wi[2] + wo[2]];
-    let hl = dot(h, h).sqrt();
+    let h = add(wi, wo);
+    let hl = norm(h);
     let cos_d = (dot(wi, h) / hl).clamp(0.0, 1.0);
     let schlick = (1.0 - cos_d).powi(5);
     // The isotropic form for isotropic materials keeps their values bit for

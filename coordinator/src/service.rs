@@ -154,8 +154,13 @@ fn internal(e: impl std::fmt::Display) -> Status {
 
 impl Shared {
     pub fn new(cfg: CoordinatorConfig) -> Arc<Self> {
-        use std::hash::{BuildHasher, Hasher};
-        let nonce = std::collections::hash_map::RandomState::new().build_hasher().finish() as u32;
+        // Distinguishes this coordinator's lease ids from an earlier one's
+        // (not a secret); a failing OS generator falls back to the clock.
+        let nonce = getrandom::u32().unwrap_or_else(|_| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.subsec_nanos())
+        });
         let slots = cfg.max_concurrent_ingests.max(1);
         Arc::new(Self {
             cfg,

@@ -5,9 +5,6 @@ use serde::{Deserialize, Serialize};
 use btfstore::manifest::Settings;
 use proto::pb;
 
-/// Largest tile edge accepted (a tile's output holds edge² × pairs × 3
-/// values; 256² × 6561 × 12 B ≈ 5 GB is already more than a worker wants).
-pub const MAX_TILE_SIZE: usize = 256;
 pub const DEFAULT_TILE_SIZE: usize = 64;
 pub const DEFAULT_MAX_ATTEMPTS: u32 = 3;
 pub const MAX_ATTEMPTS_LIMIT: u32 = 20;
@@ -138,9 +135,10 @@ impl JobSpec {
         } else {
             req.tile_size as usize
         };
-        if tile_size > MAX_TILE_SIZE {
+        if tile_size > btfstore::MAX_TILE_EDGE {
             return Err(SpecError(format!(
-                "tile size {tile_size} over the limit of {MAX_TILE_SIZE}"
+                "tile size {tile_size} over the limit of {}",
+                btfstore::MAX_TILE_EDGE
             )));
         }
         let max_attempts = if req.max_attempts == 0 {

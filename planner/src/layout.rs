@@ -160,7 +160,7 @@ pub fn azimuth_difference_deg(a: f64, b: f64) -> f64 {
 /// Great-circle angle between two directions, in degrees.
 pub fn angular_distance_deg(a: &Direction, b: &Direction) -> f64 {
     let (u, v) = (a.unit_vector(), b.unit_vector());
-    let dot = (u[0] * v[0] + u[1] * v[1] + u[2] * v[2]).clamp(-1.0, 1.0);
+    let dot = crate::vec3::dot(u, v).clamp(-1.0, 1.0);
     dot.acos().to_degrees()
 }
 

@@ -6,7 +6,9 @@
 //!   interpolation operators (Clough–Tocher cubic, linear, natural neighbour);
 //! * [`plan`]: the sampling plan as data;
 //! * [`basis`]: reconstruction from a learned basis (a low-rank operator);
-//! * [`estimate`]: the reconstruction error estimated from the measured samples alone.
+//! * [`estimate`]: the reconstruction error estimated from the measured samples alone;
+//! * [`color`]: the sRGB transfer curve and the display exposure rule;
+//! * [`vec3`]: small 3-D vector helpers for direction geometry.
 //!
 //! This crate knows nothing about files, networks or storage.
 
@@ -15,12 +17,14 @@
 
 pub mod abrdf;
 pub mod basis;
+pub mod color;
 mod dense;
 pub mod estimate;
 pub mod interp;
 pub mod layout;
 pub mod plan;
 pub mod sampling;
+pub mod vec3;
 
 pub use abrdf::{AbrdfImage, AuGrid};
 pub use interp::{GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp};

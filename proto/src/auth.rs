@@ -27,6 +27,8 @@ pub enum TokenError {
     BadCharacters(String),
     #[error("the cluster token from {0} uses fewer than {MIN_DISTINCT} distinct characters: it is guessable (generate one, e.g. head -c 32 /dev/urandom | base64)")]
     Weak(String),
+    #[error("the operating system's random number generator failed: {0}")]
+    Random(String),
 }
 
 /// A validated shared secret.
@@ -78,31 +80,19 @@ impl ClusterToken {
         }
     }
 
-    /// A fresh random token for an embedded cluster that lives in one process.
-    pub fn random() -> Self {
-        use std::collections::hash_map::RandomState;
-        use std::hash::{BuildHasher, Hasher};
-        let mut s = String::new();
-        for _ in 0..4 {
-            let mut h = RandomState::new().build_hasher();
-            h.write_u128(
-                std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .unwrap_or_default()
-                    .as_nanos(),
-            );
-            s.push_str(&format!("{:016x}", h.finish()));
-        }
-        Self(s)
+    /// A fresh random token (256 bits from the operating system's CSPRNG,
+    /// as hex) for an embedded cluster that lives in one process.
+    pub fn random() -> Result<Self, TokenError> {
+        let mut bytes = [0u8; 32];
+        getrandom::fill(&mut bytes).map_err(|e| TokenError::Random(e.to_string()))?;
+        Ok(Self(bytes.iter().map(|b| format!("{b:02x}")).collect()))
     }
 
     fn matches(&self, presented: &[u8]) -> bool {
-        // Constant time in the token's length: no early exit on a mismatch.
-        let want = self.0.as_bytes();
-        if presented.len() != want.len() {
-            return false;
-        }
-        presented.iter().zip(want).fold(0u8, |acc, (a, b)| acc | (a ^ b)) == 0
+        // Constant time in the token's length (subtle's comparison has no
+        // early exit and is not optimised into one).
+        use subtle::ConstantTimeEq;
+        self.0.as_bytes().ct_eq(presented).into()
     }
 }
 
@@ -236,6 +226,12 @@ mod tests {
             ClusterToken::new("0123456789abcdef ghi", "t"),
             Err(TokenError::BadCharacters(_))
         ));
-        assert_ne!(ClusterToken::random().0, ClusterToken::random().0);
+        let (a, b) = (ClusterToken::random().unwrap(), ClusterToken::random().unwrap());
+        assert_ne!(a.0, b.0);
+        assert_eq!(a.0.len(), 64);
+        assert!(
+            ClusterToken::new(a.0.clone(), "test").is_ok(),
+            "a random token passes the checks"
+        );
     }
 }

@@ -24,7 +24,7 @@ async fn stopped(mut rx: watch::Receiver<bool>) {
 impl EmbeddedCluster {
     /// Starts a coordinator and `workers` workers sharing `threads` threads.
     pub async fn start(workers: usize, threads: usize, cfg: CoordinatorConfig) -> Result<Self> {
-        let token = ClusterToken::random();
+        let token = ClusterToken::random()?;
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .context("binding a loopback port for the embedded coordinator")?;

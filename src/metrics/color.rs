@@ -11,13 +11,7 @@ pub type Lab = [f64; 3];
 
 const WHITE_D65: [f64; 3] = [0.95047, 1.0, 1.08883];
 
-fn srgb_to_linear(c: f64) -> f64 {
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
+use planner::color::srgb_decode as srgb_to_linear;
 
 /// An 8-bit sRGB colour to L*a*b* (D65).
 pub fn srgb8_to_lab(rgb: [u8; 3]) -> Lab {

@@ -22,6 +22,12 @@ pub use error::{Result, StoreError};
 pub use location::StoreLocation;
 pub use manifest::{JobManifest, ManifestTile};
 
+/// Largest tile edge in pixels, for the coordinator (which refuses larger
+/// tiles at submission) and the workers (which refuse them from the wire):
+/// a tile's output holds edge² × pairs × 3 values, and 256² × 6561 × 12 B
+/// ≈ 5 GB is already more than a worker wants.
+pub const MAX_TILE_EDGE: usize = 256;
+
 /// Hex SHA-256 of a byte string (object checksums, plan hashes).
 pub fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;

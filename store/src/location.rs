@@ -25,9 +25,12 @@ use crate::error::{Result, StoreError};
 use crate::keys;
 
 /// Attempts per operation for errors other than "not found" (storage
-/// hiccups). S3 requests are also retried inside object_store. A location
-/// with an outage budget ([`StoreLocation::with_outage_budget`]) goes on
-/// retrying beyond these until the budget is spent.
+/// hiccups). This is the one retry policy of a location: object_store's own
+/// S3 retries are switched off (`max_retries: 0` below), so an operation
+/// makes at most this many requests (it made up to 3 × 4 = 12 when both
+/// retried). A location with an outage budget
+/// ([`StoreLocation::with_outage_budget`]) goes on retrying beyond these
+/// until the budget is spent.
 const ATTEMPTS: u32 = 3;
 /// The longest pause between two retries during an outage.
 const MAX_RETRY_PAUSE: Duration = Duration::from_secs(2);
@@ -147,13 +150,11 @@ impl StoreLocation {
         }
         let mut builder = AmazonS3Builder::from_env()
             .with_bucket_name(bucket)
+            // One retry policy: `retrying` below (ATTEMPTS, the outage
+            // budget, "not found" never retried), for S3 and local files alike.
             .with_retry(RetryConfig {
-                backoff: BackoffConfig {
-                    init_backoff: Duration::from_millis(100),
-                    max_backoff: Duration::from_secs(2),
-                    base: 2.0,
-                },
-                max_retries: 3,
+                backoff: BackoffConfig::default(),
+                max_retries: 0,
                 retry_timeout: Duration::from_secs(20),
             });
         let endpoint = std::env::var("AWS_ENDPOINT_URL")

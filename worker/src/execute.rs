@@ -13,7 +13,7 @@ use proto::pb;
 use crate::cache::{compile, OperatorCache};
 
 /// Largest tile edge a worker accepts from the wire.
-pub const MAX_TILE_EDGE: u32 = 256;
+pub use btfstore::MAX_TILE_EDGE;
 /// Largest tile output (values × 4 bytes) a worker allocates.
 pub const MAX_TILE_OUTPUT_BYTES: usize = 2 << 30;
 
@@ -131,7 +131,11 @@ impl Executor {
 
     /// Runs one tile task to a `TileDone` report.
     pub async fn execute(&self, task: &pb::TileTask) -> Result<pb::TileDone, TileError> {
-        if task.width == 0 || task.height == 0 || task.width > MAX_TILE_EDGE || task.height > MAX_TILE_EDGE {
+        if task.width == 0
+            || task.height == 0
+            || task.width as usize > MAX_TILE_EDGE
+            || task.height as usize > MAX_TILE_EDGE
+        {
             return Err(TileError::fatal(format!(
                 "tile of {}×{} px outside 1…{MAX_TILE_EDGE}",
                 task.width, task.height

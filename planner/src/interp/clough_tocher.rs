@@ -327,7 +327,7 @@ pub fn estimate_gradients(
             let order = super::sparse::reverse_cuthill_mckee(&tri.vertex_neighbors);
             let perm = order.iter().flat_map(|&v| [2 * v, 2 * v + 1]).collect();
             let factor = super::sparse::EnvelopeCholesky::factor(2 * n, &sys.a_lower, perm)?;
-            let rhs = super::sparse::Csr::from_rows(n, sys.b_rows);
+            let rhs = super::sparse::Csr::from_rows(n, sys.b_rows)?;
             let mut g = vec![0.0; 2 * n * ch];
             let mut scratch = vec![0.0; g.len()];
             rhs.mul_interleaved(values, ch, &mut g);

@@ -135,7 +135,7 @@ impl InterpolationOperator {
                 Location::Outside => vec![(tri.nearest_sample(q), 1.0)],
                 Location::Triangle(t, _) => tri.triangles[t].iter().map(|&i| (i, 1.0)).collect(),
             }),
-        );
+        )?;
         let rows: Vec<(SparseRow, SparseRow)> = targets
             .iter()
             .enumerate()
@@ -194,7 +194,7 @@ impl InterpolationOperator {
             )));
         }
         let (direct_rows, grad_rows): (Vec<_>, Vec<_>) = rows.into_iter().unzip();
-        let direct = Csr::from_rows(n, direct_rows);
+        let direct = Csr::from_rows(n, direct_rows)?;
         let global = if is_global {
             let sys = GlobalGradientSystem::new(&tri);
             // Order the 2N unknowns vertex by vertex in RCM order of the triangulation.
@@ -202,9 +202,9 @@ impl InterpolationOperator {
             let perm: Vec<usize> = vertex_order.iter().flat_map(|&v| [2 * v, 2 * v + 1]).collect();
             let factor = EnvelopeCholesky::factor(2 * n, &sys.a_lower, perm)?;
             Some(GlobalPart {
-                rhs: Csr::from_rows(n, sys.b_rows),
+                rhs: Csr::from_rows(n, sys.b_rows)?,
                 factor,
-                gradient_weights: Csr::from_rows(2 * n, grad_rows),
+                gradient_weights: Csr::from_rows(2 * n, grad_rows)?,
             })
         } else {
             None
@@ -276,10 +276,10 @@ impl InterpolationOperator {
         all.extend(virtuals.iter().map(|(p, _)| *p));
         let op = Self::for_hu_grid(n_light, n_view, &all, interpolation, outside)?;
         let weights: Vec<&[(usize, f64)]> = virtuals.iter().map(|(_, w)| w.as_slice()).collect();
-        Ok(op.fold_virtual(pairs.len(), &weights))
+        op.fold_virtual(pairs.len(), &weights)
     }
 
-    fn fold_virtual(mut self, n_real: usize, virtuals: &[&[(usize, f64)]]) -> Self {
+    fn fold_virtual(mut self, n_real: usize, virtuals: &[&[(usize, f64)]]) -> Result<Self, PlanError> {
         let fold = |m: &Csr| {
             Csr::from_rows(
                 n_real,
@@ -298,14 +298,14 @@ impl InterpolationOperator {
                 }),
             )
         };
-        self.direct = fold(&self.direct);
-        self.support = fold(&self.support);
+        self.direct = fold(&self.direct)?;
+        self.support = fold(&self.support)?;
         if let Some(g) = &mut self.global {
-            g.rhs = fold(&g.rhs);
+            g.rhs = fold(&g.rhs)?;
         }
         self.direct_f32 = self.direct.vals.iter().map(|&v| v as f32).collect();
         self.n_samples = n_real;
-        self
+        Ok(self)
     }
 
     pub fn with_clamp(mut self, clamp: ValueClamp) -> Self {
@@ -652,6 +652,9 @@ impl InterpolationOperator {
         let nt = self.n_targets;
         let local = self.clamp == ValueClamp::Local;
         let mut acc = [0f32; RGB_LANES];
+        // The kernel's contract (see `row_rgb_avx2`): the operator's columns
+        // index `xs`. `Csr::from_rows` checked them against n_cols.
+        assert_eq!(d.n_cols(), xs.len(), "operator columns against samples");
         #[cfg(target_arch = "x86_64")]
         let avx = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
         for t in 0..nt {
@@ -659,8 +662,9 @@ impl InterpolationOperator {
             let (cols, weights) = (&d.cols[a..b], &self.direct_f32[a..b]);
             #[cfg(target_arch = "x86_64")]
             if avx {
-                // SAFETY: AVX2 and FMA are present (checked above); every column index
-                // is < n_samples = xs.len() by construction of the operator.
+                // SAFETY: AVX2 and FMA are present (checked above); every column
+                // index is < d.n_cols (checked by Csr::from_rows) = xs.len()
+                // (asserted above).
                 unsafe { row_rgb_avx2(cols, weights, xs, &mut acc) };
             } else {
                 row_rgb_generic(cols, weights, xs, &mut acc);
@@ -762,6 +766,15 @@ fn row_rgb_generic(cols: &[u32], weights: &[f32], xs: &[[f32; RGB_LANES]], acc: 
 }
 
 /// [`row_rgb_generic`] with three 8-wide AVX2 fused multiply-adds per weight.
+///
+/// # Safety
+///
+/// The processor must have AVX2 and FMA, `cols` and `weights` must be of
+/// equal length (the extra entries of the longer one are ignored), and
+/// every column index must be `< xs.len()`: `xs` is read without bounds
+/// checks. Operator rows satisfy the last because [`Csr::from_rows`]
+/// refuses any column `>= n_cols`, and the block kernel asserts
+/// `n_cols == xs.len()` before calling.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn row_rgb_avx2(cols: &[u32], weights: &[f32], xs: &[[f32; RGB_LANES]], acc: &mut [f32; RGB_LANES]) {
@@ -1113,5 +1126,59 @@ mod tests {
         .unwrap()
         .to_string();
         assert!(e.contains("sample 1 is pair (light 5, view 0)"), "{e}");
+    }
+
+    /// The scalar row kernel is what every non-AVX2 machine runs; on an
+    /// AVX2 machine the block kernel never calls it, so compare the two
+    /// directly (random columns with repeats, weights and values).
+    #[test]
+    fn scalar_and_avx2_row_kernels_agree() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let ns = 37;
+        let xs: Vec<[f32; RGB_LANES]> = (0..ns)
+            .map(|_| std::array::from_fn(|_| (next() % 10_000) as f32 / 997.0 - 3.0))
+            .collect();
+        for len in [0usize, 1, 3, 16, 64] {
+            let mut cols: Vec<u32> = (0..len).map(|_| (next() % ns as u64) as u32).collect();
+            if len > 2 {
+                cols[1] = cols[0]; // a repeated column
+            }
+            let weights: Vec<f32> = (0..len).map(|_| (next() % 2000) as f32 / 1000.0 - 1.0).collect();
+            let mut scalar = [f32::NAN; RGB_LANES];
+            row_rgb_generic(&cols, &weights, &xs, &mut scalar);
+            // An independent sum in f64.
+            for l in 0..RGB_LANES {
+                let want: f64 = cols
+                    .iter()
+                    .zip(&weights)
+                    .map(|(&c, &w)| w as f64 * xs[c as usize][l] as f64)
+                    .sum();
+                assert!(
+                    (scalar[l] as f64 - want).abs() < 1e-4,
+                    "scalar lane {l}: {} vs {want}",
+                    scalar[l]
+                );
+            }
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                let mut avx = [f32::NAN; RGB_LANES];
+                // SAFETY: the features are present and every column is < xs.len().
+                unsafe { row_rgb_avx2(&cols, &weights, &xs, &mut avx) };
+                for l in 0..RGB_LANES {
+                    assert!(
+                        (avx[l] - scalar[l]).abs() < 1e-4,
+                        "len {len} lane {l}: {} vs {}",
+                        avx[l],
+                        scalar[l]
+                    );
+                }
+            }
+        }
     }
 }

@@ -6,24 +6,39 @@
 use crate::PlanError;
 
 /// Compressed sparse rows.
+///
+/// Invariant, checked by the only constructor ([`Csr::from_rows`]): every
+/// column index is `< n_cols` and fits in `u32`. The operator's AVX2 row
+/// kernel reads its inputs unchecked by these indices and relies on it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Csr {
-    pub n_cols: usize,
-    pub row_ptr: Vec<usize>,
-    pub cols: Vec<u32>,
-    pub vals: Vec<f64>,
+    pub(crate) n_cols: usize,
+    pub(crate) row_ptr: Vec<usize>,
+    pub(crate) cols: Vec<u32>,
+    pub(crate) vals: Vec<f64>,
 }
 
 impl Csr {
     /// Builds from rows of (column, value); entries of a row with the same
-    /// column are summed and exact zeros dropped.
-    pub fn from_rows(n_cols: usize, rows: impl IntoIterator<Item = Vec<(usize, f64)>>) -> Self {
+    /// column are summed and exact zeros dropped. A column outside
+    /// `0..n_cols` (or beyond `u32`) is an error naming the row.
+    pub fn from_rows(n_cols: usize, rows: impl IntoIterator<Item = Vec<(usize, f64)>>) -> Result<Self, PlanError> {
+        if n_cols > u32::MAX as usize + 1 {
+            return Err(PlanError::InvalidArgument(format!(
+                "sparse matrix of {n_cols} columns: column indices are 32-bit"
+            )));
+        }
         let mut m = Csr {
             n_cols,
             row_ptr: vec![0],
             ..Default::default()
         };
-        for mut row in rows {
+        for (r, mut row) in rows.into_iter().enumerate() {
+            if let Some(&(c, _)) = row.iter().find(|e| e.0 >= n_cols) {
+                return Err(PlanError::InvalidArgument(format!(
+                    "sparse matrix row {r}: column {c} outside 0..{n_cols}"
+                )));
+            }
             row.sort_by_key(|e| e.0);
             let mut k = 0;
             while k < row.len() {
@@ -40,7 +55,12 @@ impl Csr {
             }
             m.row_ptr.push(m.cols.len());
         }
-        m
+        Ok(m)
+    }
+
+    /// Columns (every index `< n_cols`).
+    pub fn n_cols(&self) -> usize {
+        self.n_cols
     }
 
     pub fn n_rows(&self) -> usize {
@@ -269,8 +289,14 @@ mod tests {
 
     #[test]
     fn csr_sums_duplicates() {
-        let m = Csr::from_rows(3, vec![vec![(2, 1.0), (0, 1.0), (2, 2.0)], vec![(1, 0.0)]]);
+        let m = Csr::from_rows(3, vec![vec![(2, 1.0), (0, 1.0), (2, 2.0)], vec![(1, 0.0)]]).unwrap();
         assert_eq!(m.row(0), (&[0u32, 2][..], &[1.0, 3.0][..]));
         assert_eq!(m.row(1).0.len(), 0);
+    }
+
+    #[test]
+    fn csr_refuses_columns_outside_its_width() {
+        let e = Csr::from_rows(3, vec![vec![(0, 1.0)], vec![(3, 1.0)]]).unwrap_err();
+        assert!(e.to_string().contains("row 1: column 3 outside 0..3"), "{e}");
     }
 }

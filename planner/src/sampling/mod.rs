@@ -232,10 +232,7 @@ fn filter(cands: &[Candidate], approx: &ApproxAbrdf, cfg: &PlannerConfig, scale:
     let table: Vec<f64> = (0..na * na)
         .map(|k| {
             let (u, v) = (units[k / na], units[k % na]);
-            (u[0] * v[0] + u[1] * v[1] + u[2] * v[2])
-                .clamp(-1.0, 1.0)
-                .acos()
-                .to_degrees()
+            crate::vec3::dot(u, v).clamp(-1.0, 1.0).acos().to_degrees()
         })
         .collect();
     let angle = |a: usize, b: usize| table[a * na + b];
@@ -254,27 +251,13 @@ fn filter(cands: &[Candidate], approx: &ApproxAbrdf, cfg: &PlannerConfig, scale:
 }
 
 /// The 0–255 scale τ2 is measured on, as in the paper's 8-bit images:
-/// values exposed so that the 99.5th percentile maps to 0.92 (the shared
+/// values exposed by the display rule ([`crate::color::display_exposure`]:
+/// the 99.5th percentile of the positive values maps to 0.92, the shared
 /// data's rule), clipped to [0, 1] and sRGB-encoded, × 255. HDR and 8-bit
 /// data are thereby treated alike, relative to the material's range.
 pub fn display_scale(values: &[f64]) -> impl Fn(f64) -> f64 {
-    let mut v: Vec<f64> = values.to_vec();
-    let p = if v.is_empty() {
-        1.0
-    } else {
-        let k = ((v.len() as f64 * 0.995) as usize).min(v.len() - 1);
-        *v.select_nth_unstable_by(k, f64::total_cmp).1
-    };
-    let exposure = if p > 0.0 { 0.92 / p } else { 1.0 };
-    move |x: f64| {
-        let l = (x * exposure).clamp(0.0, 1.0);
-        let e = if l <= 0.0031308 {
-            12.92 * l
-        } else {
-            1.055 * l.powf(1.0 / 2.4) - 0.055
-        };
-        255.0 * e
-    }
+    let exposure = crate::color::display_exposure(values.iter().copied());
+    move |x: f64| 255.0 * crate::color::srgb_encode((x * exposure).clamp(0.0, 1.0))
 }
 
 /// Step 6: snap AU pairs to HU, de-duplicate, add the border.
