@@ -11,11 +11,12 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btf::cli::{MaterialArgs, SynthPreset};
-use btf::commands::plan::{adaptive_from_truth, cut_slices};
-use btf::evaluate::plan_error;
-use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
-use btf::reconstruct::ReconstructOptions;
+use btfeval::{MaterialSpec, SynthPreset};
+use btfeval::simulate::adaptive_from_truth;
+use btfio::slices::cut_slices;
+use btfeval::evaluate::plan_error;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfeval::reconstruct::ReconstructOptions;
 use btfio::{BtfArchive, Rect};
 use planner::estimate::{estimate_error, EstimateConfig};
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
@@ -49,12 +50,12 @@ fn main() -> Result<()> {
         ("synth anisotropic s4", SynthPreset::Anisotropic, 4),
         ("synth diffuse s5", SynthPreset::Diffuse, 5),
     ] {
-        let s = btf::commands::synth::material(&MaterialArgs {
+        let s = (MaterialSpec {
             size: 24,
             seed,
             material: preset,
-            ..MaterialArgs::default()
-        })?;
+            ..MaterialSpec::default()
+        }).synthesise()?;
         materials.push((label.into(), FullBtf::from_synth(&s)?));
     }
     let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];

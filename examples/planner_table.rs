@@ -20,11 +20,12 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btf::cli::{MaterialArgs, SynthPreset};
-use btf::commands::plan::{adaptive_from_truth, cut_slices};
-use btf::evaluate::{ceiling_plan, plan_error};
-use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
-use btf::reconstruct::ReconstructOptions;
+use btfeval::{MaterialSpec, SynthPreset};
+use btfeval::simulate::adaptive_from_truth;
+use btfio::slices::cut_slices;
+use btfeval::evaluate::{ceiling_plan, plan_error};
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfeval::reconstruct::ReconstructOptions;
 use btfio::BtfArchive;
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan};
 
@@ -49,12 +50,12 @@ fn materials(data: &Path) -> Result<Vec<Material>> {
             truth: FullBtf::load(&archive, DEFAULT_MEMORY_LIMIT)?,
         });
     }
-    let synth = |preset, seed, roughness: Option<f64>| MaterialArgs {
+    let synth = |preset, seed, roughness: Option<f64>| MaterialSpec {
         size: 24,
         seed,
         material: preset,
         roughness,
-        ..MaterialArgs::default()
+        ..MaterialSpec::default()
     };
     for (label, args) in [
         ("synth default s1", synth(SynthPreset::Default, 1, None)),
@@ -68,7 +69,7 @@ fn materials(data: &Path) -> Result<Vec<Material>> {
         ("synth diffuse s1", synth(SynthPreset::Diffuse, 1, None)),
         ("synth diffuse s6", synth(SynthPreset::Diffuse, 6, None)),
     ] {
-        let s = btf::commands::synth::material(&args)?;
+        let s = args.synthesise()?;
         out.push(Material {
             name: label.to_string(),
             truth: FullBtf::from_synth(&s)?,

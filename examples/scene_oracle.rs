@@ -8,10 +8,10 @@
 //!     cargo run --release --example scene_oracle -- ../shared/data/leather-dark-32.ubo2003.zip 656,1312
 
 use anyhow::{Context, Result};
-use btf::commands::simulate::Reference as Renders;
-use btf::evaluate::reconstruct_from_truth;
-use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
-use btf::reconstruct::ReconstructOptions;
+use btfeval::simulate::Reference as Renders;
+use btfeval::evaluate::reconstruct_from_truth;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfeval::reconstruct::ReconstructOptions;
 use planner::sampling::greedy::{greedy_fill, Reference};
 use planner::{Interpolation, SamplingPlan};
 
@@ -37,7 +37,7 @@ fn main() -> Result<()> {
     let layout = &truth.layout;
     let n = layout.len();
     let renders = Renders::new(&truth, eight_bit, 128)?;
-    let scene = btf::scene::resolve("sphere", layout)?.context("the sphere scene")?;
+    let scene = btfeval::scene::resolve("sphere", layout)?.context("the sphere scene")?;
     let exposure = if eight_bit { 1.0 } else { renders.exposure };
     let shown: Vec<f64> = truth.mean_luminance().iter().map(|&v| display(v, exposure)).collect();
     println!("{input}: the sphere renders use {} of {} pairs", scene.used(), n * n);

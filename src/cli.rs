@@ -4,6 +4,10 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+pub use btfeval::estimate::AutoBasis;
+pub use btfeval::material::SynthPreset;
+pub use btfeval::simulate::SimStrategy;
+
 #[derive(Parser, Debug)]
 #[command(
     name = "btf",
@@ -346,6 +350,21 @@ pub struct MaterialArgs {
     pub rings: Option<String>,
 }
 
+impl MaterialArgs {
+    /// The material as the library takes it.
+    pub fn spec(&self) -> btfeval::MaterialSpec {
+        btfeval::MaterialSpec {
+            size: self.size,
+            seed: self.seed,
+            material: self.material,
+            roughness: self.roughness,
+            relief: self.relief,
+            anisotropy: self.anisotropy,
+            rings: self.rings.clone(),
+        }
+    }
+}
+
 impl Default for MaterialArgs {
     /// The defaults of the command line: the default material, 32 px, seed 1, UBO2003.
     fn default() -> Self {
@@ -361,15 +380,6 @@ impl Default for MaterialArgs {
     }
 }
 
-/// The built-in synthetic materials (`btfio::synth::SynthMaterial`).
-#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
-pub enum SynthPreset {
-    Default,
-    Sharp,
-    Broad,
-    Anisotropic,
-    Diffuse,
-}
 
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Strategy {
@@ -602,26 +612,6 @@ pub struct ScoredSceneArgs {
     pub scene: String,
 }
 
-#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
-pub enum SimStrategy {
-    /// The material-based planner (hybrid).
-    Hybrid,
-    /// The paper's method as published.
-    Paper,
-    /// The hybrid's analysis measured in rounds (every round measured from the input).
-    Adaptive,
-    /// A regular lattice plus the border.
-    Uniform,
-    /// A regular lattice over the pairs the scene uses, plus the border (knows the
-    /// scene, not the material).
-    UniformScene,
-    /// Seeded random pairs plus the border.
-    Random,
-    /// For the learned basis (--basis): pivoted-QR pairs, then a lattice fill.
-    Basis,
-    /// Every pair.
-    All,
-}
 
 #[derive(Args, Debug)]
 pub struct SimulateArgs {
@@ -814,10 +804,3 @@ pub struct BasisInfoArgs {
     pub json: bool,
 }
 
-/// When `--interpolation auto` considers the basis reconstructions.
-#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
-pub enum AutoBasis {
-    MaterialPlans,
-    Always,
-    Never,
-}

@@ -13,8 +13,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use btf::full_btf::FullBtf;
-use btf::reconstruct::{reconstruct_archive, ReconstructOptions};
+use btfio::FullBtf;
+use btfeval::reconstruct::{reconstruct_archive, ReconstructOptions};
 use btfio::{write_btf, ArchiveForm, BtfArchive};
 use btfstore::{keys, JobManifest, StoreLocation};
 use coordinator::{CoordinatorConfig, CoordinatorHandle};
@@ -63,7 +63,7 @@ fn assert_matches_reference(b: &FullBtf, what: &str) {
 async fn export(store: &str, dir: &Path, name: &str) -> anyhow::Result<FullBtf> {
     let out = dir.join(name);
     btf::cluster::export_job(&StoreLocation::open(store)?, &out, ArchiveForm::ExrFolder, 1 << 34).await?;
-    FullBtf::load(&BtfArchive::open(&out, None)?, 1 << 34)
+    Ok(FullBtf::load(&BtfArchive::open(&out, None)?, 1 << 34)?)
 }
 
 fn request(output: &str) -> pb::SubmitJobRequest {

@@ -6,10 +6,10 @@ mod common;
 
 use std::process::Command;
 
-use btf::commands::plan::cut_slices;
-use btf::evaluate::plan_error;
-use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
-use btf::reconstruct::ReconstructOptions;
+use btfio::slices::cut_slices;
+use btfeval::evaluate::plan_error;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfeval::reconstruct::ReconstructOptions;
 use btfio::{BtfArchive, Rect};
 use planner::estimate::{estimate_error, EstimateConfig};
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};

@@ -4,8 +4,8 @@
 
 mod common;
 
-use btf::metrics::color::{delta_e2000, delta_e76, srgb8_to_lab};
-use btf::metrics::{compare_images, Rgb8Image};
+use btfeval::metrics::color::{delta_e2000, delta_e76, srgb8_to_lab};
+use btfeval::metrics::{compare_images, Rgb8Image};
 use common::{run_python, Rng};
 
 /// Sharma, Wu, Dalal (2005), Table 1: L1 a1 b1 L2 a2 b2 ΔE00.

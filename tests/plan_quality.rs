@@ -5,9 +5,9 @@
 
 mod common;
 
-use btf::commands::plan::cut_slices;
-use btf::evaluate::plan_quality;
-use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfio::slices::cut_slices;
+use btfeval::evaluate::plan_quality;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use btfio::BtfArchive;
 use planner::{plan_from_slices, Interpolation, Method, PlannerConfig};
 
@@ -71,10 +71,10 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
 
 /// The adaptive plan (the hybrid seed measured first, then rounds) at the
 /// hybrid's count, both interpolations.
-fn adaptive_quality(name: &str) -> Vec<btf::evaluate::PlanQuality> {
+fn adaptive_quality(name: &str) -> Vec<btfeval::evaluate::PlanQuality> {
     let full = load(name);
     let slices = cut_slices(&full).unwrap();
-    let a = btf::commands::plan::adaptive_from_truth(&slices, &full, &PlannerConfig::default()).unwrap();
+    let a = btfeval::simulate::adaptive_from_truth(&slices, &full, &PlannerConfig::default()).unwrap();
     assert!(a.complete());
     [Interpolation::CUBIC, Interpolation::Linear]
         .into_iter()
@@ -117,24 +117,24 @@ fn one_shot_plans_never_lose_to_the_lattice_on_synthetic_kinds() {
     // rule was fitted to one by one: the default plan is never more than
     // 0.2 dB below a lattice of its size (measured: +0.26 to +24.7 dB).
     for preset in [
-        btf::cli::SynthPreset::Sharp,
-        btf::cli::SynthPreset::Broad,
-        btf::cli::SynthPreset::Anisotropic,
-        btf::cli::SynthPreset::Diffuse,
+        btfeval::SynthPreset::Sharp,
+        btfeval::SynthPreset::Broad,
+        btfeval::SynthPreset::Anisotropic,
+        btfeval::SynthPreset::Diffuse,
     ] {
-        let synth = btf::commands::synth::material(&btf::cli::MaterialArgs {
+        let synth = (btfeval::MaterialSpec {
             size: 16,
             seed: 6,
             material: preset,
             ..Default::default()
-        })
+        }).synthesise()
         .unwrap();
         let full = FullBtf::from_synth(&synth).unwrap();
         let p = plan(&full, Method::Hybrid);
         let q = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
         println!("{preset:?}: {q:?}");
         assert!(q.plan_gain_db > -0.2, "{preset:?}: {q:?}");
-        if preset == btf::cli::SynthPreset::Sharp {
+        if preset == btfeval::SynthPreset::Sharp {
             assert!(q.share_of_ceiling >= 0.5, "{preset:?}: {q:?}");
         }
     }

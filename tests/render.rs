@@ -4,9 +4,9 @@
 
 mod common;
 
-use btf::full_btf::FullBtf;
-use btf::reconstruct::{compile, ReconstructOptions};
-use btf::render::{render, BtfLookup, DirectionInterpolator, SparseLookup};
+use btfio::FullBtf;
+use btfeval::reconstruct::{compile, ReconstructOptions};
+use btfeval::render::{render, BtfLookup, DirectionInterpolator, SparseLookup};
 use btfio::synth::{SynthParams, SyntheticBtf};
 use btfio::Rect;
 use planner::{Layout, SamplingPlan};
@@ -25,7 +25,7 @@ fn direct_sparse_rendering_equals_rendering_the_reconstruction() {
     // A basis learned from the material itself, for the basis variant.
     let (basis, _) = planner::basis::learn(
         &truth.layout,
-        &btf::basis::rows_of(&truth, 1),
+        &btfeval::basis::rows_of(&truth, 1),
         planner::basis::LearnConfig {
             k: 16,
             ..Default::default()
@@ -51,7 +51,7 @@ fn direct_sparse_rendering_equals_rendering_the_reconstruction() {
 
 fn check_direct_rendering(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) {
     let (plan, opts) = (plan.clone(), opts.clone());
-    let rec = btf::evaluate::reconstruct_from_truth(truth, &plan, &opts).unwrap();
+    let rec = btfeval::evaluate::reconstruct_from_truth(truth, &plan, &opts).unwrap();
     let dirs = DirectionInterpolator::new(&truth.layout).unwrap();
     let op = compile(&plan, &truth.layout, &opts).unwrap();
     let samples = truth.tile_samples(&plan.pair_tuples(), Rect::full(8, 8));

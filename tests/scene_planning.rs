@@ -7,11 +7,11 @@
 
 mod common;
 
-use btf::commands::plan::plan_from_truth;
-use btf::commands::simulate::Reference;
-use btf::evaluate::reconstruct_from_truth;
-use btf::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
-use btf::reconstruct::ReconstructOptions;
+use btfeval::simulate::plan_from_truth;
+use btfeval::simulate::Reference;
+use btfeval::evaluate::reconstruct_from_truth;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfeval::reconstruct::ReconstructOptions;
 use btfio::BtfArchive;
 use planner::{Method, SamplingPlan};
 
@@ -30,7 +30,7 @@ fn the_scene_plan_beats_both_lattices_on_the_renders() {
         .unwrap();
         let layout = &truth.layout;
         let n = layout.len();
-        let scene = btf::scene::resolve("sphere", layout).unwrap().unwrap();
+        let scene = btfeval::scene::resolve("sphere", layout).unwrap().unwrap();
         let reference = Reference::new(&truth, true, 64).unwrap();
         let count = 656; // 10 % of the pairs
         let ours = plan_from_truth(
@@ -71,14 +71,14 @@ fn the_scene_plan_beats_both_lattices_on_the_renders() {
 #[test]
 fn the_paper_method_refuses_a_scene() {
     let truth = FullBtf::from_synth(
-        &btf::commands::synth::material(&btf::cli::MaterialArgs {
+        &(btfeval::MaterialSpec {
             size: 8,
             ..Default::default()
-        })
+        }).synthesise()
         .unwrap(),
     )
     .unwrap();
-    let scene = btf::scene::resolve("sphere", &truth.layout).unwrap().unwrap();
+    let scene = btfeval::scene::resolve("sphere", &truth.layout).unwrap().unwrap();
     let e = plan_from_truth(&truth, Method::Paper, None, planner::Interpolation::CUBIC, Some(&scene)).unwrap_err();
     assert!(e.to_string().contains("hybrid"), "{e}");
 }

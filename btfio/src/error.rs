@@ -70,6 +70,14 @@ pub enum BtfError {
     TileOutOfBounds { rect: String, width: usize, height: usize },
     #[error("cannot write {path}: {reason}")]
     Write { path: PathBuf, reason: String },
+    #[error("a {width}×{height} px BTF with {directions}×{directions} pairs needs {need_gib:.1} GiB in memory, over the {limit_gib:.1} GiB limit; raise --max-memory-gib or reconstruct tile by tile on a cluster")]
+    OverMemoryLimit {
+        width: usize,
+        height: usize,
+        directions: usize,
+        need_gib: f64,
+        limit_gib: f64,
+    },
     #[error(transparent)]
     Plan(#[from] planner::PlanError),
 }

@@ -6,8 +6,10 @@
 //! * [`writer`]: writing full BTFs (EXR folder, EXR zip, JPEG zip);
 //! * [`codec`]: JPEG/EXR ↔ linear RGB `f32`;
 //! * [`tile`]: pixel rectangles and pixel-major sample buffers;
+//! * [`full`]: a whole BTF in memory, for single-process runs and evaluation;
 //! * [`slices`]: slice archives (the initial measurement) to slice values;
-//! * [`measured`]: an archive of the images measured so far, for adaptive planning;
+//! * [`source`]: one source of per-pair images (an archive or a BTF in memory);
+//! * [`measured`]: the images measured so far, for adaptive planning;
 //! * [`synth`]: the built-in procedural material;
 //! * [`ubo2014`]: Bonn UBO2014 `.btf` files (DFMF: per-channel SVD), decoded lazily.
 
@@ -18,9 +20,11 @@ pub mod archive;
 pub mod basis;
 pub mod codec;
 pub mod error;
+pub mod full;
 pub mod measured;
 pub mod naming;
 pub mod slices;
+pub mod source;
 pub mod synth;
 pub mod tile;
 pub mod ubo2014;
@@ -28,6 +32,8 @@ pub mod writer;
 
 pub use archive::{BtfArchive, ImageFormat};
 pub use codec::RgbImage;
+pub use full::{FullBtf, DEFAULT_MEMORY_LIMIT};
+pub use source::PairImages;
 pub use error::{BtfError, Result};
 pub use tile::{Rect, TileSamples};
 pub use writer::{write_btf, ArchiveForm, WriteStats};

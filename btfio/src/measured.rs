@@ -7,27 +7,28 @@
 
 use planner::{plan_adaptive, AdaptivePlan, Layout, PlannerConfig, SliceSet};
 
-use crate::archive::BtfArchive;
 use crate::error::Result;
 use crate::slices::mean_luminance;
+use crate::source::PairImages;
 
 /// An adaptive plan measured by `measured` (None: nothing measured yet, so
-/// the plan is round 0). Planning stops at the first round with a pair the
-/// archive does not hold; an image that does not decode is an error naming
-/// its entry.
-pub fn plan_adaptive_from_archive(
+/// the plan is round 0): an archive of the images a rig has measured so
+/// far, or the truth in memory for a simulated measurement. Planning stops
+/// at the first round with a pair the source does not hold; an image that
+/// does not decode is an error naming its entry.
+pub fn plan_adaptive_measured<S: PairImages>(
     slices: &SliceSet,
     layout: &Layout,
     cfg: &PlannerConfig,
-    measured: Option<&BtfArchive>,
+    measured: Option<&S>,
 ) -> Result<AdaptivePlan> {
     let mut failure = None;
     let mut measure = |pairs: &[[usize; 2]]| {
         Ok(pairs
             .iter()
             .map(|p| match measured {
-                Some(a) if failure.is_none() && a.has_pair(p[0], p[1]) => match a.read_image(p[0], p[1]) {
-                    Ok(img) => Some(mean_luminance(&img.data)),
+                Some(a) if failure.is_none() && a.has_pair(p[0], p[1]) => match a.pair_image(p[0], p[1]) {
+                    Ok(img) => Some(mean_luminance(&img)),
                     Err(e) => {
                         failure = Some(e);
                         None

@@ -15,6 +15,7 @@ use planner::Layout;
 
 use crate::archive::BtfArchive;
 use crate::error::{BtfError, Result};
+use crate::source::PairImages;
 
 /// The directions that appear in slices: two rings of 24 azimuths.
 pub fn slice_layout() -> Layout {
@@ -47,23 +48,24 @@ pub fn read_slice_archive(path: &Path) -> Result<SliceSet> {
     SliceSet::from_values(&values).map_err(BtfError::from)
 }
 
-/// The mean-luminance HU ABRDF image of a full archive (`n × n`, light
-/// major), read image by image: nothing but one image per thread is held.
-pub fn mean_luminance_hu(archive: &BtfArchive) -> Result<Vec<f64>> {
+/// The mean-luminance HU ABRDF image of a full BTF (`n × n`, light
+/// major), image by image: from an archive nothing but one image per
+/// thread is held.
+pub fn mean_luminance_hu(source: &impl PairImages) -> Result<Vec<f64>> {
     use rayon::prelude::*;
-    let n = archive.layout().len();
+    let n = source.layout().len();
+    source.require_all_pairs()?;
     let pairs: Vec<(usize, usize)> = (0..n).flat_map(|l| (0..n).map(move |v| (l, v))).collect();
-    archive.require_pairs(&pairs)?;
     pairs
         .par_iter()
-        .map(|&(l, v)| archive.read_image(l, v).map(|img| mean_luminance(&img.data)))
+        .map(|&(l, v)| source.pair_image(l, v).map(|img| mean_luminance(&img)))
         .collect()
 }
 
-/// The slices of a full archive (simulated measurement), cut from its
-/// mean-luminance ABRDF.
-pub fn cut_from_archive(archive: &BtfArchive) -> Result<SliceSet> {
-    let n = archive.layout().len();
-    let hu = planner::AbrdfImage::new(n, n, mean_luminance_hu(archive)?)?;
-    SliceSet::cut_from_hu(&hu, archive.layout()).map_err(BtfError::from)
+/// The slices of a full BTF (simulated measurement: an archive of every
+/// pair, or the truth in memory), cut from its mean-luminance ABRDF.
+pub fn cut_slices(source: &impl PairImages) -> Result<SliceSet> {
+    let n = source.layout().len();
+    let hu = planner::AbrdfImage::new(n, n, mean_luminance_hu(source)?)?;
+    SliceSet::cut_from_hu(&hu, source.layout()).map_err(BtfError::from)
 }

@@ -68,7 +68,7 @@ pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
         "uniform" => SamplingPlan::uniform(layout, spec.target_samples.unwrap_or(n * n / 5)),
         method => {
             let slices = if spec.slices.is_empty() {
-                btfio::slices::cut_from_archive(archive).with_context(|| {
+                btfio::slices::cut_slices(archive).with_context(|| {
                     format!(
                         "cutting slices from {} (with no plan and no slice archive the input must be a full BTF)",
                         spec.input
@@ -84,7 +84,7 @@ pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
             };
             if cfg.method == Method::Adaptive {
                 // Every round is measured by the input's own images.
-                let a = btfio::measured::plan_adaptive_from_archive(&slices, layout, &cfg, Some(archive))?;
+                let a = btfio::measured::plan_adaptive_measured(&slices, layout, &cfg, Some(archive))?;
                 if let Some(p) = a.next_round.first() {
                     anyhow::bail!(
                         "the adaptive plan's round {} needs {} pairs that {} does not hold (first: light {}, view {}): \

@@ -9,7 +9,7 @@ use btfstore::manifest::ManifestState;
 use btfstore::{keys, sha256_hex, tile_output, JobManifest, StoreLocation};
 use futures::StreamExt;
 
-use crate::full_btf::FullBtf;
+use btfio::FullBtf;
 
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct ExportStats {

@@ -68,7 +68,7 @@ pub struct ClusterOptions {
 pub fn reconstruct_embedded(
     input: &std::path::Path,
     plan: &planner::SamplingPlan,
-    opts: &crate::reconstruct::ReconstructOptions,
+    opts: &btfeval::reconstruct::ReconstructOptions,
     cluster: &ClusterOptions,
     out: &std::path::Path,
     form: btfio::ArchiveForm,
@@ -125,7 +125,7 @@ pub fn reconstruct_embedded(
             ..Default::default()
         };
         let t = std::time::Instant::now();
-        let status = submit_and_wait(&mut client, req, &crate::commands::progress_bar()).await;
+        let status = submit_and_wait(&mut client, req, &crate::progress::progress_bar()).await;
         let job_s = t.elapsed().as_secs_f64();
         cluster.stop().await?;
         let status = status?;

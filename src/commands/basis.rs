@@ -8,7 +8,7 @@ use planner::basis::{learn, Basis, LearnConfig};
 use planner::Layout;
 
 use crate::cli::{BasisBuiltinArgs, BasisCommand, BasisInfoArgs, BasisLearnArgs};
-use crate::full_btf::FullBtf;
+use btfio::FullBtf;
 
 pub fn run(cmd: BasisCommand) -> Result<()> {
     match cmd {
@@ -40,14 +40,14 @@ fn run_learn(args: BasisLearnArgs) -> Result<()> {
         } else {
             layout = Some(archive.layout().clone());
         }
-        let full = FullBtf::load(&archive, crate::full_btf::DEFAULT_MEMORY_LIMIT).with_context(|| {
+        let full = FullBtf::load(&archive, btfio::DEFAULT_MEMORY_LIMIT).with_context(|| {
             format!(
                 "reading every pair of {} (a basis is learned from full archives)",
                 path.display()
             )
         })?;
         let stride = full.pixels().div_ceil(args.max_pixels).max(1);
-        rows.extend(crate::basis::rows_of(&full, stride));
+        rows.extend(btfeval::basis::rows_of(&full, stride));
         sources.push(path.display().to_string());
         eprintln!("read {} ({} px, every {stride}th used)", path.display(), full.pixels());
     }
@@ -73,7 +73,7 @@ fn run_learn(args: BasisLearnArgs) -> Result<()> {
         p.insert("sources".into(), serde_json::json!(sources));
         p.insert("captured_energy".into(), stats.captured_energy.into());
     }
-    crate::basis::write_atomically(&args.output, &basis.to_bytes())
+    btfeval::basis::write_atomically(&args.output, &basis.to_bytes())
         .with_context(|| format!("writing {}", args.output.display()))?;
     println!(
         "learned {} basis vectors over {} pairs from {} rows ({} skipped) of {} archive(s): {:.4} of the energy; \
@@ -94,10 +94,10 @@ fn run_builtin(args: BasisBuiltinArgs) -> Result<()> {
     let layout = if args.layout == "ubo2003" {
         Layout::ubo2003()
     } else {
-        Layout::from_ring_spec("rings", &super::synth::parse_rings(&args.layout)?)?
+        Layout::from_ring_spec("rings", &btfeval::material::parse_rings(&args.layout)?)?
     };
-    let basis = crate::basis::builtin(&layout)?;
-    crate::basis::write_atomically(&args.output, &basis.to_bytes())
+    let basis = btfeval::basis::builtin(&layout)?;
+    btfeval::basis::write_atomically(&args.output, &basis.to_bytes())
         .with_context(|| format!("writing {}", args.output.display()))?;
     println!(
         "wrote the built-in basis ({} vectors over {} pairs) to {}",

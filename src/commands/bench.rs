@@ -11,7 +11,8 @@ use planner::{Interpolation, InterpolationOperator, OutsideHull, SamplingPlan};
 use serde_json::json;
 
 use crate::cli::BenchArgs;
-use crate::full_btf::{compare, FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfeval::compare;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 
 const SCIPY_SCRIPT: &str = include_str!("../../tests/reference/bench_scipy.py");
 
@@ -22,7 +23,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             p.display().to_string(),
         ),
         None => {
-            let s = super::synth::material(&args.material)?;
+            let s = args.material.spec().synthesise()?;
             (
                 FullBtf::from_synth(&s)?,
                 format!("synthetic {}px seed {}", s.size(), args.material.seed),
@@ -34,7 +35,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         "uniform" => SamplingPlan::uniform(&truth.layout, args.samples),
         "basis" => planner::basis::design::plan_for_basis(
             &truth.layout,
-            &*crate::basis::load(args.basis.as_deref(), &truth.layout)?,
+            &*btfeval::basis::load(args.basis.as_deref(), &truth.layout)?,
             64,
             args.samples,
         )?,
@@ -49,7 +50,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .split(',')
         .any(|n| n.trim().parse::<Interpolation>().is_ok_and(|i| i.needs_basis()));
     let fit = if needs_basis {
-        Some(super::simulate::basis_fit_from_truth(
+        Some(btfeval::simulate::basis_fit_from_truth(
             &truth,
             &plan,
             args.basis.as_deref(),

@@ -3,7 +3,7 @@
 use anyhow::Result;
 
 use crate::cli::CompareArgs;
-use crate::metrics::{compare_images, Rgb8Image};
+use btfeval::metrics::{compare_images, Rgb8Image};
 
 pub fn run(args: CompareArgs) -> Result<()> {
     let (a, b) = (Rgb8Image::read_png(&args.a)?, Rgb8Image::read_png(&args.b)?);

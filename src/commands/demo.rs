@@ -9,13 +9,14 @@ use btfio::{write_btf, ArchiveForm, BtfArchive};
 use planner::{Method, SamplingPlan};
 
 use crate::cli::{DemoArgs, Strategy};
-use crate::full_btf::{compare, FullBtf};
-use crate::reconstruct::reconstruct_archive;
+use btfio::FullBtf;
+use btfeval::compare;
+use btfeval::reconstruct::reconstruct_archive;
 
 pub fn run(args: DemoArgs) -> Result<()> {
     let opts = args.interp.options()?;
     std::fs::create_dir_all(&args.workdir).with_context(|| format!("creating {}", args.workdir.display()))?;
-    let synth = super::synth::material(&args.material)?;
+    let synth = args.material.spec().synthesise()?;
     let t = Instant::now();
     let truth = FullBtf::from_synth(&synth)?;
     let archive_path = args.workdir.join("synthetic.exr.zip");
@@ -35,16 +36,16 @@ pub fn run(args: DemoArgs) -> Result<()> {
         Strategy::All => SamplingPlan::all_pairs(&synth.layout),
         Strategy::Basis => planner::basis::design::plan_for_basis(
             &synth.layout,
-            &*crate::basis::builtin(&synth.layout)?,
+            &*btfeval::basis::builtin(&synth.layout)?,
             64,
             args.samples.unwrap_or(328),
         )?,
         Strategy::Hybrid => {
-            super::plan::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, None)?
+            btfeval::simulate::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, None)?
         }
-        Strategy::Paper => super::plan::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?,
+        Strategy::Paper => btfeval::simulate::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?,
         Strategy::Adaptive => {
-            super::plan::plan_from_truth(&truth, Method::Adaptive, args.samples, opts.interpolation, None)?
+            btfeval::simulate::plan_from_truth(&truth, Method::Adaptive, args.samples, opts.interpolation, None)?
         }
     };
     let t_plan = t.elapsed().as_secs_f64();
@@ -121,7 +122,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
     let written = FullBtf::load(&BtfArchive::open(&out_dir, None)?, opts.memory_limit)?;
     let e = compare(&truth, &written, &plan.pair_tuples())?;
     let lattice = SamplingPlan::uniform(&synth.layout, plan.pairs.len());
-    let e_lattice = crate::evaluate::plan_error(&truth, &lattice, &opts)?;
+    let e_lattice = btfeval::evaluate::plan_error(&truth, &lattice, &opts)?;
     let gain_db = 20.0 * (e_lattice.rmse / e.rmse).log10();
     eprintln!("4/4 compared with the synthetic truth and with a lattice of the same size");
     let summary = serde_json::json!({

@@ -19,7 +19,7 @@ use anyhow::{anyhow, Result};
 use planner::{Interpolation, OutsideHull, ValueClamp};
 
 use crate::cli::{Cli, Command, InterpolationArgs};
-use crate::reconstruct::ReconstructOptions;
+use btfeval::ReconstructOptions;
 
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
@@ -85,7 +85,4 @@ impl InterpolationArgs {
     }
 }
 
-/// A progress bar on stderr (hidden when stderr is not a terminal).
-pub fn progress_bar() -> indicatif::ProgressBar {
-    indicatif::ProgressBar::new(0)
-}
+pub use crate::progress::progress_bar;

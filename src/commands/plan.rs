@@ -6,64 +6,11 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use btfio::BtfArchive;
-use planner::{
-    plan_adaptive, plan_for_scene, AdaptivePlan, Interpolation, Layout, Method, PlannerConfig, SamplingPlan,
-    SceneWeights, SliceSet,
-};
+use planner::{plan_for_scene, AdaptivePlan, Interpolation, Layout, Method, PlannerConfig, SamplingPlan};
 
 use crate::cli::{PlanArgs, Strategy};
-use crate::evaluate::plan_quality;
-use crate::full_btf::{FullBtf, DEFAULT_MEMORY_LIMIT};
-
-/// The slices of a full BTF (simulated measurement), cut from its
-/// mean-luminance ABRDF.
-pub fn cut_slices(full: &FullBtf) -> Result<SliceSet> {
-    let n = full.layout.len();
-    let hu = planner::AbrdfImage::new(n, n, full.mean_luminance())?;
-    SliceSet::cut_from_hu(&hu, &full.layout).context("cutting slices from the full BTF")
-}
-
-/// A plan for a full BTF by the planner (simulated measurement: the
-/// slices are cut out of it), as `demo` and `simulate` make them.
-pub fn plan_from_truth(
-    truth: &FullBtf,
-    method: Method,
-    target_samples: Option<usize>,
-    interpolation: Interpolation,
-    scene: Option<&SceneWeights>,
-) -> Result<SamplingPlan> {
-    let slices = cut_slices(truth)?;
-    let cfg = PlannerConfig {
-        method,
-        target_samples,
-        interpolation,
-        ..PlannerConfig::default()
-    };
-    if method == Method::Adaptive {
-        if let Some(s) = scene {
-            bail!(
-                "the adaptive planner plans for every pair alike; it cannot plan for scene {:?}",
-                s.name
-            );
-        }
-        return Ok(adaptive_from_truth(&slices, truth, &cfg)?.plan);
-    }
-    Ok(plan_for_scene(&slices, &truth.layout, &cfg, scene)?.0)
-}
-
-/// An adaptive plan with every round measured from a full BTF (simulated
-/// measurement: the mean luminance of each planned pair).
-pub fn adaptive_from_truth(slices: &SliceSet, truth: &FullBtf, cfg: &PlannerConfig) -> Result<AdaptivePlan> {
-    // The same function a rig's images go through (btfio::measured), so a
-    // simulated plan and a rig's plan of the same images agree bit for bit.
-    let mut measure = |pairs: &[[usize; 2]]| {
-        Ok(pairs
-            .iter()
-            .map(|p| Some(btfio::slices::mean_luminance(truth.pair_slice(p[0], p[1]))))
-            .collect())
-    };
-    Ok(plan_adaptive(slices, &truth.layout, cfg, &mut measure)?)
-}
+use btfeval::evaluate::plan_quality;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 
 pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
     anyhow::ensure!(
@@ -112,7 +59,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     };
     let load_s = t_load.elapsed().as_secs_f64();
     let t_plan = Instant::now();
-    let scene = crate::scene::resolve(&args.scene, &layout)?;
+    let scene = btfeval::scene::resolve(&args.scene, &layout)?;
     if scene.is_some() && !matches!(args.strategy, Strategy::Hybrid) {
         bail!(
             "--scene {} needs --strategy hybrid (the {:?} strategy does not plan for a scene)",
@@ -134,14 +81,14 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                             "--measured goes with --slices; with --input every round is measured from the full archive"
                         );
                     }
-                    adaptive_from_truth(&cut_slices(f)?, f, &cfg)?
+                    btfeval::simulate::adaptive_from_truth(&btfio::slices::cut_slices(f)?, f, &cfg)?
                 }
                 (None, Some(s)) => {
                     let measured = match &args.measured {
                         Some(m) => Some(BtfArchive::open(m, Some(layout.clone()))?),
                         None => None,
                     };
-                    btfio::measured::plan_adaptive_from_archive(
+                    btfio::measured::plan_adaptive_measured(
                         &btfio::slices::read_slice_archive(s)?,
                         &layout,
                         &cfg,
@@ -164,11 +111,11 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         ),
         Strategy::All => (SamplingPlan::all_pairs(&layout), None),
         Strategy::Basis => {
-            let basis = crate::basis::load(args.basis.as_deref(), &layout)?;
+            let basis = btfeval::basis::load(args.basis.as_deref(), &layout)?;
             let count = args.target_samples.unwrap_or(328);
             // With slices, their highlights are measured first.
             let slices = match (&full, &args.slices) {
-                (Some(f), _) => Some(cut_slices(f)?),
+                (Some(f), _) => Some(btfio::slices::cut_slices(f)?),
                 (None, Some(s)) => Some(btfio::slices::read_slice_archive(s)?),
                 (None, None) => None,
             };
@@ -187,7 +134,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         }
         Strategy::Hybrid | Strategy::Paper => {
             let slices = match (&full, &args.slices) {
-                (Some(f), _) => cut_slices(f)?,
+                (Some(f), _) => btfio::slices::cut_slices(f)?,
                 (None, Some(s)) => btfio::slices::read_slice_archive(s)?,
                 (None, None) => bail!(
                     "the {:?} planner needs slices: give --input <full archive> or --slices <slice archive>",

@@ -7,8 +7,9 @@ use btfio::{write_btf, ArchiveForm, BtfArchive};
 use planner::SamplingPlan;
 
 use crate::cli::ReconstructArgs;
-use crate::full_btf::{compare, FullBtf};
-use crate::reconstruct::reconstruct_archive;
+use btfio::FullBtf;
+use btfeval::compare;
+use btfeval::reconstruct::reconstruct_archive;
 
 pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading plan {}", path.display()))?;
@@ -16,7 +17,7 @@ pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
 }
 
 pub fn run(args: ReconstructArgs) -> Result<()> {
-    use super::estimate::PlannedCrop;
+    use btfeval::estimate::PlannedCrop;
     let plan = read_plan(&args.plan)?;
     let auto = args.interp.interpolation == "auto";
     let mut opts = if auto {
@@ -50,7 +51,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     if let (true, Some(crop)) = (auto, &crop) {
         // The interpolation with the lowest error estimated from the planned
         // images themselves.
-        let candidates = super::estimate::auto_candidates(&plan, args.interp.auto_basis);
+        let candidates = btfeval::estimate::auto_candidates(&plan, args.interp.auto_basis);
         if candidates.iter().any(|i| i.needs_basis()) {
             opts.basis = Some(crop.fit(
                 archive.layout(),
@@ -69,7 +70,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 opts.basis.as_ref(),
             )
             .context("choosing the interpolation (--interpolation auto)")?;
-        let best = super::estimate::auto_choice(&estimates);
+        let best = btfeval::estimate::auto_choice(&estimates);
         opts.interpolation = best.interpolation.parse()?;
         estimated = Some(best.estimated_rmse);
         let mut sorted: Vec<_> = estimates.iter().collect();
@@ -92,7 +93,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         )?);
     }
     if let Some(f) = opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
-        println!("{}", crate::basis::describe(f));
+        println!("{}", btfeval::basis::describe(f));
     }
     if let (None, false, Some(crop)) = (estimated, args.no_estimate, &crop) {
         // Best effort: a plan the estimate cannot judge (every pair, or
@@ -160,7 +161,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
 fn run_on_cluster(
     args: &ReconstructArgs,
     plan: &SamplingPlan,
-    opts: &crate::reconstruct::ReconstructOptions,
+    opts: &btfeval::reconstruct::ReconstructOptions,
     estimated: Option<f64>,
 ) -> Result<()> {
     let run = crate::cluster::reconstruct_embedded(

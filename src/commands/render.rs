@@ -6,8 +6,8 @@ use anyhow::{Context, Result};
 use btfio::{BtfArchive, ImageFormat, Rect};
 
 use crate::cli::RenderArgs;
-use crate::full_btf::FullBtf;
-use crate::render::{exposure_for, render, to_srgb8, BtfLookup, DirectionInterpolator, SparseLookup, LIGHTS};
+use btfio::FullBtf;
+use btfeval::render::{exposure_for, render, to_srgb8, BtfLookup, DirectionInterpolator, SparseLookup, LIGHTS};
 
 pub fn run(args: RenderArgs) -> Result<()> {
     anyhow::ensure!((8..=4096).contains(&args.size), "--size must be 8..4096 px");
@@ -33,15 +33,15 @@ pub fn run(args: RenderArgs) -> Result<()> {
                 "render takes one interpolation; `btf estimate` says which has the lowest estimated error"
             );
             if opts.interpolation.needs_basis() {
-                opts.basis = Some(super::estimate::PlannedCrop::read(&archive, &plan)?.fit(
+                opts.basis = Some(btfeval::estimate::PlannedCrop::read(&archive, &plan)?.fit(
                     &layout,
                     &plan,
                     args.interp.basis.as_deref(),
                     args.interp.basis_overrides(),
                 )?);
             }
-            let pairs = crate::reconstruct::plan_pairs_for(&plan, &layout)?;
-            let op = crate::reconstruct::compile(&plan, &layout, &opts)?;
+            let pairs = btfeval::reconstruct::plan_pairs_for(&plan, &layout)?;
+            let op = btfeval::reconstruct::compile(&plan, &layout, &opts)?;
             let (w, h) = archive.image_size();
             let samples = archive.read_tile(&pairs, Rect::full(w, h))?;
             let mut lookup = SparseLookup::new(&op, &samples.data, &layout, (w, h));

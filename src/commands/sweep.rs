@@ -15,10 +15,10 @@ use planner::{Interpolation, SamplingPlan, SceneWeights};
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::simulate::Reference;
+use btfeval::simulate::Reference;
 use crate::cli::{SimStrategy, SweepArgs};
-use crate::full_btf::FullBtf;
-use crate::reconstruct::ReconstructOptions;
+use btfio::FullBtf;
+use btfeval::reconstruct::ReconstructOptions;
 
 #[derive(Debug, Clone, Serialize)]
 struct Row {
@@ -80,7 +80,7 @@ fn plan_for(
             scene,
         ),
     };
-    super::simulate::plan_by_strategy(truth, strategy, Some(target), interp, seed, scene)
+    btfeval::simulate::plan_by_strategy(truth, strategy, Some(target), interp, seed, scene)
 }
 
 pub fn run(args: SweepArgs) -> Result<()> {
@@ -99,10 +99,10 @@ pub fn run(args: SweepArgs) -> Result<()> {
     let interps = list(&args.interpolations, "interpolations", |s| {
         Ok(s.parse::<Interpolation>()?)
     })?;
-    let (truth, eight_bit, source) = super::simulate::load_truth(args.input.as_deref(), &args.material)?;
+    let (truth, eight_bit, source) = btfeval::simulate::load_truth(args.input.as_deref(), &args.material.spec())?;
     std::fs::create_dir_all(&args.report).with_context(|| format!("creating {}", args.report.display()))?;
     let reference = Reference::new(&truth, eight_bit, args.render_size)?;
-    let scene = crate::scene::resolve(&args.scene.scene, &truth.layout)?;
+    let scene = btfeval::scene::resolve(&args.scene.scene, &truth.layout)?;
     let total_pairs = truth.n_pairs();
     let runs = strategies.len() * fractions.len() * interps.len();
     let bar = ProgressBar::new(runs as u64);
@@ -123,7 +123,7 @@ pub fn run(args: SweepArgs) -> Result<()> {
                 let opts = ReconstructOptions {
                     interpolation: interp,
                     basis: if interp.needs_basis() {
-                        Some(super::simulate::basis_fit_from_truth(
+                        Some(btfeval::simulate::basis_fit_from_truth(
                             &truth,
                             &plan,
                             args.basis.as_deref(),
@@ -135,12 +135,12 @@ pub fn run(args: SweepArgs) -> Result<()> {
                     ..ReconstructOptions::default()
                 };
                 let t = Instant::now();
-                let rec = crate::evaluate::reconstruct_from_truth(&truth, &plan, &opts)
+                let rec = btfeval::evaluate::reconstruct_from_truth(&truth, &plan, &opts)
                     .with_context(|| format!("{strategy} {fraction}% {interp}"))?;
                 let reconstruct_s = t.elapsed().as_secs_f64();
                 let scored = reference.score(&rec)?;
                 let r = scored.render_mean();
-                let (whole, estimate) = super::simulate::whole_btf_and_estimate(
+                let (whole, estimate) = btfeval::simulate::whole_btf_and_estimate(
                     &truth,
                     &rec,
                     &plan,

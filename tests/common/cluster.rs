@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use btf::full_btf::FullBtf;
+use btfio::FullBtf;
 
 /// A child process killed when dropped (a failing test leaks nothing).
 pub struct Process(pub Child);

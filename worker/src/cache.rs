@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 
 use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
 
-use crate::execute::TileError;
+use crate::error::TileError;
 
 const CAPACITY: usize = 4;
 

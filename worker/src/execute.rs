@@ -11,48 +11,12 @@ use bytes::Bytes;
 use proto::pb;
 
 use crate::cache::{compile, OperatorCache};
+pub use crate::error::TileError;
 
 /// Largest tile edge a worker accepts from the wire.
 pub use btfstore::MAX_TILE_EDGE;
 /// Largest tile output (values × 4 bytes) a worker allocates.
 pub const MAX_TILE_OUTPUT_BYTES: usize = 2 << 30;
-
-/// A failed tile: retryable (storage trouble, a corrupt object that a
-/// retry may read intact) or not (a plan that cannot work).
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("{message}")]
-pub struct TileError {
-    pub retryable: bool,
-    /// The object store was unreachable (after the store's outage budget).
-    pub storage: bool,
-    pub message: String,
-}
-
-impl TileError {
-    pub fn fatal(message: impl Into<String>) -> Self {
-        Self {
-            retryable: false,
-            storage: false,
-            message: message.into(),
-        }
-    }
-    pub fn retry(message: impl Into<String>) -> Self {
-        Self {
-            retryable: true,
-            storage: false,
-            message: message.into(),
-        }
-    }
-}
-
-impl From<StoreError> for TileError {
-    fn from(e: StoreError) -> Self {
-        TileError {
-            storage: matches!(e, StoreError::Storage { .. }),
-            ..TileError::retry(e.to_string())
-        }
-    }
-}
 
 /// What a worker keeps between tiles.
 pub struct Executor {
@@ -173,7 +137,7 @@ impl Executor {
                 let c = Arc::new(
                     self.run_blocking(move || compile(&text, &s, basis.as_deref()))
                         .await?
-                        .map_err(|e| TileError::fatal(format!("plan {}: {}", task.plan_key, e.message)))?,
+                        .map_err(|e| TileError::fatal(format!("plan {}: {}", task.plan_key, e)))?,
                 );
                 self.cache.insert(key, c.clone());
                 c
@@ -290,7 +254,7 @@ mod tests {
             "s3://other-bucket/x".to_string(),
         ] {
             let e = exec.store(&outside).unwrap_err();
-            assert!(!e.retryable && e.message.contains("may write to"), "{outside}: {e}");
+            assert!(!e.retryable() && e.to_string().contains("may write to"), "{outside}: {e}");
         }
         // Refused before anything is created.
         assert!(!dir.path().join("elsewhere").exists() && !dir.path().join("jobsX").exists());

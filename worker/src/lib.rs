@@ -9,6 +9,7 @@
 //! reports ([`execute`]).
 
 pub mod cache;
+pub mod error;
 pub mod execute;
 pub mod run;
 

@@ -173,11 +173,11 @@ pub async fn run(cfg: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 
                 }
                 Err(e) => {
                     stats.tiles_failed += 1;
-                    tracing::warn!(job = %task.job_id, row = task.tile_row, col = task.tile_col, error = %e.message, "tile failed");
+                    tracing::warn!(job = %task.job_id, row = task.tile_row, col = task.tile_col, error = %e, "tile failed");
                     pb::report_tile_request::Outcome::Failed(pb::TileFailed {
-                        retryable: e.retryable,
-                        message: e.message,
-                        storage: e.storage,
+                        retryable: e.retryable(),
+                        message: e.to_string(),
+                        storage: e.storage(),
                     })
                 }
             };

@@ -9,7 +9,8 @@ use planner::sampling::lattice;
 use planner::{Interpolation, Layout, SamplingPlan};
 use serde::Serialize;
 
-use crate::full_btf::{compare, BtfError, FullBtf};
+use crate::difference::{compare, BtfDifference};
+use btfio::FullBtf;
 use crate::reconstruct::ReconstructOptions;
 
 /// Reconstructs every pixel of `truth` from the plan's pairs (with the
@@ -25,7 +26,7 @@ pub fn reconstruct_from_truth(truth: &FullBtf, plan: &SamplingPlan, opts: &Recon
     Ok(out)
 }
 
-pub fn plan_error(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) -> Result<BtfError> {
+pub fn plan_error(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) -> Result<BtfDifference> {
     let rec = reconstruct_from_truth(truth, plan, opts)?;
     compare(truth, &rec, &plan.pair_tuples())
 }

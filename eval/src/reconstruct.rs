@@ -8,7 +8,7 @@ use btfio::{BtfArchive, Rect, TileSamples};
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
 
-use crate::full_btf::FullBtf;
+use btfio::FullBtf;
 
 #[derive(Debug, Clone)]
 pub struct ReconstructOptions {
@@ -28,7 +28,7 @@ impl Default for ReconstructOptions {
             tile: 64,
             outside: OutsideHull::Error,
             clamp: ValueClamp::Local,
-            memory_limit: crate::full_btf::DEFAULT_MEMORY_LIMIT,
+            memory_limit: btfio::DEFAULT_MEMORY_LIMIT,
             basis: None,
         }
     }

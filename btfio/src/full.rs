@@ -2,11 +2,12 @@
 //! evaluation and benchmarks. Cluster jobs never hold one: they work tile
 //! by tile.
 
-use anyhow::{bail, Context, Result};
-use btfio::synth::SyntheticBtf;
-use btfio::{BtfArchive, Rect, RgbImage, TileSamples};
 use planner::Layout;
 use rayon::prelude::*;
+
+use crate::error::{BtfError, Result};
+use crate::synth::SyntheticBtf;
+use crate::{BtfArchive, Rect, RgbImage, TileSamples};
 
 /// Values of pair p = light·n + view, pixel i (row-major), channel c at
 /// `data[(p * pixels + i) * 3 + c]`.
@@ -29,12 +30,13 @@ impl FullBtf {
             .and_then(|b| b.checked_mul(12))
             .unwrap_or(u64::MAX);
         if bytes > limit {
-            bail!(
-                "a {width}×{height} px BTF with {n}×{n} pairs needs {:.1} GiB in memory, over the {:.1} GiB limit; \
-                 raise --max-memory-gib or reconstruct tile by tile on a cluster",
-                bytes as f64 / (1u64 << 30) as f64,
-                limit as f64 / (1u64 << 30) as f64
-            );
+            return Err(BtfError::OverMemoryLimit {
+                width,
+                height,
+                directions: n as usize,
+                need_gib: bytes as f64 / (1u64 << 30) as f64,
+                limit_gib: limit as f64 / (1u64 << 30) as f64,
+            });
         }
         Ok(Self {
             layout,
@@ -62,11 +64,11 @@ impl FullBtf {
             .par_chunks_mut(px * 3)
             .enumerate()
             .try_for_each(|(p, dst)| -> Result<()> {
+                // The reader's errors name the archive and the pair.
                 let img = archive.read_image(p / n, p % n)?;
                 dst.copy_from_slice(&img.data);
                 Ok(())
-            })
-            .with_context(|| format!("reading {}", archive.path().display()))?;
+            })?;
         Ok(full)
     }
 
@@ -142,12 +144,10 @@ impl FullBtf {
         }
     }
 
-    /// Mean over pixels of the Rec. 709 luminance, per pair (HU order).
+    /// Mean over pixels of the Rec. 709 luminance, per pair (HU order):
+    /// [`crate::slices::mean_luminance_hu`], the values slices are cut from.
     pub fn mean_luminance(&self) -> Vec<f64> {
-        self.mean_abrdf()
-            .chunks_exact(3)
-            .map(|m| 0.2126 * m[0] + 0.7152 * m[1] + 0.0722 * m[2])
-            .collect()
+        crate::slices::mean_luminance_hu(self).expect("a BTF in memory holds every pair")
     }
 
     /// The mean ABRDF (average over pixels), per channel: `n × n × 3`.
@@ -166,93 +166,3 @@ impl FullBtf {
     }
 }
 
-/// Error of a reconstruction against a reference, over every pair, pixel
-/// and channel, in linear units.
-#[derive(Debug, Clone, Copy, serde::Serialize)]
-pub struct BtfError {
-    pub rmse: f64,
-    /// RMSE over the unmeasured pairs only.
-    pub rmse_unmeasured: f64,
-    /// RMSE / mean of the reference.
-    pub relative_rmse: f64,
-    /// 20 log10(peak / RMSE) with peak = the reference's 99.9th percentile.
-    pub psnr_db: f64,
-    pub max_abs: f64,
-}
-
-pub fn compare(reference: &FullBtf, test: &FullBtf, measured: &[(usize, usize)]) -> Result<BtfError> {
-    if reference.layout.directions != test.layout.directions {
-        bail!(
-            "the two BTFs have different layouts ({:?}, {} directions vs {:?}, {} directions)",
-            reference.layout.name,
-            reference.layout.len(),
-            test.layout.name,
-            test.layout.len()
-        );
-    }
-    if (reference.width, reference.height) != (test.width, test.height) {
-        bail!(
-            "the two BTFs differ in image size: {}×{} vs {}×{} px",
-            reference.width,
-            reference.height,
-            test.width,
-            test.height
-        );
-    }
-    let n = reference.layout.len();
-    let mut is_measured = vec![false; n * n];
-    for &(l, v) in measured {
-        is_measured[l * n + v] = true;
-    }
-    let len = reference.pixels() * 3;
-    let per_pair: Vec<(f64, f64, f64)> = reference
-        .data
-        .par_chunks(len)
-        .zip(test.data.par_chunks(len))
-        .map(|(a, b)| {
-            let mut se = 0.0;
-            let mut sum = 0.0;
-            let mut mx = 0.0f64;
-            for (x, y) in a.iter().zip(b) {
-                let d = (*x - *y) as f64;
-                se += d * d;
-                sum += *x as f64;
-                mx = mx.max(d.abs());
-            }
-            (se, sum, mx)
-        })
-        .collect();
-    let total = (n * n * len) as f64;
-    let se: f64 = per_pair.iter().map(|t| t.0).sum();
-    let unmeasured: Vec<f64> = per_pair
-        .iter()
-        .zip(&is_measured)
-        .filter(|(_, m)| !**m)
-        .map(|(t, _)| t.0)
-        .collect();
-    let mean = per_pair.iter().map(|t| t.1).sum::<f64>() / total;
-    let rmse = (se / total).sqrt();
-    let mut sample: Vec<f32> = reference.data.iter().step_by(7).copied().collect();
-    let k = ((sample.len() as f64) * 0.999) as usize;
-    let peak = if sample.is_empty() {
-        0.0
-    } else {
-        let k = k.min(sample.len() - 1);
-        *sample.select_nth_unstable_by(k, f32::total_cmp).1 as f64
-    };
-    Ok(BtfError {
-        rmse,
-        rmse_unmeasured: if unmeasured.is_empty() {
-            0.0
-        } else {
-            (unmeasured.iter().sum::<f64>() / (unmeasured.len() * len) as f64).sqrt()
-        },
-        relative_rmse: if mean > 0.0 { rmse / mean } else { f64::NAN },
-        psnr_db: if rmse > 0.0 {
-            20.0 * (peak / rmse).log10()
-        } else {
-            f64::INFINITY
-        },
-        max_abs: per_pair.iter().map(|t| t.2).fold(0.0, f64::max),
-    })
-}

@@ -25,7 +25,7 @@ use anyhow::Result;
 use planner::{vec3, InterpolationOperator, Layout};
 use spade::{DelaunayTriangulation, FloatTriangulation, Point2};
 
-use crate::full_btf::FullBtf;
+use btfio::FullBtf;
 
 /// Where BTF values come from.
 pub trait BtfLookup {

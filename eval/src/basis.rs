@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use planner::basis::{Basis, BasisFit};
 use planner::{Layout, SamplingPlan};
 
-use crate::full_btf::FullBtf;
+use btfio::FullBtf;
 
 pub use btfio::basis::{builtin, write_atomically};
 

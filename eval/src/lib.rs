@@ -1,0 +1,34 @@
+//! `btfeval`: everything between an archive and a number or a picture, as a
+//! library the `btf` command line (and any other front end, such as a
+//! Python binding) calls. It knows no command-line types.
+//!
+//! * [`reconstruct`]: a plan's operator compiled once, applied tile by tile
+//!   to an archive's planned images;
+//! * [`estimate`]: the error estimated from the planned images alone, and
+//!   the choice of `auto`;
+//! * [`basis`]: the built-in or a file's basis, fitted to a plan;
+//! * [`difference`]: a reconstruction against its reference (RMSE, PSNR);
+//! * [`evaluate`]: plans scored against the truth, the lattice floor and
+//!   the greedy ceiling;
+//! * [`render`]: sphere renders under four lights, from a full BTF or
+//!   straight from the samples;
+//! * [`metrics`]: image metrics (MSE, PSNR, ΔE76, CIEDE2000, SSIM);
+//! * [`scene`]: the pairs a scene uses, as plan weights;
+//! * [`material`]: the built-in synthetic materials as a specification;
+//! * [`simulate`]: simulated measurement (SPEC §9): plans from the truth,
+//!   renders and scores.
+
+pub mod basis;
+pub mod difference;
+pub mod estimate;
+pub mod evaluate;
+pub mod material;
+pub mod metrics;
+pub mod reconstruct;
+pub mod render;
+pub mod scene;
+pub mod simulate;
+
+pub use difference::{compare, BtfDifference};
+pub use material::{MaterialSpec, SynthPreset};
+pub use reconstruct::ReconstructOptions;
