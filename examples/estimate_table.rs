@@ -11,13 +11,13 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btfeval::{MaterialSpec, SynthPreset};
-use btfeval::simulate::adaptive_from_truth;
-use btfio::slices::cut_slices;
 use btfeval::evaluate::plan_error;
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use btfeval::reconstruct::ReconstructOptions;
+use btfeval::simulate::adaptive_from_truth;
+use btfeval::{MaterialSpec, SynthPreset};
+use btfio::slices::cut_slices;
 use btfio::{BtfArchive, Rect};
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::estimate::{estimate_error, EstimateConfig};
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
 
@@ -55,7 +55,8 @@ fn main() -> Result<()> {
             seed,
             material: preset,
             ..MaterialSpec::default()
-        }).synthesise()?;
+        })
+        .synthesise()?;
         materials.push((label.into(), FullBtf::from_synth(&s)?));
     }
     let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];

@@ -20,13 +20,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btfeval::{MaterialSpec, SynthPreset};
-use btfeval::simulate::adaptive_from_truth;
-use btfio::slices::cut_slices;
 use btfeval::evaluate::{ceiling_plan, plan_error};
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use btfeval::reconstruct::ReconstructOptions;
+use btfeval::simulate::adaptive_from_truth;
+use btfeval::{MaterialSpec, SynthPreset};
+use btfio::slices::cut_slices;
 use btfio::BtfArchive;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan};
 
 struct Material {

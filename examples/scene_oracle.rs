@@ -8,10 +8,10 @@
 //!     cargo run --release --example scene_oracle -- ../shared/data/leather-dark-32.ubo2003.zip 656,1312
 
 use anyhow::{Context, Result};
-use btfeval::simulate::Reference as Renders;
 use btfeval::evaluate::reconstruct_from_truth;
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use btfeval::reconstruct::ReconstructOptions;
+use btfeval::simulate::Reference as Renders;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::sampling::greedy::{greedy_fill, Reference};
 use planner::{Interpolation, SamplingPlan};
 

@@ -20,10 +20,10 @@
 use std::collections::BTreeMap;
 
 use anyhow::{bail, Context, Result};
-use btfio::slices::cut_slices;
 use btfeval::evaluate::{ceiling_plan, plan_error};
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use btfeval::reconstruct::ReconstructOptions;
+use btfio::slices::cut_slices;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::sampling::adaptive::{correlation, disagreement_round, COMMITTEE};
 use planner::sampling::approx::approximate;
 use planner::sampling::greedy::{greedy_fill, Reference};

@@ -380,7 +380,6 @@ impl Default for MaterialArgs {
     }
 }
 
-
 #[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Strategy {
     /// Material-based (default): the paper's slice analysis sets the sample count and finds
@@ -612,7 +611,6 @@ pub struct ScoredSceneArgs {
     pub scene: String,
 }
 
-
 #[derive(Args, Debug)]
 pub struct SimulateArgs {
     /// Full archive (default: the synthetic material).
@@ -803,4 +801,3 @@ pub struct BasisInfoArgs {
     #[arg(long)]
     pub json: bool,
 }
-

@@ -231,8 +231,8 @@ fn a_basis_is_learned_described_used_and_damage_is_named() {
 
 #[test]
 fn the_cluster_reconstructs_with_the_basis_bit_for_bit_like_the_single_process() {
-    use btfio::FullBtf;
     use btfio::BtfArchive;
+    use btfio::FullBtf;
     let dir = tempfile::tempdir().unwrap();
     let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
     let input = common::shared_file("leather-dark-32.ubo2003.zip");

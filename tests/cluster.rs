@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use btfio::FullBtf;
 use btfeval::reconstruct::{reconstruct_archive, ReconstructOptions};
+use btfio::FullBtf;
 use btfio::{write_btf, ArchiveForm, BtfArchive};
 use btfstore::{keys, StoreLocation};
 use coordinator::CoordinatorConfig;

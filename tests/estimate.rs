@@ -6,11 +6,11 @@ mod common;
 
 use std::process::Command;
 
-use btfio::slices::cut_slices;
 use btfeval::evaluate::plan_error;
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use btfeval::reconstruct::ReconstructOptions;
+use btfio::slices::cut_slices;
 use btfio::{BtfArchive, Rect};
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::estimate::{estimate_error, EstimateConfig};
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
 

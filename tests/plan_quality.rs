@@ -5,10 +5,10 @@
 
 mod common;
 
-use btfio::slices::cut_slices;
 use btfeval::evaluate::plan_quality;
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfio::slices::cut_slices;
 use btfio::BtfArchive;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::{plan_from_slices, Interpolation, Method, PlannerConfig};
 
 fn load(name: &str) -> FullBtf {
@@ -127,7 +127,8 @@ fn one_shot_plans_never_lose_to_the_lattice_on_synthetic_kinds() {
             seed: 6,
             material: preset,
             ..Default::default()
-        }).synthesise()
+        })
+        .synthesise()
         .unwrap();
         let full = FullBtf::from_synth(&synth).unwrap();
         let p = plan(&full, Method::Hybrid);

@@ -4,10 +4,10 @@
 
 mod common;
 
-use btfio::FullBtf;
 use btfeval::reconstruct::{compile, ReconstructOptions};
 use btfeval::render::{render, BtfLookup, DirectionInterpolator, SparseLookup};
 use btfio::synth::{SynthParams, SyntheticBtf};
+use btfio::FullBtf;
 use btfio::Rect;
 use planner::{Layout, SamplingPlan};
 

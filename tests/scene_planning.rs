@@ -7,12 +7,12 @@
 
 mod common;
 
+use btfeval::evaluate::reconstruct_from_truth;
+use btfeval::reconstruct::ReconstructOptions;
 use btfeval::simulate::plan_from_truth;
 use btfeval::simulate::Reference;
-use btfeval::evaluate::reconstruct_from_truth;
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
-use btfeval::reconstruct::ReconstructOptions;
 use btfio::BtfArchive;
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::{Method, SamplingPlan};
 
 fn render_psnr(truth: &FullBtf, reference: &Reference, plan: &SamplingPlan) -> f64 {
@@ -74,7 +74,8 @@ fn the_paper_method_refuses_a_scene() {
         &(btfeval::MaterialSpec {
             size: 8,
             ..Default::default()
-        }).synthesise()
+        })
+        .synthesise()
         .unwrap(),
     )
     .unwrap();

@@ -32,8 +32,8 @@ pub mod writer;
 
 pub use archive::{BtfArchive, ImageFormat};
 pub use codec::RgbImage;
+pub use error::{BtfError, Result};
 pub use full::{FullBtf, DEFAULT_MEMORY_LIMIT};
 pub use source::PairImages;
-pub use error::{BtfError, Result};
 pub use tile::{Rect, TileSamples};
 pub use writer::{write_btf, ArchiveForm, WriteStats};

@@ -10,8 +10,8 @@ use planner::{Interpolation, Layout, SamplingPlan};
 use serde::Serialize;
 
 use crate::difference::{compare, BtfDifference};
-use btfio::FullBtf;
 use crate::reconstruct::ReconstructOptions;
+use btfio::FullBtf;
 
 /// Reconstructs every pixel of `truth` from the plan's pairs (with the
 /// plan's specular pre-interpolation and the options' interpolation,

@@ -9,9 +9,9 @@ use btfio::{write_btf, ArchiveForm, BtfArchive};
 use planner::{Method, SamplingPlan};
 
 use crate::cli::{DemoArgs, Strategy};
-use btfio::FullBtf;
 use btfeval::compare;
 use btfeval::reconstruct::reconstruct_archive;
+use btfio::FullBtf;
 
 pub fn run(args: DemoArgs) -> Result<()> {
     let opts = args.interp.options()?;
@@ -43,7 +43,9 @@ pub fn run(args: DemoArgs) -> Result<()> {
         Strategy::Hybrid => {
             btfeval::simulate::plan_from_truth(&truth, Method::Hybrid, args.samples, opts.interpolation, None)?
         }
-        Strategy::Paper => btfeval::simulate::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?,
+        Strategy::Paper => {
+            btfeval::simulate::plan_from_truth(&truth, Method::Paper, args.samples, opts.interpolation, None)?
+        }
         Strategy::Adaptive => {
             btfeval::simulate::plan_from_truth(&truth, Method::Adaptive, args.samples, opts.interpolation, None)?
         }

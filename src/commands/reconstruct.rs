@@ -7,9 +7,9 @@ use btfio::{write_btf, ArchiveForm, BtfArchive};
 use planner::SamplingPlan;
 
 use crate::cli::ReconstructArgs;
-use btfio::FullBtf;
 use btfeval::compare;
 use btfeval::reconstruct::reconstruct_archive;
+use btfio::FullBtf;
 
 pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading plan {}", path.display()))?;

@@ -6,8 +6,8 @@ use anyhow::{Context, Result};
 use btfio::{BtfArchive, ImageFormat, Rect};
 
 use crate::cli::RenderArgs;
-use btfio::FullBtf;
 use btfeval::render::{exposure_for, render, to_srgb8, BtfLookup, DirectionInterpolator, SparseLookup, LIGHTS};
+use btfio::FullBtf;
 
 pub fn run(args: RenderArgs) -> Result<()> {
     anyhow::ensure!((8..=4096).contains(&args.size), "--size must be 8..4096 px");

@@ -15,10 +15,10 @@ use planner::{Interpolation, SamplingPlan, SceneWeights};
 use plotters::prelude::*;
 use serde::Serialize;
 
-use btfeval::simulate::Reference;
 use crate::cli::{SimStrategy, SweepArgs};
-use btfio::FullBtf;
 use btfeval::reconstruct::ReconstructOptions;
+use btfeval::simulate::Reference;
+use btfio::FullBtf;
 
 #[derive(Debug, Clone, Serialize)]
 struct Row {

@@ -254,7 +254,10 @@ mod tests {
             "s3://other-bucket/x".to_string(),
         ] {
             let e = exec.store(&outside).unwrap_err();
-            assert!(!e.retryable() && e.to_string().contains("may write to"), "{outside}: {e}");
+            assert!(
+                !e.retryable() && e.to_string().contains("may write to"),
+                "{outside}: {e}"
+            );
         }
         // Refused before anything is created.
         assert!(!dir.path().join("elsewhere").exists() && !dir.path().join("jobsX").exists());
