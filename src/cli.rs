@@ -248,8 +248,8 @@ pub struct SubmitArgs {
     pub max_attempts: u32,
     /// Compression of the tile EXRs: rle (fast), zip (29 % smaller, 4.7× slower to encode)
     /// or none.
-    #[arg(long, default_value = "rle")]
-    pub tile_compression: String,
+    #[arg(long, default_value = "rle", value_parser = tile_compression_parser())]
+    pub tile_compression: btfstore::tile_output::TileCompression,
     /// Replace an earlier job's reconstruction at --output (its objects are removed once this
     /// job's manifest is written), and write beside files this tool did not write (they are
     /// never removed). Without it such an output is refused and nothing is changed.
@@ -465,7 +465,7 @@ pub struct PlanArgs {
     #[arg(long)]
     pub next_round: Option<PathBuf>,
     /// Interpolation the plan is placed for (hybrid) and judged with first (--verbose).
-    #[arg(long, default_value = "cubic")]
+    #[arg(long, default_value = "cubic", value_parser = interpolation_parser(false))]
     pub interpolation: String,
     /// Basis file for --strategy basis (default: the built-in basis).
     #[arg(long)]
@@ -508,17 +508,18 @@ pub struct InterpolationArgs {
     /// interpolation of its residual); for `reconstruct` also auto: the one of
     /// linear, natural, cubic-local, basis and basis+residual with the lowest error estimated
     /// from the planned images (as `btf estimate` reports it).
-    #[arg(long, default_value = "cubic")]
+    #[arg(long, default_value = "cubic", value_parser = interpolation_parser(true))]
     pub interpolation: String,
     /// Targets outside the samples' convex hull: error, or nearest (copy the nearest sample).
-    #[arg(long, default_value = "error")]
-    pub outside: String,
+    #[arg(long, default_value = "error", value_parser = outside_parser())]
+    pub outside: planner::OutsideHull,
     /// Clamp reconstructed values to the pixel's sample range (sample-range), to the range of
     /// the samples of each target's own triangle (local: shape-preserving next to sharp peaks),
-    /// or keep them (none). Default local: it never measured worse than sample-range
+    /// or keep them (none); non-negative only removes negative values (the basis
+    /// reconstructions' clamp). Default local: it never measured worse than sample-range
     /// (docs/results/2026-12-15-planner-priors.md).
-    #[arg(long, default_value = "local")]
-    pub clamp: String,
+    #[arg(long, default_value = "local", value_parser = clamp_parser())]
+    pub clamp: planner::ValueClamp,
     /// Tile size in pixels (tiles are the unit of work).
     #[arg(long, default_value_t = 64)]
     pub tile: usize,
@@ -571,8 +572,8 @@ pub struct ReconstructArgs {
     pub store: Option<String>,
     /// Compression of the cluster's tile EXRs: rle (fast), zip (29 % smaller, 4.7× slower
     /// to encode) or none.
-    #[arg(long, default_value = "rle")]
-    pub tile_compression: String,
+    #[arg(long, default_value = "rle", value_parser = tile_compression_parser())]
+    pub tile_compression: btfstore::tile_output::TileCompression,
     /// Skip the error estimate printed after the reconstruction (cross-validated from the
     /// planned images; about a second).
     #[arg(long)]
@@ -654,7 +655,7 @@ pub struct EstimateArgs {
     pub plan: PathBuf,
     /// Interpolation to estimate, or auto: estimate linear, natural, cubic-local, basis
     /// and basis+residual and report the one with the lowest estimate.
-    #[arg(long, default_value = "auto")]
+    #[arg(long, default_value = "auto", value_parser = interpolation_parser(true))]
     pub interpolation: String,
     /// Basis file for the basis reconstructions (default: the built-in basis).
     #[arg(long)]
@@ -662,9 +663,9 @@ pub struct EstimateArgs {
     /// When auto also estimates the basis reconstructions (as for `reconstruct`).
     #[arg(long, value_enum, default_value_t = AutoBasis::MaterialPlans)]
     pub auto_basis: AutoBasis,
-    /// Clamp of the reconstruction being estimated (local, sample-range, none).
-    #[arg(long, default_value = "local")]
-    pub clamp: String,
+    /// Clamp of the reconstruction being estimated.
+    #[arg(long, default_value = "local", value_parser = clamp_parser())]
+    pub clamp: planner::ValueClamp,
     /// Cross-validation folds (groups of measured pairs held out in turn).
     #[arg(long, default_value_t = 10)]
     pub folds: usize,
@@ -800,4 +801,38 @@ pub struct BasisInfoArgs {
     pub basis: PathBuf,
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--interpolation`: one of the reconstructions' names (and `auto` where
+/// `with_auto`); clap refuses anything else (exit 2) and lists them in `--help`.
+pub fn interpolation_parser(with_auto: bool) -> clap::builder::PossibleValuesParser {
+    let mut names: Vec<&'static str> = planner::Interpolation::ALL_NAMES
+        .iter()
+        .chain(planner::Interpolation::BASIS_NAMES)
+        .copied()
+        .collect();
+    if with_auto {
+        names.push("auto");
+    }
+    clap::builder::PossibleValuesParser::new(names)
+}
+
+fn outside_parser() -> impl clap::builder::TypedValueParser<Value = planner::OutsideHull> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(planner::OutsideHull::NAMES)
+        .map(|s| s.parse::<planner::OutsideHull>().expect("a listed name parses"))
+}
+
+fn clamp_parser() -> impl clap::builder::TypedValueParser<Value = planner::ValueClamp> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(planner::ValueClamp::NAMES)
+        .map(|s| s.parse::<planner::ValueClamp>().expect("a listed name parses"))
+}
+
+fn tile_compression_parser() -> impl clap::builder::TypedValueParser<Value = btfstore::tile_output::TileCompression> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(btfstore::tile_output::TileCompression::NAMES).map(|s| {
+        s.parse::<btfstore::tile_output::TileCompression>()
+            .expect("a listed name parses")
+    })
 }

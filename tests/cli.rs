@@ -169,8 +169,9 @@ fn bad_options_and_plans_are_clear_errors() {
         "--interpolation",
         "quintic",
     ]);
+    // clap refuses it before anything is read, listing the choices.
     assert!(
-        e.contains("unknown interpolation \"quintic\"") && e.contains("cubic-global"),
+        e.contains("invalid value 'quintic' for '--interpolation") && e.contains("cubic-global"),
         "{e}"
     );
     std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 0], [1, 1]]}"#).unwrap();

@@ -174,8 +174,7 @@ fn estimate(
     fit: Option<&planner::basis::BasisFit>,
 ) -> Option<f64> {
     let run = || -> Result<f64> {
-        let interpolation: planner::Interpolation = settings.interpolation.parse()?;
-        let clamp: planner::ValueClamp = settings.clamp.parse()?;
+        let (interpolation, clamp) = (settings.interpolation, settings.clamp);
         let (rect, samples) = crop.as_ref().map_err(|e| anyhow::anyhow!("{e:#}"))?;
         let e = planner::estimate::estimate_error_with_basis(
             layout,

@@ -43,77 +43,21 @@ fn check_setting(value: &str, default: &str, allowed: &[&str], what: &str) -> Re
     }
 }
 
-/// Validates reconstruction settings from the wire, filling defaults.
+/// Validates reconstruction settings from a submission, filling defaults
+/// (`btfstore::wire`). The basis copy in the run folder is made at ingest,
+/// never named by a client: a submitted key or hash is dropped.
 pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Settings, SpecError> {
-    let d = pb::ReconstructionSettings::default();
-    let s = s.unwrap_or(&d);
-    let names: Vec<&str> = planner::Interpolation::ALL_NAMES
-        .iter()
-        .chain(planner::Interpolation::BASIS_NAMES)
-        .copied()
-        .collect();
-    let interpolation = check_setting(&s.interpolation, "cubic", &names, "interpolation")?;
-    let needs_basis = interpolation
-        .parse::<planner::Interpolation>()
-        .map_err(|e| SpecError(e.to_string()))?
-        .needs_basis();
-    let basis = if needs_basis {
-        if s.basis_rank > 1024 {
-            return Err(SpecError(format!("basis_rank {} over 1024", s.basis_rank)));
-        }
-        if s.basis_ridge.is_nan() || s.basis_ridge > 1e6 {
-            return Err(SpecError(format!(
-                "basis_ridge {} is not a ridge weight",
-                s.basis_ridge
-            )));
-        }
-        Some(btfstore::manifest::BasisSettings {
-            source: if s.basis.is_empty() {
-                btfio::basis::BUILTIN.into()
-            } else {
-                s.basis.clone()
-            },
-            rank: (s.basis_rank > 0).then_some(s.basis_rank as usize),
-            ridge: (s.basis_ridge > 0.0).then_some(s.basis_ridge),
-            // The run folder's copy is made at ingest, never named by a client.
-            key: String::new(),
-            sha256: String::new(),
-        })
-    } else {
-        if !s.basis.is_empty() {
-            return Err(SpecError(format!(
-                "a basis ({:?}) is given but interpolation {interpolation} does not use one",
-                s.basis
-            )));
-        }
-        None
-    };
-    Ok(Settings {
-        interpolation,
-        outside_hull: check_setting(&s.outside_hull, "error", &["error", "nearest"], "outside_hull")?,
-        clamp: check_setting(&s.clamp, "local", planner::ValueClamp::NAMES, "clamp")?,
-        tile_compression: check_setting(
-            &s.tile_compression,
-            "rle",
-            btfstore::tile_output::TileCompression::NAMES,
-            "tile_compression",
-        )?,
-        basis,
-    })
+    let mut settings = btfstore::wire::from_wire(s).map_err(|e| SpecError(e.to_string()))?;
+    if let Some(b) = &mut settings.basis {
+        b.key.clear();
+        b.sha256.clear();
+    }
+    Ok(settings)
 }
 
+/// The message a tile task carries.
 pub fn settings_to_wire(s: &Settings) -> pb::ReconstructionSettings {
-    pb::ReconstructionSettings {
-        interpolation: s.interpolation.clone(),
-        outside_hull: s.outside_hull.clone(),
-        clamp: s.clamp.clone(),
-        tile_compression: s.tile_compression.clone(),
-        basis: s.basis.as_ref().map_or_else(String::new, |b| b.source.clone()),
-        basis_rank: s.basis.as_ref().and_then(|b| b.rank).unwrap_or(0) as u32,
-        basis_ridge: s.basis.as_ref().and_then(|b| b.ridge).unwrap_or(0.0),
-        basis_key: s.basis.as_ref().map_or_else(String::new, |b| b.key.clone()),
-        basis_sha256: s.basis.as_ref().map_or_else(String::new, |b| b.sha256.clone()),
-    }
+    btfstore::wire::to_wire(s)
 }
 
 impl JobSpec {
@@ -192,7 +136,7 @@ mod tests {
     fn defaults_and_refusals() {
         let s = JobSpec::from_request(req(), "job-1".into()).unwrap();
         assert_eq!((s.tile_size, s.max_attempts, s.planner.as_str()), (64, 3, "hybrid"));
-        assert_eq!(s.settings.interpolation, "cubic");
+        assert_eq!(s.settings, Settings::default());
         for bad in [
             pb::SubmitJobRequest {
                 job_id: "../x".into(),
@@ -208,7 +152,7 @@ mod tests {
             },
             pb::SubmitJobRequest {
                 settings: Some(pb::ReconstructionSettings {
-                    interpolation: "quintic".into(),
+                    interpolation: 42,
                     ..Default::default()
                 }),
                 ..req()

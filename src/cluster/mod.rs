@@ -59,8 +59,7 @@ pub struct ClusterOptions {
     pub workers: usize,
     /// Object store for the tiles (default: a temporary folder).
     pub store: Option<String>,
-    /// rle, zip or none.
-    pub tile_compression: String,
+    pub tile_compression: btfstore::tile_output::TileCompression,
 }
 
 /// Reconstructs `input` with `plan` on an embedded cluster, the tiles going
@@ -88,14 +87,27 @@ pub fn reconstruct_embedded(
     // first `rank` vectors) as a file the coordinator reads, rank and
     // ridge fixed, so the cluster computes what the single process does.
     let basis_dir = tempfile::tempdir().context("creating a temporary folder for the basis")?;
-    let (basis, basis_rank, basis_ridge) = match opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
+    let basis = match opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
         Some(fit) => {
             let path = basis_dir.path().join("basis.btfbasis");
             std::fs::write(&path, fit.basis.truncated(fit.rank).to_bytes())
                 .with_context(|| format!("writing {}", path.display()))?;
-            (path.display().to_string(), fit.rank as u32, fit.ridge)
+            Some(btfstore::manifest::BasisSettings {
+                source: path.display().to_string(),
+                rank: Some(fit.rank),
+                ridge: Some(fit.ridge),
+                key: String::new(),
+                sha256: String::new(),
+            })
         }
-        None => (String::new(), 0, 0.0),
+        None => None,
+    };
+    let settings = btfstore::ReconstructionSettings {
+        interpolation: opts.interpolation,
+        outside_hull: opts.outside,
+        clamp: opts.clamp,
+        tile_compression: *tile_compression,
+        basis,
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     runtime()?.block_on(async {
@@ -106,19 +118,7 @@ pub fn reconstruct_embedded(
             plan_json: plan.to_json(),
             output: store_url.clone(),
             tile_size: u32::try_from(opts.tile).context("tile size too large")?,
-            settings: Some(proto::pb::ReconstructionSettings {
-                interpolation: opts.interpolation.to_string(),
-                outside_hull: match opts.outside {
-                    planner::OutsideHull::Error => "error".into(),
-                    planner::OutsideHull::Nearest => "nearest".into(),
-                },
-                clamp: opts.clamp.to_string(),
-                tile_compression: tile_compression.into(),
-                basis,
-                basis_rank,
-                basis_ridge,
-                ..Default::default()
-            }),
+            settings: Some(btfstore::wire::to_wire(&settings)),
             // A store given for the embedded run is scratch space: a rerun
             // replaces the previous run's tiles (never other files).
             overwrite: true,

@@ -147,21 +147,26 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
         target_samples: args.target_samples.unwrap_or(0),
         output: args.output.clone(),
         tile_size: u32::try_from(opts.tile).context("--tile too large")?,
-        settings: Some(pb::ReconstructionSettings {
-            interpolation: opts.interpolation.to_string(),
-            outside_hull: args.interp.outside.clone(),
-            clamp: args.interp.clamp.clone(),
-            tile_compression: args.tile_compression.clone(),
-            basis: args
-                .interp
-                .basis
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_default(),
-            basis_rank: args.interp.basis_rank.unwrap_or(0) as u32,
-            basis_ridge: args.interp.basis_ridge.unwrap_or(0.0),
-            ..Default::default()
-        }),
+        settings: Some(btfstore::wire::to_wire(&btfstore::ReconstructionSettings {
+            interpolation: opts.interpolation,
+            outside_hull: opts.outside,
+            clamp: opts.clamp,
+            tile_compression: args.tile_compression,
+            basis: opts
+                .interpolation
+                .needs_basis()
+                .then(|| btfstore::manifest::BasisSettings {
+                    source: args
+                        .interp
+                        .basis
+                        .as_ref()
+                        .map_or_else(|| btfio::basis::BUILTIN.to_string(), |p| p.display().to_string()),
+                    rank: args.interp.basis_rank,
+                    ridge: args.interp.basis_ridge,
+                    key: String::new(),
+                    sha256: String::new(),
+                }),
+        })),
         max_attempts: args.max_attempts,
         overwrite: args.overwrite,
     };

@@ -81,7 +81,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
             &crate::cluster::ClusterOptions {
                 workers: args.workers,
                 store: Some(store.display().to_string()),
-                tile_compression: "rle".into(),
+                tile_compression: btfstore::tile_output::TileCompression::Rle,
             },
             &out_dir,
             ArchiveForm::ExrFolder,

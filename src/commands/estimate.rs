@@ -16,10 +16,7 @@ pub fn run(args: EstimateArgs) -> Result<()> {
     let t0 = Instant::now();
     ensure!(args.folds >= 2, "--folds must be at least 2");
     ensure!(args.max_pixels >= 1, "--max-pixels must be at least 1");
-    let clamp: ValueClamp = args
-        .clamp
-        .parse()
-        .map_err(|_| anyhow::anyhow!("--clamp {:?}: choose local, sample-range or none", args.clamp))?;
+    let clamp: ValueClamp = args.clamp;
     let plan = super::reconstruct::read_plan(&args.plan)?;
     let candidates: Vec<Interpolation> = if args.interpolation == "auto" {
         auto_candidates(&plan, args.auto_basis)

@@ -16,7 +16,7 @@ mod sweep;
 pub mod synth;
 
 use anyhow::{anyhow, Result};
-use planner::{Interpolation, OutsideHull, ValueClamp};
+use planner::Interpolation;
 
 use crate::cli::{Cli, Command, InterpolationArgs};
 use btfeval::ReconstructOptions;
@@ -59,15 +59,7 @@ impl InterpolationArgs {
     /// The options with `interpolation` in place of the parsed one (for
     /// choices made later, like `auto`).
     pub fn options_for(&self, interpolation: Interpolation) -> Result<ReconstructOptions> {
-        let outside = match self.outside.as_str() {
-            "error" => OutsideHull::Error,
-            "nearest" => OutsideHull::Nearest,
-            o => return Err(anyhow!("--outside {o:?}: choose error or nearest")),
-        };
-        let clamp: ValueClamp = self
-            .clamp
-            .parse()
-            .map_err(|_| anyhow!("--clamp {:?}: choose sample-range, local or none", self.clamp))?;
+        let (outside, clamp) = (self.outside, self.clamp);
         if self.tile == 0 {
             return Err(anyhow!("--tile must be at least 1 pixel"));
         }

@@ -171,7 +171,7 @@ fn run_on_cluster(
         &crate::cluster::ClusterOptions {
             workers: args.workers,
             store: args.store.clone(),
-            tile_compression: args.tile_compression.clone(),
+            tile_compression: args.tile_compression,
         },
         &args.output,
         ArchiveForm::ExrFolder,

@@ -7,7 +7,9 @@
 //! * [`keys`]: the key layout of a job;
 //! * [`manifest`]: the job manifest JSON;
 //! * [`tile_input`]: a tile's measured samples as one object (one GET);
-//! * [`tile_output`]: a tile's reconstruction as one half-float EXR.
+//! * [`tile_output`]: a tile's reconstruction as one half-float EXR;
+//! * `wire` (feature `wire`): the one conversion of the reconstruction
+//!   settings to and from the gRPC messages.
 
 pub mod error;
 pub mod keys;
@@ -16,11 +18,13 @@ pub mod location;
 pub mod manifest;
 pub mod tile_input;
 pub mod tile_output;
+#[cfg(feature = "wire")]
+pub mod wire;
 
 pub use error::{Result, StoreError};
 #[cfg(feature = "object-store")]
 pub use location::StoreLocation;
-pub use manifest::{JobManifest, ManifestTile};
+pub use manifest::{JobManifest, ManifestTile, ReconstructionSettings};
 
 /// Largest tile edge in pixels, for the coordinator (which refuses larger
 /// tiles at submission) and the workers (which refuse them from the wire):

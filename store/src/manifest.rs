@@ -7,8 +7,11 @@
 
 use serde::{Deserialize, Serialize};
 
+use planner::{Interpolation, OutsideHull, ValueClamp};
+
 use crate::error::{Result, StoreError};
 use crate::keys;
+use crate::tile_output::TileCompression;
 
 pub const FORMAT: &str = "btf-cluster-manifest";
 pub const FORMAT_VERSION: u32 = 1;
@@ -19,16 +22,60 @@ pub const TILE_ENCODING: &str =
 height = tile height × pairs; direction pair p = light × n + view (0-based HU indices) occupies rows \
 p × tile height … (p + 1) × tile height − 1, pixel (x, y) of the tile at column x of its row block";
 
+/// How a job reconstructs: the one typed form of the settings, from the
+/// submission (`crate::wire` converts the gRPC message) through the
+/// manifest (as the settings' names, e.g. `"cubic-local"`, `"local"`) to
+/// the workers' operators.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Settings {
-    pub interpolation: String,
-    pub outside_hull: String,
-    pub clamp: String,
-    /// Compression of the tile EXRs (see [`crate::tile_output::TileCompression`]).
-    pub tile_compression: String,
+pub struct ReconstructionSettings {
+    #[serde(with = "by_name")]
+    pub interpolation: Interpolation,
+    #[serde(with = "by_name")]
+    pub outside_hull: OutsideHull,
+    #[serde(with = "by_name")]
+    pub clamp: ValueClamp,
+    /// Compression of the tile EXRs.
+    #[serde(with = "by_name")]
+    pub tile_compression: TileCompression,
     /// The basis of a basis reconstruction (None for interpolations).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub basis: Option<BasisSettings>,
+}
+
+/// The name the manifest has always used.
+pub type Settings = ReconstructionSettings;
+
+impl Default for ReconstructionSettings {
+    /// The defaults of every front end: cubic-local, error outside the
+    /// hull, the local clamp, RLE tiles, no basis.
+    fn default() -> Self {
+        Self {
+            interpolation: Interpolation::CUBIC,
+            outside_hull: OutsideHull::Error,
+            clamp: ValueClamp::Local,
+            tile_compression: TileCompression::Rle,
+            basis: None,
+        }
+    }
+}
+
+/// Serde through `Display` / `FromStr`: settings are stored by name.
+mod by_name {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<T: std::fmt::Display, S: Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(v)
+    }
+
+    pub fn deserialize<'de, T, D>(d: D) -> Result<T, D::Error>
+    where
+        T: std::str::FromStr,
+        T::Err: std::fmt::Display,
+        D: Deserializer<'de>,
+    {
+        let name = String::deserialize(d)?;
+        name.parse().map_err(serde::de::Error::custom)
+    }
 }
 
 /// Where a basis reconstruction's basis comes from and how it is fitted.

@@ -9,8 +9,9 @@ use crate::error::{Result, StoreError};
 /// on a 16 × 16 px tile of 6561 pairs (docs/results/2026-12-14-cluster.md):
 /// RLE encodes 4.7× faster than ZIP for 1.4× the bytes; uncompressed is 2×
 /// faster again for 1.1× RLE's bytes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TileCompression {
+    #[default]
     Rle,
     Zip,
     None,
@@ -19,20 +20,33 @@ pub enum TileCompression {
 impl TileCompression {
     pub const NAMES: &'static [&'static str] = &["rle", "zip", "none"];
 
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "rle" | "" => Some(Self::Rle),
-            "zip" => Some(Self::Zip),
-            "none" => Some(Self::None),
-            _ => None,
-        }
-    }
-
     fn exr(self) -> exr::compression::Compression {
         match self {
             Self::Rle => exr::compression::Compression::RLE,
             Self::Zip => exr::compression::Compression::ZIP16,
             Self::None => exr::compression::Compression::Uncompressed,
+        }
+    }
+}
+
+impl std::fmt::Display for TileCompression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Rle => "rle",
+            Self::Zip => "zip",
+            Self::None => "none",
+        })
+    }
+}
+
+impl std::str::FromStr for TileCompression {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "rle" => Ok(Self::Rle),
+            "zip" => Ok(Self::Zip),
+            "none" => Ok(Self::None),
+            o => Err(format!("tile compression {o:?} is not one of rle, zip, none")),
         }
     }
 }
@@ -94,7 +108,7 @@ mod tests {
         let (w, h, np) = (3, 2, 4);
         let values: Vec<f32> = (0..w * h * np * 3).map(|i| (i as f32) * 0.25).collect();
         for c in TileCompression::NAMES {
-            let (bytes, _) = encode(&values, w, h, np, TileCompression::parse(c).unwrap()).unwrap();
+            let (bytes, _) = encode(&values, w, h, np, c.parse::<TileCompression>().unwrap()).unwrap();
             assert_eq!(
                 decode(&bytes, "k", w, h, np).unwrap(),
                 decode(&bytes, "k", w, h, np).unwrap()

@@ -5,7 +5,8 @@
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 
-use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, SamplingPlan, ValueClamp};
+use btfstore::ReconstructionSettings;
+use planner::{InterpolationOperator, Layout, SamplingPlan};
 
 use crate::error::TileError;
 
@@ -25,25 +26,9 @@ pub struct OperatorCache {
     entries: Mutex<VecDeque<(Key, Arc<CompiledPlan>)>>,
 }
 
-pub fn parse_settings(
-    s: &proto::pb::ReconstructionSettings,
-) -> Result<(Interpolation, OutsideHull, ValueClamp), TileError> {
-    let interpolation: Interpolation = s
-        .interpolation
-        .parse()
-        .map_err(|e| TileError::fatal(format!("interpolation {:?}: {e}", s.interpolation)))?;
-    let outside = match s.outside_hull.as_str() {
-        "error" | "" => OutsideHull::Error,
-        "nearest" => OutsideHull::Nearest,
-        o => return Err(TileError::fatal(format!("outside_hull {o:?} is not error or nearest"))),
-    };
-    let clamp = match s.clamp.as_str() {
-        "" => ValueClamp::Local,
-        c => c
-            .parse()
-            .map_err(|_| TileError::fatal(format!("clamp {c:?} is not sample-range, local or none")))?,
-    };
-    Ok((interpolation, outside, clamp))
+/// The task's settings, typed (`btfstore::wire`, where the defaults are).
+pub fn parse_settings(s: &proto::pb::ReconstructionSettings) -> Result<ReconstructionSettings, TileError> {
+    btfstore::wire::from_wire(Some(s)).map_err(|e| TileError::fatal(e.to_string()))
 }
 
 impl OperatorCache {
@@ -63,42 +48,39 @@ impl OperatorCache {
         e.truncate(CAPACITY);
     }
 
-    pub fn key(store_url: &str, plan_sha256: &str, s: &proto::pb::ReconstructionSettings) -> Key {
+    pub fn key(store_url: &str, plan_sha256: &str, s: &ReconstructionSettings) -> Key {
+        let basis = s
+            .basis
+            .as_ref()
+            .map(|b| format!("{}|{:?}|{:?}", b.sha256, b.rank, b.ridge))
+            .unwrap_or_default();
         (
             format!("{store_url}#{plan_sha256}"),
-            format!(
-                "{}|{}|{}|{}",
-                s.interpolation, s.basis_sha256, s.basis_rank, s.basis_ridge
-            ),
-            s.outside_hull.clone(),
-            s.clamp.clone(),
+            format!("{}|{basis}", s.interpolation),
+            s.outside_hull.to_string(),
+            s.clamp.to_string(),
         )
     }
 }
 
 /// Parses and compiles a plan (blocking: call off the async runtime).
-pub fn compile(
-    plan_json: &str,
-    s: &proto::pb::ReconstructionSettings,
-    basis: Option<&[u8]>,
-) -> Result<CompiledPlan, TileError> {
+pub fn compile(plan_json: &str, s: &ReconstructionSettings, basis: Option<&[u8]>) -> Result<CompiledPlan, TileError> {
     let plan = SamplingPlan::from_json(plan_json).map_err(|e| TileError::fatal(format!("plan: {e}")))?;
     let layout = plan.validate().map_err(|e| TileError::fatal(format!("plan: {e}")))?;
-    let (interpolation, outside, clamp) = parse_settings(s)?;
-    let fit = match (interpolation.needs_basis(), basis) {
-        (false, _) => None,
-        (true, None) => {
+    let (interpolation, outside, clamp) = (s.interpolation, s.outside_hull, s.clamp);
+    let fit = match (&s.basis, basis) {
+        (None, _) => None,
+        (Some(_), None) => {
             return Err(TileError::fatal(format!(
                 "interpolation {interpolation} needs a basis, and the task names none"
             )))
         }
-        (true, Some(bytes)) => {
-            let basis =
-                btfio::basis::parse(&s.basis_key, bytes, &layout).map_err(|e| TileError::fatal(e.to_string()))?;
+        (Some(b), Some(bytes)) => {
+            let basis = btfio::basis::parse(&b.key, bytes, &layout).map_err(|e| TileError::fatal(e.to_string()))?;
             Some(planner::basis::BasisFit {
                 basis: Arc::new(basis),
-                rank: s.basis_rank as usize,
-                ridge: s.basis_ridge,
+                rank: b.rank.unwrap_or(0),
+                ridge: b.ridge.unwrap_or(0.0),
             })
         }
     };

@@ -112,7 +112,7 @@ impl Executor {
             height: task.height as usize,
         };
         let store = self.store(&task.store_url)?;
-        let settings = task.settings.clone().unwrap_or_default();
+        let settings = crate::cache::parse_settings(&task.settings.clone().unwrap_or_default())?;
         let mut timings = pb::TileTimings::default();
 
         let t = Instant::now();
@@ -126,12 +126,13 @@ impl Executor {
                     .map_err(|_| TileError::fatal(format!("plan {} is not UTF-8", task.plan_key)))?;
                 // A basis reconstruction's basis: fetched once per
                 // (store, basis hash), like the plan, and checked.
-                let basis = if settings.basis_key.is_empty() {
-                    None
-                } else {
-                    let bytes = store.get(&settings.basis_key).await?;
-                    verify(&settings.basis_key, &bytes, &settings.basis_sha256)?;
-                    Some(bytes)
+                let basis = match &settings.basis {
+                    Some(b) if !b.key.is_empty() => {
+                        let bytes = store.get(&b.key).await?;
+                        verify(&b.key, &bytes, &b.sha256)?;
+                        Some(bytes)
+                    }
+                    _ => None,
                 };
                 let s = settings.clone();
                 let c = Arc::new(
@@ -176,12 +177,7 @@ impl Executor {
         timings.interpolate_s = t.elapsed().as_secs_f64();
 
         let t = Instant::now();
-        let compression = tile_output::TileCompression::parse(&settings.tile_compression).ok_or_else(|| {
-            TileError::fatal(format!(
-                "tile_compression {:?} is not one of rle, zip, none",
-                settings.tile_compression
-            ))
-        })?;
+        let compression = settings.tile_compression;
         let (exr, clamped) = self
             .run_blocking(move || tile_output::encode(&values, rect.width, rect.height, n_pairs, compression))
             .await??;

@@ -25,6 +25,32 @@ pub enum OutsideHull {
     Nearest,
 }
 
+impl OutsideHull {
+    pub const NAMES: &'static [&'static str] = &["error", "nearest"];
+}
+
+impl std::fmt::Display for OutsideHull {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            OutsideHull::Error => "error",
+            OutsideHull::Nearest => "nearest",
+        })
+    }
+}
+
+impl std::str::FromStr for OutsideHull {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, PlanError> {
+        match s {
+            "error" => Ok(OutsideHull::Error),
+            "nearest" => Ok(OutsideHull::Nearest),
+            o => Err(PlanError::InvalidArgument(format!(
+                "unknown outside-hull rule {o:?}: choose error or nearest"
+            ))),
+        }
+    }
+}
+
 /// Post-processing of reconstructed values, per pixel and channel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ValueClamp {
