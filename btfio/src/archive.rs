@@ -44,6 +44,7 @@ impl ImageFormat {
         }
     }
 
+    /// The file extension for this format, without the dot (`jpg` or `exr`).
     pub fn extension(&self) -> &'static str {
         match self {
             Self::Jpeg => "jpg",
@@ -333,10 +334,12 @@ impl BtfArchive {
         Ok(())
     }
 
+    /// The path the archive was opened from.
     pub fn path(&self) -> &Path {
         &self.path
     }
 
+    /// The direction layout that the (light, view) indices refer to.
     pub fn layout(&self) -> &Layout {
         &self.layout
     }
@@ -357,6 +360,7 @@ impl BtfArchive {
         self.entries[first].format
     }
 
+    /// Whether the archive holds an image for pair (light, view).
     pub fn has_pair(&self, light: usize, view: usize) -> bool {
         self.entries.contains_key(&(light, view))
     }

@@ -24,15 +24,21 @@ pub const BUILTIN: &str = "builtin";
 /// Errors of basis files.
 #[derive(Debug, thiserror::Error)]
 pub enum BasisFileError {
+    /// A basis file could not be read.
     #[error("basis {path}: {source}")]
     Io {
+        /// The basis file's path.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
+    /// The basis does not decode or does not fit the layout, or the built-in basis could not be learned.
     #[error("basis {path}: {source}")]
     Invalid {
+        /// The basis file's path or URL, or `builtin`.
         path: String,
+        /// Why the basis was refused.
         #[source]
         source: planner::PlanError,
     },

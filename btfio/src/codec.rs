@@ -8,7 +8,9 @@ use exr::prelude::*;
 /// A decoded linear RGB image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RgbImage {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
     /// `width × height × 3`, row-major.
     pub data: Vec<f32>,

@@ -12,9 +12,13 @@ use crate::{BtfArchive, Rect, RgbImage, TileSamples};
 /// Values of pair p = light·n + view, pixel i (row-major), channel c at
 /// `data[(p * pixels + i) * 3 + c]`.
 pub struct FullBtf {
+    /// The direction layout; n is its number of directions.
     pub layout: Layout,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
+    /// All values, in the order above (n² × pixels × 3).
     pub data: Vec<f32>,
 }
 
@@ -22,6 +26,8 @@ pub struct FullBtf {
 pub const DEFAULT_MEMORY_LIMIT: u64 = 12 << 30;
 
 impl FullBtf {
+    /// An all-zero BTF, or [`BtfError::OverMemoryLimit`] if it would take more
+    /// than `limit` bytes (12 bytes per pixel and pair).
     pub fn zeros(layout: Layout, width: usize, height: usize, limit: u64) -> Result<Self> {
         let n = layout.len() as u64;
         let bytes = (n * n)
@@ -46,10 +52,12 @@ impl FullBtf {
         })
     }
 
+    /// Number of (light, view) pairs: n².
     pub fn n_pairs(&self) -> usize {
         self.layout.len() * self.layout.len()
     }
 
+    /// Number of pixels per image.
     pub fn pixels(&self) -> usize {
         self.width * self.height
     }
@@ -86,12 +94,14 @@ impl FullBtf {
         Ok(full)
     }
 
+    /// The image of pair (light, view), row-major RGB, borrowed from `data`.
     pub fn pair_slice(&self, light: usize, view: usize) -> &[f32] {
         let p = light * self.layout.len() + view;
         let len = self.pixels() * 3;
         &self.data[p * len..(p + 1) * len]
     }
 
+    /// A copy of the image of pair (light, view).
     pub fn image(&self, light: usize, view: usize) -> RgbImage {
         RgbImage {
             width: self.width,

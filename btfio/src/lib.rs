@@ -13,6 +13,7 @@
 //! * [`synth`]: the built-in procedural material;
 //! * [`ubo2014`]: Bonn UBO2014 `.btf` files (DFMF: per-channel SVD), decoded lazily.
 
+#![warn(missing_docs)]
 // Numeric kernels index several arrays in step; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
 

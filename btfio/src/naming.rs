@@ -6,9 +6,13 @@ use planner::{Direction, Layout};
 /// The angles a file name states, in whole degrees.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PairName {
+    /// Light polar angle θi (`tl`).
     pub theta_light: u32,
+    /// Light azimuth φi (`pl`).
     pub phi_light: u32,
+    /// View polar angle θv (`tv`).
     pub theta_view: u32,
+    /// View azimuth φv (`pv`).
     pub phi_view: u32,
 }
 

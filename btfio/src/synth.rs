@@ -20,6 +20,7 @@ use crate::codec::RgbImage;
 pub struct SynthParams {
     /// Image width and height in pixels (one period of the pattern).
     pub size: usize,
+    /// Seed of the pseudo-random relief and colours.
     pub seed: u64,
     /// GGX roughness of the glossy material (along the surface's x axis
     /// when anisotropic).
@@ -72,8 +73,10 @@ pub enum SynthMaterial {
 }
 
 impl SynthMaterial {
+    /// The material names [`Self::parse`] accepts, in variant order.
     pub const NAMES: &'static [&'static str] = &["default", "sharp", "broad", "anisotropic", "diffuse"];
 
+    /// The material of a name in [`Self::NAMES`]; None for any other name.
     pub fn parse(name: &str) -> Option<Self> {
         Some(match name {
             "default" => Self::Default,
@@ -139,7 +142,9 @@ struct Texel {
 
 /// The synthetic BTF, evaluated on demand.
 pub struct SyntheticBtf {
+    /// The material's parameters.
     pub params: SynthParams,
+    /// The direction layout that the (light, view) indices refer to.
     pub layout: Layout,
     texels: Vec<Texel>,
     /// visibility[dir][pixel] ∈ [0, 1]: not shadowed (for lights) / not masked (for views).
@@ -155,6 +160,8 @@ fn splitmix(state: &mut u64) -> f64 {
 }
 
 impl SyntheticBtf {
+    /// Builds the material: the per-pixel surface and, for each direction of
+    /// `layout`, the shadowing and masking by the relief.
     pub fn new(params: SynthParams, layout: Layout) -> Self {
         let mut rng = params.seed ^ 0x5DEE_CE66_D1CE_4E5B;
         let waves: Vec<Wave> = (0..6)
@@ -241,6 +248,7 @@ impl SyntheticBtf {
         }
     }
 
+    /// Image width and height in pixels.
     pub fn size(&self) -> usize {
         self.params.size
     }

@@ -10,9 +10,13 @@ use crate::error::{BtfError, Result};
 /// A pixel rectangle of the BTF's images.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Rect {
+    /// Left column, in pixels from the image's left edge.
     pub x: usize,
+    /// Top row, in pixels from the image's top edge.
     pub y: usize,
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
 }
 
@@ -36,6 +40,7 @@ impl Rect {
         }
     }
 
+    /// The whole of a `width`×`height` image.
     pub fn full(width: usize, height: usize) -> Self {
         Self {
             x: 0,
@@ -45,10 +50,13 @@ impl Rect {
         }
     }
 
+    /// Number of pixels in the rect.
     pub fn pixels(&self) -> usize {
         self.width * self.height
     }
 
+    /// Errors ([`BtfError::TileOutOfBounds`]) unless the rect is non-empty and
+    /// lies inside a `width`×`height` image.
     pub fn check_within(&self, width: usize, height: usize) -> Result<()> {
         let ok = self.width > 0
             && self.height > 0
@@ -98,8 +106,11 @@ impl Rect {
 /// the rect). This is the layout [`planner::InterpolationOperator::apply_tile`] takes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TileSamples {
+    /// The tile's pixels.
     pub rect: Rect,
+    /// Number of samples (pairs) per pixel.
     pub n_samples: usize,
+    /// The values, `rect.pixels() × n_samples × 3`, in the order above.
     pub data: Vec<f32>,
 }
 

@@ -62,15 +62,25 @@ struct Channel {
 pub struct DfmfBtf {
     path: PathBuf,
     file: File,
+    /// The file's signature: `!DFMF08FC`, or `!DFMF08FCR` with a rotation block.
     pub signature: String,
+    /// Version of the meta block (btflib `read_meta_data.m`).
     pub version: u32,
+    /// The direction layout, one list for lights and views (UBO2003 when the file's match it).
     pub layout: Layout,
+    /// Number of light directions.
     pub n_lights: usize,
+    /// Number of view directions.
     pub n_views: usize,
+    /// Image width in pixels.
     pub width: usize,
+    /// Image height in pixels.
     pub height: usize,
+    /// How the three channels encode colour.
     pub color_model: ColorModel,
+    /// Whether cos θ of the light was multiplied into the data (decoding divides it out).
     pub cosine_flag: bool,
+    /// Number of rotations in the rotation block (skipped; 0 without one).
     pub rotations: usize,
     channels: Vec<Channel>,
     /// Per channel: `n_lights·n_views × k`, row = pair `l + v·nL`.
@@ -198,6 +208,8 @@ fn directions(raw: &[(f32, f32)]) -> Vec<Direction> {
 }
 
 impl DfmfBtf {
+    /// Opens a DFMF file: reads and checks the header and reads the direction
+    /// factors U (S×V is read on first use).
     pub fn open(path: &Path) -> Result<Self> {
         let file = File::open(path).map_err(|e| BtfError::Open {
             path: path.to_path_buf(),

@@ -17,6 +17,7 @@ use crate::naming::pair_entry_name;
 /// What a write did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct WriteStats {
+    /// Number of images written.
     pub images: usize,
     /// Values beyond the half-float range (or NaN) that were clamped.
     pub clamped_values: usize,
@@ -25,11 +26,15 @@ pub struct WriteStats {
 /// Output forms of a full BTF.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ArchiveForm {
+    /// A folder of half-float EXR images, with `layout.json`.
     ExrFolder,
+    /// A zip of half-float EXR images, with `layout.json`.
     ExrZip,
     /// 8-bit sRGB JPEG zip (like UBO2003) at the given exposure.
     JpegZip {
+        /// Factor the linear values are scaled by before clipping to [0, 1].
         exposure: f32,
+        /// JPEG quality (1–100).
         quality: u8,
     },
 }

@@ -16,11 +16,15 @@ use anyhow::{bail, Context, Result};
 use btfstore::StoreLocation;
 use bytes::Bytes;
 
+/// The claim's name in the state location (the lock file or the claim object).
 pub const CLAIM_KEY: &str = "coordinator.lock";
 
 /// Held for the coordinator's lifetime; dropping it releases the claim.
 pub enum StateClaim {
+    /// Local state: the `coordinator.lock` file, locked while it is open.
     Local(#[allow(dead_code)] std::fs::File),
+    /// Object-store state: the task that refreshes the claim object, aborted
+    /// when the claim is dropped.
     Object(tokio::task::JoinHandle<()>),
 }
 

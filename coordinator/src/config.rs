@@ -1,3 +1,5 @@
+//! The coordinator's settings (the `btf coordinator` flags).
+
 use std::time::Duration;
 
 use btfstore::StoreLocation;
@@ -19,6 +21,7 @@ pub struct CoordinatorConfig {
     pub max_lease_lifetime: Duration,
     /// First retry delay after a failed attempt; doubles per attempt.
     pub retry_backoff: Duration,
+    /// The longest retry delay (the doubling stops there).
     pub max_retry_backoff: Duration,
     /// How often lease deadlines, lost workers and dirty manifests are checked.
     pub tick: Duration,

@@ -243,6 +243,8 @@ pub struct OutputContents {
     pub owner: Option<JobManifest>,
     /// Objects the tool did not write (the user's files), a few of them.
     pub foreign: Vec<String>,
+    /// How many objects the tool did not write (all of them, not only the
+    /// few in `foreign`).
     pub foreign_count: usize,
 }
 

@@ -12,16 +12,53 @@ use crate::config::CoordinatorConfig;
 use crate::scheduler::TileTable;
 use crate::spec::JobSpec;
 
+/// The state-store record of an ended job (`btfstore::keys::job_ended`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EndedRecord {
+    /// How it ended: succeeded, failed or cancelled.
+    pub phase: ManifestState,
+    /// Why (empty for a success).
+    #[serde(default)]
+    pub message: String,
+}
+
+impl EndedRecord {
+    /// The record of a job that ended in `phase`.
+    pub fn of(phase: JobPhase, message: &str) -> Self {
+        Self {
+            phase: phase.to_manifest(),
+            message: message.to_string(),
+        }
+    }
+
+    /// Reads a record; one that does not parse reads as a failure that
+    /// says so (the job is listed, never resumed).
+    pub fn parse(bytes: &[u8]) -> Self {
+        serde_json::from_slice(bytes).unwrap_or_else(|e| Self {
+            phase: ManifestState::Failed,
+            message: format!("the job's end record is unreadable: {e}"),
+        })
+    }
+}
+
+/// Where a job is in its life: ingesting, running, or ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum JobPhase {
+    /// Its input is being ingested (or, on a reopen or resume, its committed
+    /// tiles checked).
     Ingesting,
+    /// Its tiles are being leased to workers.
     Running,
+    /// Every tile's output is committed and verified.
     Succeeded,
+    /// Ended without a complete output (the job's message says why).
     Failed,
+    /// Cancelled by a client.
     Cancelled,
 }
 
 impl JobPhase {
+    /// Whether the job has ended (succeeded, failed or cancelled).
     pub fn is_terminal(self) -> bool {
         matches!(self, JobPhase::Succeeded | JobPhase::Failed | JobPhase::Cancelled)
     }
@@ -36,6 +73,7 @@ impl JobPhase {
         }
     }
 
+    /// The phase a manifest state stands for.
     pub fn from_manifest(s: ManifestState) -> Self {
         match s {
             ManifestState::Running => JobPhase::Running,
@@ -45,6 +83,8 @@ impl JobPhase {
         }
     }
 
+    /// The manifest state of this phase (ingesting and running are both
+    /// recorded as running).
     pub fn to_manifest(self) -> ManifestState {
         match self {
             JobPhase::Succeeded => ManifestState::Succeeded,
@@ -55,27 +95,48 @@ impl JobPhase {
     }
 }
 
+/// One job known to this coordinator, from submission (or resume) to its end.
 #[derive(Debug)]
 pub struct Job {
+    /// The job as submitted.
     pub spec: JobSpec,
+    /// The job's output location.
     pub location: StoreLocation,
+    /// Registration order in this coordinator; tiles are leased from jobs in
+    /// this order.
     pub seq: u64,
+    /// Where the job is in its life.
     pub phase: JobPhase,
+    /// Why the job failed or was cancelled, or what it is waiting for (shown in
+    /// its status).
     pub message: String,
+    /// The job's manifest, from the start of its running phase on.
     pub manifest: Option<JobManifest>,
+    /// The job's tile table, from the start of its running phase on.
     pub table: Option<TileTable>,
+    /// When the job was submitted, resumed or reopened by this process (its
+    /// status's elapsed time).
     pub submitted: Instant,
+    /// The fraction of tiles the ingest has written, 0 to 1.
     pub ingest_progress: f64,
+    /// When the running phase began in this process (the base of the tile and
+    /// pixel rates).
     pub running_since: Option<Instant>,
     /// Tiles finished by this process (not restored at a restart).
     pub computed_here: u32,
+    /// Tiles already done when the running phase began (committed by an
+    /// earlier run).
     pub restored: u32,
+    /// Pixels of the tiles finished by this process.
     pub pixels_here: u64,
+    /// Per-stage times in seconds, summed over the tiles finished by this
+    /// process.
     pub timings: pb::TileTimings,
     /// Bumped on every manifest change; `written` is the newest version
     /// known to be in the store (writes are serialised and versioned, so a
     /// stale snapshot never overwrites a newer one).
     pub version: u64,
+    /// The newest manifest version known to be in the store.
     pub written: u64,
     /// The terminal state is recorded in the state store (`jobs/<id>.ended`).
     pub ended_recorded: bool,
@@ -87,6 +148,7 @@ pub struct Job {
 }
 
 impl Job {
+    /// A newly registered job, ingesting, with registration number `seq`.
     pub fn new(spec: JobSpec, location: StoreLocation, seq: u64) -> Self {
         Self {
             spec,
@@ -108,6 +170,16 @@ impl Job {
             ended_recorded: false,
             ingest_task: None,
             store_trouble_since: None,
+        }
+    }
+
+    /// The tile table and the manifest, which a job has from the start of
+    /// its running phase on (they stay after it ends, for its status and
+    /// its final manifest write).
+    pub fn tiles_mut(&mut self) -> Option<(&mut TileTable, &mut JobManifest)> {
+        match (&mut self.table, &mut self.manifest) {
+            (Some(t), Some(m)) => Some((t, m)),
+            _ => None,
         }
     }
 
@@ -167,6 +239,8 @@ impl Job {
         self.touch();
     }
 
+    /// The job's status for clients, with `workers` the number of
+    /// registered workers.
     pub fn status(&self, workers: usize) -> pb::JobStatusResponse {
         let counts = self.table.as_ref().map(|t| t.counts()).unwrap_or_default();
         let total = self.manifest.as_ref().map_or(0, |m| m.tiles.len());

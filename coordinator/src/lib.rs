@@ -8,14 +8,19 @@
 //! up to a bound) → commit markers and the manifest in the object store
 //! ([`job`]), from which a restarted coordinator resumes.
 
+#![warn(missing_docs)]
 pub mod claim;
 pub mod config;
+mod handlers;
 pub mod ingest;
 pub mod job;
+mod persist;
+mod recovery;
 pub mod scheduler;
 pub mod server;
 pub mod service;
 pub mod spec;
+mod state;
 
 pub use config::CoordinatorConfig;
 pub use server::{serve, CoordinatorHandle};

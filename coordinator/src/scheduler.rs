@@ -4,32 +4,42 @@
 
 use std::time::{Duration, Instant};
 
+/// Where one tile is: pending, leased, done or failed.
 #[derive(Debug, Clone, PartialEq)]
 pub enum TileState {
     /// Waiting; not leased before `not_before` (retry backoff).
     Pending {
+        /// The earliest time the tile may be leased.
         not_before: Instant,
     },
+    /// Leased to a worker until `deadline`.
     Leased {
+        /// The lease's id, named by the worker's heartbeats and reports.
         lease_id: String,
+        /// The worker holding the lease.
         worker_id: String,
+        /// When the lease expires unless a heartbeat extends it.
         deadline: Instant,
         /// When the lease began: heartbeats extend a lease only up to a
         /// maximum lifetime, so a hung worker cannot hold a tile forever.
         since: Instant,
     },
+    /// The tile's output is committed.
     Done,
     /// Attempts exhausted or a non-retryable failure.
     Failed,
 }
 
+/// One tile's entry in the table.
 #[derive(Debug, Clone)]
 pub struct TileSlot {
+    /// Where the tile is.
     pub state: TileState,
     /// Attempts started (the current one included).
     pub attempts: u32,
     /// Failed attempts that were not counted (storage outages).
     pub uncounted: u32,
+    /// Why the last attempt failed (or why the tile's output was reopened).
     pub last_error: Option<String>,
 }
 
@@ -37,32 +47,46 @@ pub struct TileSlot {
 #[derive(Debug, Clone, PartialEq)]
 pub enum AttemptOutcome {
     /// Back to pending, leasable after the backoff.
-    Retry { after: Duration },
+    Retry {
+        /// The backoff before the tile may be leased again.
+        after: Duration,
+    },
     /// The tile has failed for good.
     Exhausted,
     /// The lease was not (or no longer) current: nothing changed.
     Stale,
 }
 
+/// How many tiles are in each state.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TileCounts {
+    /// Tiles waiting to be leased (backoffs included).
     pub pending: usize,
+    /// Tiles under a lease.
     pub leased: usize,
+    /// Tiles whose output is committed.
     pub done: usize,
+    /// Tiles that have failed for good.
     pub failed: usize,
 }
 
+/// The tiles of one job, with its retry policy.
 #[derive(Debug)]
 pub struct TileTable {
+    /// One slot per tile, in the manifest's tile order.
     pub tiles: Vec<TileSlot>,
+    /// Counted attempts per tile before it fails (at least 1).
     pub max_attempts: u32,
+    /// Delay before the first retry; it doubles with each further failure.
     pub backoff: Duration,
+    /// The longest retry delay.
     pub max_backoff: Duration,
     /// Attempts beyond each tile's first (expired, failed or lost leases).
     pub retries: u32,
 }
 
 impl TileTable {
+    /// A table of `n` pending tiles, all leasable from `now`.
     pub fn new(n: usize, max_attempts: u32, backoff: Duration, max_backoff: Duration, now: Instant) -> Self {
         Self {
             tiles: (0..n)
@@ -80,6 +104,8 @@ impl TileTable {
         }
     }
 
+    /// Marks a tile done without a lease (its output was committed by an
+    /// earlier run).
     pub fn mark_done(&mut self, idx: usize) {
         self.tiles[idx].state = TileState::Done;
     }
@@ -229,6 +255,7 @@ impl TileTable {
             .collect()
     }
 
+    /// How many tiles are in each state.
     pub fn counts(&self) -> TileCounts {
         let mut c = TileCounts::default();
         for t in &self.tiles {
@@ -242,10 +269,12 @@ impl TileTable {
         c
     }
 
+    /// Whether every tile is done.
     pub fn all_done(&self) -> bool {
         self.tiles.iter().all(|t| t.state == TileState::Done)
     }
 
+    /// The index of the first tile that has failed for good, if any.
     pub fn first_failed(&self) -> Option<usize> {
         self.tiles.iter().position(|t| t.state == TileState::Failed)
     }

@@ -19,8 +19,12 @@ use crate::service::{CoordinatorService, Shared};
 
 /// A running coordinator.
 pub struct CoordinatorHandle {
+    /// The address the server listens on (with the bound port when `:0`
+    /// was asked for).
     pub addr: SocketAddr,
+    /// The coordinator's shared state.
     pub shared: Arc<Shared>,
+    /// The gRPC server task; it ends once the shutdown future resolves.
     pub server: JoinHandle<Result<()>>,
     ticker: JoinHandle<()>,
     /// The exclusive claim on the state location, released at the end.

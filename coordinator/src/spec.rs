@@ -5,31 +5,47 @@ use serde::{Deserialize, Serialize};
 use btfstore::manifest::Settings;
 use proto::pb;
 
+/// Tile edge in pixels when a submission gives none.
 pub const DEFAULT_TILE_SIZE: usize = 64;
+/// Attempts per tile when a submission gives none.
 pub const DEFAULT_MAX_ATTEMPTS: u32 = 3;
+/// The most attempts per tile a submission may ask for.
 pub const MAX_ATTEMPTS_LIMIT: u32 = 20;
 
+/// A validated job submission, as recorded in the state store
+/// (`jobs/<id>.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobSpec {
+    /// The job's id (chosen by the caller, or generated).
     pub job_id: String,
+    /// The measured images: a BTF archive on the coordinator's file system, or
+    /// an object-store URL of one.
     pub input: String,
     /// Inline plan JSON; empty means: plan at ingest.
     #[serde(default)]
     pub plan_json: String,
+    /// A slice archive to plan from; empty means: slices cut out of the input.
     #[serde(default)]
     pub slices: String,
+    /// The planning method: `hybrid`, `paper`, `adaptive`, `uniform` or `all`.
     pub planner: String,
+    /// About how many pairs to plan; `None`: the planner's default.
     #[serde(default)]
     pub target_samples: Option<usize>,
+    /// Where the output goes (a folder or an object-store URL).
     pub output: String,
+    /// Tile edge in pixels.
     pub tile_size: usize,
+    /// The reconstruction settings, defaults filled in.
     pub settings: Settings,
+    /// Attempts per tile before the job fails.
     pub max_attempts: u32,
     /// Replace an earlier job's output (see `SubmitJobRequest.overwrite`).
     #[serde(default)]
     pub overwrite: bool,
 }
 
+/// A refused submission, with the reason.
 #[derive(Debug, thiserror::Error)]
 #[error("invalid job: {0}")]
 pub struct SpecError(pub String);
@@ -61,6 +77,8 @@ pub fn settings_to_wire(s: &Settings) -> pb::ReconstructionSettings {
 }
 
 impl JobSpec {
+    /// Validates a submission and fills its defaults; `generated_id` is the id
+    /// when the request names none.
     pub fn from_request(req: pb::SubmitJobRequest, generated_id: String) -> Result<Self, SpecError> {
         let job_id = if req.job_id.is_empty() {
             generated_id

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 /// and channel, in linear units.
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct BtfDifference {
+    /// RMSE over every pair, pixel and channel.
     pub rmse: f64,
     /// RMSE over the unmeasured pairs only.
     pub rmse_unmeasured: f64,
@@ -16,9 +17,12 @@ pub struct BtfDifference {
     pub relative_rmse: f64,
     /// 20 log10(peak / RMSE) with peak = the reference's 99.9th percentile.
     pub psnr_db: f64,
+    /// Largest absolute error of any value.
     pub max_abs: f64,
 }
 
+/// Compares `test` against `reference` (same layout and image size); `measured`
+/// lists the plan's (light, view) pairs, left out of `rmse_unmeasured`.
 pub fn compare(reference: &FullBtf, test: &FullBtf, measured: &[(usize, usize)]) -> Result<BtfDifference> {
     if reference.layout.directions != test.layout.directions {
         bail!(

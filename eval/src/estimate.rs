@@ -66,11 +66,15 @@ pub fn estimate_rect(width: usize, height: usize) -> Rect {
 /// The planned images over the estimate's pixels ([`estimate_rect`]):
 /// what the estimates and the basis fit read, decoded once per command.
 pub struct PlannedCrop {
+    /// The crop ([`estimate_rect`]).
     pub rect: Rect,
+    /// The planned images over the crop, pixel-major (pixels × planned pairs × 3).
     pub samples: btfio::TileSamples,
 }
 
 impl PlannedCrop {
+    /// Reads the plan's images over the estimate crop of `archive`, checking the plan
+    /// against the archive's layout and pairs.
     pub fn read(archive: &BtfArchive, plan: &planner::SamplingPlan) -> Result<Self> {
         let pairs = plan.pairs_for(archive.layout())?;
         archive.require_pairs(&pairs)?;

@@ -26,6 +26,8 @@ pub fn reconstruct_from_truth(truth: &FullBtf, plan: &SamplingPlan, opts: &Recon
     Ok(out)
 }
 
+/// The error of reconstructing every pixel of `truth` from the plan's pairs
+/// ([`reconstruct_from_truth`]), against `truth`.
 pub fn plan_error(truth: &FullBtf, plan: &SamplingPlan, opts: &ReconstructOptions) -> Result<BtfDifference> {
     let rec = reconstruct_from_truth(truth, plan, opts)?;
     compare(truth, &rec, &plan.pair_tuples())
@@ -58,10 +60,15 @@ pub fn ceiling_plan(truth: &FullBtf, count: usize, interp: Interpolation) -> Res
 /// Floor, ceiling and plan for one interpolation.
 #[derive(Debug, Clone, Serialize)]
 pub struct PlanQuality {
+    /// Name of the interpolation.
     pub interpolation: String,
+    /// Pairs in the plan (and in the floor and ceiling plans).
     pub samples: usize,
+    /// RMSE of the floor (a uniform lattice plan of the same size), linear units.
     pub floor_rmse: f64,
+    /// RMSE of the ceiling ([`ceiling_plan`]), linear units.
     pub ceiling_rmse: f64,
+    /// RMSE of the plan, linear units.
     pub plan_rmse: f64,
     /// 20 log10(floor / ceiling).
     pub ceiling_gain_db: f64,
@@ -71,6 +78,7 @@ pub struct PlanQuality {
     pub share_of_ceiling: f64,
 }
 
+/// Scores `plan` with `interp` against the floor and ceiling of the same size.
 pub fn plan_quality(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation) -> Result<PlanQuality> {
     let count = plan.pairs.len();
     let opts = ReconstructOptions {

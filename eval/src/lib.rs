@@ -18,6 +18,7 @@
 //! * [`simulate`]: simulated measurement (SPEC §9): plans from the truth,
 //!   renders and scores.
 
+#![warn(missing_docs)]
 pub mod basis;
 pub mod difference;
 pub mod estimate;

@@ -10,11 +10,17 @@ use planner::Layout;
 #[derive(Copy, Clone, Debug, PartialEq, Eq, Default)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum SynthPreset {
+    /// Glossy metal on the raised parts, rough dielectric between.
     #[default]
     Default,
+    /// Lacquer-like: a very sharp clear coat over a rough coloured base on a
+    /// shallow relief.
     Sharp,
+    /// Broad highlights everywhere.
     Broad,
+    /// Brushed metal: an anisotropic highlight.
     Anisotropic,
+    /// A deep-relief matte fabric: no glossy part, cast shadows dominate.
     Diffuse,
 }
 
@@ -27,6 +33,7 @@ pub struct MaterialSpec {
     pub size: usize,
     /// Seed of the procedural relief and colours.
     pub seed: u64,
+    /// The built-in material (preset) to start from.
     pub material: SynthPreset,
     /// GGX roughness of the glossy part (or of the coat, for `sharp`).
     pub roughness: Option<f64>,

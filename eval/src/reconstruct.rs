@@ -10,12 +10,19 @@ use planner::{Interpolation, InterpolationOperator, Layout, OutsideHull, Samplin
 
 use btfio::FullBtf;
 
+/// How a plan is reconstructed: the interpolation, tile size, extrapolation,
+/// clamp, memory limit and basis fit.
 #[derive(Debug, Clone)]
 pub struct ReconstructOptions {
+    /// The interpolation (or basis reconstruction) to use.
     pub interpolation: Interpolation,
+    /// Tile edge in pixels (tiles of at most `tile × tile`).
     pub tile: usize,
+    /// What to do with targets outside the samples' convex hull.
     pub outside: OutsideHull,
+    /// Post-processing of reconstructed values.
     pub clamp: ValueClamp,
+    /// Most bytes the full output BTF may take.
     pub memory_limit: u64,
     /// The basis fit of a basis reconstruction (`basis`, `basis+residual`).
     pub basis: Option<planner::basis::BasisFit>,
@@ -37,11 +44,15 @@ impl Default for ReconstructOptions {
 /// Timings of a reconstruction, in seconds.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
 pub struct ReconstructTimings {
+    /// Compiling the interpolation operator.
     pub operator_build_s: f64,
+    /// Reading the planned images.
     pub read_s: f64,
+    /// Applying the operator to the tiles.
     pub interpolate_s: f64,
     /// Copying tile results into the full BTF.
     pub assemble_s: f64,
+    /// Pixels reconstructed.
     pub pixels: usize,
 }
 

@@ -31,7 +31,9 @@ use btfio::FullBtf;
 pub trait BtfLookup {
     /// Linear RGB of pair (light·n + view) at texel (x, y).
     fn value(&mut self, pair: usize, x: usize, y: usize) -> [f64; 3];
+    /// The BTF's direction layout (pairs are `light · n + view` over it).
     fn layout(&self) -> &Layout;
+    /// Texture size in texels (width, height).
     fn size(&self) -> (usize, usize);
 }
 
@@ -53,11 +55,15 @@ impl BtfLookup for &FullBtf {
 /// Reconstructs only the touched (pair, texel) values from the measured
 /// samples through the operator's rows, caching them.
 pub struct SparseLookup<'a> {
+    /// The compiled operator whose rows give the values.
     pub op: &'a InterpolationOperator,
     /// Measured samples: texel-major, `samples[(texel * n_samples + s) * 3 + c]`.
     pub samples: &'a [f32],
+    /// The direction layout of the BTF.
     pub layout: &'a Layout,
+    /// Texture width in texels.
     pub width: usize,
+    /// Texture height in texels.
     pub height: usize,
     cache: HashMap<(usize, usize), [f64; 3]>,
     /// Per texel and channel: the clamp range of the operator.
@@ -67,6 +73,8 @@ pub struct SparseLookup<'a> {
 }
 
 impl<'a> SparseLookup<'a> {
+    /// A lookup over `samples` for a texture of `size` = (width, height) texels,
+    /// with nothing evaluated yet.
     pub fn new(op: &'a InterpolationOperator, samples: &'a [f32], layout: &'a Layout, size: (usize, usize)) -> Self {
         Self {
             op,
@@ -150,6 +158,8 @@ pub struct DirectionInterpolator {
 }
 
 impl DirectionInterpolator {
+    /// Triangulates the layout's directions by their orthographic projection
+    /// (x = sin θ cos φ, y = sin θ sin φ).
     pub fn new(layout: &Layout) -> Result<Self> {
         let pts: Vec<Point2<f64>> = layout
             .directions
@@ -272,7 +282,9 @@ pub fn sphere_pair_usage(layout: &Layout, size: usize) -> Result<Vec<f64>> {
 /// A linear RGB rendering.
 #[derive(Debug, Clone)]
 pub struct Rendering {
+    /// Image edge in pixels (the image is `size × size`).
     pub size: usize,
+    /// Linear RGB values, `size × size × 3`, row-major.
     pub data: Vec<f64>,
 }
 

@@ -46,6 +46,8 @@ pub fn from_csv(path: &Path, layout: &Layout) -> Result<SceneWeights> {
     parse_csv(&text, &path.display().to_string(), layout)
 }
 
+/// Parses a configuration list from `text` (see the module documentation);
+/// `name` names the scene and its errors.
 pub fn parse_csv(text: &str, name: &str, layout: &Layout) -> Result<SceneWeights> {
     let dirs = DirectionInterpolator::new(layout)?;
     let n = layout.len();

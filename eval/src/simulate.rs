@@ -38,6 +38,8 @@ pub enum SimStrategy {
     All,
 }
 
+/// The mean of each metric over `ms` as JSON (PSNR from the mean MSE, null
+/// when that is 0).
 pub fn mean_metrics(ms: &[ImageMetrics]) -> serde_json::Value {
     let k = ms.len() as f64;
     let mse = ms.iter().map(|m| m.mse).sum::<f64>() / k;
@@ -50,6 +52,8 @@ pub fn mean_metrics(ms: &[ImageMetrics]) -> serde_json::Value {
     })
 }
 
+/// A mean ABRDF (`n × n × 3` linear RGB, HU order) as an 8-bit sRGB image
+/// at `exposure`.
 pub fn abrdf_image(mean: &[f64], n: usize, exposure: f64) -> Rgb8Image {
     let r = Rendering {
         size: n,
@@ -58,6 +62,8 @@ pub fn abrdf_image(mean: &[f64], n: usize, exposure: f64) -> Rgb8Image {
     to_srgb8(&r, exposure)
 }
 
+/// The plan's pairs on the `n × n` HU image: measured pairs white, mandatory
+/// ones red, the rest dark.
 pub fn pattern_image(plan: &SamplingPlan, n: usize) -> Rgb8Image {
     let mut data = vec![20u8; n * n * 3];
     for p in &plan.pairs {
@@ -80,18 +86,25 @@ pub fn pattern_image(plan: &SamplingPlan, n: usize) -> Rgb8Image {
 pub struct Reference {
     dirs: DirectionInterpolator,
     size: usize,
+    /// Exposure of every render, reference and scored alike (1 for 8-bit input).
     pub exposure: f64,
     abrdf_exposure: f64,
     n: usize,
+    /// The four reference renders, 8-bit sRGB, one per light.
     pub renders: Vec<Rgb8Image>,
+    /// The reference mean ABRDF, 8-bit sRGB.
     pub abrdf8: Rgb8Image,
 }
 
 /// A reconstruction scored against a [`Reference`].
 pub struct Scored {
+    /// Metrics of each of the four renders against the reference's.
     pub renders: Vec<ImageMetrics>,
+    /// The four renders of the reconstruction, 8-bit sRGB.
     pub renders8: Vec<Rgb8Image>,
+    /// Metrics of the mean ABRDF image against the reference's.
     pub abrdf: ImageMetrics,
+    /// The reconstruction's mean ABRDF, 8-bit sRGB.
     pub abrdf8: Rgb8Image,
 }
 
@@ -103,6 +116,8 @@ impl Scored {
 }
 
 impl Reference {
+    /// Renders `truth` under the four lights at `render_size` px (clamped to
+    /// 8..4096) and images its mean ABRDF, each at its exposure (1 for 8-bit input).
     pub fn new(truth: &FullBtf, eight_bit: bool, render_size: usize) -> Result<Self> {
         let dirs = DirectionInterpolator::new(&truth.layout)?;
         let size = render_size.clamp(8, 4096);
@@ -133,6 +148,7 @@ impl Reference {
         })
     }
 
+    /// Renders and scores a reconstruction against the reference.
     pub fn score(&self, rec: &FullBtf) -> Result<Scored> {
         let mut lr: &FullBtf = rec;
         let renders8: Vec<Rgb8Image> = (0..4)

@@ -11,13 +11,17 @@ use crate::PlanError;
 /// A single-channel ABRDF image in HU form.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AbrdfImage {
+    /// Number of light directions (rows).
     pub n_light: usize,
+    /// Number of view directions (columns).
     pub n_view: usize,
     /// Row-major, `values[light * n_view + view]`.
     pub values: Vec<f64>,
 }
 
 impl AbrdfImage {
+    /// An image from row-major values; fails unless there are
+    /// `n_light × n_view` of them.
     pub fn new(n_light: usize, n_view: usize, values: Vec<f64>) -> Result<Self, PlanError> {
         if values.len() != n_light * n_view {
             return Err(PlanError::SizeMismatch(format!(
@@ -33,6 +37,7 @@ impl AbrdfImage {
         })
     }
 
+    /// An image whose value at (light, view) is `f(light, view)`.
     pub fn from_fn(n_light: usize, n_view: usize, f: impl Fn(usize, usize) -> f64) -> Self {
         let mut values = Vec::with_capacity(n_light * n_view);
         for l in 0..n_light {
@@ -47,6 +52,7 @@ impl AbrdfImage {
         }
     }
 
+    /// The value at (light index, view index).
     pub fn get(&self, light: usize, view: usize) -> f64 {
         self.values[light * self.n_view + view]
     }
@@ -149,6 +155,7 @@ impl AuGrid {
         self.from_hu.len()
     }
 
+    /// Whether the grid has no AU directions.
     pub fn is_empty(&self) -> bool {
         self.from_hu.is_empty()
     }
@@ -173,13 +180,13 @@ impl AuGrid {
         })
     }
 
-    /// Resamples an AU image back onto the HU directions (periodic linear
-    /// interpolation in azimuth from the AU ring).
     /// The ring index of an elevation, if the layout has that ring.
     pub fn ring_of(&self, theta_deg: f64) -> Option<usize> {
         self.thetas.iter().position(|t| (t - theta_deg).abs() < 1e-6)
     }
 
+    /// Resamples an AU image back onto the `n_hu` HU directions (periodic
+    /// linear interpolation in azimuth from the AU ring).
     pub fn au_to_hu(&self, au: &AbrdfImage, n_hu: usize) -> AbrdfImage {
         AbrdfImage::from_fn(n_hu, n_hu, |l, v| {
             let (ll, lv) = (self.to_hu[l], self.to_hu[v]);

@@ -55,13 +55,17 @@ impl Default for EstimateConfig {
 /// An error estimate for one interpolation.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ErrorEstimate {
+    /// Name of the interpolation estimated.
     pub interpolation: String,
     /// Estimated per-pixel RMSE over the unmeasured pairs (linear units).
     pub estimated_rmse: f64,
     /// Plain cross-validation RMSE over the held-out pairs (no correction).
     pub plain_rmse: f64,
+    /// Folds held out in turn.
     pub folds: usize,
+    /// Held-out pairs, over all folds.
     pub held_out: usize,
+    /// Pixels predicted (the even subsample).
     pub pixels: usize,
 }
 

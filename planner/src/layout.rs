@@ -14,11 +14,14 @@ use crate::PlanError;
 /// from image right (+X) towards image up (+Y), in [0, 360).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Direction {
+    /// Elevation from the surface normal (0 = normal), degrees.
     pub theta_deg: f64,
+    /// Azimuth from image right (+X) towards image up (+Y), degrees.
     pub phi_deg: f64,
 }
 
 impl Direction {
+    /// A direction from (θ, φ) in degrees; φ is wrapped into [0, 360).
     pub fn new(theta_deg: f64, phi_deg: f64) -> Self {
         Self {
             theta_deg,
@@ -37,6 +40,7 @@ impl Direction {
 /// with azimuths ascending.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Ring {
+    /// Elevation shared by the ring's directions, degrees.
     pub theta_deg: f64,
     /// First layout index of the ring.
     pub start: usize,
@@ -45,6 +49,7 @@ pub struct Ring {
 }
 
 impl Ring {
+    /// The layout indices of the ring.
     pub fn indices(&self) -> std::ops::Range<usize> {
         self.start..self.start + self.len
     }
@@ -53,7 +58,9 @@ impl Ring {
 /// An ordered list of directions, optionally organised into elevation rings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Layout {
+    /// Layout name (e.g. `ubo2003`).
     pub name: String,
+    /// The directions in layout order; HU indices are positions in this list.
     pub directions: Vec<Direction>,
     /// Elevation rings in index order, if the directions are grouped by
     /// elevation with ascending azimuth (needed for HU↔AU and the planner).
@@ -133,10 +140,12 @@ impl Layout {
         }
     }
 
+    /// Number of directions.
     pub fn len(&self) -> usize {
         self.directions.len()
     }
 
+    /// Whether the layout has no directions.
     pub fn is_empty(&self) -> bool {
         self.directions.is_empty()
     }

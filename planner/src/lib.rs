@@ -12,6 +12,7 @@
 //!
 //! This crate knows nothing about files, networks or storage.
 
+#![warn(missing_docs)]
 // Numeric kernels index several arrays in step; index loops read clearer there.
 #![allow(clippy::needless_range_loop)]
 
@@ -36,14 +37,19 @@ pub use sampling::{plan_for_scene, plan_from_slices, Method, PlanReport, Planner
 /// Errors of the numeric core; each message names the offending item.
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
+    /// A layout that is malformed or unsuitable.
     #[error("invalid layout: {0}")]
     InvalidLayout(String),
+    /// Lengths or shapes that do not agree.
     #[error("size mismatch: {0}")]
     SizeMismatch(String),
+    /// A triangulation, interpolation or basis fit that failed.
     #[error("interpolation: {0}")]
     Interpolation(String),
+    /// A sampling plan that is malformed or inconsistent.
     #[error("invalid plan: {0}")]
     InvalidPlan(String),
+    /// An argument out of range or otherwise invalid.
     #[error("invalid argument: {0}")]
     InvalidArgument(String),
 }

@@ -15,11 +15,19 @@ pub const PLANNER_VERSION: &str = env!("CARGO_PKG_VERSION");
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum LayoutSpec {
+    /// A built-in layout, by name (e.g. `ubo2003`).
     Named(String),
-    Explicit { name: String, directions: Vec<Direction> },
+    /// A layout given by its name and direction list.
+    Explicit {
+        /// Layout name.
+        name: String,
+        /// The directions in layout order.
+        directions: Vec<Direction>,
+    },
 }
 
 impl LayoutSpec {
+    /// The layout this spec stands for; fails on an unknown name or invalid directions.
     pub fn resolve(&self) -> Result<Layout, PlanError> {
         match self {
             LayoutSpec::Named(n) => Layout::by_name(n),
@@ -27,6 +35,8 @@ impl LayoutSpec {
         }
     }
 
+    /// The spec of `layout`: by name if it is the built-in UBO2003, else its
+    /// explicit direction list.
     pub fn of(layout: &Layout) -> Self {
         if layout.name == "ubo2003" && *layout == Layout::ubo2003() {
             LayoutSpec::Named(layout.name.clone())
@@ -42,6 +52,7 @@ impl LayoutSpec {
 /// A sampling plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SamplingPlan {
+    /// The layout the pair indices refer to.
     pub layout: LayoutSpec,
     /// Measured pairs `[light, view]`, 0-based HU indices, sorted.
     pub pairs: Vec<[usize; 2]>,
@@ -49,6 +60,8 @@ pub struct SamplingPlan {
     /// (the border samples).
     #[serde(default)]
     pub mandatory: Vec<[usize; 2]>,
+    /// Whether the reconstruction pre-interpolates specular lines (virtual
+    /// samples, see [`SamplingPlan::virtual_samples`]).
     #[serde(default)]
     pub specular_preinterpolation: bool,
     /// Ring indices whose specular lines are pre-interpolated (all rings
@@ -58,6 +71,7 @@ pub struct SamplingPlan {
     /// How the plan was made (strategy name, thresholds, …).
     #[serde(default)]
     pub parameters: serde_json::Value,
+    /// Version of the planner that made the plan.
     #[serde(default)]
     pub planner_version: String,
 }
@@ -153,6 +167,7 @@ impl SamplingPlan {
         Ok(plan)
     }
 
+    /// The plan as pretty-printed JSON, newline-terminated.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a plan always serialises") + "\n"
     }

@@ -15,18 +15,30 @@ pub const MIN_TOKEN_LEN: usize = 16;
 /// about 14; `aaaaaaaaaaaaaaaa` has one).
 pub const MIN_DISTINCT: usize = 8;
 
+/// Why a cluster token could not be loaded, made or accepted.
 #[derive(Debug, thiserror::Error)]
 pub enum TokenError {
+    /// The token file could not be read.
     #[error("reading the cluster token file {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    Read {
+        /// The token file's path.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// No token file was given and [`TOKEN_ENV`] is not set.
     #[error("no cluster token: give --token-file <file> or set {TOKEN_ENV}")]
     Missing,
+    /// The token from the given origin is shorter than [`MIN_TOKEN_LEN`] characters.
     #[error("the cluster token from {0} is shorter than {MIN_TOKEN_LEN} characters")]
     TooShort(String),
+    /// The token from the given origin has a character outside visible ASCII (`!` to `~`).
     #[error("the cluster token from {0} contains characters not allowed in a gRPC header")]
     BadCharacters(String),
+    /// The token from the given origin has fewer than [`MIN_DISTINCT`] distinct characters.
     #[error("the cluster token from {0} uses fewer than {MIN_DISTINCT} distinct characters: it is guessable (generate one, e.g. head -c 32 /dev/urandom | base64)")]
     Weak(String),
+    /// The operating system's random number generator failed (with its message).
     #[error("the operating system's random number generator failed: {0}")]
     Random(String),
 }
@@ -48,6 +60,8 @@ impl PartialEq for ClusterToken {
 }
 
 impl ClusterToken {
+    /// Validates a token (surrounding whitespace trimmed); `origin` (a file or
+    /// variable name) goes into the error.
     pub fn new(token: impl Into<String>, origin: &str) -> Result<Self, TokenError> {
         let token = token.into().trim().to_string();
         if token.len() < MIN_TOKEN_LEN {
@@ -103,6 +117,7 @@ pub struct TokenInterceptor {
 }
 
 impl TokenInterceptor {
+    /// An interceptor that presents `token`.
     pub fn new(token: &ClusterToken) -> Self {
         let header = format!("Bearer {}", token.0)
             .parse()
@@ -130,9 +145,11 @@ pub enum Role {
 }
 
 impl Role {
+    /// Whether the role may make worker calls (register, heartbeat, lease, report).
     pub fn may_work(self) -> bool {
         matches!(self, Role::Worker | Role::Both)
     }
+    /// Whether the role may make client calls (submit, watch and cancel jobs).
     pub fn may_submit(self) -> bool {
         matches!(self, Role::Client | Role::Both)
     }
@@ -148,6 +165,7 @@ pub struct TokenCheck {
 }
 
 impl TokenCheck {
+    /// One token for workers and clients alike (requests get [`Role::Both`]).
     pub fn new(token: ClusterToken) -> Self {
         Self { token, client: None }
     }

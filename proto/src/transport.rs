@@ -15,19 +15,37 @@ use crate::pb::coordinator_client;
 /// data never travels over gRPC, it goes through the object store.
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
+/// A coordinator client whose requests carry the cluster token.
 pub type CoordinatorClient = coordinator_client::CoordinatorClient<InterceptedService<Channel, TokenInterceptor>>;
 
+/// Why a connection or a TLS configuration could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
+    /// The coordinator address is not a valid URI.
     #[error("bad coordinator address {addr:?}: {message}")]
-    Address { addr: String, message: String },
+    Address {
+        /// The address as given.
+        addr: String,
+        /// Why it was refused.
+        message: String,
+    },
+    /// A certificate or key file could not be read.
     #[error("reading {path}: {source}")]
-    Read { path: String, source: std::io::Error },
+    Read {
+        /// The file's path.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The connection to the coordinator failed.
     #[error("connecting to the coordinator at {addr}: {source}")]
     Connect {
+        /// The address as given.
         addr: String,
+        /// The transport error.
         source: tonic::transport::Error,
     },
+    /// The client TLS configuration was refused.
     #[error("TLS setup: {0}")]
     Tls(tonic::transport::Error),
 }
@@ -42,11 +60,14 @@ fn read(path: &Path) -> Result<Vec<u8>, TransportError> {
 /// Server certificate and key (PEM).
 #[derive(Debug, Clone)]
 pub struct ServerTls {
+    /// The certificate file, PEM.
     pub cert: PathBuf,
+    /// The private key file, PEM.
     pub key: PathBuf,
 }
 
 impl ServerTls {
+    /// Reads both files into a tonic server TLS configuration.
     pub fn config(&self) -> Result<ServerTlsConfig, TransportError> {
         Ok(ServerTlsConfig::new().identity(Identity::from_pem(read(&self.cert)?, read(&self.key)?)))
     }
@@ -55,7 +76,9 @@ impl ServerTls {
 /// The CA that signed the coordinator's certificate, and the name to check.
 #[derive(Debug, Clone)]
 pub struct ClientTls {
+    /// The CA certificate file, PEM.
     pub ca: PathBuf,
+    /// The name to check the certificate against, if not the address's host.
     pub domain: Option<String>,
 }
 

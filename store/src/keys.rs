@@ -17,14 +17,33 @@
 
 use crate::error::{Result, StoreError};
 
+/// The manifest's key, at the top of the output (outside the run folders).
 pub const MANIFEST: &str = "manifest.json";
+/// The folder holding every job's run folder.
 pub const RUNS_PREFIX: &str = "runs";
+
+/// The folder of a coordinator's state store (`--state`, its own
+/// location, not a job's output) that holds one record per job.
+pub const JOB_RECORDS: &str = "jobs";
+
+/// A job's record in the state store: its spec as submitted, from which a
+/// restarted coordinator resumes it.
+pub fn job_record(job: &str) -> String {
+    format!("{JOB_RECORDS}/{job}.json")
+}
+
+/// The record that a job has ended (its phase and message): such a job is
+/// listed after a restart, not resumed.
+pub fn job_ended(job: &str) -> String {
+    format!("{JOB_RECORDS}/{job}.ended")
+}
 
 /// The folder of one job's objects.
 pub fn run_prefix(job: &str) -> String {
     format!("{RUNS_PREFIX}/{job}")
 }
 
+/// The sampling plan the job reconstructs with.
 pub fn plan(job: &str) -> String {
     format!("{RUNS_PREFIX}/{job}/plan.json")
 }
@@ -34,6 +53,7 @@ pub fn basis(job: &str) -> String {
     format!("{RUNS_PREFIX}/{job}/basis.btfbasis")
 }
 
+/// A tile's measured samples ([`crate::tile_input`]).
 pub fn tile_input(job: &str, row: usize, col: usize) -> String {
     format!("{RUNS_PREFIX}/{job}/input/r{row}_c{col}.tile")
 }
@@ -62,10 +82,12 @@ pub fn is_tile_output(job: &str, key: &str, row: usize, col: usize) -> bool {
         .is_some_and(|n| !n.is_empty() && !n.contains('/') && !n.contains('.'))
 }
 
+/// The commit marker of a tile, written when the tile is accepted.
 pub fn tile_done(job: &str, row: usize, col: usize) -> String {
     format!("{RUNS_PREFIX}/{job}/done/r{row}_c{col}.json")
 }
 
+/// The folder of a job's commit markers.
 pub fn done_prefix(job: &str) -> String {
     format!("{RUNS_PREFIX}/{job}/done")
 }

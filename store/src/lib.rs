@@ -11,6 +11,7 @@
 //! * `wire` (feature `wire`): the one conversion of the reconstruction
 //!   settings to and from the gRPC messages.
 
+#![warn(missing_docs)]
 pub mod error;
 pub mod keys;
 #[cfg(feature = "object-store")]

@@ -345,6 +345,7 @@ impl StoreLocation {
         }
     }
 
+    /// Whether an object exists at `key`.
     pub async fn exists(&self, key: &str) -> Result<bool> {
         Ok(self.size(key).await?.is_some())
     }
@@ -390,6 +391,7 @@ impl StoreLocation {
             .collect())
     }
 
+    /// Deletes an object; a missing one is not an error.
     pub async fn delete(&self, key: &str) -> Result<()> {
         let path = self.path(key)?;
         match self.retrying("deleting", key, || self.store.delete(&path)).await {

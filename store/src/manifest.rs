@@ -13,7 +13,9 @@ use crate::error::{Result, StoreError};
 use crate::keys;
 use crate::tile_output::TileCompression;
 
+/// The `format` every manifest names.
 pub const FORMAT: &str = "btf-cluster-manifest";
+/// The `format_version` this crate writes and accepts.
 pub const FORMAT_VERSION: u32 = 1;
 
 /// How each tile's EXR arranges the direction pairs (also in the README).
@@ -28,10 +30,13 @@ p × tile height … (p + 1) × tile height − 1, pixel (x, y) of the tile at c
 /// the workers' operators.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReconstructionSettings {
+    /// How unmeasured pairs are reconstructed (an interpolation scheme or a basis).
     #[serde(with = "by_name")]
     pub interpolation: Interpolation,
+    /// What to do with targets outside the convex hull of the samples.
     #[serde(with = "by_name")]
     pub outside_hull: OutsideHull,
+    /// The post-processing clamp of reconstructed values.
     #[serde(with = "by_name")]
     pub clamp: ValueClamp,
     /// Compression of the tile EXRs.
@@ -86,76 +91,120 @@ mod by_name {
 pub struct BasisSettings {
     /// "builtin", a path on the coordinator's file system, or an object-store URL.
     pub source: String,
+    /// Number of basis vectors used (None: chosen at ingest).
     #[serde(default)]
     pub rank: Option<usize>,
+    /// Relative ridge weight of the fit (None: chosen at ingest).
     #[serde(default)]
     pub ridge: Option<f64>,
+    /// Key of the truncated basis below the output (empty as submitted).
     #[serde(default)]
     pub key: String,
+    /// Hex SHA-256 of the basis object at `key`.
     #[serde(default)]
     pub sha256: String,
 }
 
+/// A job's state as recorded in its manifest.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ManifestState {
+    /// Tiles are still being reconstructed.
     Running,
+    /// Every tile's output is committed.
     Succeeded,
+    /// The job failed (`message` says why).
     Failed,
+    /// The job was cancelled.
     Cancelled,
 }
 
+/// One tile of the grid: its rectangle in the image, its input and its output.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ManifestTile {
+    /// Grid row of the tile (0-based).
     pub row: usize,
+    /// Grid column of the tile (0-based).
     pub col: usize,
+    /// Left edge of the tile in the image, in pixels.
     pub x: usize,
+    /// Top edge of the tile in the image, in pixels.
     pub y: usize,
+    /// Tile width in pixels (smaller at the image's right border).
     pub width: usize,
+    /// Tile height in pixels (smaller at the image's bottom border).
     pub height: usize,
+    /// Key of the tile's measured samples ([`crate::tile_input`]).
     pub input_key: String,
+    /// Hex SHA-256 of the tile input object.
     pub input_sha256: String,
+    /// Key of the tile's EXR: the committed lease's object once the tile is done.
     pub output_key: String,
     /// Set once the tile's output is committed.
     #[serde(default)]
     pub output_sha256: Option<String>,
+    /// Size of the committed output in bytes (0 until committed).
     #[serde(default)]
     pub output_bytes: u64,
 }
 
+/// A job's manifest (`manifest.json`); see the module documentation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JobManifest {
+    /// Always [`FORMAT`].
     pub format: String,
+    /// Always [`FORMAT_VERSION`].
     pub format_version: u32,
+    /// Version of the coordinator that created the manifest.
     pub software_version: String,
+    /// The job's id (also the name of its run folder).
     pub job_id: String,
+    /// The job's state.
     pub state: ManifestState,
+    /// Why the job failed or was cancelled (empty otherwise).
     #[serde(default)]
     pub message: String,
+    /// The direction layout of the input archive.
     pub layout: planner::LayoutSpec,
+    /// Number of directions of the layout (the BTF has directions² pairs).
     pub directions: usize,
+    /// Image width in pixels.
     pub image_width: usize,
+    /// Image height in pixels.
     pub image_height: usize,
+    /// Tile edge in pixels (border tiles may be smaller).
     pub tile_size: usize,
+    /// Rows of the tile grid (image height / tile size, rounded up).
     pub grid_rows: usize,
+    /// Columns of the tile grid (image width / tile size, rounded up).
     pub grid_cols: usize,
+    /// Key of the job's sampling plan.
     pub plan_key: String,
+    /// Hex SHA-256 of the plan object.
     pub plan_sha256: String,
+    /// Number of direction pairs the plan measures (samples per pixel).
     pub pairs_planned: usize,
+    /// How the job reconstructs.
     pub settings: Settings,
+    /// Most attempts a tile gets before it fails for good.
     pub max_attempts: u32,
+    /// How each tile's EXR is arranged ([`TILE_ENCODING`]).
     pub tile_encoding: String,
+    /// The input archive, as submitted.
     pub input: String,
+    /// Duration of the ingest, in seconds.
     pub ingest_s: f64,
     /// The reconstruction's per-pixel RMSE over the unmeasured pairs,
     /// estimated at ingest from the planned images alone (cross-validated
     /// on a central crop of at most 64×64 px; `planner::estimate`).
     #[serde(default)]
     pub estimated_rmse: Option<f64>,
+    /// One entry per tile of the grid, row by row.
     pub tiles: Vec<ManifestTile>,
 }
 
 impl JobManifest {
+    /// The manifest as pretty-printed JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("manifest serialises")
     }
@@ -202,10 +251,12 @@ impl JobManifest {
         Ok(m)
     }
 
+    /// How many tiles have a committed output.
     pub fn tiles_done(&self) -> usize {
         self.tiles.iter().filter(|t| t.output_sha256.is_some()).count()
     }
 
+    /// Direction pairs of the full BTF (directions²).
     pub fn n_pairs(&self) -> usize {
         self.directions * self.directions
     }
@@ -214,11 +265,18 @@ impl JobManifest {
 /// The commit marker of one finished tile (`done/r{row}_c{col}.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TileCommit {
+    /// Grid row of the tile (0-based).
     pub row: usize,
+    /// Grid column of the tile (0-based).
     pub col: usize,
+    /// Key of the committed tile EXR (the accepted lease's object).
     pub output_key: String,
+    /// Hex SHA-256 of the committed output.
     pub output_sha256: String,
+    /// Size of the committed output in bytes.
     pub output_bytes: u64,
+    /// Id of the worker that reported the tile.
     pub worker: String,
+    /// How many times the tile had been leased when it was committed.
     pub attempt: u32,
 }

@@ -18,6 +18,7 @@ use crate::error::{Result, StoreError};
 const MAGIC: &[u8; 8] = b"BTFTILE1";
 const HEADER: usize = 32;
 
+/// Encodes a tile's samples as a tile input object (the layout above).
 pub fn encode(samples: &TileSamples) -> Vec<u8> {
     let r = samples.rect;
     let mut out = Vec::with_capacity(HEADER + samples.data.len() * 4);

@@ -11,13 +11,17 @@ use crate::error::{Result, StoreError};
 /// faster again for 1.1× RLE's bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TileCompression {
+    /// Run-length encoding (the default).
     #[default]
     Rle,
+    /// ZIP compression, 16 scanlines per block.
     Zip,
+    /// No compression.
     None,
 }
 
 impl TileCompression {
+    /// The variants' names, as `Display` writes and `FromStr` reads them.
     pub const NAMES: &'static [&'static str] = &["rle", "zip", "none"];
 
     fn exr(self) -> exr::compression::Compression {

@@ -14,13 +14,18 @@ const CAPACITY: usize = 4;
 
 /// A compiled plan: its layout, sample count and operator.
 pub struct CompiledPlan {
+    /// The plan's direction layout.
     pub layout: Layout,
+    /// Number of direction pairs the plan measures (samples per pixel).
     pub n_samples: usize,
+    /// The operator compiled for the settings.
     pub operator: InterpolationOperator,
 }
 
 type Key = (String, String, String, String);
 
+/// The most recently used compiled plans (at most four), by store, plan
+/// checksum and settings.
 #[derive(Default)]
 pub struct OperatorCache {
     entries: Mutex<VecDeque<(Key, Arc<CompiledPlan>)>>,
@@ -32,6 +37,7 @@ pub fn parse_settings(s: &proto::pb::ReconstructionSettings) -> Result<Reconstru
 }
 
 impl OperatorCache {
+    /// The compiled plan of `key`, if cached (it becomes the most recently used).
     pub fn get(&self, key: &Key) -> Option<Arc<CompiledPlan>> {
         let mut e = self.entries.lock().unwrap_or_else(|e| e.into_inner());
         let pos = e.iter().position(|(k, _)| k == key)?;
@@ -41,6 +47,7 @@ impl OperatorCache {
         Some(plan)
     }
 
+    /// Caches a compiled plan, dropping the least recently used beyond the capacity.
     pub fn insert(&self, key: Key, plan: Arc<CompiledPlan>) {
         let mut e = self.entries.lock().unwrap_or_else(|e| e.into_inner());
         e.retain(|(k, _)| *k != key);
@@ -48,6 +55,8 @@ impl OperatorCache {
         e.truncate(CAPACITY);
     }
 
+    /// The cache key of a plan (store URL and plan checksum) under `s`: interpolation,
+    /// basis, outside-hull handling and clamp.
     pub fn key(store_url: &str, plan_sha256: &str, s: &ReconstructionSettings) -> Key {
         let basis = s
             .basis

@@ -8,19 +8,24 @@ use btfstore::StoreError;
 /// retries and outage budget).
 #[derive(Debug, thiserror::Error)]
 pub enum TileError {
+    /// A failure no retry can fix.
     #[error("{0}")]
     Fatal(String),
+    /// A failure another attempt may not repeat.
     #[error("{0}")]
     Retry(String),
+    /// An object-store error.
     #[error(transparent)]
     Store(#[from] StoreError),
 }
 
 impl TileError {
+    /// A [`Self::Fatal`] error with `message`.
     pub fn fatal(message: impl Into<String>) -> Self {
         Self::Fatal(message.into())
     }
 
+    /// A [`Self::Retry`] error with `message`.
     pub fn retry(message: impl Into<String>) -> Self {
         Self::Retry(message.into())
     }

@@ -20,7 +20,9 @@ pub const MAX_TILE_OUTPUT_BYTES: usize = 2 << 30;
 
 /// What a worker keeps between tiles.
 pub struct Executor {
+    /// The rayon pool tiles are reconstructed on.
     pub pool: Arc<rayon::ThreadPool>,
+    /// Compiled operators of recent plans.
     pub cache: OperatorCache,
     stores: Mutex<HashMap<String, StoreLocation>>,
     policy: StorePolicy,
@@ -49,10 +51,13 @@ impl StorePolicy {
 }
 
 impl Executor {
+    /// An executor with `threads` reconstruction threads and the default store
+    /// policy (any store, no outage budget).
     pub fn new(threads: usize) -> anyhow::Result<Self> {
         Self::with_policy(threads, StorePolicy::default())
     }
 
+    /// An executor with `threads` reconstruction threads (at least one) and `policy`.
     pub fn with_policy(threads: usize, policy: StorePolicy) -> anyhow::Result<Self> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads.max(1))

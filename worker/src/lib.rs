@@ -1,5 +1,5 @@
 //! `worker`: a library (the `btf worker` command and the embedded cluster
-//! are thin wrappers around [`run`]).
+//! are thin wrappers around [`run()`]).
 //!
 //! A worker registers, heartbeats from its own task (so heartbeats keep
 //! flowing while every core reconstructs), pulls tile leases, and for each
@@ -8,6 +8,7 @@
 //! dedicated rayon pool off the async runtime, writes the tile's EXR, and
 //! reports ([`execute`]).
 
+#![warn(missing_docs)]
 pub mod cache;
 pub mod error;
 pub mod execute;

@@ -15,22 +15,29 @@ use proto::{ClientTls, ClusterToken, CoordinatorClient};
 
 use crate::execute::Executor;
 
+/// How a worker reaches the coordinator and works.
 #[derive(Debug, Clone)]
 pub struct WorkerConfig {
     /// `host:port` (or an http/https URL) of the coordinator.
     pub coordinator: String,
+    /// The cluster's shared secret.
     pub token: ClusterToken,
+    /// TLS to the coordinator (None: plaintext).
     pub tls: Option<ClientTls>,
     /// Threads of the reconstruction pool.
     pub threads: usize,
+    /// The worker's name, sent when it registers.
     pub name: String,
     /// Stores this worker writes to, and how long it waits out an outage.
     pub stores: crate::execute::StorePolicy,
 }
 
+/// What a worker did, returned when it stops.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct WorkerStats {
+    /// Tiles executed and reported as done.
     pub tiles_done: u64,
+    /// Tiles whose execution failed (reported as failed).
     pub tiles_failed: u64,
 }
 

@@ -12,8 +12,11 @@ use serde::Serialize;
 /// An 8-bit sRGB image, row-major RGB.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rgb8Image {
+    /// Width in pixels.
     pub width: usize,
+    /// Height in pixels.
     pub height: usize,
+    /// `width × height × 3` bytes, row-major RGB.
     pub data: Vec<u8>,
 }
 
@@ -49,6 +52,7 @@ impl Rgb8Image {
         })
     }
 
+    /// Writes the image as an 8-bit RGB PNG.
     pub fn write_png(&self, path: &Path) -> Result<()> {
         let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
         let mut enc = png::Encoder::new(std::io::BufWriter::new(file), self.width as u32, self.height as u32);
@@ -63,14 +67,20 @@ impl Rgb8Image {
 /// The metrics of one image pair (means over pixels).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct ImageMetrics {
+    /// Mean squared error over pixels and channels, 8-bit scale.
     pub mse: f64,
     /// 10 log10(255² / MSE); `None` (JSON null) for identical images.
     pub psnr: Option<f64>,
+    /// Mean ΔE76 in L*a*b* (sRGB, D65).
     pub delta_e76: f64,
+    /// Mean CIEDE2000 ΔE in L*a*b* (sRGB, D65).
     pub delta_e2000: f64,
+    /// SSIM, the mean of the three channels'.
     pub ssim: f64,
 }
 
+/// The metrics of two images of the same size; differing sizes and empty
+/// images are errors.
 pub fn compare_images(a: &Rgb8Image, b: &Rgb8Image) -> Result<ImageMetrics> {
     if (a.width, a.height) != (b.width, b.height) {
         bail!(

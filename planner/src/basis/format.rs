@@ -17,7 +17,9 @@ use super::Basis;
 use crate::plan::LayoutSpec;
 use crate::PlanError;
 
+/// The magic bytes that open a `.btfbasis` file.
 pub const BASIS_MAGIC: &[u8; 8] = b"BTFBASIS";
+/// The `.btfbasis` format version this crate reads and writes.
 pub const BASIS_FORMAT_VERSION: u32 = 1;
 const MAX_HEADER: usize = 16 << 20;
 

@@ -23,6 +23,7 @@ pub struct LearnConfig {
     pub oversample: usize,
     /// Power iterations (accuracy when the spectrum decays slowly).
     pub power_iterations: usize,
+    /// Seed of the random test matrix (the randomised SVD's Gaussian directions).
     pub seed: u64,
 }
 

@@ -19,8 +19,11 @@ use crate::PlanError;
 /// `U` (targets × rank) and `V` (rank × samples), row-major.
 #[derive(Debug, Clone)]
 pub struct LowRank {
+    /// The rank r (the fit's rank, at most the basis's k).
     pub rank: usize,
+    /// `U`: targets × rank, row-major.
     pub u: Vec<f32>,
+    /// `V`: rank × samples, row-major (the ridge coefficients map).
     pub v: Vec<f32>,
 }
 

@@ -5,7 +5,7 @@
 //!
 //! * [`Basis`]: K basis ABRDFs over a layout's pairs, as data
 //!   ([`Basis::to_bytes`] documents the file format);
-//! * [`learn`]: the basis of a library of ABRDFs (randomised SVD);
+//! * [`learn()`]: the basis of a library of ABRDFs (randomised SVD);
 //! * [`BasisFit`]: a basis with its rank and ridge weight, chosen for one
 //!   material by cross-validation over its measured pairs ([`choose_fit`]);
 //! * [`design`]: pairs chosen for a basis (pivoted QR, then a lattice fill).
@@ -36,8 +36,11 @@ use crate::PlanError;
 /// uses, ordered by decreasing singular value.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Basis {
+    /// The layout whose pairs the basis covers.
     pub layout: LayoutSpec,
+    /// Number of (light, view) pairs, n².
     pub n_pairs: usize,
+    /// Number of basis vectors K.
     pub k: usize,
     /// `n_pairs × k`, pair-major: `vectors[p * k + j]` is basis vector j at pair p.
     pub vectors: Vec<f32>,
@@ -135,19 +138,25 @@ impl Basis {
 /// (relative, so one value suits any plan size).
 #[derive(Debug, Clone)]
 pub struct BasisFit {
+    /// The learned basis, shared.
     pub basis: std::sync::Arc<Basis>,
+    /// Basis vectors used (the first `rank`; capped at the basis's k).
     pub rank: usize,
+    /// Relative ridge weight (λ = ridge · tr(BₘᵀBₘ) / rank).
     pub ridge: f64,
 }
 
 /// The rank and relative ridge weight, as recorded beside a reconstruction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitParameters {
+    /// Basis vectors used.
     pub rank: usize,
+    /// Relative ridge weight.
     pub ridge: f64,
 }
 
 impl BasisFit {
+    /// The fit's rank and ridge weight, for recording.
     pub fn parameters(&self) -> FitParameters {
         FitParameters {
             rank: self.rank,

@@ -25,6 +25,7 @@ const MAX_PIXELS: usize = 256;
 /// The chosen fit and what the cross-validation measured.
 #[derive(Debug, Clone)]
 pub struct FitChoice {
+    /// The chosen fit (basis, rank, ridge).
     pub fit: BasisFit,
     /// Held-out RMSE of the chosen (rank, ridge), linear units.
     pub cv_rmse: f64,

@@ -125,6 +125,7 @@ pub fn element_weights(p: [[f64; 2]; 3], g: [f64; 3], b: [f64; 3]) -> [f64; 9] {
 /// `∂x f_i = Σ wx·f_j`, `∂y f_i = Σ wy·f_j`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct GradientStencil {
+    /// One term per sample j: (j, wx, wy).
     pub terms: Vec<(usize, f64, f64)>,
 }
 
@@ -260,6 +261,7 @@ pub struct GlobalGradientSystem {
 }
 
 impl GlobalGradientSystem {
+    /// Assembles A and B from the triangulation's Delaunay edges.
     pub fn new(tri: &SampleTriangulation) -> Self {
         let n = tri.len();
         let mut a_lower = Vec::new();

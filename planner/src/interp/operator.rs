@@ -26,6 +26,7 @@ pub enum OutsideHull {
 }
 
 impl OutsideHull {
+    /// The rule names `FromStr` accepts, in `Display` spelling.
     pub const NAMES: &'static [&'static str] = &["error", "nearest"];
 }
 
@@ -76,6 +77,7 @@ pub enum ValueClamp {
 }
 
 impl ValueClamp {
+    /// The clamp names `FromStr` accepts, in `Display` spelling.
     pub const NAMES: &'static [&'static str] = &["sample-range", "local", "none", "non-negative"];
 }
 
@@ -115,6 +117,7 @@ struct GlobalPart {
 
 /// A compiled interpolation operator.
 pub struct InterpolationOperator {
+    /// The interpolation the operator was compiled for.
     pub interpolation: Interpolation,
     n_samples: usize,
     n_targets: usize,
@@ -125,6 +128,7 @@ pub struct InterpolationOperator {
     /// Per target, the measured samples of its triangle-linear support
     /// (the bounds of [`ValueClamp::Local`]; weights unused).
     support: Csr,
+    /// The clamp applied to reconstructed values.
     pub clamp: ValueClamp,
     /// The basis part `U · (V · s)` (basis reconstructions only).
     low_rank: Option<crate::basis::lowrank::LowRank>,
@@ -334,6 +338,7 @@ impl InterpolationOperator {
         Ok(self)
     }
 
+    /// The same operator with clamp `clamp`.
     pub fn with_clamp(mut self, clamp: ValueClamp) -> Self {
         self.clamp = clamp;
         self
@@ -415,10 +420,13 @@ impl InterpolationOperator {
         self.low_rank.as_ref().map_or(0, |l| l.rank)
     }
 
+    /// Number of input samples per pixel and channel (the measured ones;
+    /// virtual samples are folded in).
     pub fn n_samples(&self) -> usize {
         self.n_samples
     }
 
+    /// Number of target positions the operator produces.
     pub fn n_targets(&self) -> usize {
         self.n_targets
     }

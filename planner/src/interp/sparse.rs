@@ -63,14 +63,17 @@ impl Csr {
         self.n_cols
     }
 
+    /// Number of rows.
     pub fn n_rows(&self) -> usize {
         self.row_ptr.len() - 1
     }
 
+    /// Number of stored non-zeros.
     pub fn nnz(&self) -> usize {
         self.cols.len()
     }
 
+    /// Row `r` as (column indices, values), columns ascending.
     pub fn row(&self, r: usize) -> (&[u32], &[f64]) {
         let (a, b) = (self.row_ptr[r], self.row_ptr[r + 1]);
         (&self.cols[a..b], &self.vals[a..b])

@@ -24,7 +24,9 @@ pub enum Location {
     Outside,
 }
 
+/// The Delaunay triangulation of a set of sample positions, as index arrays.
 pub struct SampleTriangulation {
+    /// The sample positions, in input order (vertex i is sample i).
     pub points: Vec<[f64; 2]>,
     /// Counter-clockwise vertex triples.
     pub triangles: Vec<[usize; 3]>,
@@ -118,10 +120,12 @@ impl SampleTriangulation {
         })
     }
 
+    /// Number of samples (vertices).
     pub fn len(&self) -> usize {
         self.points.len()
     }
 
+    /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.points.is_empty()
     }

@@ -49,6 +49,7 @@ pub struct AdaptivePlan {
     /// The plan: every pair measured so far plus the next round's (all of
     /// the budget when complete).
     pub plan: SamplingPlan,
+    /// What the planner did, step by step.
     pub report: PlanReport,
     /// The pairs of each round, in order (the last one may be unmeasured).
     pub rounds: Vec<Vec<[usize; 2]>>,
@@ -59,6 +60,7 @@ pub struct AdaptivePlan {
 }
 
 impl AdaptivePlan {
+    /// Whether every round is measured (no next round left).
     pub fn complete(&self) -> bool {
         self.next_round.is_empty()
     }

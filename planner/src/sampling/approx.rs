@@ -104,8 +104,11 @@ pub fn product_block(axial: &[f64; STEPS], diagonal: &[f64; STEPS]) -> Vec<[f64;
 /// The approximate ABRDF in AU (24 azimuths per ring) and HU form.
 #[derive(Debug, Clone)]
 pub struct ApproxAbrdf {
+    /// The AU grid (24 azimuths per ring) of the layout.
     pub grid: AuGrid,
+    /// The approximate ABRDF in AU form.
     pub au: AbrdfImage,
+    /// The approximate ABRDF resampled to HU.
     pub hu: AbrdfImage,
 }
 

@@ -16,9 +16,13 @@ use crate::PlanError;
 /// and optionally a weight per position (how much its error counts; a
 /// position of weight 0 never attracts a sample).
 pub struct Reference<'a> {
+    /// Directions per axis (the HU image is n × n).
     pub n: usize,
+    /// Channels per position.
     pub ch: usize,
+    /// The reference values, `n × n × ch`, HU order.
     pub values: &'a [f64],
+    /// Optional weight per position (n × n); `None` weighs all positions 1.
     pub weights: Option<&'a [f64]>,
 }
 
@@ -56,7 +60,9 @@ impl Reference<'_> {
 /// Caps on how many samples regions of the HU image may hold: `region[t]`
 /// is the region of position t, `cap[r]` its capacity.
 pub struct RegionCaps {
+    /// Region of each HU position (n × n, HU order).
     pub region: Vec<usize>,
+    /// Capacity (most samples) of each region.
     pub cap: Vec<usize>,
 }
 

@@ -54,6 +54,7 @@ pub enum PeakSite {
 /// The peak of one measured diagonal slice.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct SlicePeak {
+    /// Where the slice peaks.
     pub site: PeakSite,
     /// Full width at half maximum, degrees of slice step (15° per step).
     pub fwhm_deg: f64,
@@ -97,9 +98,13 @@ pub fn slice_peak(p: &[f64; STEPS]) -> SlicePeak {
 /// What the slices say about one ring's highlight.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct RingEvidence {
+    /// Elevation of the ring, degrees.
     pub theta_deg: f64,
+    /// Peak site, taken from the nearer of the two measured diagonal slices.
     pub site: PeakSite,
+    /// Peak FWHM, degrees of slice step, interpolated between the two diagonal slices.
     pub fwhm_deg: f64,
+    /// Peak prominence (max / median), interpolated between the two diagonal slices.
     pub prominence: f64,
     /// Half-width of the peak in view-index steps of the ring.
     pub half_width_idx: f64,
@@ -217,6 +222,7 @@ pub(crate) fn neighbourhood(
 pub struct Prior {
     /// (ring, half-width) of every ring taken.
     pub rings: Vec<(usize, usize)>,
+    /// The prior's (light, view) pairs.
     pub pairs: Vec<[usize; 2]>,
 }
 
@@ -230,7 +236,9 @@ impl Prior {
 /// The priors a one-shot seed took.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SeedPriors {
+    /// The mirror prior.
     pub mirror: Prior,
+    /// The retro-reflection prior.
     pub retro: Prior,
 }
 

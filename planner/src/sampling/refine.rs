@@ -110,10 +110,13 @@ impl<'a> ErrorField<'a> {
 /// The result of a refinement.
 #[derive(Debug, Clone)]
 pub struct Refinement {
+    /// The refined pairs, sorted.
     pub pairs: Vec<[usize; 2]>,
     /// Summed squared error against the target before and after (linear interpolation).
     pub error_before: f64,
+    /// Summed squared error after refinement.
     pub error_after: f64,
+    /// Samples moved to a better position.
     pub moved: usize,
 }
 

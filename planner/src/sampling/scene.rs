@@ -16,6 +16,7 @@ use crate::PlanError;
 pub struct SceneWeights {
     /// Short name recorded in the plan ("sphere", a file name, …).
     pub name: String,
+    /// Directions per axis (the weights cover n × n pairs).
     pub n: usize,
     /// Non-negative, finite, not all zero; scaled to mean 1.
     pub weights: Vec<f64>,
@@ -57,6 +58,7 @@ impl SceneWeights {
         self.weights.iter().filter(|&&w| w > 0.0).count()
     }
 
+    /// Whether the scene uses `pair` (`[light, view]`) at all.
     pub fn uses(&self, pair: [usize; 2]) -> bool {
         self.weights[pair[0] * self.n + pair[1]] > 0.0
     }

@@ -23,20 +23,28 @@ pub const ELEVATIONS: [(f64, f64); 4] = [(30.0, 30.0), (30.0, 75.0), (75.0, 30.0
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SliceKind {
+    /// The axial slice, `A(k) = R(k, k + 12)` (φv = φi + 180°).
     Axial,
+    /// The diagonal slice, `D(k) = R(k, 12 − k)` (φi + φv = 180°).
     Diagonal,
 }
 
 /// One direction pair a rig measures for the slices.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SliceDirection {
+    /// Which slice the pair belongs to.
     pub kind: SliceKind,
     /// Index into [`ELEVATIONS`].
     pub elevation: usize,
+    /// Azimuth step of the slice, 0..24.
     pub k: usize,
+    /// Light elevation θi, degrees.
     pub theta_i: f64,
+    /// Light azimuth φi, degrees.
     pub phi_i: f64,
+    /// View elevation θv, degrees.
     pub theta_v: f64,
+    /// View azimuth φv, degrees.
     pub phi_v: f64,
 }
 
@@ -77,7 +85,9 @@ pub fn slice_directions() -> Vec<SliceDirection> {
 /// luminance).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SliceSet {
+    /// Axial slices, `axial[e][k]`, linear reflectance.
     pub axial: [[f64; STEPS]; 4],
+    /// Diagonal slices, `diagonal[e][k]`, linear reflectance.
     pub diagonal: [[f64; STEPS]; 4],
 }
 

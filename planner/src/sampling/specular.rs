@@ -114,7 +114,9 @@ pub fn specular_neighbourhoods(layout: &Layout, rings: &[usize]) -> Vec<[usize; 
 /// its HU position and its weights on the measured samples (plan order).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VirtualSample {
+    /// Its HU position (light, view).
     pub pair: (usize, usize),
+    /// Its weights as (measured sample index in plan order, weight).
     pub weights: Vec<(usize, f64)>,
 }
 

@@ -1,0 +1,143 @@
+//! The planner's parameters (every one recorded in the plan), its
+//! methods, and its step-by-step report.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::interp::Interpolation;
+use crate::PlanError;
+
+/// Planning method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The method as published (see the module doc).
+    Paper,
+    /// The paper's analysis sizes the plan; physical priors, a lattice and
+    /// greedy placement place it (the default).
+    Hybrid,
+    /// Hybrid analysis, measured in rounds (see [`crate::sampling::adaptive`]).
+    Adaptive,
+}
+
+impl FromStr for Method {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, PlanError> {
+        match s {
+            "paper" => Ok(Method::Paper),
+            "hybrid" => Ok(Method::Hybrid),
+            "adaptive" => Ok(Method::Adaptive),
+            o => Err(PlanError::InvalidArgument(format!(
+                "unknown planning method {o:?}: choose paper, hybrid or adaptive"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Method::Paper => "paper",
+            Method::Hybrid => "hybrid",
+            Method::Adaptive => "adaptive",
+        })
+    }
+}
+
+/// Planner parameters (all recorded in the plan).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlannerConfig {
+    /// Planning method.
+    pub method: Method,
+    /// Minimum angular distance between redundant samples (degrees).
+    pub tau1_deg: f64,
+    /// Minimum reflectance difference between redundant samples, on a
+    /// 0–255 scale spanning the approximate ABRDF's dynamic range.
+    pub tau2: f64,
+    /// Trial positions per sample in the Robinson–Ren refinement (paper).
+    pub refine_m: usize,
+    /// Aim for about this many pairs (scales τ1 and τ2 for `paper`; the
+    /// budget for `hybrid`).
+    pub target_samples: Option<usize>,
+    /// Interpolation the plan is placed for (hybrid) and recorded for.
+    pub interpolation: Interpolation,
+    /// Share of the hybrid budget laid out as a regular lattice.
+    pub lattice_fraction: f64,
+    /// Border samples.
+    pub border: usize,
+    /// Hybrid: no elevation-pair block takes more than this many times its
+    /// uniform share of the budget (0 = no cap).
+    pub max_block_density: f64,
+    /// Hybrid without a target: the paper's count, clamped to this share of
+    /// all pairs at least (below it the reconstruction degrades everywhere) …
+    pub min_fraction: f64,
+    /// … and at most this share (beyond it a lattice is as good).
+    pub max_fraction: f64,
+    /// Hybrid planning for a scene: share of the budget laid out as a
+    /// lattice over the whole HU image (the rest of the BTF stays
+    /// reconstructible); the rest goes where the scene looks.
+    #[serde(default = "default_scene_lattice_fraction")]
+    pub scene_lattice_fraction: f64,
+    /// Adaptive: rounds after the first two (the seed and the trusted share).
+    #[serde(default = "default_adaptive_rounds")]
+    pub adaptive_rounds: usize,
+    /// Hybrid (no scene): at most this share of the budget goes to the
+    /// physical priors (mirror and retro-reflection neighbourhoods sized
+    /// from the slices, [`crate::sampling::priors`]); 0 turns them off.
+    #[serde(default = "default_prior_share")]
+    pub prior_share: f64,
+}
+
+fn default_prior_share() -> f64 {
+    0.6
+}
+
+fn default_adaptive_rounds() -> usize {
+    10
+}
+
+fn default_scene_lattice_fraction() -> f64 {
+    0.25
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            method: Method::Hybrid,
+            tau1_deg: 15.0,
+            tau2: 5.0,
+            refine_m: 10,
+            target_samples: None,
+            interpolation: Interpolation::CUBIC,
+            lattice_fraction: 0.5,
+            border: 40,
+            max_block_density: 1.5,
+            min_fraction: 0.12,
+            max_fraction: 0.30,
+            scene_lattice_fraction: default_scene_lattice_fraction(),
+            adaptive_rounds: default_adaptive_rounds(),
+            prior_share: default_prior_share(),
+        }
+    }
+}
+
+/// What the planner did, step by step.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct PlanReport {
+    /// (step, seconds).
+    pub timings: Vec<(String, f64)>,
+    /// Candidates from the slice extrema.
+    pub candidates: usize,
+    /// Candidates left after the τ1/τ2 filter.
+    pub after_filter: usize,
+    /// Factor applied to τ1 and τ2 (1 unless `paper` searched for a target count).
+    pub threshold_scale: f64,
+    /// (θ of ring, diagonal-peak FWHM in degrees, narrow).
+    pub ring_peaks: Vec<(f64, f64, bool)>,
+    /// Robinson–Ren refinement (paper only): (error before, error after, samples moved).
+    pub refinement: Option<(f64, f64, usize)>,
+    /// Pairs in the plan.
+    pub pairs: usize,
+}
