@@ -357,3 +357,172 @@ impl State {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spec::JobSpec;
+    use btfstore::{JobManifest, StoreLocation};
+    use std::time::Duration;
+
+    /// A job of two 2×2 px tiles, running, and two workers of one lease each.
+    fn running() -> (State, CoordinatorConfig) {
+        let cfg = CoordinatorConfig::default();
+        let mut st = State::new(7);
+        for w in ["w1", "w2"] {
+            st.workers.insert(
+                w.into(),
+                WorkerInfo {
+                    name: w.into(),
+                    max_leases: 1,
+                    last_seen: Instant::now(),
+                },
+            );
+        }
+        let tile = |col: usize| {
+            format!(
+                r#"{{"row": 0, "col": {col}, "x": {x}, "y": 0, "width": 2, "height": 2,
+                "input_key": "runs/j/input/r0_c{col}.tile", "input_sha256": "{z}",
+                "output_key": "runs/j/tiles/r0_c{col}.exr"}}"#,
+                x = 2 * col,
+                z = "0".repeat(64)
+            )
+        };
+        let manifest = format!(
+            r#"{{"format": "btf-cluster-manifest", "format_version": 1, "software_version": "0.1.0",
+            "job_id": "j", "state": "running", "layout": "ubo2003", "directions": 81,
+            "image_width": 4, "image_height": 2, "tile_size": 2, "grid_rows": 1, "grid_cols": 2,
+            "plan_key": "runs/j/plan.json", "plan_sha256": "{z}", "pairs_planned": 3,
+            "settings": {{"interpolation": "cubic", "outside_hull": "error", "clamp": "local",
+            "tile_compression": "rle"}}, "max_attempts": 2, "tile_encoding": "", "input": "in.zip",
+            "ingest_s": 0.1, "tiles": [{}, {}]}}"#,
+            tile(0),
+            tile(1),
+            z = "0".repeat(64)
+        );
+        let manifest = JobManifest::from_json(manifest.as_bytes(), "manifest.json").unwrap();
+        let spec = JobSpec {
+            job_id: "j".into(),
+            input: "in.zip".into(),
+            plan_json: String::new(),
+            slices: String::new(),
+            planner: "hybrid".into(),
+            target_samples: None,
+            output: "unused".into(),
+            tile_size: 2,
+            settings: manifest.settings.clone(),
+            max_attempts: 2,
+            overwrite: false,
+        };
+        let location = StoreLocation::open(std::env::temp_dir().to_str().unwrap()).unwrap();
+        let mut job = Job::new(spec, location, 1);
+        job.start_running(manifest, &[], &cfg);
+        st.jobs.insert("j".into(), job);
+        (st, cfg)
+    }
+
+    fn done(sha: char) -> pb::TileDone {
+        pb::TileDone {
+            output_sha256: sha.to_string().repeat(64),
+            output_bytes: 10,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn leases_are_granted_extended_and_committed_with_the_table_in_step() {
+        let (mut st, cfg) = running();
+        let a = st.grant_lease("w1", &cfg).expect("a tile for w1");
+        assert!(st.grant_lease("w1", &cfg).is_none(), "w1 is at its lease limit");
+        let b = st.grant_lease("w2", &cfg).expect("the other tile for w2");
+        assert_ne!((a.tile_col, &a.output_key), (b.tile_col, &b.output_key));
+        assert_eq!(st.jobs["j"].table.as_ref().unwrap().counts().leased, 2);
+        // A heartbeat extends its own leases and cancels the others.
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let cancelled = st.extend_leases(
+            "w1",
+            vec![a.lease_id.clone(), b.lease_id.clone()],
+            deadline,
+            cfg.max_lease_lifetime,
+        );
+        assert_eq!(cancelled, vec![b.lease_id.clone()]);
+        // Committing a tile: lease gone from the book, tile done, manifest names the output.
+        let la = st.lease_of(&a.lease_id, "w1").unwrap();
+        assert!(st.lease_of(&a.lease_id, "w2").is_none(), "a lease is its worker's only");
+        assert_eq!(st.commit_tile(&a.lease_id, &la, done('a')), Some(false));
+        assert!(st.lease_of(&a.lease_id, "w1").is_none());
+        let m = st.jobs["j"].manifest.as_ref().unwrap();
+        assert_eq!(m.tiles[a.tile_col as usize].output_key, a.output_key);
+        assert_eq!(
+            m.tiles[a.tile_col as usize].output_sha256.as_deref(),
+            Some(&*"a".repeat(64))
+        );
+        let lb = st.lease_of(&b.lease_id, "w2").unwrap();
+        assert_eq!(st.commit_tile(&b.lease_id, &lb, done('b')), Some(true), "the last tile");
+        let job = &st.jobs["j"];
+        assert_eq!((job.computed_here, job.pixels_here), (2, 8));
+        assert!(st.leases.is_empty());
+    }
+
+    #[test]
+    fn a_silent_worker_loses_its_leases_and_a_late_commit_voids_the_retry() {
+        let (mut st, cfg) = running();
+        let a = st.grant_lease("w1", &cfg).unwrap();
+        let la = st.lease_of(&a.lease_id, "w1").unwrap();
+        // w1 falls silent: its lease fails (counted, retryable) and leaves the book.
+        st.workers.get_mut("w1").unwrap().last_seen = Instant::now() - Duration::from_secs(3600);
+        st.drop_silent_workers(Instant::now(), cfg.heartbeat_timeout, cfg.store_outage_budget);
+        assert!(!st.workers.contains_key("w1"));
+        assert!(st.lease_of(&a.lease_id, "w1").is_none());
+        let slot = &st.jobs["j"].table.as_ref().unwrap().tiles[a.tile_col as usize];
+        assert_eq!(slot.attempts, 1);
+        assert!(slot.last_error.as_deref().unwrap().contains("stopped heartbeating"));
+        // The tile is leased again to w2 after its backoff ...
+        let retry_at = Instant::now() + Duration::from_secs(120);
+        let t = st.jobs.get_mut("j").unwrap().table.as_mut().unwrap();
+        let (idx, attempt) = t.lease(retry_at, "w2", "lease-retry", cfg.lease_timeout).unwrap();
+        assert_eq!((idx, attempt), (a.tile_col as usize, 2));
+        // ... and the first attempt's durable output, reported late, still
+        // commits the tile (the commit marker decides) and voids the retry.
+        st.leases.insert(
+            "lease-retry".into(),
+            LeaseRef {
+                job_id: "j".into(),
+                tile: idx,
+                worker_id: "w2".into(),
+                output_key: "runs/j/tiles/r0_c0.lease-retry.exr".into(),
+            },
+        );
+        assert_eq!(st.commit_tile(&a.lease_id, &la, done('a')), Some(false));
+        assert!(st.lease_of("lease-retry", "w2").is_none(), "the retry's lease is void");
+        assert_eq!(st.jobs["j"].table.as_ref().unwrap().counts().done, 1);
+    }
+
+    #[test]
+    fn an_exhausted_tile_fails_the_job_and_drops_its_leases() {
+        let (mut st, cfg) = running();
+        let a = st.grant_lease("w1", &cfg).unwrap();
+        let b = st.grant_lease("w2", &cfg).unwrap();
+        st.fail_attempt(
+            &a.lease_id,
+            Failure::Counted { retryable: false },
+            "bad plan".into(),
+            cfg.store_outage_budget,
+        );
+        let job = &st.jobs["j"];
+        assert_eq!(job.phase, JobPhase::Failed);
+        assert!(
+            job.message.contains("bad plan") && job.message.contains("not retryable"),
+            "{}",
+            job.message
+        );
+        assert!(
+            st.lease_of(&b.lease_id, "w2").is_none(),
+            "every lease of an ended job is dropped"
+        );
+        assert!(
+            st.grant_lease("w1", &cfg).is_none(),
+            "nothing to lease from a failed job"
+        );
+    }
+}
