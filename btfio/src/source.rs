@@ -23,6 +23,8 @@ pub trait PairImages: Sync {
     fn pair_image(&self, light: usize, view: usize) -> Result<Cow<'_, [f32]>>;
     /// Every pair is present (an error names the first missing one).
     fn require_all_pairs(&self) -> Result<()>;
+    /// These pairs are present (an error names the first missing one).
+    fn require_pairs(&self, pairs: &[(usize, usize)]) -> Result<()>;
 }
 
 impl PairImages for BtfArchive {
@@ -38,7 +40,10 @@ impl PairImages for BtfArchive {
     fn require_all_pairs(&self) -> Result<()> {
         let n = BtfArchive::layout(self).len();
         let pairs: Vec<(usize, usize)> = (0..n).flat_map(|l| (0..n).map(move |v| (l, v))).collect();
-        self.require_pairs(&pairs)
+        BtfArchive::require_pairs(self, &pairs)
+    }
+    fn require_pairs(&self, pairs: &[(usize, usize)]) -> Result<()> {
+        BtfArchive::require_pairs(self, pairs)
     }
 }
 
@@ -53,6 +58,9 @@ impl PairImages for FullBtf {
         Ok(Cow::Borrowed(self.pair_slice(light, view)))
     }
     fn require_all_pairs(&self) -> Result<()> {
+        Ok(())
+    }
+    fn require_pairs(&self, _pairs: &[(usize, usize)]) -> Result<()> {
         Ok(())
     }
 }

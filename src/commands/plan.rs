@@ -49,12 +49,19 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
 
 pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     let t_load = Instant::now();
-    let full = match &args.input {
-        Some(p) => Some(FullBtf::load(&BtfArchive::open(p, None)?, DEFAULT_MEMORY_LIMIT)?),
+    let archive = match &args.input {
+        Some(p) => Some(BtfArchive::open(p, None)?),
         None => None,
     };
-    let layout = match &full {
-        Some(f) => f.layout.clone(),
+    // Planning reads only the images it needs (the slices' pairs, the
+    // adaptive rounds' pairs); the whole BTF is decoded only for -v, to
+    // score the plan against the lattice floor and the greedy ceiling.
+    let full = match (&archive, verbose) {
+        (Some(a), true) => Some(FullBtf::load(a, DEFAULT_MEMORY_LIMIT)?),
+        _ => None,
+    };
+    let layout = match &archive {
+        Some(a) => a.layout().clone(),
         None => Layout::by_name(&args.layout)?,
     };
     let load_s = t_load.elapsed().as_secs_f64();
@@ -74,14 +81,15 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     let (plan, report) = match args.strategy {
         Strategy::Adaptive => {
             let cfg = config(&args)?;
-            let a = match (&full, &args.slices) {
+            let a = match (&archive, &args.slices) {
                 (Some(f), _) => {
                     if args.measured.is_some() {
                         bail!(
                             "--measured goes with --slices; with --input every round is measured from the full archive"
                         );
                     }
-                    btfeval::simulate::adaptive_from_truth(&btfio::slices::cut_slices(f)?, f, &cfg)?
+                    // As `adaptive_from_truth`, reading each round's images from the archive.
+                    btfio::measured::plan_adaptive_measured(&btfio::slices::cut_slices(f)?, &layout, &cfg, Some(f))?
                 }
                 (None, Some(s)) => {
                     let measured = match &args.measured {
@@ -114,7 +122,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
             let basis = btfeval::basis::load(args.basis.as_deref(), &layout)?;
             let count = args.target_samples.unwrap_or(328);
             // With slices, their highlights are measured first.
-            let slices = match (&full, &args.slices) {
+            let slices = match (&archive, &args.slices) {
                 (Some(f), _) => Some(btfio::slices::cut_slices(f)?),
                 (None, Some(s)) => Some(btfio::slices::read_slice_archive(s)?),
                 (None, None) => None,
@@ -133,7 +141,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
             (plan, None)
         }
         Strategy::Hybrid | Strategy::Paper => {
-            let slices = match (&full, &args.slices) {
+            let slices = match (&archive, &args.slices) {
                 (Some(f), _) => btfio::slices::cut_slices(f)?,
                 (None, Some(s)) => btfio::slices::read_slice_archive(s)?,
                 (None, None) => bail!(

@@ -134,6 +134,23 @@ impl SliceSet {
         Ok(())
     }
 
+    /// The HU pairs (light, view) that [`Self::cut_from_hu`] reads: the
+    /// ring directions bracketing each slice direction, sorted, each once.
+    /// An HU image that holds these pairs (any values elsewhere) cuts the
+    /// same slices, so an archive needs only these images decoded.
+    pub fn pairs_to_cut(layout: &Layout) -> Result<Vec<(usize, usize)>, PlanError> {
+        let sampler = RingSampler::new(layout)?;
+        let mut pairs = std::collections::BTreeSet::new();
+        for d in slice_directions() {
+            for (l, _) in sampler.weights(d.theta_i, d.phi_i) {
+                for (v, _) in sampler.weights(d.theta_v, d.phi_v) {
+                    pairs.insert((l, v));
+                }
+            }
+        }
+        Ok(pairs.into_iter().collect())
+    }
+
     /// Cuts the slices out of an HU ABRDF image (simulated measurement), by
     /// the same periodic linear interpolation in azimuth as HU→AU. Errors
     /// when the layout lacks a 30° or 75° ring.
