@@ -279,6 +279,7 @@ pub struct StatusArgs {
 pub struct CancelArgs {
     #[command(flatten)]
     pub connect: ConnectArgs,
+    /// The job to cancel (its id, as `submit` printed it).
     #[arg(long)]
     pub job: String,
 }
@@ -680,7 +681,9 @@ pub struct EstimateArgs {
 
 #[derive(Args, Debug)]
 pub struct CompareArgs {
+    /// The reference image (8-bit PNG, e.g. a render).
     pub a: PathBuf,
+    /// The image compared with it (8-bit PNG of the same size).
     pub b: PathBuf,
     /// Print one JSON object.
     #[arg(long)]
@@ -689,7 +692,9 @@ pub struct CompareArgs {
 
 #[derive(Args, Debug)]
 pub struct InfoArgs {
+    /// A BTF archive (UBO2003 JPEG zip, EXR zip or folder, UBO2014 `.btf`).
     pub archive: PathBuf,
+    /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
 }
@@ -701,7 +706,8 @@ pub struct DemoArgs {
     pub workdir: PathBuf,
     #[command(flatten)]
     pub material: MaterialArgs,
-    /// How to plan: hybrid (default), paper or uniform.
+    /// How to plan (as `btf plan --strategy`): hybrid (default), paper, adaptive,
+    /// uniform, basis or all.
     #[arg(long, value_enum, default_value_t = Strategy::Hybrid)]
     pub strategy: Strategy,
     /// Pairs in the plan (default: as many as the planner finds the material needs; 1500 for uniform).

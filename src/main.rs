@@ -4,15 +4,39 @@ fn main() -> std::process::ExitCode {
     let cli = btf::cli::Cli::parse();
     let filter = tracing_subscriber::EnvFilter::try_from_env("BTF_LOG")
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(if cli.verbose { "info" } else { "warn" }));
+    // Colour only on a terminal: logs piped to a file or `docker logs`
+    // carry no escape codes (NO_COLOR turns it off on a terminal too).
+    use std::io::IsTerminal;
+    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none();
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(ansi)
         .init();
     match btf::commands::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", chain_once(&e));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes, `: `-separated, leaving out a cause whose text
+/// the message already holds (errors that print their source, like the
+/// readers' "cannot open …: <OS error>" or tonic's transport errors, would
+/// otherwise repeat it).
+fn chain_once(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }

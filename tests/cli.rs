@@ -174,6 +174,25 @@ fn bad_options_and_plans_are_clear_errors() {
         e.contains("invalid value 'quintic' for '--interpolation") && e.contains("cubic-global"),
         "{e}"
     );
+    // An error whose source is in its message says it once.
+    let e = fails(&["info", p(&dir.path().join("missing.zip"))]);
+    assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
+    // A reference of another size is refused before anything is written.
+    let small = dir.path().join("small.zip");
+    ok(&["synth", "--size", "2", "--output", p(&small)]);
+    let e = fails(&[
+        "reconstruct",
+        "-i",
+        p(&input),
+        "-p",
+        p(&plan),
+        "-o",
+        p(&out),
+        "--reference",
+        p(&small),
+    ]);
+    assert!(e.contains("its images are 2×2 px, the input's 4×4 px"), "{e}");
+    assert!(!out.exists(), "nothing written for a reference that cannot be compared");
     std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 0], [1, 1]]}"#).unwrap();
     let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)]);
     assert!(e.contains("[0, 0] is listed twice"), "{e}");

@@ -78,7 +78,8 @@ fn check_direct_rendering(truth: &FullBtf, plan: &SamplingPlan, opts: &Reconstru
     );
 }
 
-/// Runs `btf` (a `simulate … --json` call) and parses the JSON object on its last line.
+/// Runs `btf` (a `simulate … --json` call) and parses its stdout, which
+/// is one JSON object and nothing else (the summary goes to stderr).
 fn simulate_json(args: &[&str], more: &[&str]) -> serde_json::Value {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_btf"))
         .args(args)
@@ -87,7 +88,8 @@ fn simulate_json(args: &[&str], more: &[&str]) -> serde_json::Value {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
-    serde_json::from_str(text.lines().last().unwrap()).unwrap()
+    assert_eq!(text.lines().count(), 1, "stdout holds only the JSON: {text}");
+    serde_json::from_str(text.trim()).unwrap()
 }
 
 #[test]

@@ -8,7 +8,8 @@ trap 'rc=$?; echo "tests/run.sh: line $LINENO: \"$BASH_COMMAND\" failed with sta
 cd "$(dirname "$0")/.."
 
 if ! .venv/bin/python -c "import numpy, scipy, skimage" 2>/dev/null; then
-    echo "setting up .venv with the Python reference packages (tests/reference/requirements.txt)" >&2
+    echo "setting up .venv with the Python reference packages (tests/reference/requirements.txt):" \
+        "once per checkout, a few minutes" >&2
     [ -x .venv/bin/python ] || python3 -m venv .venv
     .venv/bin/pip install --quiet --disable-pip-version-check -r tests/reference/requirements.txt
 fi
@@ -17,7 +18,8 @@ export BTF_PYTHON="$PWD/.venv/bin/python"
 # The cluster tests run against a real S3-compatible server on loopback
 # (tests/cluster.rs starts it); install it once.
 if ! command -v s3s-fs >/dev/null 2>&1; then
-    echo "installing s3s-fs 0.14.1 (S3-compatible test server) with cargo install" >&2
-    cargo install s3s-fs --version 0.14.1 --features binary --locked --quiet
+    echo "installing s3s-fs 0.14.1 (S3-compatible test server) with cargo install:" \
+        "once per machine, several minutes on 2 cores; cargo shows its progress" >&2
+    cargo install s3s-fs --version 0.14.1 --features binary --locked
 fi
 exec cargo test --workspace "$@"

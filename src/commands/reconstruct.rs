@@ -26,6 +26,11 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         args.interp.options()?
     };
     let archive = BtfArchive::open(&args.input, None)?;
+    if let Some(r) = &args.reference {
+        // Before anything is computed or written: a reference that cannot
+        // be compared would otherwise fail only after the whole output.
+        check_reference(r, &archive)?;
+    }
     let cfg = planner::estimate::EstimateConfig::default();
     // The planned images of the estimate's crop: read once for the choice
     // of auto, the basis fit and the estimate. When only the (best-effort)
@@ -200,6 +205,28 @@ fn run_on_cluster(
         let out = FullBtf::load(&BtfArchive::open(&args.output, None)?, opts.memory_limit)?;
         print_error_against(r, &out, plan, opts.memory_limit, estimated)?;
     }
+    Ok(())
+}
+
+/// `--reference` must be a BTF of the input's layout and image size.
+fn check_reference(r: &std::path::Path, input: &BtfArchive) -> Result<()> {
+    let reference = BtfArchive::open(r, None).with_context(|| format!("--reference {}", r.display()))?;
+    let (a, b) = (reference.layout(), input.layout());
+    anyhow::ensure!(
+        a.directions == b.directions,
+        "--reference {}: its layout ({:?}, {} directions) is not the input's ({:?}, {} directions)",
+        r.display(),
+        a.name,
+        a.len(),
+        b.name,
+        b.len()
+    );
+    let ((rw, rh), (iw, ih)) = (reference.image_size(), input.image_size());
+    anyhow::ensure!(
+        (rw, rh) == (iw, ih),
+        "--reference {}: its images are {rw}×{rh} px, the input's {iw}×{ih} px",
+        r.display()
+    );
     Ok(())
 }
 

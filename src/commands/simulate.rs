@@ -44,7 +44,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
             args.interp.basis.as_deref(),
             (args.interp.basis_rank, args.interp.basis_ridge),
         )?);
-        println!("{}", btfeval::basis::describe(opts.basis.as_ref().expect("set")));
+        say(args.json, &btfeval::basis::describe(opts.basis.as_ref().expect("set")));
     }
     let t = Instant::now();
     let rec = btfeval::evaluate::reconstruct_from_truth(&truth, &plan, &opts)?;
@@ -97,7 +97,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         std::fs::write(dir.join("plan.json"), plan.to_json())?;
     }
     let r = &result["render"];
-    println!(
+    say(args.json, &format!(
         "simulate ({}, {}): {} of {} pairs; renders: MSE {:.3}, PSNR {}, ΔE76 {:.3}, ΔE2000 {:.3}, SSIM {:.4}; mean ABRDF PSNR {}, SSIM {:.4}; plan {:.2} s, reconstruction {:.2} s",
         result["strategy"].as_str().unwrap_or(""),
         opts.interpolation,
@@ -112,19 +112,32 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         abrdf.ssim,
         plan_s,
         reconstruct_s
-    );
-    println!(
-        "whole BTF (every pixel and pair): RMSE {:.5}, unmeasured pairs {:.5} ({}), PSNR {:.2} dB",
-        whole.rmse,
-        whole.rmse_unmeasured,
-        match (estimated, result["btf"]["estimate_over_true"].as_f64()) {
-            (Some(e), Some(r)) => format!("estimated from the planned images {e:.5}, {r:.2}× the truth"),
-            _ => "no estimate for this plan".into(),
-        },
-        whole.psnr_db
+    ));
+    say(
+        args.json,
+        &format!(
+            "whole BTF (every pixel and pair): RMSE {:.5}, unmeasured pairs {:.5} ({}), PSNR {:.2} dB",
+            whole.rmse,
+            whole.rmse_unmeasured,
+            match (estimated, result["btf"]["estimate_over_true"].as_f64()) {
+                (Some(e), Some(r)) => format!("estimated from the planned images {e:.5}, {r:.2}× the truth"),
+                _ => "no estimate for this plan".into(),
+            },
+            whole.psnr_db
+        ),
     );
     if args.json {
         println!("{result}");
     }
     Ok(())
+}
+
+/// A summary line: on stdout, or on stderr when stdout is for `--json`
+/// (so the JSON is all that stdout holds).
+fn say(json: bool, line: &str) {
+    if json {
+        eprintln!("{line}");
+    } else {
+        println!("{line}");
+    }
 }
