@@ -289,11 +289,16 @@ pub struct ExportArgs {
     /// The job's output store URL (as given to `btf submit --output`).
     #[arg(long)]
     pub from: String,
-    /// Output archive: a folder (exr-folder) or a .zip (exr-zip).
+    /// Output archive: a .zip (an EXR zip, or with --form jpeg-zip a JPEG zip) or a folder
+    /// (EXR folder).
     #[arg(long, short)]
     pub output: PathBuf,
-    #[arg(long, value_enum, default_value_t = OutputForm::ExrFolder)]
-    pub form: OutputForm,
+    /// The archive form (default: from the output's name: .zip → exr-zip, else exr-folder).
+    #[arg(long, value_enum)]
+    pub form: Option<OutputForm>,
+    /// Exposure of --form jpeg-zip (default: 0.92 / 99.5th percentile of the values).
+    #[arg(long)]
+    pub exposure: Option<f32>,
     /// Largest in-memory BTF, in GiB.
     #[arg(long, default_value_t = 12.0)]
     pub max_memory_gib: f64,
@@ -556,9 +561,16 @@ pub struct ReconstructArgs {
     /// Plan JSON: {"layout": "ubo2003", "pairs": [[light, view], ...]}.
     #[arg(long, short)]
     pub plan: PathBuf,
-    /// Output folder (one half-float EXR per pair, UBO naming).
+    /// Output archive, one image per pair in UBO naming: a folder of half-float EXRs, or a
+    /// .zip (an EXR zip; with --form jpeg-zip a JPEG zip, as the UBO2003 archives).
     #[arg(long, short)]
     pub output: PathBuf,
+    /// The archive form (default: from the output's name: .zip → exr-zip, else exr-folder).
+    #[arg(long, value_enum)]
+    pub form: Option<OutputForm>,
+    /// Exposure of --form jpeg-zip (default: 0.92 / 99.5th percentile of the values).
+    #[arg(long)]
+    pub exposure: Option<f32>,
     #[command(flatten)]
     pub interp: InterpolationArgs,
     /// A full archive to compare the reconstruction with (prints RMSE and PSNR).

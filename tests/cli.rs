@@ -578,3 +578,84 @@ fn plan_for_a_scene_from_the_cli() {
     assert_eq!(last["strategy"], "uniform-scene");
     assert_eq!(last["samples"], 700);
 }
+
+/// `reconstruct` (single process and on the embedded cluster, which goes
+/// through `export`) writes each form the readers read, chosen by the
+/// output's name or `--form`; each is read back and agrees with the others.
+#[test]
+fn reconstruct_and_export_write_every_form_the_readers_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.zip");
+    ok(&["synth", "--size", "4", "--output", p(&input)]);
+    let plan = dir.path().join("plan.json");
+    ok(&["plan", "--strategy", "uniform", "--samples", "800", "-o", p(&plan)]);
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "reconstruct",
+            "-i",
+            p(&input),
+            "-p",
+            p(&plan),
+            "-o",
+            p(&out),
+            "--no-estimate",
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+        BtfArchive::open(&out, None).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+    let folder = run("rec", &[]);
+    let zip = run("rec.zip", &[]);
+    let cluster_zip = run("rec-cluster.zip", &["--workers", "1"]);
+    let jpeg = run("rec-jpeg.zip", &["--form", "jpeg-zip", "--exposure", "2"]);
+    assert!(dir.path().join("rec").is_dir() && dir.path().join("rec.zip").is_file());
+    assert!(
+        dir.path().join("rec-cluster.zip").is_file(),
+        "export writes a zip for a .zip name"
+    );
+    assert_eq!(folder.format(), btfio::ImageFormat::Exr);
+    assert_eq!(zip.format(), btfio::ImageFormat::Exr);
+    assert_eq!(jpeg.format(), btfio::ImageFormat::Jpeg);
+    let n = folder.layout().len();
+    let (mut worst_jpeg, mut sum_jpeg, mut count) = (0f32, 0f64, 0usize);
+    for (l, v) in [(0, 0), (3, 40), (n - 1, n / 2), (n / 3, n - 1)] {
+        let a = folder.read_image(l, v).unwrap();
+        assert_eq!(
+            a.data,
+            zip.read_image(l, v).unwrap().data,
+            "pair ({l}, {v}): folder vs zip"
+        );
+        assert_eq!(
+            a.data,
+            cluster_zip.read_image(l, v).unwrap().data,
+            "pair ({l}, {v}): cluster vs single process"
+        );
+        // The JPEG holds the values × 2, clipped and sRGB-encoded in 8 bits.
+        for (x, y) in a.data.iter().zip(&jpeg.read_image(l, v).unwrap().data) {
+            let d = ((x * 2.0).clamp(0.0, 1.0) - y).abs();
+            worst_jpeg = worst_jpeg.max(d);
+            sum_jpeg += d as f64;
+            count += 1;
+        }
+    }
+    // Lossy (quality 92, chroma subsampled, 4 px images): close on average,
+    // a bounded worst case near white where sRGB steps are widest.
+    let mean_jpeg = sum_jpeg / count as f64;
+    assert!(
+        mean_jpeg < 0.02 && worst_jpeg < 0.2,
+        "JPEG round trip differs by {mean_jpeg} on average, {worst_jpeg} at worst"
+    );
+    let e = fails(&[
+        "reconstruct",
+        "-i",
+        p(&input),
+        "-p",
+        p(&plan),
+        "-o",
+        p(&dir.path().join("x.zip")),
+        "--exposure",
+        "2",
+    ]);
+    assert!(e.contains("--exposure is for --form jpeg-zip"), "{e}");
+}

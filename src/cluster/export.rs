@@ -1,10 +1,11 @@
 //! `btf export`: a finished job's tile EXRs (checksums verified against
-//! the manifest) → the full BTF as an EXR folder or zip in UBO naming.
+//! the manifest) → the full BTF as an EXR folder or zip, or a JPEG zip,
+//! in UBO naming.
 
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use btfio::{write_btf, ArchiveForm, Rect};
+use btfio::{write_btf, Rect};
 use btfstore::manifest::ManifestState;
 use btfstore::{keys, sha256_hex, tile_output, JobManifest, StoreLocation};
 use futures::StreamExt;
@@ -23,9 +24,10 @@ pub struct ExportStats {
 pub async fn export_job(
     location: &StoreLocation,
     out: &Path,
-    form: ArchiveForm,
+    form: impl Into<crate::output::OutputArchive>,
     memory_limit: u64,
 ) -> Result<ExportStats> {
+    let form = form.into();
     let bytes = location.get(keys::MANIFEST).await?;
     let manifest = JobManifest::from_json(&bytes, keys::MANIFEST).with_context(|| format!("in {}", location.url()))?;
     if manifest.state != ManifestState::Succeeded {
@@ -91,8 +93,11 @@ pub async fn export_job(
         tiles += 1;
     }
     let out = out.to_path_buf();
-    let stats =
-        tokio::task::spawn_blocking(move || write_btf(&out, &full.layout, form, |l, v| Ok(full.image(l, v)))).await??;
+    let stats = tokio::task::spawn_blocking(move || {
+        let form = form.resolve(&full);
+        write_btf(&out, &full.layout, form, |l, v| Ok(full.image(l, v)))
+    })
+    .await??;
     Ok(ExportStats {
         tiles,
         images: stats.images,

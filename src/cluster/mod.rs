@@ -70,8 +70,9 @@ pub fn reconstruct_embedded(
     opts: &btfeval::reconstruct::ReconstructOptions,
     cluster: &ClusterOptions,
     out: &std::path::Path,
-    form: btfio::ArchiveForm,
+    form: impl Into<crate::output::OutputArchive>,
 ) -> anyhow::Result<EmbeddedRun> {
+    let form = form.into();
     let (workers, store, tile_compression) = (cluster.workers, cluster.store.as_deref(), &cluster.tile_compression);
     use anyhow::Context;
     let tmp;

@@ -10,7 +10,7 @@ use proto::pb::{self, JobState};
 use proto::{ClientTls, ClusterToken, ServerTls};
 
 use crate::cli::{
-    CancelArgs, ConnectArgs, CoordinatorArgs, ExportArgs, HealthArgs, OutputForm, StatusArgs, SubmitArgs, WorkerArgs,
+    CancelArgs, ConnectArgs, CoordinatorArgs, ExportArgs, HealthArgs, StatusArgs, SubmitArgs, WorkerArgs,
 };
 use crate::cluster::{export_job, runtime, shutdown_signal, submit_and_wait};
 
@@ -20,14 +20,6 @@ fn seconds(s: f64, what: &str) -> Result<Duration> {
         "{what} must be a positive number of seconds"
     );
     Ok(Duration::from_secs_f64(s))
-}
-
-pub fn form(f: OutputForm) -> Result<btfio::ArchiveForm> {
-    Ok(match f {
-        OutputForm::ExrFolder => btfio::ArchiveForm::ExrFolder,
-        OutputForm::ExrZip => btfio::ArchiveForm::ExrZip,
-        OutputForm::JpegZip => anyhow::bail!("export writes EXR (exr-folder or exr-zip): the cluster's output is HDR"),
-    })
 }
 
 async fn client(c: &ConnectArgs) -> Result<proto::CoordinatorClient> {
@@ -297,7 +289,7 @@ pub fn export(args: ExportArgs) -> Result<()> {
         "--max-memory-gib must be positive"
     );
     let limit = (args.max_memory_gib * (1u64 << 30) as f64) as u64;
-    let form = form(args.form)?;
+    let form = crate::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
     runtime()?.block_on(async move {
         let location = StoreLocation::open(&args.from)?;
         let stats = export_job(&location, &args.output, form, limit).await?;

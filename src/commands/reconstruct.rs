@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btfio::{write_btf, ArchiveForm, BtfArchive};
+use btfio::{write_btf, BtfArchive};
 use planner::SamplingPlan;
 
 use crate::cli::ReconstructArgs;
@@ -129,9 +129,8 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
     let t_rec = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let stats = write_btf(&args.output, &out.layout, ArchiveForm::ExrFolder, |l, v| {
-        Ok(out.image(l, v))
-    })?;
+    let form = crate::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?.resolve(&out);
+    let stats = write_btf(&args.output, &out.layout, form, |l, v| Ok(out.image(l, v)))?;
     let t_write = t.elapsed().as_secs_f64();
     println!(
         "reconstructed {} pairs × {} px from {} measured pairs with {} in {:.2} s \
@@ -179,7 +178,7 @@ fn run_on_cluster(
             tile_compression: args.tile_compression,
         },
         &args.output,
-        ArchiveForm::ExrFolder,
+        crate::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?,
     )?;
     let s = &run.status;
     let t = s.timings.unwrap_or_default();

@@ -1,0 +1,62 @@
+//! How a full BTF is written by `reconstruct` and `export`: the form asked
+//! for, or the one its name says (`.zip` → an EXR zip, else an EXR
+//! folder), and for a JPEG zip the exposure, given or by the display rule
+//! over the data (`planner::color::display_exposure`, as `synth` does).
+
+use std::path::Path;
+
+use btfio::{ArchiveForm, FullBtf};
+
+use crate::cli::OutputForm;
+
+/// JPEG quality of the JPEG-zip form (the UBO2003 archives' look).
+pub const JPEG_QUALITY: u8 = 92;
+
+/// An output form whose JPEG exposure may still depend on the data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum OutputArchive {
+    /// A form fixed in advance.
+    Fixed(ArchiveForm),
+    /// 8-bit sRGB JPEGs in a zip; `None`: the display rule's exposure.
+    JpegZip {
+        /// Factor the linear values are scaled by before clipping.
+        exposure: Option<f32>,
+    },
+}
+
+impl From<ArchiveForm> for OutputArchive {
+    fn from(f: ArchiveForm) -> Self {
+        OutputArchive::Fixed(f)
+    }
+}
+
+impl OutputArchive {
+    /// The form `--form` asks for, else the one `output`'s name says.
+    pub fn for_output(asked: Option<OutputForm>, output: &Path, exposure: Option<f32>) -> anyhow::Result<Self> {
+        if let Some(e) = exposure {
+            anyhow::ensure!(e.is_finite() && e > 0.0, "--exposure must be a positive number");
+        }
+        let zip = output.extension().is_some_and(|e| e.eq_ignore_ascii_case("zip"));
+        let form = asked.unwrap_or(if zip { OutputForm::ExrZip } else { OutputForm::ExrFolder });
+        if exposure.is_some() && form != OutputForm::JpegZip {
+            anyhow::bail!("--exposure is for --form jpeg-zip (EXR keeps the linear values)");
+        }
+        Ok(match form {
+            OutputForm::ExrFolder => OutputArchive::Fixed(ArchiveForm::ExrFolder),
+            OutputForm::ExrZip => OutputArchive::Fixed(ArchiveForm::ExrZip),
+            OutputForm::JpegZip => OutputArchive::JpegZip { exposure },
+        })
+    }
+
+    /// The form to write `full` in.
+    pub fn resolve(self, full: &FullBtf) -> ArchiveForm {
+        match self {
+            OutputArchive::Fixed(f) => f,
+            OutputArchive::JpegZip { exposure } => ArchiveForm::JpegZip {
+                exposure: exposure
+                    .unwrap_or_else(|| planner::color::display_exposure(full.data.iter().map(|&v| v as f64)) as f32),
+                quality: JPEG_QUALITY,
+            },
+        }
+    }
+}
