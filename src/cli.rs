@@ -488,6 +488,15 @@ pub struct PlanArgs {
     /// Plan file to write.
     #[arg(long, short)]
     pub output: PathBuf,
+    /// What --output holds: json (the plan `reconstruct` and `submit` read, with each
+    /// pair's directions) or csv (the list a rig measures: one row per pair,
+    /// index,light_index,view_index,theta_i,phi_i,theta_v,phi_v,image_name in degrees).
+    /// Plans are deterministic: the same command with the other format gives the same pairs.
+    #[arg(long, value_enum, default_value_t = ListFormat::Json)]
+    pub format: ListFormat,
+    /// Image file extension of the CSV's image names (jpg as the UBO2003 archives, or exr).
+    #[arg(long, default_value = "jpg")]
+    pub image_ext: String,
     /// Also write the planner's report (step timings, counts, quality) as JSON.
     #[arg(long)]
     pub report: Option<PathBuf>,

@@ -659,3 +659,57 @@ fn reconstruct_and_export_write_every_form_the_readers_read() {
     ]);
     assert!(e.contains("--exposure is for --form jpeg-zip"), "{e}");
 }
+
+/// Plans a rig can act on: the JSON carries each pair's directions, the
+/// CSV lists the pairs with angles and image names, `info --json` the
+/// layout's directions; all agree with the layout.
+#[test]
+fn plans_and_info_give_the_directions_a_rig_drives() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("plan.json");
+    let csv = dir.path().join("plan.csv");
+    ok(&["plan", "--strategy", "uniform", "--samples", "300", "-o", p(&json)]);
+    ok(&[
+        "plan",
+        "--strategy",
+        "uniform",
+        "--samples",
+        "300",
+        "-o",
+        p(&csv),
+        "--format",
+        "csv",
+    ]);
+    let layout = Layout::ubo2003();
+    let text = std::fs::read_to_string(&json).unwrap();
+    let plan = SamplingPlan::from_json(&text).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let dirs = v["pair_directions"].as_array().unwrap();
+    assert_eq!(dirs.len(), plan.pairs.len());
+    let rows: Vec<String> = std::fs::read_to_string(&csv)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(
+        rows[0],
+        "index,light_index,view_index,theta_i,phi_i,theta_v,phi_v,image_name"
+    );
+    assert_eq!(rows.len(), plan.pairs.len() + 1);
+    for (k, (&[l, w], row)) in plan.pairs.iter().zip(&rows[1..]).enumerate() {
+        let c: Vec<&str> = row.split(',').collect();
+        let (a, b) = (&layout.directions[l], &layout.directions[w]);
+        assert_eq!(c[..3], [k.to_string(), l.to_string(), w.to_string()]);
+        let angles: Vec<f64> = c[3..7].iter().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(angles, [a.theta_deg, a.phi_deg, b.theta_deg, b.phi_deg], "row {k}");
+        assert_eq!(c[7], btfio::naming::pair_entry_name(&layout, l, w, "jpg"));
+        assert_eq!(dirs[k]["theta_v"].as_f64().unwrap(), b.theta_deg);
+        assert_eq!(dirs[k]["light_index"].as_u64().unwrap() as usize, l);
+    }
+    let input = dir.path().join("in.zip");
+    ok(&["synth", "--size", "2", "--output", p(&input)]);
+    let info: serde_json::Value = serde_json::from_str(&ok(&["info", p(&input), "--json"])).unwrap();
+    let list = info["direction_list"].as_array().unwrap();
+    assert_eq!(list.len(), layout.len());
+    assert_eq!(list[40]["phi"].as_f64().unwrap(), layout.directions[40].phi_deg);
+}

@@ -38,6 +38,9 @@ pub fn run(args: InfoArgs) -> Result<()> {
                 "path": args.archive, "format": format, "container": container, "layout": layout.name, "directions": n,
                 "rings": rings, "width": w, "height": h, "images": a.image_count(), "pairs": n * n,
                 "sample_value_range": [lo, hi],
+                "direction_list": layout.directions.iter().enumerate().map(|(i, d)| serde_json::json!({
+                    "index": i, "theta": d.theta_deg, "phi": d.phi_deg,
+                })).collect::<Vec<_>>(),
             })
         );
     } else {
