@@ -36,6 +36,9 @@ pub enum Command {
     Synth(SynthArgs),
     /// List the direction pairs a rig measures first: the axial and diagonal slices.
     SliceDirections(SliceDirectionsArgs),
+    /// Cut the slice archive (what `plan --slices` reads) out of a full archive: one EXR per
+    /// slice direction, interpolated in azimuth where the layout has no such direction.
+    SliceArchive(SliceArchiveArgs),
     /// Make a sampling plan (JSON) from slices: which (light, view) pairs to measure.
     Plan(PlanArgs),
     /// Reconstruct the full BTF from the planned images of an archive (EXR-folder output).
@@ -506,6 +509,16 @@ pub struct PlanArgs {
 pub enum ListFormat {
     Csv,
     Json,
+}
+
+#[derive(Args, Debug)]
+pub struct SliceArchiveArgs {
+    /// A full archive (every pair the cut needs: the ring directions around the slices).
+    #[arg(long, short)]
+    pub input: PathBuf,
+    /// The slice archive to write (a zip of half-float EXRs named as `slice-directions` lists).
+    #[arg(long, short)]
+    pub output: PathBuf,
 }
 
 #[derive(Args, Debug)]

@@ -713,3 +713,32 @@ fn plans_and_info_give_the_directions_a_rig_drives() {
     assert_eq!(list.len(), layout.len());
     assert_eq!(list[40]["phi"].as_f64().unwrap(), layout.directions[40].phi_deg);
 }
+
+/// `slice-archive` cuts what a rig would measure first out of a full
+/// archive; planning from it gives the plan `plan --input` makes.
+#[test]
+fn a_slice_archive_cut_from_a_full_one_plans_like_the_full_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.zip");
+    ok(&["synth", "--size", "4", "--material", "sharp", "--output", p(&input)]);
+    let slices = dir.path().join("slices.zip");
+    let out = ok(&["slice-archive", "--input", p(&input), "--output", p(&slices)]);
+    assert!(out.contains("wrote 184 slice images"), "{out}");
+    let (a, b) = (dir.path().join("a.json"), dir.path().join("b.json"));
+    ok(&["plan", "--slices", p(&slices), "-o", p(&a)]);
+    ok(&["plan", "--input", p(&input), "-o", p(&b)]);
+    let read = |f: &Path| {
+        SamplingPlan::from_json(&std::fs::read_to_string(f).unwrap())
+            .unwrap()
+            .pairs
+    };
+    assert_eq!(read(&a), read(&b));
+    let e = fails(&[
+        "slice-archive",
+        "--input",
+        p(&dir.path().join("none.zip")),
+        "--output",
+        p(&slices),
+    ]);
+    assert!(e.contains("none.zip"), "{e}");
+}

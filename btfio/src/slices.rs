@@ -62,6 +62,84 @@ pub fn mean_luminance_hu(source: &impl PairImages) -> Result<Vec<f64>> {
         .collect()
 }
 
+/// The name of a slice direction's image in a slice archive (as `btf
+/// slice-directions` lists it), without extension.
+pub fn slice_image_name(d: &planner::sampling::slices::SliceDirection) -> String {
+    format!(
+        "tl{:03} pl{:03} tv{:03} pv{:03}",
+        d.theta_i.round() as u32,
+        d.phi_i.round() as u32,
+        d.theta_v.round() as u32,
+        d.phi_v.round() as u32
+    )
+}
+
+/// Writes the slice archive of a full BTF (simulated measurement): one
+/// half-float EXR per distinct slice direction, in a zip, each the
+/// interpolation of the full BTF's images with the weights the slice cut
+/// uses ([`SliceSet::cut_weights`]; on UBO2003 half the 30° ring's slice
+/// directions lie between two measured azimuths). `plan --slices` reads it.
+/// Returns the number of images.
+pub fn write_slice_archive(source: &impl PairImages, out: &Path) -> Result<usize> {
+    use rayon::prelude::*;
+    use std::io::Write;
+    let layout = source.layout();
+    let weights = SliceSet::cut_weights(layout)?;
+    let pairs = SliceSet::pairs_to_cut(layout)?;
+    source.require_pairs(&pairs)?;
+    let mut jobs: Vec<(String, &Vec<((usize, usize), f64)>)> = Vec::new();
+    let mut seen = std::collections::BTreeSet::new();
+    for (d, w) in slice_directions().iter().zip(&weights) {
+        let name = slice_image_name(d);
+        if seen.insert(name.clone()) {
+            jobs.push((name, w));
+        }
+    }
+    let write_err = |reason: String| BtfError::Write {
+        path: out.to_path_buf(),
+        reason,
+    };
+    let encoded: Vec<(String, Vec<u8>)> = jobs
+        .par_iter()
+        .map(|(name, w)| {
+            let mut acc: Option<crate::codec::RgbImage> = None;
+            for &((l, v), x) in w.iter() {
+                let img = source.pair_image(l, v)?;
+                let a = acc.get_or_insert_with(|| crate::codec::RgbImage {
+                    width: 0,
+                    height: 0,
+                    data: vec![0.0; img.len()],
+                });
+                for (o, p) in a.data.iter_mut().zip(img.iter()) {
+                    *o += (x as f32) * p;
+                }
+            }
+            let mut img = acc.expect("a slice direction has ring neighbours");
+            let (w, h) = source.image_size();
+            (img.width, img.height) = (w, h);
+            let (bytes, _) = crate::codec::encode_exr_half(&img).map_err(write_err)?;
+            Ok((format!("{name}.exr"), bytes))
+        })
+        .collect::<Result<_>>()?;
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| write_err(e.to_string()))?;
+    }
+    let tmp = out.with_extension("partial");
+    let file = std::fs::File::create(&tmp).map_err(|e| write_err(e.to_string()))?;
+    let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(file));
+    let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
+    for (name, bytes) in &encoded {
+        zip.start_file(name.as_str(), opts)
+            .map_err(|e| write_err(e.to_string()))?;
+        zip.write_all(bytes).map_err(|e| write_err(e.to_string()))?;
+    }
+    let mut inner = zip.finish().map_err(|e| write_err(e.to_string()))?;
+    inner.flush().map_err(|e| write_err(e.to_string()))?;
+    drop(inner);
+    std::fs::rename(&tmp, out).map_err(|e| write_err(e.to_string()))?;
+    Ok(encoded.len())
+}
+
 /// The slices of a full BTF (simulated measurement: an archive, or the
 /// truth in memory), cut from its mean-luminance ABRDF. Only the pairs the
 /// cut reads ([`SliceSet::pairs_to_cut`], 2–4 ring pairs per slice
@@ -102,6 +180,9 @@ mod tests {
     impl PairImages for Partial<'_> {
         fn layout(&self) -> &Layout {
             &self.full.layout
+        }
+        fn image_size(&self) -> (usize, usize) {
+            (self.full.width, self.full.height)
         }
         fn has_pair(&self, l: usize, v: usize) -> bool {
             self.pairs.contains(&(l, v))

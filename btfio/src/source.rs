@@ -17,6 +17,8 @@ use crate::full::FullBtf;
 pub trait PairImages: Sync {
     /// The directions the pairs index.
     fn layout(&self) -> &Layout;
+    /// Width and height of every image, in pixels.
+    fn image_size(&self) -> (usize, usize);
     /// Whether the source holds the image of this pair.
     fn has_pair(&self, light: usize, view: usize) -> bool;
     /// The image of one pair; an error names the entry or pair.
@@ -30,6 +32,9 @@ pub trait PairImages: Sync {
 impl PairImages for BtfArchive {
     fn layout(&self) -> &Layout {
         BtfArchive::layout(self)
+    }
+    fn image_size(&self) -> (usize, usize) {
+        BtfArchive::image_size(self)
     }
     fn has_pair(&self, light: usize, view: usize) -> bool {
         BtfArchive::has_pair(self, light, view)
@@ -50,6 +55,9 @@ impl PairImages for BtfArchive {
 impl PairImages for FullBtf {
     fn layout(&self) -> &Layout {
         &self.layout
+    }
+    fn image_size(&self) -> (usize, usize) {
+        (self.width, self.height)
     }
     fn has_pair(&self, light: usize, view: usize) -> bool {
         light < self.layout.len() && view < self.layout.len()

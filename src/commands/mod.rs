@@ -26,6 +26,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Demo(a) => demo::run(a),
         Command::Synth(a) => synth::run(a),
         Command::SliceDirections(a) => slice_directions::run(a),
+        Command::SliceArchive(a) => slice_directions::slice_archive(a),
         Command::Plan(a) => plan::run(a, cli.verbose),
         Command::Reconstruct(a) => reconstruct::run(a),
         Command::Estimate(a) => estimate::run(a),

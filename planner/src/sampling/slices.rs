@@ -134,6 +134,24 @@ impl SliceSet {
         Ok(())
     }
 
+    /// Per slice direction (in [`slice_directions`] order), the HU pairs
+    /// and weights [`Self::cut_from_hu`] combines: the slice direction's
+    /// value is the weighted sum of those pairs' values (periodic linear
+    /// interpolation in azimuth on both rings). The same weights make a
+    /// slice *image* out of a full archive's images.
+    pub fn cut_weights(layout: &Layout) -> Result<Vec<Vec<((usize, usize), f64)>>, PlanError> {
+        let sampler = RingSampler::new(layout)?;
+        Ok(slice_directions()
+            .iter()
+            .map(|d| {
+                let (wl, wv) = (sampler.weights(d.theta_i, d.phi_i), sampler.weights(d.theta_v, d.phi_v));
+                wl.iter()
+                    .flat_map(|&(l, a)| wv.iter().map(move |&(v, b)| ((l, v), a * b)))
+                    .collect()
+            })
+            .collect())
+    }
+
     /// The HU pairs (light, view) that [`Self::cut_from_hu`] reads: the
     /// ring directions bracketing each slice direction, sorted, each once.
     /// An HU image that holds these pairs (any values elsewhere) cuts the
