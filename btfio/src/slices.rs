@@ -87,7 +87,7 @@ pub fn write_slice_archive(source: &impl PairImages, out: &Path) -> Result<usize
     let weights = SliceSet::cut_weights(layout)?;
     let pairs = SliceSet::pairs_to_cut(layout)?;
     source.require_pairs(&pairs)?;
-    let mut jobs: Vec<(String, &Vec<((usize, usize), f64)>)> = Vec::new();
+    let mut jobs: Vec<(String, &planner::sampling::slices::CutWeights)> = Vec::new();
     let mut seen = std::collections::BTreeSet::new();
     for (d, w) in slice_directions().iter().zip(&weights) {
         let name = slice_image_name(d);

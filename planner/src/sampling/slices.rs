@@ -139,7 +139,7 @@ impl SliceSet {
     /// value is the weighted sum of those pairs' values (periodic linear
     /// interpolation in azimuth on both rings). The same weights make a
     /// slice *image* out of a full archive's images.
-    pub fn cut_weights(layout: &Layout) -> Result<Vec<Vec<((usize, usize), f64)>>, PlanError> {
+    pub fn cut_weights(layout: &Layout) -> Result<Vec<CutWeights>, PlanError> {
         let sampler = RingSampler::new(layout)?;
         Ok(slice_directions()
             .iter()
@@ -181,6 +181,9 @@ impl SliceSet {
         Self::from_values(&values)
     }
 }
+
+/// One slice direction's HU pairs `(light, view)` and their weights.
+pub type CutWeights = Vec<((usize, usize), f64)>;
 
 /// Errors unless the layout has elevation rings at 30° and 75°, where the
 /// slices are measured.
