@@ -158,17 +158,12 @@ fn bad_options_and_plans_are_clear_errors() {
     let plan = dir.path().join("plan.json");
     ok(&["plan", "--strategy", "uniform", "--samples", "800", "-o", p(&plan)]);
     let out = dir.path().join("out");
-    let e = fails(&[
-        "reconstruct",
-        "-i",
-        p(&input),
-        "-p",
-        p(&plan),
-        "-o",
-        p(&out),
-        "--interpolation",
-        "quintic",
-    ]);
+    let reconstruct_fails = |extra: &[&str]| {
+        let mut args = vec!["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)];
+        args.extend_from_slice(extra);
+        fails(&args)
+    };
+    let e = reconstruct_fails(&["--interpolation", "quintic"]);
     // clap refuses it before anything is read, listing the choices.
     assert!(
         e.contains("invalid value 'quintic' for '--interpolation") && e.contains("cubic-global"),
@@ -180,27 +175,17 @@ fn bad_options_and_plans_are_clear_errors() {
     // A reference of another size is refused before anything is written.
     let small = dir.path().join("small.zip");
     ok(&["synth", "--size", "2", "--output", p(&small)]);
-    let e = fails(&[
-        "reconstruct",
-        "-i",
-        p(&input),
-        "-p",
-        p(&plan),
-        "-o",
-        p(&out),
-        "--reference",
-        p(&small),
-    ]);
+    let e = reconstruct_fails(&["--reference", p(&small)]);
     assert!(e.contains("its images are 2×2 px, the input's 4×4 px"), "{e}");
     assert!(!out.exists(), "nothing written for a reference that cannot be compared");
     std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 0], [1, 1]]}"#).unwrap();
-    let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)]);
+    let e = reconstruct_fails(&[]);
     assert!(e.contains("[0, 0] is listed twice"), "{e}");
     std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 80], [80, 0]"#).unwrap();
-    let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)]);
+    let e = reconstruct_fails(&[]);
     assert!(e.contains("does not parse"), "{e}");
     std::fs::write(&plan, r#"{"layout": "ubo2003", "pairs": [[0, 0], [0, 1], [0, 2]]}"#).unwrap();
-    let e = fails(&["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)]);
+    let e = reconstruct_fails(&[]);
     assert!(e.contains("collinear"), "{e}");
     let e = fails(&[
         "reconstruct",
