@@ -186,9 +186,11 @@ fn reconstruct_and_simulate_report_the_estimate_beside_the_truth() {
         "--json",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let out = String::from_utf8(o.stdout).unwrap();
-    assert!(out.contains("whole BTF (every pixel and pair)"), "{out}");
-    let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    // With --json stdout is the JSON alone; the summary goes to stderr.
+    let (out, err) = (String::from_utf8(o.stdout).unwrap(), String::from_utf8_lossy(&o.stderr));
+    assert!(err.contains("whole BTF (every pixel and pair)"), "{err}");
+    assert_eq!(out.lines().count(), 1, "{out}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
     let b = &v["btf"];
     let r = b["estimate_over_true"].as_f64().unwrap();
     assert!((0.5..=2.0).contains(&r), "{b}");
