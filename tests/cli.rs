@@ -33,6 +33,17 @@ fn fails(args: &[&str]) -> String {
     String::from_utf8(o.stderr).unwrap()
 }
 
+/// A 4 px synthetic archive and an 800-pair lattice plan for it, in a
+/// temporary folder.
+fn small_input_and_lattice() -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.zip");
+    ok(&["synth", "--size", "4", "--output", p(&input)]);
+    let plan = dir.path().join("plan.json");
+    ok(&["plan", "--strategy", "uniform", "--samples", "800", "-o", p(&plan)]);
+    (dir, input, plan)
+}
+
 fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
@@ -152,11 +163,7 @@ fn plans_without_border_samples_need_an_explicit_extrapolation() {
 
 #[test]
 fn bad_options_and_plans_are_clear_errors() {
-    let dir = tempfile::tempdir().unwrap();
-    let input = dir.path().join("in.zip");
-    ok(&["synth", "--size", "4", "--output", p(&input)]);
-    let plan = dir.path().join("plan.json");
-    ok(&["plan", "--strategy", "uniform", "--samples", "800", "-o", p(&plan)]);
+    let (dir, input, plan) = small_input_and_lattice();
     let out = dir.path().join("out");
     let reconstruct_fails = |extra: &[&str]| {
         let mut args = vec!["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out)];
@@ -569,11 +576,7 @@ fn plan_for_a_scene_from_the_cli() {
 /// output's name or `--form`; each is read back and agrees with the others.
 #[test]
 fn reconstruct_and_export_write_every_form_the_readers_read() {
-    let dir = tempfile::tempdir().unwrap();
-    let input = dir.path().join("in.zip");
-    ok(&["synth", "--size", "4", "--output", p(&input)]);
-    let plan = dir.path().join("plan.json");
-    ok(&["plan", "--strategy", "uniform", "--samples", "800", "-o", p(&plan)]);
+    let (dir, input, plan) = small_input_and_lattice();
     let run = |name: &str, extra: &[&str]| {
         let out = dir.path().join(name);
         let mut args = vec![

@@ -53,17 +53,21 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         }
     };
     let mut estimated: Option<f64> = None;
+    // The basis fit, chosen on the crop unless --basis-rank/--basis-ridge fix it.
+    let fit = |crop: &PlannedCrop| {
+        crop.fit(
+            archive.layout(),
+            &plan,
+            args.interp.basis.as_deref(),
+            args.interp.basis_overrides(),
+        )
+    };
     if let (true, Some(crop)) = (auto, &crop) {
         // The interpolation with the lowest error estimated from the planned
         // images themselves.
         let candidates = btfeval::estimate::auto_candidates(&plan, args.interp.auto_basis);
         if candidates.iter().any(|i| i.needs_basis()) {
-            opts.basis = Some(crop.fit(
-                archive.layout(),
-                &plan,
-                args.interp.basis.as_deref(),
-                args.interp.basis_overrides(),
-            )?);
+            opts.basis = Some(fit(crop)?);
         }
         let estimates = crop
             .estimate(
@@ -90,12 +94,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 .join(", ")
         );
     } else if let (true, Some(crop)) = (opts.interpolation.needs_basis(), &crop) {
-        opts.basis = Some(crop.fit(
-            archive.layout(),
-            &plan,
-            args.interp.basis.as_deref(),
-            args.interp.basis_overrides(),
-        )?);
+        opts.basis = Some(fit(crop)?);
     }
     if let Some(f) = opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
         println!("{}", btfeval::basis::describe(f));
