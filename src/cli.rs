@@ -307,15 +307,7 @@ pub struct ExportArgs {
     pub max_memory_gib: f64,
 }
 
-#[derive(Copy, Clone, Debug, PartialEq, Eq, ValueEnum)]
-pub enum OutputForm {
-    /// One half-float EXR per pair in a zip.
-    ExrZip,
-    /// One half-float EXR per pair in a folder.
-    ExrFolder,
-    /// 8-bit sRGB JPEGs in a zip, like the UBO2003 archives.
-    JpegZip,
-}
+pub use btfeval::output::OutputForm;
 
 #[derive(Args, Debug)]
 pub struct SynthArgs {

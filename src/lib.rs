@@ -8,5 +8,4 @@
 pub mod cli;
 pub mod cluster;
 pub mod commands;
-pub mod output;
 pub mod progress;

@@ -16,27 +16,8 @@ fn main() -> std::process::ExitCode {
     match btf::commands::run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", chain_once(&e));
+            eprintln!("error: {}", btfeval::errors::chain_once(&e));
             std::process::ExitCode::FAILURE
         }
     }
-}
-
-/// The error and its causes, `: `-separated, leaving out a cause whose text
-/// the message already holds (errors that print their source, like the
-/// readers' "cannot open …: <OS error>" or tonic's transport errors, would
-/// otherwise repeat it).
-fn chain_once(e: &anyhow::Error) -> String {
-    let mut out = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if out.contains(&text) {
-            continue;
-        }
-        if !out.is_empty() {
-            out.push_str(": ");
-        }
-        out.push_str(&text);
-    }
-    out
 }

@@ -13,6 +13,9 @@
 //! * [`render`]: sphere renders under four lights, from a full BTF or
 //!   straight from the samples;
 //! * [`metrics`]: image metrics (MSE, PSNR, ΔE76, CIEDE2000, SSIM);
+//! * [`output`]: the archive form a full BTF is written in (EXR folder or zip, JPEG zip);
+//! * [`plan_files`]: a plan as the JSON and CSV files a rig acts on;
+//! * [`errors`]: an error chain as one message, as the CLI prints it;
 //! * [`scene`]: the pairs a scene uses, as plan weights;
 //! * [`material`]: the built-in synthetic materials as a specification;
 //! * [`simulate`]: simulated measurement (SPEC §9): plans from the truth,
@@ -21,10 +24,13 @@
 #![warn(missing_docs)]
 pub mod basis;
 pub mod difference;
+pub mod errors;
 pub mod estimate;
 pub mod evaluate;
 pub mod material;
 pub mod metrics;
+pub mod output;
+pub mod plan_files;
 pub mod reconstruct;
 pub mod render;
 pub mod scene;

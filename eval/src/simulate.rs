@@ -5,7 +5,7 @@
 //! the error estimated from the planned images alone.
 
 use anyhow::{bail, Result};
-use btfio::{BtfArchive, FullBtf, ImageFormat, DEFAULT_MEMORY_LIMIT};
+use btfio::{BtfArchive, FullBtf, ImageFormat, PairImages, DEFAULT_MEMORY_LIMIT};
 use planner::{
     plan_for_scene, AdaptivePlan, Interpolation, Method, PlannerConfig, SamplingPlan, SceneWeights, SliceSet,
 };
@@ -245,17 +245,18 @@ pub fn load_truth(input: Option<&std::path::Path>, material: &MaterialSpec) -> R
 }
 
 /// The plan a strategy makes for a full BTF (simulated measurement: the
-/// planners cut their slices out of it). `samples`: the plan's size (the
+/// planners cut their slices out of it), or for an archive holding every
+/// pair (as `btf plan --input`: only the images planning needs are read). `samples`: the plan's size (the
 /// planner's choice when `None`; 1500 for the lattices and random).
 pub fn plan_by_strategy(
-    truth: &FullBtf,
+    truth: &impl PairImages,
     strategy: SimStrategy,
     samples: Option<usize>,
     interpolation: Interpolation,
     random_seed: u64,
     scene: Option<&SceneWeights>,
 ) -> Result<SamplingPlan> {
-    let layout = &truth.layout;
+    let layout = truth.layout();
     let count = samples.unwrap_or(1500);
     Ok(match strategy {
         SimStrategy::Uniform => SamplingPlan::uniform(layout, count),
@@ -286,7 +287,7 @@ pub fn plan_by_strategy(
 /// A plan for a full BTF by the planner (simulated measurement: the
 /// slices are cut out of it), as `demo` and `simulate` make them.
 pub fn plan_from_truth(
-    truth: &FullBtf,
+    truth: &impl PairImages,
     method: Method,
     target_samples: Option<usize>,
     interpolation: Interpolation,
@@ -308,17 +309,17 @@ pub fn plan_from_truth(
         }
         return Ok(adaptive_from_truth(&slices, truth, &cfg)?.plan);
     }
-    Ok(plan_for_scene(&slices, &truth.layout, &cfg, scene)?.0)
+    Ok(plan_for_scene(&slices, truth.layout(), &cfg, scene)?.0)
 }
 
 /// An adaptive plan with every round measured from a full BTF (simulated
 /// measurement: the mean luminance of each planned pair).
-pub fn adaptive_from_truth(slices: &SliceSet, truth: &FullBtf, cfg: &PlannerConfig) -> Result<AdaptivePlan> {
+pub fn adaptive_from_truth(slices: &SliceSet, truth: &impl PairImages, cfg: &PlannerConfig) -> Result<AdaptivePlan> {
     // The same function a rig's images go through (btfio::measured), so a
     // simulated plan and a rig's plan of the same images agree bit for bit.
     Ok(btfio::measured::plan_adaptive_measured(
         slices,
-        &truth.layout,
+        truth.layout(),
         cfg,
         Some(truth),
     )?)

@@ -24,7 +24,7 @@ pub struct ExportStats {
 pub async fn export_job(
     location: &StoreLocation,
     out: &Path,
-    form: impl Into<crate::output::OutputArchive>,
+    form: impl Into<btfeval::output::OutputArchive>,
     memory_limit: u64,
 ) -> Result<ExportStats> {
     let form = form.into();

@@ -70,7 +70,7 @@ pub fn reconstruct_embedded(
     opts: &btfeval::reconstruct::ReconstructOptions,
     cluster: &ClusterOptions,
     out: &std::path::Path,
-    form: impl Into<crate::output::OutputArchive>,
+    form: impl Into<btfeval::output::OutputArchive>,
 ) -> anyhow::Result<EmbeddedRun> {
     let form = form.into();
     let (workers, store, tile_compression) = (cluster.workers, cluster.store.as_deref(), &cluster.tile_compression);

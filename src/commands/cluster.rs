@@ -289,7 +289,7 @@ pub fn export(args: ExportArgs) -> Result<()> {
         "--max-memory-gib must be positive"
     );
     let limit = (args.max_memory_gib * (1u64 << 30) as f64) as u64;
-    let form = crate::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
+    let form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
     runtime()?.block_on(async move {
         let location = StoreLocation::open(&args.from)?;
         let stats = export_job(&location, &args.output, form, limit).await?;

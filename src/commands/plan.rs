@@ -12,47 +12,6 @@ use crate::cli::{ListFormat, PlanArgs, Strategy};
 use btfeval::evaluate::plan_quality;
 use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 
-/// The plan's JSON with, beside the pairs, each pair's directions
-/// (`pair_directions`: light and view index, θ/φ in degrees), for a rig
-/// that drives angles; readers ignore the extra field.
-fn plan_json_with_directions(plan: &SamplingPlan, layout: &Layout) -> Result<String> {
-    let mut v = serde_json::to_value(plan)?;
-    v["pair_directions"] = plan
-        .pairs
-        .iter()
-        .map(|&[l, w]| {
-            let (a, b) = (&layout.directions[l], &layout.directions[w]);
-            serde_json::json!({
-                "light_index": l, "view_index": w,
-                "theta_i": a.theta_deg, "phi_i": a.phi_deg, "theta_v": b.theta_deg, "phi_v": b.phi_deg,
-            })
-        })
-        .collect();
-    Ok(serde_json::to_string_pretty(&v)? + "\n")
-}
-
-/// The plan as the list a rig measures: one CSV row per pair, with the
-/// image name an archive of the layout uses for it.
-fn plan_csv(plan: &SamplingPlan, layout: &Layout, ext: &str) -> Result<String> {
-    anyhow::ensure!(
-        !ext.is_empty() && ext.chars().all(|c| c.is_ascii_alphanumeric()),
-        "--image-ext {ext:?}: an extension such as jpg or exr"
-    );
-    let mut out = String::from("index,light_index,view_index,theta_i,phi_i,theta_v,phi_v,image_name\n");
-    for (k, &[l, v]) in plan.pairs.iter().enumerate() {
-        let (a, b) = (&layout.directions[l], &layout.directions[v]);
-        out.push_str(&format!(
-            "{k},{l},{v},{},{},{},{},{}\n",
-            a.theta_deg,
-            a.phi_deg,
-            b.theta_deg,
-            b.phi_deg,
-            btfio::naming::pair_entry_name(layout, l, v, ext)
-        ));
-    }
-    Ok(out)
-}
-
 pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
     anyhow::ensure!(
         args.tau1.is_finite() && args.tau1 >= 0.0,
@@ -197,8 +156,8 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     };
     let plan_s = t_plan.elapsed().as_secs_f64();
     let text = match args.format {
-        ListFormat::Json => plan_json_with_directions(&plan, &layout)?,
-        ListFormat::Csv => plan_csv(&plan, &layout, &args.image_ext)?,
+        ListFormat::Json => btfeval::plan_files::plan_json_with_directions(&plan, &layout)?,
+        ListFormat::Csv => btfeval::plan_files::plan_csv(&plan, &layout, &args.image_ext)?,
     };
     std::fs::write(&args.output, text).with_context(|| format!("writing {}", args.output.display()))?;
     let n = layout.len() * layout.len();

@@ -128,7 +128,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
     let t_rec = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let form = crate::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?.resolve(&out);
+    let form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?.resolve(&out);
     let stats = write_btf(&args.output, &out.layout, form, |l, v| Ok(out.image(l, v)))?;
     let t_write = t.elapsed().as_secs_f64();
     println!(
@@ -177,7 +177,7 @@ fn run_on_cluster(
             tile_compression: args.tile_compression,
         },
         &args.output,
-        crate::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?,
+        btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?,
     )?;
     let s = &run.status;
     let t = s.timings.unwrap_or_default();

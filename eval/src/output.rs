@@ -7,7 +7,30 @@ use std::path::Path;
 
 use btfio::{ArchiveForm, FullBtf};
 
-use crate::cli::OutputForm;
+/// The archive forms a full BTF is written in (all of them are read back
+/// by `btfio::BtfArchive`).
+#[derive(Copy, Clone, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum OutputForm {
+    /// One half-float EXR per pair in a zip.
+    ExrZip,
+    /// One half-float EXR per pair in a folder.
+    ExrFolder,
+    /// 8-bit sRGB JPEGs in a zip, like the UBO2003 archives.
+    JpegZip,
+}
+
+impl std::str::FromStr for OutputForm {
+    type Err = anyhow::Error;
+    fn from_str(s: &str) -> anyhow::Result<Self> {
+        Ok(match s {
+            "exr-zip" => OutputForm::ExrZip,
+            "exr-folder" => OutputForm::ExrFolder,
+            "jpeg-zip" => OutputForm::JpegZip,
+            other => anyhow::bail!("form {other:?}: one of exr-zip, exr-folder, jpeg-zip"),
+        })
+    }
+}
 
 /// JPEG quality of the JPEG-zip form (the UBO2003 archives' look).
 pub const JPEG_QUALITY: u8 = 92;
