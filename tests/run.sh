@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The whole test suite: unit tests, integration tests (tests/*.rs) and the
+# The whole test suite: unit tests, integration tests (tests/*.rs), the
 # independent numeric references (scipy, scikit-image), which need a
-# Python venv: it is created in .venv on first use.
+# Python venv: it is created in .venv on first use, and the Python
+# package's tests (tests/python.sh: a fresh venv, pip install ./python).
 set -Eeuo pipefail
 # A failing command names itself (no silent exit under set -e; issue 20).
 trap 'rc=$?; echo "tests/run.sh: line $LINENO: \"$BASH_COMMAND\" failed with status $rc" >&2' ERR
@@ -22,4 +23,9 @@ if ! command -v s3s-fs >/dev/null 2>&1; then
         "once per machine, several minutes on 2 cores; cargo shows its progress" >&2
     cargo install s3s-fs --version 0.14.1 --features binary --locked
 fi
-exec cargo test --workspace "$@"
+cargo test --workspace "$@"
+# The Python package (python/, btfkit) is tested from Python; with
+# arguments (a subset of the Rust tests) it is left out.
+if [ $# -eq 0 ]; then
+    ./tests/python.sh
+fi

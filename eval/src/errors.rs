@@ -3,7 +3,7 @@
 
 /// The error and its causes, `: `-separated, leaving out a cause whose text
 /// the message already holds (errors that print their source, like the
-/// readers' "cannot open …: <OS error>" or tonic's transport errors, would
+/// readers' `cannot open …: <OS error>` or tonic's transport errors, would
 /// otherwise repeat it).
 pub fn chain_once(e: &anyhow::Error) -> String {
     let mut out = String::new();

@@ -137,6 +137,52 @@ impl PlannedCrop {
     }
 }
 
+/// What `auto` chose for a plan: the reconstruction with the lowest
+/// estimated error ([`auto_choice`]), every candidate's estimate, and the
+/// basis fit when the candidates held a basis reconstruction.
+pub struct AutoDecision {
+    /// The chosen reconstruction.
+    pub interpolation: Interpolation,
+    /// Its estimated RMSE of the unmeasured pairs.
+    pub estimated_rmse: f64,
+    /// Every candidate's estimate, in the candidates' order.
+    pub estimates: Vec<ErrorEstimate>,
+    /// The basis fit (when a candidate needed one), for the reconstruction.
+    pub basis: Option<planner::basis::BasisFit>,
+}
+
+impl PlannedCrop {
+    /// `--interpolation auto`: estimates every candidate of
+    /// [`auto_candidates`] on the crop and takes [`auto_choice`]'s. The
+    /// basis (a file, or the built-in one) is fitted only when a candidate
+    /// needs it; `overrides` fix its rank and ridge.
+    #[allow(clippy::too_many_arguments)]
+    pub fn choose_auto(
+        &self,
+        layout: &planner::Layout,
+        plan: &planner::SamplingPlan,
+        with_basis: AutoBasis,
+        clamp: ValueClamp,
+        cfg: EstimateConfig,
+        basis: Option<&std::path::Path>,
+        overrides: (Option<usize>, Option<f64>),
+    ) -> Result<AutoDecision> {
+        let candidates = auto_candidates(plan, with_basis);
+        let fit = match candidates.iter().any(|i| i.needs_basis()) {
+            true => Some(self.fit(layout, plan, basis, overrides)?),
+            false => None,
+        };
+        let estimates = self.estimate(layout, plan, &candidates, clamp, cfg, fit.as_ref())?;
+        let best = auto_choice(&estimates);
+        Ok(AutoDecision {
+            interpolation: best.interpolation.parse()?,
+            estimated_rmse: best.estimated_rmse,
+            basis: fit,
+            estimates,
+        })
+    }
+}
+
 /// A basis reconstruction is chosen over the best interpolation only when
 /// its estimate is at most this share of the interpolation's: the
 /// estimates are within 0.67–1.5× of the truth, so a closer call is not a

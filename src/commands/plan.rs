@@ -120,7 +120,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         Strategy::All => (SamplingPlan::all_pairs(&layout), None),
         Strategy::Basis => {
             let basis = btfeval::basis::load(args.basis.as_deref(), &layout)?;
-            let count = args.target_samples.unwrap_or(328);
+            let count = args.target_samples.unwrap_or(planner::basis::design::DEFAULT_SAMPLES);
             // With slices, their highlights are measured first.
             let slices = match (&archive, &args.slices) {
                 (Some(f), _) => Some(btfio::slices::cut_slices(f)?),

@@ -65,24 +65,21 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     if let (true, Some(crop)) = (auto, &crop) {
         // The interpolation with the lowest error estimated from the planned
         // images themselves.
-        let candidates = btfeval::estimate::auto_candidates(&plan, args.interp.auto_basis);
-        if candidates.iter().any(|i| i.needs_basis()) {
-            opts.basis = Some(fit(crop)?);
-        }
-        let estimates = crop
-            .estimate(
+        let choice = crop
+            .choose_auto(
                 archive.layout(),
                 &plan,
-                &candidates,
+                args.interp.auto_basis,
                 opts.clamp,
                 cfg,
-                opts.basis.as_ref(),
+                args.interp.basis.as_deref(),
+                args.interp.basis_overrides(),
             )
             .context("choosing the interpolation (--interpolation auto)")?;
-        let best = btfeval::estimate::auto_choice(&estimates);
-        opts.interpolation = best.interpolation.parse()?;
-        estimated = Some(best.estimated_rmse);
-        let mut sorted: Vec<_> = estimates.iter().collect();
+        opts.interpolation = choice.interpolation;
+        opts.basis = choice.basis;
+        estimated = Some(choice.estimated_rmse);
+        let mut sorted: Vec<_> = choice.estimates.iter().collect();
         sorted.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
         println!(
             "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images)",

@@ -23,6 +23,10 @@ use crate::PlanError;
 /// (geometric-mean ratio 1.003). `--basis-prior-share 0.15` selects it.
 pub const DEFAULT_PRIOR_SHARE: f64 = 0.0;
 
+/// The basis plan's size when none is asked for: 328 pairs, 5 % of the
+/// UBO2003 layout's 6561 (issue 19's operating point).
+pub const DEFAULT_SAMPLES: usize = 328;
+
 /// A plan of `target` pairs for `basis` on `layout`: the border, up to
 /// `rank` pivoted-QR pairs, then a lattice fill.
 pub fn plan_for_basis(layout: &Layout, basis: &Basis, rank: usize, target: usize) -> Result<SamplingPlan, PlanError> {
