@@ -168,6 +168,23 @@ pub fn encode_exr_half(img: &RgbImage) -> std::result::Result<(Vec<u8>, usize), 
     encode_exr_half_with(img, Compression::ZIP16)
 }
 
+/// A value as the half-float EXR writer stores it: NaN as 0, beyond the
+/// half range clamped to it, else rounded to the nearest half.
+pub fn as_written_half(v: f32) -> f32 {
+    if v.is_nan() {
+        0.0
+    } else {
+        f16::from_f32(v.clamp(-HALF_MAX, HALF_MAX)).to_f32()
+    }
+}
+
+/// Rounds values in place as [`encode_exr_half`] stores them
+/// ([`as_written_half`]): a figure computed in memory then compares
+/// with one computed from written images.
+pub fn round_to_half(values: &mut [f32]) {
+    values.iter_mut().for_each(|v| *v = as_written_half(*v));
+}
+
 /// [`encode_exr_half`] with a chosen compression (scanline blocks).
 pub fn encode_exr_half_with(img: &RgbImage, compression: Compression) -> std::result::Result<(Vec<u8>, usize), String> {
     let mut clamped = 0usize;

@@ -123,8 +123,19 @@ pub fn run(args: DemoArgs) -> Result<()> {
     // and with a lattice of the same size as the reference a plan must beat.
     let written = FullBtf::load(&BtfArchive::open(&out_dir, None)?, opts.memory_limit)?;
     let e = compare(&truth, &written, &plan.pair_tuples())?;
+    // The lattice goes the plan's way: from the archive's half-float
+    // images, its output rounded as the EXR writer rounds it, so the two
+    // figures differ by the plans alone (with every pair both are the
+    // half-float rounding, not 0 against it: no -inf dB).
     let lattice = SamplingPlan::uniform(&synth.layout, plan.pairs.len());
-    let e_lattice = btfeval::evaluate::plan_error(&truth, &lattice, &opts)?;
+    let (mut lattice_out, _) = reconstruct_archive(
+        &BtfArchive::open(&archive_path, None)?,
+        &lattice,
+        &opts,
+        &indicatif::ProgressBar::hidden(),
+    )?;
+    btfio::codec::round_to_half(&mut lattice_out.data);
+    let e_lattice = compare(&truth, &lattice_out, &lattice.pair_tuples())?;
     let gain_db = 20.0 * (e_lattice.rmse / e.rmse).log10();
     eprintln!("4/4 compared with the synthetic truth and with a lattice of the same size");
     let summary = serde_json::json!({
