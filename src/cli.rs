@@ -605,6 +605,10 @@ pub struct ReconstructArgs {
     /// planned images; about a second).
     #[arg(long)]
     pub no_estimate: bool,
+    /// Print one JSON object as the last line of stdout (interpolation, estimate, timings,
+    /// output, and with --reference the error); the text lines go to stderr.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Args, Debug)]

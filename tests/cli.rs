@@ -730,3 +730,40 @@ fn a_slice_archive_cut_from_a_full_one_plans_like_the_full_one() {
     ]);
     assert!(e.contains("none.zip"), "{e}");
 }
+
+#[test]
+fn reconstruct_json_is_the_last_stdout_line_and_text_goes_to_stderr() {
+    let (dir, input, plan) = small_input_and_lattice();
+    for workers in ["0", "2"] {
+        let out = dir.path().join(format!("out-{workers}"));
+        let o = btf(&[
+            "reconstruct",
+            "-i",
+            p(&input),
+            "-p",
+            p(&plan),
+            "-o",
+            p(&out),
+            "--reference",
+            p(&input),
+            "--workers",
+            workers,
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stdout = String::from_utf8(o.stdout).unwrap();
+        assert_eq!(stdout.lines().count(), 1, "only the JSON on stdout: {stdout}");
+        let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        assert_eq!(v["interpolation"], "cubic-local");
+        assert_eq!(v["measured_pairs"], 800);
+        assert_eq!(v["images"], 6561);
+        assert_eq!(v["workers"], workers.parse::<u64>().unwrap());
+        let est = v["estimated_rmse"].as_f64().expect("an estimate");
+        let truth = v["error"]["rmse_unmeasured"].as_f64().unwrap();
+        assert!(est > 0.0 && truth > 0.0);
+        assert!((v["error"]["estimate_over_truth"].as_f64().unwrap() - est / truth).abs() < 1e-12);
+        assert!(v["seconds"].is_object() && v["pixels_per_s"].as_f64().unwrap() > 0.0);
+        let stderr = String::from_utf8(o.stderr).unwrap();
+        assert!(stderr.contains("error against"), "{stderr}");
+    }
+}

@@ -80,6 +80,7 @@ pub async fn export_job(
     }))
     .buffer_unordered(4);
     let mut tiles = 0;
+    let bar = crate::progress::counting_bar(manifest.tiles.len(), "reading", "tiles");
     while let Some(r) = reads.next().await {
         let (t, values, len) = r?;
         bytes_read += len;
@@ -91,11 +92,19 @@ pub async fn export_job(
         };
         full.scatter_pair_major_tile(rect, &values);
         tiles += 1;
+        bar.inc(1);
     }
+    bar.finish_and_clear();
     let out = out.to_path_buf();
     let stats = tokio::task::spawn_blocking(move || {
         let form = form.resolve(&full);
-        write_btf(&out, &full.layout, form, |l, v| Ok(full.image(l, v)))
+        let bar = crate::progress::images_bar(full.n_pairs(), "writing");
+        let stats = write_btf(&out, &full.layout, form, |l, v| {
+            bar.inc(1);
+            Ok(full.image(l, v))
+        });
+        bar.finish_and_clear();
+        stats
     })
     .await??;
     Ok(ExportStats {

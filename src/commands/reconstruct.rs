@@ -11,6 +11,33 @@ use btfeval::compare;
 use btfeval::reconstruct::reconstruct_archive;
 use btfio::FullBtf;
 
+/// What `reconstruct` says: its lines (on stdout, or on stderr with
+/// `--json`, whose one JSON object is then the last line of stdout) and
+/// that object's fields.
+struct Report {
+    json: bool,
+    summary: serde_json::Map<String, serde_json::Value>,
+}
+
+impl Report {
+    fn say(&self, line: impl std::fmt::Display) {
+        if self.json {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    }
+    fn set(&mut self, key: &str, value: impl serde::Serialize) -> Result<()> {
+        self.summary.insert(key.into(), serde_json::to_value(value)?);
+        Ok(())
+    }
+    fn finish(self) {
+        if self.json {
+            println!("{}", serde_json::Value::Object(self.summary));
+        }
+    }
+}
+
 pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading plan {}", path.display()))?;
     SamplingPlan::from_json(&text).with_context(|| format!("plan {}", path.display()))
@@ -19,6 +46,10 @@ pub fn read_plan(path: &std::path::Path) -> Result<SamplingPlan> {
 pub fn run(args: ReconstructArgs) -> Result<()> {
     use btfeval::estimate::PlannedCrop;
     let plan = read_plan(&args.plan)?;
+    let mut report = Report {
+        json: args.json,
+        summary: Default::default(),
+    };
     let auto = args.interp.interpolation == "auto";
     let mut opts = if auto {
         args.interp.options_for(planner::Interpolation::CUBIC)?
@@ -81,7 +112,15 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         estimated = Some(choice.estimated_rmse);
         let mut sorted: Vec<_> = choice.estimates.iter().collect();
         sorted.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
-        println!(
+        report.set(
+            "auto_estimates",
+            choice
+                .estimates
+                .iter()
+                .map(|e| (e.interpolation.clone(), e.estimated_rmse))
+                .collect::<std::collections::BTreeMap<_, _>>(),
+        )?;
+        report.say(format!(
             "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images)",
             opts.interpolation,
             sorted
@@ -89,12 +128,12 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 .map(|e| format!("{} {:.5}", e.interpolation, e.estimated_rmse))
                 .collect::<Vec<_>>()
                 .join(", ")
-        );
+        ));
     } else if let (true, Some(crop)) = (opts.interpolation.needs_basis(), &crop) {
         opts.basis = Some(fit(crop)?);
     }
     if let Some(f) = opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
-        println!("{}", btfeval::basis::describe(f));
+        report.say(btfeval::basis::describe(f));
     }
     if let (None, false, Some(crop)) = (estimated, args.no_estimate, &crop) {
         // Best effort: a plan the estimate cannot judge (every pair, or
@@ -112,23 +151,47 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         }
     }
     if let Some(e) = estimated {
-        println!(
+        report.say(format!(
             "estimated RMSE of the unmeasured pairs with {}: {e:.5} (cross-validated from the planned images; \
              within 0.67–1.5× of the truth in 88 % of the tested cases, docs/results/2026-12-15-error-estimate.md)",
             opts.interpolation
-        );
+        ));
     }
+    report.set("interpolation", opts.interpolation.to_string())?;
+    report.set("estimated_rmse", estimated)?;
+    report.set("measured_pairs", plan.pairs.len())?;
+    report.set("output", &args.output)?;
+    report.set("workers", args.workers)?;
     if args.workers > 0 {
-        return run_on_cluster(&args, &plan, &opts, estimated);
+        run_on_cluster(&args, &plan, &opts, estimated, &mut report)?;
+        report.finish();
+        return Ok(());
     }
     let t = Instant::now();
     let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
     let t_rec = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?.resolve(&out);
-    let stats = write_btf(&args.output, &out.layout, form, |l, v| Ok(out.image(l, v)))?;
+    let bar = crate::progress::images_bar(out.n_pairs(), "writing");
+    let stats = write_btf(&args.output, &out.layout, form, |l, v| {
+        bar.inc(1);
+        Ok(out.image(l, v))
+    })?;
+    bar.finish_and_clear();
     let t_write = t.elapsed().as_secs_f64();
-    println!(
+    report.set("pairs", out.n_pairs())?;
+    report.set("pixels", out.pixels())?;
+    report.set("images", stats.images)?;
+    report.set("clamped_values", stats.clamped_values)?;
+    report.set(
+        "seconds",
+        serde_json::json!({
+            "reconstruct": t_rec, "operator": timings.operator_build_s, "read": timings.read_s,
+            "interpolate": timings.interpolate_s, "write": t_write,
+        }),
+    )?;
+    report.set("pixels_per_s", timings.pixels as f64 / timings.interpolate_s.max(1e-9))?;
+    report.say(format!(
         "reconstructed {} pairs × {} px from {} measured pairs with {} in {:.2} s \
          (operator {:.3} s, reading {:.2} s, interpolation {:.2} s = {:.0} px/s); wrote {} EXR images to {} in {:.2} s",
         out.n_pairs(),
@@ -143,16 +206,17 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         stats.images,
         args.output.display(),
         t_write
-    );
+    ));
     if stats.clamped_values > 0 {
-        println!(
+        report.say(format!(
             "warning: {} values beyond the half-float range were clamped",
             stats.clamped_values
-        );
+        ));
     }
     if let Some(r) = &args.reference {
-        print_error_against(r, &out, &plan, opts.memory_limit, estimated)?;
+        print_error_against(r, &out, &plan, opts.memory_limit, estimated, &mut report)?;
     }
+    report.finish();
     Ok(())
 }
 
@@ -163,6 +227,7 @@ fn run_on_cluster(
     plan: &SamplingPlan,
     opts: &btfeval::reconstruct::ReconstructOptions,
     estimated: Option<f64>,
+    report: &mut Report,
 ) -> Result<()> {
     let run = crate::cluster::reconstruct_embedded(
         &args.input,
@@ -178,7 +243,19 @@ fn run_on_cluster(
     )?;
     let s = &run.status;
     let t = s.timings.unwrap_or_default();
-    println!(
+    report.set("tiles", s.tiles_total)?;
+    report.set("images", run.export.images)?;
+    report.set("clamped_values", run.export.clamped_values)?;
+    report.set(
+        "seconds",
+        serde_json::json!({
+            "job": run.job_s, "ingest": s.ingest_s, "export": run.export_s,
+            "worker_read": t.read_s, "worker_operator": t.operator_s, "worker_interpolate": t.interpolate_s,
+            "worker_encode": t.encode_s, "worker_write": t.write_s,
+        }),
+    )?;
+    report.set("pixels_per_s", s.pixels_per_s)?;
+    report.say(format!(
         "reconstructed {} tiles on {} workers in {:.2} s (ingest {:.2} s, {:.0} px/s; worker time: read {:.2} s, \
          operator {:.2} s, interpolation {:.2} s, EXR encoding {:.2} s, store writes {:.2} s); exported {} images \
          to {} in {:.2} s",
@@ -195,10 +272,10 @@ fn run_on_cluster(
         run.export.images,
         args.output.display(),
         run.export_s
-    );
+    ));
     if let Some(r) = &args.reference {
         let out = FullBtf::load(&BtfArchive::open(&args.output, None)?, opts.memory_limit)?;
-        print_error_against(r, &out, plan, opts.memory_limit, estimated)?;
+        print_error_against(r, &out, plan, opts.memory_limit, estimated, report)?;
     }
     Ok(())
 }
@@ -232,10 +309,19 @@ fn print_error_against(
     plan: &SamplingPlan,
     memory_limit: u64,
     estimated: Option<f64>,
+    report: &mut Report,
 ) -> Result<()> {
     let reference = FullBtf::load(&BtfArchive::open(r, None)?, memory_limit)?;
     let e = compare(&reference, out, &plan.pair_tuples())?;
-    println!(
+    let mut against = serde_json::to_value(e)?;
+    against["reference"] = serde_json::to_value(r)?;
+    against["estimate_over_truth"] = serde_json::to_value(
+        estimated
+            .filter(|_| e.rmse_unmeasured > 0.0)
+            .map(|est| est / e.rmse_unmeasured),
+    )?;
+    report.set("error", against)?;
+    report.say(format!(
         "error against {}: RMSE {:.5} (unmeasured pairs {:.5}{}), relative {:.4}, PSNR {:.2} dB",
         r.display(),
         e.rmse,
@@ -247,6 +333,6 @@ fn print_error_against(
         },
         e.relative_rmse,
         e.psnr_db
-    );
+    ));
     Ok(())
 }

@@ -25,8 +25,14 @@ pub fn run(args: SynthArgs) -> Result<()> {
             ArchiveForm::JpegZip { exposure, quality: 92 }
         }
     };
-    let stats = write_btf(&args.output, &synth.layout, form, |l, v| Ok(synth.image(l, v)))
-        .with_context(|| format!("writing {}", args.output.display()))?;
+    let n = synth.layout.len();
+    let bar = crate::progress::images_bar(n * n, "writing");
+    let stats = write_btf(&args.output, &synth.layout, form, |l, v| {
+        bar.inc(1);
+        Ok(synth.image(l, v))
+    })
+    .with_context(|| format!("writing {}", args.output.display()))?;
+    bar.finish_and_clear();
     println!(
         "wrote {} images ({}×{} px, layout {}) to {}",
         stats.images,
