@@ -557,16 +557,30 @@ async fn a_cancelled_job_stays_cancelled_after_a_restart() {
     .await
     .unwrap();
     let mut c = proto::connect(&coord.addr.to_string(), &token(), None).await.unwrap();
-    let store = dir.path().join("store").display().to_string();
-    let id = submit(&mut c, &store).await;
-    wait_until(&mut c, &id, |s| s.state == JobState::Running as i32).await;
-    assert!(
-        c.cancel_job(pb::CancelJobRequest { job_id: id.clone() })
-            .await
-            .unwrap()
-            .into_inner()
-            .cancelled
-    );
+    // Two jobs whose ids sort against their submission order ("z…" first).
+    let mut ids = Vec::new();
+    for (name, folder) in [("z-first", "store"), ("a-second", "store2")] {
+        let store = dir.path().join(folder).display().to_string();
+        let mut req = submit_request(&store);
+        req.job_id = name.into();
+        let id = c.submit_job(req).await.unwrap().into_inner().job_id;
+        wait_until(&mut c, &id, |s| s.state == JobState::Running as i32).await;
+        assert!(
+            c.cancel_job(pb::CancelJobRequest { job_id: id.clone() })
+                .await
+                .unwrap()
+                .into_inner()
+                .cancelled
+        );
+        ids.push(id);
+    }
+    let id = ids[0].clone();
+    // An ended job's clock stops: its status no longer changes.
+    let before = status(&mut c, &id).await;
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let again = status(&mut c, &id).await;
+    assert_eq!((before.elapsed_s, before.tiles_per_s), (again.elapsed_s, again.tiles_per_s));
+    assert!(before.tiles_total > 0);
     stop.send(()).unwrap();
     coord.join().await.unwrap();
     // A new coordinator on the same state lists it as cancelled and leases nothing.
@@ -577,6 +591,19 @@ async fn a_cancelled_job_stays_cancelled_after_a_restart() {
     let mut c = proto::connect(&coord.addr.to_string(), &token(), None).await.unwrap();
     let s = status(&mut c, &id).await;
     assert_eq!(JobState::try_from(s.state).unwrap(), JobState::Cancelled, "{s:?}");
+    // … with the tiles and elapsed time it ended with, in submission order.
+    assert_eq!((s.tiles_total, s.tiles_done), (before.tiles_total, before.tiles_done), "{s:?}");
+    assert!((s.elapsed_s - before.elapsed_s).abs() < 0.5, "{s:?} vs {before:?}");
+    let listed: Vec<String> = c
+        .list_jobs(pb::ListJobsRequest {})
+        .await
+        .unwrap()
+        .into_inner()
+        .jobs
+        .into_iter()
+        .map(|j| j.job_id)
+        .collect();
+    assert_eq!(listed, ids);
     let w = c
         .register_worker(pb::RegisterWorkerRequest {
             name: "w".into(),

@@ -525,6 +525,7 @@ mod tests {
             settings: crate::spec::settings_from_wire(None).unwrap(),
             max_attempts: 3,
             overwrite: false,
+            submitted_unix_ms: 0,
         };
         let e = make_plan(&spec, &archive).unwrap_err().to_string();
         assert!(

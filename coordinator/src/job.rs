@@ -20,14 +20,45 @@ pub struct EndedRecord {
     /// Why (empty for a success).
     #[serde(default)]
     pub message: String,
+    /// The job's tiles, and those done and failed when it ended (0 in
+    /// records of older versions): a restarted coordinator's status of the
+    /// job shows them.
+    #[serde(default)]
+    pub tiles_total: u32,
+    /// Tiles done when the job ended.
+    #[serde(default)]
+    pub tiles_done: u32,
+    /// Tiles failed when the job ended.
+    #[serde(default)]
+    pub tiles_failed: u32,
+    /// Seconds from submission (or resume) to the end, in the run that ended it.
+    #[serde(default)]
+    pub elapsed_s: f64,
 }
 
 impl EndedRecord {
-    /// The record of a job that ended in `phase`.
-    pub fn of(phase: JobPhase, message: &str) -> Self {
+    /// The record of a job that has ended.
+    pub fn of(job: &Job) -> Self {
+        let counts = job.table.as_ref().map(|t| t.counts()).unwrap_or_default();
+        let restored = job.restored_end.as_ref();
         Self {
-            phase: phase.to_manifest(),
-            message: message.to_string(),
+            phase: job.phase.to_manifest(),
+            message: job.message.clone(),
+            tiles_total: job
+                .manifest
+                .as_ref()
+                .map_or(restored.map_or(0, |r| r.tiles_total), |m| m.tiles.len() as u32),
+            tiles_done: if job.table.is_some() {
+                counts.done as u32
+            } else {
+                restored.map_or(0, |r| r.tiles_done)
+            },
+            tiles_failed: if job.table.is_some() {
+                counts.failed as u32
+            } else {
+                restored.map_or(0, |r| r.tiles_failed)
+            },
+            elapsed_s: job.elapsed_s(),
         }
     }
 
@@ -37,6 +68,10 @@ impl EndedRecord {
         serde_json::from_slice(bytes).unwrap_or_else(|e| Self {
             phase: ManifestState::Failed,
             message: format!("the job's end record is unreadable: {e}"),
+            tiles_total: 0,
+            tiles_done: 0,
+            tiles_failed: 0,
+            elapsed_s: 0.0,
         })
     }
 }
@@ -145,6 +180,11 @@ pub struct Job {
     /// Since when the object store has been failing this job's tiles (reset
     /// by every committed tile).
     pub store_trouble_since: Option<Instant>,
+    /// When the job ended in this process: its status's clock stops there.
+    pub ended_at: Option<Instant>,
+    /// The end record a restarted coordinator found for the job (its tile
+    /// counts and elapsed time, shown while no manifest is loaded).
+    pub restored_end: Option<EndedRecord>,
 }
 
 impl Job {
@@ -170,7 +210,20 @@ impl Job {
             ended_recorded: false,
             ingest_task: None,
             store_trouble_since: None,
+            ended_at: None,
+            restored_end: None,
         }
+    }
+
+    /// Seconds from submission (or resume) to now, or to the end.
+    pub fn elapsed_s(&self) -> f64 {
+        if let (None, Some(r)) = (&self.table, &self.restored_end) {
+            return r.elapsed_s;
+        }
+        self.ended_at
+            .unwrap_or_else(Instant::now)
+            .saturating_duration_since(self.submitted)
+            .as_secs_f64()
     }
 
     /// The tile table and the manifest, which a job has from the start of
@@ -219,6 +272,9 @@ impl Job {
             self.phase = JobPhase::Succeeded;
             manifest.state = ManifestState::Succeeded;
         }
+        if self.phase.is_terminal() {
+            self.ended_at.get_or_insert(now);
+        }
         self.manifest = Some(manifest);
         self.table = Some(table);
         self.running_since = Some(now);
@@ -227,6 +283,9 @@ impl Job {
 
     /// Ends the job (failed or cancelled) with a message.
     pub fn finish(&mut self, phase: JobPhase, message: String) {
+        if phase.is_terminal() {
+            self.ended_at.get_or_insert_with(Instant::now);
+        }
         self.phase = phase;
         self.message = message.clone();
         if let Some(m) = &mut self.manifest {
@@ -242,9 +301,19 @@ impl Job {
     /// The job's status for clients, with `workers` the number of
     /// registered workers.
     pub fn status(&self, workers: usize) -> pb::JobStatusResponse {
-        let counts = self.table.as_ref().map(|t| t.counts()).unwrap_or_default();
-        let total = self.manifest.as_ref().map_or(0, |m| m.tiles.len());
-        let run_s = self.running_since.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let mut counts = self.table.as_ref().map(|t| t.counts()).unwrap_or_default();
+        let mut total = self.manifest.as_ref().map_or(0, |m| m.tiles.len());
+        if let (None, Some(r)) = (&self.table, &self.restored_end) {
+            // Ended before this process started: the end record's counts.
+            total = r.tiles_total as usize;
+            counts.done = r.tiles_done as usize;
+            counts.failed = r.tiles_failed as usize;
+        }
+        // The clock stops when the job ends: a finished job's rates stay put.
+        let until = self.ended_at.unwrap_or_else(Instant::now);
+        let run_s = self
+            .running_since
+            .map_or(0.0, |t| until.saturating_duration_since(t).as_secs_f64());
         let tiles_per_s = if run_s > 0.0 {
             self.computed_here as f64 / run_s
         } else {
@@ -266,14 +335,16 @@ impl Job {
             tiles_failed: counts.failed as u32,
             tiles_computed_here: self.computed_here,
             retries: self.table.as_ref().map_or(0, |t| t.retries),
-            elapsed_s: self.submitted.elapsed().as_secs_f64(),
+            elapsed_s: self.elapsed_s(),
             tiles_per_s,
             pixels_per_s: if run_s > 0.0 {
                 self.pixels_here as f64 / run_s
             } else {
                 0.0
             },
-            eta_s: if tiles_per_s > 0.0 {
+            eta_s: if self.phase.is_terminal() {
+                0.0
+            } else if tiles_per_s > 0.0 {
                 remaining / tiles_per_s
             } else {
                 -1.0

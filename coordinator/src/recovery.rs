@@ -23,6 +23,7 @@ impl Shared {
             return Ok(());
         };
         let records = state.list(keys::JOB_RECORDS).await?;
+        let mut specs = Vec::new();
         for key in records.iter().filter(|k| k.ends_with(".json")) {
             let bytes = state.get(key).await?;
             let record_id = key
@@ -41,6 +42,11 @@ impl Shared {
                     continue;
                 }
             };
+            specs.push(spec);
+        }
+        // Listed in submission order, as before the restart (the store lists by key).
+        specs.sort_by(|a, b| (a.submitted_unix_ms, &a.job_id).cmp(&(b.submitted_unix_ms, &b.job_id)));
+        for spec in specs {
             let location = match self.open_output(&spec.output) {
                 Ok(l) => l,
                 Err(e) => {
@@ -62,7 +68,8 @@ impl Shared {
                         JobPhase::Running | JobPhase::Ingesting => JobPhase::Failed,
                         p => p,
                     };
-                    job.finish(phase, r.message);
+                    job.finish(phase, r.message.clone());
+                    job.restored_end = Some(r);
                     job.ended_recorded = true;
                     job.written = job.version;
                 }
@@ -90,6 +97,7 @@ impl Shared {
             settings: crate::spec::settings_from_wire(None).expect("defaults are valid"),
             max_attempts: 1,
             overwrite: false,
+            submitted_unix_ms: 0,
         };
         self.insert_failed(spec, message);
     }

@@ -43,6 +43,17 @@ pub struct JobSpec {
     /// Replace an earlier job's output (see `SubmitJobRequest.overwrite`).
     #[serde(default)]
     pub overwrite: bool,
+    /// When the job was submitted (ms since the Unix epoch; 0 for records
+    /// of older versions): a restarted coordinator lists jobs in this order.
+    #[serde(default)]
+    pub submitted_unix_ms: u64,
+}
+
+/// Now, in ms since the Unix epoch (0 if the clock is before it).
+pub fn unix_ms_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
 }
 
 /// A refused submission, with the reason.
@@ -134,6 +145,7 @@ impl JobSpec {
             settings: settings_from_wire(req.settings.as_ref())?,
             max_attempts,
             overwrite: req.overwrite,
+            submitted_unix_ms: unix_ms_now(),
         })
     }
 }

@@ -413,6 +413,7 @@ mod tests {
             settings: manifest.settings.clone(),
             max_attempts: 2,
             overwrite: false,
+            submitted_unix_ms: 0,
         };
         let location = StoreLocation::open(std::env::temp_dir().to_str().unwrap()).unwrap();
         let mut job = Job::new(spec, location, 1);
