@@ -24,11 +24,14 @@ pub async fn wait_for_job(
     job_id: &str,
     progress: &ProgressBar,
 ) -> Result<pb::JobStatusResponse> {
-    progress.set_style(
-        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} tiles, {elapsed} (eta {eta})")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
+    // Ingest has no tile count yet: a spinner with the coordinator's
+    // message; the tile bar once the job runs.
+    let ingest_style = ProgressStyle::with_template("{spinner} {msg}, {elapsed}").expect("valid template");
+    let tiles_style = ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} tiles, {elapsed} (eta {eta})")
+        .expect("valid template")
+        .progress_chars("=> ");
+    progress.set_style(ingest_style.clone());
+    let mut showing_tiles = false;
     let mut unreachable = 0;
     loop {
         let status = match client.job_status(pb::JobStatusRequest { job_id: job_id.into() }).await {
@@ -45,8 +48,20 @@ pub async fn wait_for_job(
             Err(s) => bail!("job {job_id}: {}", s.message()),
         };
         let state = JobState::try_from(status.state).unwrap_or(JobState::Unspecified);
-        progress.set_length(status.tiles_total as u64);
-        progress.set_position(status.tiles_done as u64);
+        if state == JobState::Ingesting || status.tiles_total == 0 {
+            if showing_tiles {
+                progress.set_style(ingest_style.clone());
+                showing_tiles = false;
+            }
+            progress.tick();
+        } else {
+            if !showing_tiles {
+                progress.set_style(tiles_style.clone());
+                showing_tiles = true;
+            }
+            progress.set_length(status.tiles_total as u64);
+            progress.set_position(status.tiles_done as u64);
+        }
         progress.set_message(match state {
             JobState::Ingesting => status.message.clone(),
             _ => format!("job {job_id} {} workers", status.workers),
