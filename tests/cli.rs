@@ -767,3 +767,62 @@ fn reconstruct_json_is_the_last_stdout_line_and_text_goes_to_stderr() {
         assert!(stderr.contains("error against"), "{stderr}");
     }
 }
+
+/// Slices a rig measured on the UBO2003 directions (12 azimuths at 30°,
+/// where the slice lines need 24): interpolated onto the slice lines in
+/// azimuth, they plan exactly what `plan --input` of the full archive
+/// plans (the full archive's slices are cut with the same weights); a
+/// missing image is named with the slice direction it is for.
+#[test]
+fn slices_measured_on_another_layout_are_interpolated_onto_the_slice_lines() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let full = common::shared_file("glazed-tile-32.ubo2003.zip");
+    let layout = Layout::ubo2003();
+    let needed = planner::SliceSet::pairs_to_cut(&layout).unwrap();
+    let copy = |out: &Path, skip: Option<(usize, usize)>| {
+        let mut src = zip::ZipArchive::new(std::fs::File::open(&full).unwrap()).unwrap();
+        let mut z = zip::ZipWriter::new(std::fs::File::create(out).unwrap());
+        for &(l, v) in &needed {
+            if Some((l, v)) == skip {
+                continue;
+            }
+            let name = btfio::naming::pair_entry_name(&layout, l, v, "jpg");
+            let mut bytes = Vec::new();
+            src.by_name(&name).unwrap().read_to_end(&mut bytes).unwrap();
+            z.start_file(name, zip::write::SimpleFileOptions::default()).unwrap();
+            z.write_all(&bytes).unwrap();
+        }
+        z.finish().unwrap();
+    };
+    let slices = dir.path().join("rig-slices.zip");
+    copy(&slices, None);
+    let (a, b) = (dir.path().join("a.json"), dir.path().join("b.json"));
+    let o = btf(&["plan", "--slices", p(&slices), "-o", p(&a)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("not measured and are interpolated in azimuth"),
+        "{stderr}"
+    );
+    ok(&["plan", "--input", p(&full), "-o", p(&b)]);
+    let read = |f: &Path| {
+        SamplingPlan::from_json(&std::fs::read_to_string(f).unwrap())
+            .unwrap()
+            .pairs
+    };
+    assert_eq!(read(&a), read(&b));
+    // One needed image left out: named, with the slice direction it serves.
+    let gap = dir.path().join("gap.zip");
+    // (pairs_to_cut also lists bracket pairs of weight 0; take one that counts.)
+    let weights = planner::SliceSet::cut_weights(&layout).unwrap();
+    let (l, v) = weights.iter().flatten().find(|(_, x)| *x > 0.0).unwrap().0;
+    copy(&gap, Some((l, v)));
+    let want = btfio::naming::pair_entry_name(&layout, l, v, "jpg");
+    let want = want.rsplit('/').next().unwrap().trim_end_matches(".jpg");
+    let e = fails(&["plan", "--slices", p(&gap), "-o", p(&a)]);
+    assert!(
+        e.contains("missing image") && e.contains(want) && e.contains("needed for slice direction"),
+        "{e}"
+    );
+}

@@ -579,7 +579,10 @@ async fn a_cancelled_job_stays_cancelled_after_a_restart() {
     let before = status(&mut c, &id).await;
     tokio::time::sleep(Duration::from_millis(50)).await;
     let again = status(&mut c, &id).await;
-    assert_eq!((before.elapsed_s, before.tiles_per_s), (again.elapsed_s, again.tiles_per_s));
+    assert_eq!(
+        (before.elapsed_s, before.tiles_per_s),
+        (again.elapsed_s, again.tiles_per_s)
+    );
     assert!(before.tiles_total > 0);
     stop.send(()).unwrap();
     coord.join().await.unwrap();
@@ -592,7 +595,11 @@ async fn a_cancelled_job_stays_cancelled_after_a_restart() {
     let s = status(&mut c, &id).await;
     assert_eq!(JobState::try_from(s.state).unwrap(), JobState::Cancelled, "{s:?}");
     // … with the tiles and elapsed time it ended with, in submission order.
-    assert_eq!((s.tiles_total, s.tiles_done), (before.tiles_total, before.tiles_done), "{s:?}");
+    assert_eq!(
+        (s.tiles_total, s.tiles_done),
+        (before.tiles_total, before.tiles_done),
+        "{s:?}"
+    );
     assert!((s.elapsed_s - before.elapsed_s).abs() < 0.5, "{s:?} vs {before:?}");
     let listed: Vec<String> = c
         .list_jobs(pb::ListJobsRequest {})

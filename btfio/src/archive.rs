@@ -123,6 +123,46 @@ impl std::fmt::Debug for BtfArchive {
     }
 }
 
+/// The container of a zip file or folder and its entry names (with their
+/// zip indices), refusing entries that point outside the archive.
+fn open_container(path: &Path, meta: &std::fs::Metadata) -> Result<(Container, Vec<(String, usize)>)> {
+    let path = path.to_path_buf();
+    Ok(if meta.is_dir() {
+        let mut names = Vec::new();
+        list_folder(&path, &path, &mut names)?;
+        names.sort();
+        let names = names.into_iter().enumerate().map(|(i, n)| (n, i)).collect();
+        (Container::Folder(path.clone()), names)
+    } else {
+        let file = File::open(&path).map_err(|e| BtfError::Open {
+            path: path.clone(),
+            source: e,
+        })?;
+        let reader = SharedFile {
+            file: Arc::new(file),
+            pos: 0,
+            len: meta.len(),
+        };
+        let zip = zip::ZipArchive::new(reader).map_err(|e| BtfError::NotAnArchive {
+            path: path.clone(),
+            reason: format!("neither a folder, a readable zip file nor a UBO2014 .btf file ({e})"),
+        })?;
+        let names: Vec<(String, usize)> = (0..zip.len())
+            .filter_map(|i| zip.name_for_index(i).map(|n| (n.to_string(), i)))
+            .collect();
+        if let Some((bad, _)) = names.iter().find(|(n, _)| is_unsafe_entry_name(n)) {
+            return Err(BtfError::NotAnArchive {
+                path: path.clone(),
+                reason: format!(
+                    "entry {:?} has an absolute path or a '..' segment; an archive that points outside itself is refused",
+                    bad.chars().take(200).collect::<String>()
+                ),
+            });
+        }
+        (Container::Zip(Mutex::new(Vec::new()), zip), names)
+    })
+}
+
 impl BtfArchive {
     /// Opens a zip file or folder. The layout is `layout` if given, else the
     /// archive's `layout.json`, else UBO2003.
@@ -135,40 +175,7 @@ impl BtfArchive {
         if !meta.is_dir() && crate::ubo2014::is_dfmf(&path) {
             return Self::open_dfmf(path, layout);
         }
-        let (container, names) = if meta.is_dir() {
-            let mut names = Vec::new();
-            list_folder(&path, &path, &mut names)?;
-            names.sort();
-            let names = names.into_iter().enumerate().map(|(i, n)| (n, i)).collect();
-            (Container::Folder(path.clone()), names)
-        } else {
-            let file = File::open(&path).map_err(|e| BtfError::Open {
-                path: path.clone(),
-                source: e,
-            })?;
-            let reader = SharedFile {
-                file: Arc::new(file),
-                pos: 0,
-                len: meta.len(),
-            };
-            let zip = zip::ZipArchive::new(reader).map_err(|e| BtfError::NotAnArchive {
-                path: path.clone(),
-                reason: format!("neither a folder, a readable zip file nor a UBO2014 .btf file ({e})"),
-            })?;
-            let names: Vec<(String, usize)> = (0..zip.len())
-                .filter_map(|i| zip.name_for_index(i).map(|n| (n.to_string(), i)))
-                .collect();
-            if let Some((bad, _)) = names.iter().find(|(n, _)| is_unsafe_entry_name(n)) {
-                return Err(BtfError::NotAnArchive {
-                    path: path.clone(),
-                    reason: format!(
-                        "entry {:?} has an absolute path or a '..' segment; an archive that points outside itself is refused",
-                        bad.chars().take(200).collect::<String>()
-                    ),
-                });
-            }
-            (Container::Zip(Mutex::new(Vec::new()), zip), names)
-        };
+        let (container, names) = open_container(&path, &meta)?;
         let mut archive = BtfArchive {
             path: path.clone(),
             layout: Layout::ubo2003(),
@@ -196,6 +203,53 @@ impl BtfArchive {
                 }
                 None => Layout::ubo2003(),
             },
+        };
+        archive.index(names)?;
+        Ok(archive)
+    }
+
+    /// Opens a zip file or folder whose layout is the directions its image
+    /// names state (whole degrees, sorted by elevation then azimuth, so that
+    /// rings are detected): for archives measured on directions no built-in
+    /// layout has, such as a rig's slices. A UBO2014 file keeps its own.
+    pub fn open_named_directions(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        let meta = std::fs::metadata(&path).map_err(|e| BtfError::Open {
+            path: path.clone(),
+            source: e,
+        })?;
+        if !meta.is_dir() && crate::ubo2014::is_dfmf(&path) {
+            return Self::open_dfmf(path, None);
+        }
+        let (container, names) = open_container(&path, &meta)?;
+        let mut dirs = std::collections::BTreeSet::new();
+        for (name, _) in &names {
+            if ImageFormat::from_name(name).is_none() {
+                continue;
+            }
+            let n = parse_pair_name(name).map_err(|reason| BtfError::BadName {
+                archive: path.clone(),
+                entry: name.clone(),
+                reason,
+            })?;
+            dirs.insert((n.theta_light, n.phi_light % 360));
+            dirs.insert((n.theta_view, n.phi_view % 360));
+        }
+        let directions = dirs
+            .into_iter()
+            .map(|(t, p)| planner::Direction::new(t as f64, p as f64))
+            .collect();
+        let layout = Layout::from_directions("measured", directions).map_err(|e| BtfError::NotAnArchive {
+            path: path.clone(),
+            reason: format!("its image names give no usable layout: {e}"),
+        })?;
+        let mut archive = BtfArchive {
+            path,
+            layout,
+            container,
+            entries: HashMap::new(),
+            width: 0,
+            height: 0,
         };
         archive.index(names)?;
         Ok(archive)

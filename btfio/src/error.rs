@@ -73,6 +73,18 @@ pub enum BtfError {
         /// The entry name the pair's image would have.
         expected: String,
     },
+    /// A slice archive lacks an image its slices need.
+    #[error("{archive}: missing image {entry:?}, needed for slice direction {direction}{}", if *more > 0 { format!(" (and {more} more images are missing)") } else { String::new() })]
+    SliceImageMissing {
+        /// The archive's path.
+        archive: PathBuf,
+        /// The missing image's name (UBO naming, without folder and extension).
+        entry: String,
+        /// The slice direction it is needed for (as `btf slice-directions` names it).
+        direction: String,
+        /// How many other needed images are missing.
+        more: usize,
+    },
     /// An entry could not be read or decoded.
     #[error("{archive}: entry {entry:?}: cannot read: {reason}")]
     Unreadable {

@@ -31,19 +31,74 @@ pub fn mean_luminance(data: &[f32]) -> f64 {
         / n
 }
 
-/// Reads a slice archive into slices of mean luminance.
+/// Reads a slice archive into slices of mean luminance. The archive may
+/// hold the slice directions themselves (`btf slice-directions`), or have
+/// been measured on other directions with rings at θ = 30° and 75° (a
+/// UBO2003 rig's 12 azimuths at 30°, say): each slice value is then
+/// interpolated in azimuth along its ring from the measured neighbours,
+/// with the weights a full archive's slices are cut with
+/// ([`SliceSet::cut_weights`]), and a warning says which slice directions
+/// were interpolated. A pair the interpolation needs and the archive lacks
+/// is an error naming its image and the slice direction it is for.
 pub fn read_slice_archive(path: &Path) -> Result<SliceSet> {
-    let layout = slice_layout();
-    let archive = BtfArchive::open(path, Some(layout.clone()))?;
-    let mut values = Vec::new();
-    for d in slice_directions() {
-        let l = layout
-            .find(d.theta_i, d.phi_i)
-            .expect("slice directions are in the slice layout");
-        let v = layout
-            .find(d.theta_v, d.phi_v)
-            .expect("slice directions are in the slice layout");
-        values.push(mean_luminance(&archive.read_image(l, v)?.data));
+    let archive = BtfArchive::open_named_directions(path)?;
+    let layout = archive.layout();
+    let weights = SliceSet::cut_weights(layout).map_err(|e| BtfError::NotAnArchive {
+        path: path.to_path_buf(),
+        reason: format!("not a slice archive: {e}"),
+    })?;
+    let directions = slice_directions();
+    // Every pair with a weight must be there; name the first one missing.
+    let mut missing: Vec<((usize, usize), String)> = Vec::new();
+    for (d, w) in directions.iter().zip(&weights) {
+        for &((l, v), x) in w {
+            if x > 0.0 && !archive.has_pair(l, v) && !missing.iter().any(|(p, _)| *p == (l, v)) {
+                missing.push(((l, v), slice_image_name(d)));
+            }
+        }
+    }
+    if let Some(((l, v), direction)) = missing.first() {
+        let entry = crate::naming::pair_entry_name(layout, *l, *v, "x");
+        let entry = entry.rsplit('/').next().unwrap_or_default().trim_end_matches(".x");
+        return Err(BtfError::SliceImageMissing {
+            archive: path.to_path_buf(),
+            entry: entry.to_string(),
+            direction: direction.clone(),
+            more: missing.len() - 1,
+        });
+    }
+    let interpolated: Vec<String> = directions
+        .iter()
+        .zip(&weights)
+        .filter(|(_, w)| w.iter().filter(|(_, x)| *x > 0.0).count() > 1)
+        .map(|(d, _)| slice_image_name(d))
+        .collect();
+    if !interpolated.is_empty() {
+        tracing::warn!(
+            archive = %path.display(),
+            "{} of {} slice directions are not measured and are interpolated in azimuth from their ring neighbours \
+             (first: {})",
+            interpolated.len(),
+            directions.len(),
+            interpolated.iter().take(3).cloned().collect::<Vec<_>>().join(", ")
+        );
+    }
+    let mut luminance = std::collections::HashMap::new();
+    let mut values = Vec::with_capacity(directions.len());
+    for w in &weights {
+        let mut value = 0.0;
+        for &((l, v), x) in w.iter().filter(|(_, x)| *x > 0.0) {
+            let y = match luminance.get(&(l, v)) {
+                Some(&y) => y,
+                None => {
+                    let y = mean_luminance(&archive.read_image(l, v)?.data);
+                    luminance.insert((l, v), y);
+                    y
+                }
+            };
+            value += x * y;
+        }
+        values.push(value);
     }
     SliceSet::from_values(&values).map_err(BtfError::from)
 }

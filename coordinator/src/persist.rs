@@ -46,8 +46,7 @@ impl Shared {
                 .values()
                 .filter(|j| j.phase.is_terminal() && !j.ended_recorded)
                 .map(|j| {
-                    let record = serde_json::to_string(&job::EndedRecord::of(j))
-                        .expect("an ended record serialises");
+                    let record = serde_json::to_string(&job::EndedRecord::of(j)).expect("an ended record serialises");
                     (j.spec.job_id.clone(), record)
                 })
                 .collect();
