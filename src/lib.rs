@@ -8,4 +8,5 @@
 pub mod cli;
 pub mod cluster;
 pub mod commands;
+pub mod figures;
 pub mod progress;

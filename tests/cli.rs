@@ -473,17 +473,30 @@ fn sweep_reports_speed_against_error_with_plots() {
     assert!(runs[1]["render_psnr"].as_f64() > runs[0]["render_psnr"].as_f64());
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains("| uniform | 20 |") && md.contains("Best strategy"), "{md}");
-    for svg in [
+    for fig in [
         "psnr-vs-throughput",
         "de2000-vs-throughput",
         "psnr-vs-plan-time",
         "psnr-vs-samples",
+        "btf-psnr-vs-samples",
     ] {
-        let s = std::fs::read_to_string(report.join(format!("{svg}.svg"))).unwrap();
+        let s = std::fs::read_to_string(report.join(format!("{fig}.svg"))).unwrap();
+        // The legend names strategies and interpolations; markers are polygons.
         assert!(
-            s.starts_with("<svg") && s.contains("uniform · linear") && s.contains("<circle"),
-            "{svg}"
+            s.starts_with("<svg") && s.contains("\nuniform\n") && s.contains("\nrandom\n") && s.contains("\nlinear\n"),
+            "{fig}"
         );
+        assert!(s.contains("<polygon"), "{fig}: markers");
+        assert!(md.contains(&format!("({fig}.svg)")), "report.md links {fig}");
+        // The PNG of the same figure: the first two strategies' colours are in it.
+        let png = btfeval::metrics::Rgb8Image::read_png(&report.join(format!("{fig}.png"))).unwrap();
+        assert_eq!((png.width, png.height), (1000, 600), "{fig}");
+        for colour in [[0u8, 114, 178], [213, 94, 0]] {
+            assert!(
+                png.data.chunks_exact(3).any(|p| p == colour),
+                "{fig}: colour {colour:?}"
+            );
+        }
     }
     assert!(fails(&["sweep", "--report", p(&report), "--strategies", "magic"]).contains("magic"));
 }

@@ -145,4 +145,29 @@ fn simulate_with_a_sparse_plan_reports_finite_errors() {
     ] {
         assert!(dir.path().join(f).exists(), "{f}");
     }
+    // The figures: labelled sheets and maps with a colour bar, linked from report.md.
+    let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    for (f, min_size) in [
+        ("render-sheet.png", (700, 1000)),
+        ("render-error-maps.png", (1000, 300)),
+        ("abrdf-error-map.png", (400, 300)),
+    ] {
+        let img = btfeval::metrics::Rgb8Image::read_png(&dir.path().join(f)).unwrap();
+        assert!(
+            img.width >= min_size.0 && img.height >= min_size.1,
+            "{f}: {}×{}",
+            img.width,
+            img.height
+        );
+        assert!(md.contains(&format!("]({f})")), "report.md links {f}:\n{md}");
+        let colours: std::collections::BTreeSet<&[u8]> = img.data.chunks_exact(3).collect();
+        assert!(colours.len() > 50, "{f} holds {} colours", colours.len());
+    }
+    // Both kinds of figure, with their numbers.
+    assert!(
+        md.contains("Scene-free") && md.contains("| MSE | PSNR | ΔE76 | ΔE2000 | SSIM |"),
+        "{md}"
+    );
+    let rmse = v["btf"]["rmse"].as_f64().unwrap();
+    assert!(md.contains(&format!("{rmse:.5}")), "{md}");
 }

@@ -95,6 +95,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         }
         std::fs::write(dir.join("report.json"), serde_json::to_string_pretty(&result)?)?;
         std::fs::write(dir.join("plan.json"), plan.to_json())?;
+        write_figures(dir, &result, &truth, &rec, ref8, rec8, render_metrics)?;
     }
     let r = &result["render"];
     say(args.json, &format!(
@@ -140,4 +141,129 @@ fn say(json: bool, line: &str) {
     } else {
         println!("{line}");
     }
+}
+
+/// `--report`'s figures and its Markdown page: the render sheet (truth,
+/// reconstruction, difference per light), per-pixel CIEDE2000 maps of the
+/// renders and the scene-free map of the mean-ABRDF error per pair, each
+/// with a colour bar, and `report.md` linking them with the numbers.
+fn write_figures(
+    dir: &std::path::Path,
+    result: &serde_json::Value,
+    truth: &btfio::FullBtf,
+    rec: &btfio::FullBtf,
+    ref8: &[btfeval::metrics::Rgb8Image],
+    rec8: &[btfeval::metrics::Rgb8Image],
+    metrics: &[btfeval::metrics::ImageMetrics],
+) -> Result<()> {
+    use crate::figures::{error_maps, image_sheet, Field};
+    use btfeval::metrics::color::{delta_e2000, srgb8_to_lab};
+    let psnr = |p: Option<f64>| p.map_or("∞".to_string(), |p| format!("{p:.2} dB"));
+    let diffs: Vec<_> = ref8.iter().zip(rec8).map(|(a, b)| difference_map(a, b)).collect();
+    let rows: Vec<(String, Vec<&btfeval::metrics::Rgb8Image>)> = LIGHTS
+        .iter()
+        .enumerate()
+        .map(|(i, l)| {
+            (
+                format!(
+                    "light {l}: PSNR {}, ΔE2000 {:.3}, SSIM {:.4}",
+                    psnr(metrics[i].psnr),
+                    metrics[i].delta_e2000,
+                    metrics[i].ssim
+                ),
+                vec![&ref8[i], &rec8[i], &diffs[i]],
+            )
+        })
+        .collect();
+    image_sheet(
+        &dir.join("render-sheet.png"),
+        "sphere renders: truth, reconstruction, difference",
+        &["truth", "reconstruction", "|difference| × 10"],
+        &rows,
+    )?;
+    let de: Vec<Vec<f64>> = ref8
+        .iter()
+        .zip(rec8)
+        .map(|(a, b)| {
+            a.data
+                .chunks_exact(3)
+                .zip(b.data.chunks_exact(3))
+                .map(|(p, q)| delta_e2000(srgb8_to_lab([p[0], p[1], p[2]]), srgb8_to_lab([q[0], q[1], q[2]])))
+                .collect()
+        })
+        .collect();
+    let fields: Vec<Field<'_>> = LIGHTS
+        .iter()
+        .zip(&de)
+        .zip(ref8)
+        .map(|((l, v), img)| Field {
+            title: format!("light {l}"),
+            width: img.width,
+            height: img.height,
+            values: v,
+        })
+        .collect();
+    error_maps(
+        &dir.join("render-error-maps.png"),
+        "per-pixel CIEDE2000 ΔE of the renders (scene figure)",
+        &fields,
+        "ΔE2000",
+        ("x (render pixel)", "y (render pixel)"),
+    )?;
+    // Scene-free: the mean ABRDF's error at every (light, view) pair.
+    let n = truth.layout.len();
+    let (mt, mr) = (truth.mean_abrdf(), rec.mean_abrdf());
+    let per_pair: Vec<f64> = mt
+        .chunks_exact(3)
+        .zip(mr.chunks_exact(3))
+        .map(|(a, b)| ((0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f64>() / 3.0).sqrt())
+        .collect();
+    error_maps(
+        &dir.join("abrdf-error-map.png"),
+        "mean-ABRDF error per direction pair (scene-free)",
+        &[Field {
+            title: format!("{n} × {n} pairs"),
+            width: n,
+            height: n,
+            values: &per_pair,
+        }],
+        "RMS (linear)",
+        ("view direction index", "light direction index"),
+    )?;
+    let r = &result["render"];
+    let b = &result["btf"];
+    let num = |v: &serde_json::Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.5}"));
+    let md = format!(
+        "# Simulated measurement: {source}\n\n\
+         Strategy `{strategy}`, scene {scene}, {samples} of {pairs} pairs measured, reconstructed with `{interp}`.\n\n\
+         ## Scene-free (the whole BTF, every pixel and pair)\n\n\
+         | RMSE | unmeasured-pair RMSE | estimated (planned images only) | estimate / truth | PSNR |\n|---|---|---|---|---|\n\
+         | {rmse} | {rmse_u} | {est} | {ratio} | {bpsnr} |\n\n\
+         ![mean-ABRDF error per pair](abrdf-error-map.png)\n\n\
+         ## Scene (sphere renders under four lights)\n\n\
+         | MSE | PSNR | ΔE76 | ΔE2000 | SSIM |\n|---|---|---|---|---|\n\
+         | {mse} | {rpsnr} | {e76} | {e00} | {ssim} |\n\n\
+         ![renders](render-sheet.png)\n\n![per-pixel ΔE2000](render-error-maps.png)\n\n\
+         Also here: `sampling-pattern.png` (measured pairs, light rows × view columns), the mean ABRDF images \
+         (`mean-abrdf-*.png`), each render and difference as its own PNG, `report.json` and `plan.json`.\n",
+        source = result["source"].as_str().unwrap_or(""),
+        strategy = result["strategy"].as_str().unwrap_or(""),
+        scene = result["scene"].as_str().map_or("none".to_string(), |s| format!("{s:?}")),
+        samples = result["samples"],
+        pairs = result["pairs"],
+        interp = result["interpolation"].as_str().unwrap_or(""),
+        rmse = num(&b["rmse"]),
+        rmse_u = num(&b["rmse_unmeasured"]),
+        est = num(&b["estimated_rmse_unmeasured"]),
+        ratio = b["estimate_over_true"].as_f64().map_or("–".into(), |x| format!("{x:.2}×")),
+        bpsnr = b["psnr_db"].as_f64().map_or("∞".into(), |x| format!("{x:.2} dB")),
+        mse = r["mse"].as_f64().map_or("–".into(), |x| format!("{x:.3}")),
+        rpsnr = psnr(r["psnr"].as_f64()),
+        e76 = r["delta_e76"].as_f64().map_or("–".into(), |x| format!("{x:.3}")),
+        e00 = r["delta_e2000"].as_f64().map_or("–".into(), |x| format!("{x:.3}")),
+        ssim = r["ssim"].as_f64().map_or("–".into(), |x| format!("{x:.4}")),
+    );
+    std::fs::write(dir.join("report.md"), md)
+        .with_context(|| format!("writing {}", dir.join("report.md").display()))?;
+    Ok(())
 }

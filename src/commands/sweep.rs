@@ -8,11 +8,11 @@
 use std::path::Path;
 use std::time::Instant;
 
+use crate::figures::{Labels, Point};
 use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 use indicatif::{ProgressBar, ProgressStyle};
 use planner::{Interpolation, SamplingPlan, SceneWeights};
-use plotters::prelude::*;
 use serde::Serialize;
 
 use crate::cli::{SimStrategy, SweepArgs};
@@ -184,83 +184,28 @@ pub fn run(args: SweepArgs) -> Result<()> {
     Ok(())
 }
 
-const COLORS: [RGBColor; 4] = [
-    RGBColor(200, 40, 40),
-    RGBColor(30, 110, 200),
-    RGBColor(40, 150, 60),
-    RGBColor(150, 90, 20),
-];
-
+/// One sweep figure: `y` against `x` over the runs, one colour and marker
+/// per strategy and one dash pattern per interpolation (SVG and PNG).
 fn plot(
-    path: &Path,
+    dir: &Path,
+    stem: &str,
     rows: &[Row],
-    title: &str,
-    x_label: &str,
-    y_label: &str,
+    labels: Labels<'_>,
     x: impl Fn(&Row) -> f64,
     y: impl Fn(&Row) -> Option<f64>,
 ) -> Result<()> {
-    let pts: Vec<(f64, f64, &Row)> = rows.iter().filter_map(|r| y(r).map(|v| (x(r), v, r))).collect();
-    if pts.is_empty() {
-        return Ok(());
-    }
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for &(a, b, _) in &pts {
-        (x0, x1, y0, y1) = (x0.min(a), x1.max(a), y0.min(b), y1.max(b));
-    }
-    let (px, py) = ((x1 - x0).max(1e-9) * 0.08, (y1 - y0).max(1e-9) * 0.08);
-    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py)..(y1 + py))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut strategies: Vec<&str> = rows.iter().map(|r| r.strategy.as_str()).collect();
-    strategies.dedup();
-    let mut interps: Vec<&str> = rows.iter().map(|r| r.interpolation.as_str()).collect();
-    interps.sort();
-    interps.dedup();
-    for (si, s) in strategies.iter().enumerate() {
-        let color = COLORS[si % COLORS.len()];
-        for (ii, interp) in interps.iter().enumerate() {
-            let mut series: Vec<(f64, f64)> = pts
-                .iter()
-                .filter(|(_, _, r)| r.strategy == *s && r.interpolation == *interp)
-                .map(|&(a, b, _)| (a, b))
-                .collect();
-            series.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let style = ShapeStyle::from(&color).stroke_width(1 + ii as u32);
-            chart
-                .draw_series(LineSeries::new(series.clone(), style))
-                .map_err(|e| anyhow::anyhow!("{e}"))?
-                .label(format!("{s} · {interp}"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
-            chart
-                .draw_series(
-                    series
-                        .iter()
-                        .map(|&(a, b)| Circle::new((a, b), 3 + ii as i32, color.filled())),
-                )
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-        }
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(())
+    let points: Vec<Point<'_>> = rows
+        .iter()
+        .filter_map(|r| {
+            y(r).filter(|v| v.is_finite()).map(|v| Point {
+                group: &r.strategy,
+                line: &r.interpolation,
+                x: x(r),
+                y: v,
+            })
+        })
+        .collect();
+    crate::figures::scatter(&dir.join(stem), &points, &labels)
 }
 
 fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scene: Option<&str>) -> Result<()> {
@@ -270,41 +215,67 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
             &serde_json::json!({"source": source, "render_size": render_size, "scene": scene, "runs": rows}),
         )?,
     )?;
+    let lab = |title, x, y| Labels { title, x, y };
     plot(
-        &dir.join("psnr-vs-throughput.svg"),
+        dir,
+        "psnr-vs-throughput",
         rows,
-        "render PSNR against reconstruction throughput",
-        "reconstruction pixels/s (all pairs of a pixel)",
-        "render PSNR (dB)",
+        lab(
+            "render PSNR against reconstruction throughput",
+            "reconstruction throughput (image pixels/s, all pairs of each)",
+            "render PSNR (dB)",
+        ),
         |r| r.pixels_per_s,
         |r| r.render_psnr,
     )?;
     plot(
-        &dir.join("de2000-vs-throughput.svg"),
+        dir,
+        "de2000-vs-throughput",
         rows,
-        "render ΔE2000 against reconstruction throughput",
-        "reconstruction pixels/s",
-        "mean ΔE2000",
+        lab(
+            "render ΔE2000 against reconstruction throughput",
+            "reconstruction throughput (image pixels/s)",
+            "mean CIEDE2000 ΔE (lower is better)",
+        ),
         |r| r.pixels_per_s,
         |r| Some(r.render_delta_e2000),
     )?;
     plot(
-        &dir.join("psnr-vs-plan-time.svg"),
+        dir,
+        "psnr-vs-plan-time",
         rows,
-        "render PSNR against planning time",
-        "planning time (s)",
-        "render PSNR (dB)",
+        lab(
+            "render PSNR against planning time",
+            "planning time (s)",
+            "render PSNR (dB)",
+        ),
         |r| r.plan_s,
         |r| r.render_psnr,
     )?;
     plot(
-        &dir.join("psnr-vs-samples.svg"),
+        dir,
+        "psnr-vs-samples",
         rows,
-        "render PSNR against measured pairs",
-        "measured pairs (% of all)",
-        "render PSNR (dB)",
+        lab(
+            "render PSNR against measured pairs",
+            "measured pairs (% of all pairs)",
+            "render PSNR (dB)",
+        ),
         |r| r.fraction_pct,
         |r| r.render_psnr,
+    )?;
+    // The scene-free figure beside the scene's: the whole BTF over every pair.
+    plot(
+        dir,
+        "btf-psnr-vs-samples",
+        rows,
+        lab(
+            "whole-BTF error against measured pairs (scene-free)",
+            "measured pairs (% of all pairs)",
+            "BTF PSNR over every pair and pixel (dB, peak 1)",
+        ),
+        |r| r.fraction_pct,
+        |r| (r.btf_rmse > 0.0).then(|| -20.0 * r.btf_rmse.log10()),
     )?;
     let scene_name = scene.map_or("none (every pair alike)".to_string(), |s| format!("{s:?}"));
     let mut md = format!(
@@ -315,7 +286,9 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
          `hybrid` and `uniform-scene` plan for the scene {scene_name}; `hybrid-generic`, `paper`, `uniform` \
          and `random` for every pair alike.\n\n\
          ![PSNR against throughput](psnr-vs-throughput.svg)\n![ΔE2000 against throughput](de2000-vs-throughput.svg)\n\
-         ![PSNR against planning time](psnr-vs-plan-time.svg)\n![PSNR against samples](psnr-vs-samples.svg)\n\n\
+         ![PSNR against planning time](psnr-vs-plan-time.svg)\n![PSNR against samples](psnr-vs-samples.svg)\n\
+         ![whole-BTF PSNR against samples (scene-free)](btf-psnr-vs-samples.svg)\n\n\
+         Every figure is also a PNG of the same name.\n\n\
          Scene-free columns: per-pixel RMSE of the whole BTF over every pair, over the unmeasured pairs, \
          and the unmeasured-pair RMSE estimated from the planned images alone (`btf estimate`).\n\n\
          | strategy | target % | pairs | interpolation | plan s | reconstruct s | px/s | render PSNR dB | ΔE2000 | SSIM | mean-ABRDF PSNR dB | BTF RMSE | unmeasured RMSE | estimated | estimate / true |\n\
