@@ -461,6 +461,15 @@ pub struct PlanArgs {
     /// Adaptive: rounds after the seed and the trusted share.
     #[arg(long, default_value_t = 10)]
     pub adaptive_rounds: usize,
+    /// Adaptive: stop measuring once the per-pixel RMSE of the unmeasured pairs estimated from
+    /// the measured images (as `btf estimate` reports it, linear units, --interpolation) is at
+    /// most 0.8 × this (the estimate's safety margin); --target-samples (default 30 % of the
+    /// pairs) is then the cap.
+    #[arg(long, conflicts_with = "target_psnr")]
+    pub target_rmse: Option<f64>,
+    /// Adaptive: --target-rmse as a PSNR in dB with peak 1 (RMSE = 10^(−PSNR/20)).
+    #[arg(long)]
+    pub target_psnr: Option<f64>,
     /// Adaptive: write the directions of the round still to measure as CSV
     /// (theta_i,phi_i,theta_v,phi_v, degrees).
     #[arg(long)]

@@ -199,3 +199,91 @@ fn reconstruct_and_simulate_report_the_estimate_beside_the_truth() {
         "{b}"
     );
 }
+
+fn btf_cmd(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_btf"))
+        .args(args)
+        .output()
+        .expect("run btf")
+}
+
+/// `plan --strategy adaptive --target-rmse`: measuring stops once the
+/// estimate reaches the target; the true error of the plan is within 1.25×
+/// the target, with fewer pairs than the cap, and a same-size lattice is
+/// far from it.
+#[test]
+fn an_adaptive_plan_stops_at_a_quality_target() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::shared_file("glazed-tile-32.ubo2003.zip");
+    let plan_path = dir.path().join("plan.json");
+    let report = dir.path().join("report.json");
+    let target = 0.025;
+    let o = btf_cmd(&[
+        "plan",
+        "--input",
+        input.to_str().unwrap(),
+        "--strategy",
+        "adaptive",
+        "--target-rmse",
+        &target.to_string(),
+        "--output",
+        plan_path.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("target RMSE 0.02500") && stdout.contains("reached with"),
+        "{stdout}"
+    );
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(r["target"]["reached"], true, "{r}");
+    let rounds = r["target"]["round_estimates"].as_array().unwrap();
+    let (n, est) = (
+        rounds.last().unwrap()[0].as_u64().unwrap(),
+        rounds.last().unwrap()[1].as_f64().unwrap(),
+    );
+    assert!(est <= btfio::measured::TARGET_MARGIN * target, "{r}");
+    let plan = SamplingPlan::from_json(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+    assert_eq!(plan.pairs.len() as u64, n);
+    assert!(
+        plan.pairs.len() < 1968,
+        "stopped before the 30 % cap: {}",
+        plan.pairs.len()
+    );
+    let truth = FullBtf::load(&BtfArchive::open(&input, None).unwrap(), DEFAULT_MEMORY_LIMIT).unwrap();
+    let opts = ReconstructOptions::default();
+    let true_rmse = plan_error(&truth, &plan, &opts).unwrap().rmse_unmeasured;
+    assert!(true_rmse <= 1.25 * target, "true {true_rmse} for target {target}");
+    let lattice = plan_error(&truth, &SamplingPlan::uniform(&truth.layout, plan.pairs.len()), &opts)
+        .unwrap()
+        .rmse_unmeasured;
+    assert!(lattice > 2.0 * true_rmse, "lattice {lattice} vs plan {true_rmse}");
+    // A one-shot plan has no measured images to check a target against.
+    let e = btf_cmd(&[
+        "plan",
+        "--input",
+        input.to_str().unwrap(),
+        "--target-rmse",
+        "0.02",
+        "-o",
+        plan_path.to_str().unwrap(),
+    ]);
+    assert!(!e.status.success());
+    let msg = String::from_utf8_lossy(&e.stderr);
+    assert!(msg.contains("need --strategy adaptive"), "{msg}");
+    let e = btf_cmd(&[
+        "plan",
+        "--input",
+        input.to_str().unwrap(),
+        "--strategy",
+        "adaptive",
+        "--target-psnr",
+        "nan",
+        "-o",
+        plan_path.to_str().unwrap(),
+    ]);
+    assert!(!e.status.success());
+    assert!(String::from_utf8_lossy(&e.stderr).contains("--target-psnr"));
+}

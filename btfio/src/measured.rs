@@ -45,3 +45,123 @@ pub fn plan_adaptive_measured<S: PairImages>(
     }
     Ok(planned?)
 }
+
+/// A quality target for adaptive planning: stop measuring once the error
+/// estimated from the measured images (`planner::estimate`, per-pixel RMSE
+/// of the unmeasured pairs in linear units) is at most `rmse`.
+#[derive(Debug, Clone, Copy)]
+pub struct QualityTarget {
+    /// The per-pixel RMSE of the unmeasured pairs to reach, linear units.
+    pub rmse: f64,
+    /// The reconstruction the estimate is for.
+    pub interpolation: planner::Interpolation,
+    /// Its clamp.
+    pub clamp: planner::ValueClamp,
+}
+
+/// Measuring stops once the estimate is at most this share of the
+/// target. The estimate falls within 0.67–1.5× of the true error in 88 %
+/// of the tested cases (docs/results/2026-12-15-error-estimate.md): at
+/// 0.8 × target, an estimate at the band's low end (0.67× the truth) still
+/// means a true error of at most 1.2 × target. Stopping at the target
+/// itself measured 1.36 × target on the glazed tile (target 0.025).
+pub const TARGET_MARGIN: f64 = 0.8;
+
+/// One round's estimate: pairs measured, estimated RMSE.
+pub type RoundEstimate = (usize, f64);
+
+/// [`plan_adaptive_measured`] until the error estimated from the measured
+/// images is at most [`TARGET_MARGIN`] × `target` (or the budget,
+/// `cfg.target_samples`, is spent): after each measured round the plan of the pairs measured so
+/// far is estimated on the images' central crop (at most 64×64 px, as
+/// `btf estimate` reads them). Returns the plan and each round's estimate.
+/// A rig's archive that lacks the next round's images stops the plan there
+/// (incomplete), as without a target.
+pub fn plan_adaptive_to_target<S: PairImages>(
+    slices: &SliceSet,
+    layout: &Layout,
+    cfg: &PlannerConfig,
+    measured: Option<&S>,
+    target: QualityTarget,
+) -> Result<(AdaptivePlan, Vec<RoundEstimate>)> {
+    use std::collections::HashMap;
+    if !(target.rmse.is_finite() && target.rmse > 0.0) {
+        return Err(crate::BtfError::Plan(planner::PlanError::InvalidArgument(format!(
+            "the target RMSE must be a positive number, not {}",
+            target.rmse
+        ))));
+    }
+    let mut failure = None;
+    // Each measured pair's crop, kept for the estimates (shared by both closures).
+    let crops: std::cell::RefCell<HashMap<[usize; 2], Vec<f32>>> = Default::default();
+    let mut estimates: Vec<RoundEstimate> = Vec::new();
+    let rect = measured.map(|m| {
+        let (w, h) = m.image_size();
+        crate::Rect::centred(w, h, planner::estimate::ESTIMATE_EDGE)
+    });
+    let mut measure = |pairs: &[[usize; 2]]| {
+        Ok(pairs
+            .iter()
+            .map(|p| match measured {
+                Some(a) if failure.is_none() && a.has_pair(p[0], p[1]) => match a.pair_image(p[0], p[1]) {
+                    Ok(img) => {
+                        if let Some(r) = rect {
+                            crops.borrow_mut().insert(*p, crop(&img, a.image_size().0, r));
+                        }
+                        Some(mean_luminance(&img))
+                    }
+                    Err(e) => {
+                        failure = Some(e);
+                        None
+                    }
+                },
+                _ => None,
+            })
+            .collect())
+    };
+    let mut stop = |plan: &planner::SamplingPlan| -> std::result::Result<bool, planner::PlanError> {
+        let Some(r) = rect else { return Ok(false) };
+        let crops = crops.borrow();
+        let px = r.pixels();
+        let mut samples = vec![0f32; px * plan.pairs.len() * 3];
+        for (s, p) in plan.pairs.iter().enumerate() {
+            let Some(c) = crops.get(p) else { return Ok(false) };
+            for i in 0..px {
+                samples[(i * plan.pairs.len() + s) * 3..][..3].copy_from_slice(&c[i * 3..i * 3 + 3]);
+            }
+        }
+        let e = planner::estimate::estimate_error_with_basis(
+            layout,
+            plan,
+            &samples,
+            px,
+            target.interpolation,
+            target.clamp,
+            planner::estimate::EstimateConfig::default(),
+            None,
+        )?;
+        tracing::info!(
+            pairs = plan.pairs.len(),
+            estimated = e.estimated_rmse,
+            target = target.rmse,
+            "adaptive round estimated"
+        );
+        estimates.push((plan.pairs.len(), e.estimated_rmse));
+        Ok(e.estimated_rmse <= TARGET_MARGIN * target.rmse)
+    };
+    let planned = planner::plan_adaptive_until(slices, layout, cfg, &mut measure, &mut stop);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    Ok((planned?, estimates))
+}
+
+/// The pixels of `rect` of a row-major RGB image `width` px wide.
+fn crop(img: &[f32], width: usize, rect: crate::Rect) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rect.pixels() * 3);
+    for y in rect.y..rect.y + rect.height {
+        let start = (y * width + rect.x) * 3;
+        out.extend_from_slice(&img[start..start + rect.width * 3]);
+    }
+    out
+}

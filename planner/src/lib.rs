@@ -31,7 +31,7 @@ pub use abrdf::{AbrdfImage, AuGrid};
 pub use interp::{GradientEstimator, Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 pub use layout::{Direction, Layout};
 pub use plan::{LayoutSpec, SamplingPlan};
-pub use sampling::adaptive::{plan_adaptive, AdaptivePlan};
+pub use sampling::adaptive::{plan_adaptive, plan_adaptive_until, AdaptivePlan};
 pub use sampling::{plan_for_scene, plan_from_slices, Method, PlanReport, PlannerConfig, SceneWeights, SliceSet};
 
 /// Errors of the numeric core; each message names the offending item.

@@ -47,6 +47,37 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
     })
 }
 
+/// `--target-rmse` / `--target-psnr`: the adaptive planner's stopping rule
+/// (a one-shot plan sees only the slices' mean luminance, which cannot
+/// predict a per-pixel error: the texture is not in it).
+fn quality_target(args: &PlanArgs, _layout: &Layout) -> Result<Option<btfio::measured::QualityTarget>> {
+    let rmse = match (args.target_rmse, args.target_psnr) {
+        (Some(r), _) => r,
+        (None, Some(p)) => {
+            anyhow::ensure!(p.is_finite(), "--target-psnr must be a number of dB");
+            10f64.powf(-p / 20.0)
+        }
+        (None, None) => return Ok(None),
+    };
+    anyhow::ensure!(
+        rmse.is_finite() && rmse > 0.0,
+        "--target-rmse must be a positive RMSE in linear units"
+    );
+    if args.strategy != Strategy::Adaptive {
+        bail!(
+            "--target-rmse/--target-psnr need --strategy adaptive: the target is checked against the error estimated \
+             from measured images after each round, and a one-shot plan ({:?}) has only the slices' mean luminance, \
+             which holds no per-pixel texture to predict it from",
+            args.strategy
+        );
+    }
+    Ok(Some(btfio::measured::QualityTarget {
+        rmse,
+        interpolation: args.interpolation.parse()?,
+        clamp: planner::ValueClamp::Local,
+    }))
+}
+
 pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     let t_load = Instant::now();
     let archive = match &args.input {
@@ -77,10 +108,28 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     if args.measured.is_some() && args.strategy != Strategy::Adaptive {
         bail!("--measured is for --strategy adaptive (the images measured in earlier rounds)");
     }
+    let target = quality_target(&args, &layout)?;
+    let mut round_estimates: Vec<btfio::measured::RoundEstimate> = Vec::new();
     let mut pending: Option<AdaptivePlan> = None;
     let (plan, report) = match args.strategy {
         Strategy::Adaptive => {
-            let cfg = config(&args)?;
+            let mut cfg = config(&args)?;
+            if target.is_some() && cfg.target_samples.is_none() {
+                // The budget becomes the cap: the planner's largest share.
+                cfg.target_samples = Some((cfg.max_fraction * (layout.len() * layout.len()) as f64) as usize);
+            }
+            cfg.seed_at_own_budget = target.is_some();
+            // Each round measured from `source` (None: nothing yet), to the target if one is set.
+            let mut adaptive = |slices: &planner::SliceSet, source: Option<&BtfArchive>| -> Result<AdaptivePlan> {
+                Ok(match target {
+                    Some(t) => {
+                        let (a, est) = btfio::measured::plan_adaptive_to_target(slices, &layout, &cfg, source, t)?;
+                        round_estimates = est;
+                        a
+                    }
+                    None => btfio::measured::plan_adaptive_measured(slices, &layout, &cfg, source)?,
+                })
+            };
             let a = match (&archive, &args.slices) {
                 (Some(f), _) => {
                     if args.measured.is_some() {
@@ -89,20 +138,15 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                         );
                     }
                     // As `adaptive_from_truth`, reading each round's images from the archive.
-                    btfio::measured::plan_adaptive_measured(&btfio::slices::cut_slices(f)?, &layout, &cfg, Some(f))?
+                    adaptive(&btfio::slices::cut_slices(f)?, Some(f))?
                 }
                 (None, Some(s)) => {
                     let measured = match &args.measured {
                         Some(m) => Some(BtfArchive::open(m, Some(layout.clone()))?),
                         None => None,
                     };
-                    btfio::measured::plan_adaptive_measured(
-                        &btfio::slices::read_slice_archive(s)?,
-                        &layout,
-                        &cfg,
-                        measured.as_ref(),
-                    )
-                    .context("reading the measured images")?
+                    adaptive(&btfio::slices::read_slice_archive(s)?, measured.as_ref())
+                        .context("reading the measured images")?
                 }
                 (None, None) => bail!(
                     "the adaptive planner needs slices: give --input <full archive> or --slices <slice archive> \
@@ -176,6 +220,32 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         plan_s,
         args.output.display()
     );
+    if let Some(t) = target {
+        let last = round_estimates.last();
+        let reached = plan.parameters["stopped_early"].as_bool().unwrap_or(false);
+        println!(
+            "  target RMSE {:.5} ({:.2} dB): {} (estimated per round, pairs → RMSE: {})",
+            t.rmse,
+            -20.0 * t.rmse.log10(),
+            match (reached, last) {
+                (true, Some((n, e))) => format!(
+                    "reached with {n} pairs, estimated {e:.5} (≤ {:.2} × the target, the estimate's safety margin)",
+                    btfio::measured::TARGET_MARGIN
+                ),
+                (false, Some((n, e))) if pending.as_ref().is_some_and(|a| a.complete()) => format!(
+                    "not reached within the cap of {} pairs (estimated {e:.5} at {n}); raise --target-samples",
+                    plan.pairs.len()
+                ),
+                (false, _) => "not reached yet: measure the next round".to_string(),
+                (true, None) => "reached".to_string(),
+            },
+            round_estimates
+                .iter()
+                .map(|(n, e)| format!("{n} → {e:.5}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
     if let Some(a) = &pending {
         println!(
             "  adaptive: {} rounds so far ({}), trust in the slice model {}",
@@ -207,6 +277,13 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         }
     }
     let mut json = serde_json::json!({"pairs": plan.pairs.len(), "plan_s": plan_s, "load_s": load_s});
+    if let Some(t) = target {
+        json["target"] = serde_json::json!({
+            "rmse": t.rmse,
+            "reached": plan.parameters["stopped_early"],
+            "round_estimates": round_estimates,
+        });
+    }
     if let Some(r) = &report {
         json["report"] = serde_json::to_value(r)?;
         if verbose {

@@ -156,6 +156,24 @@ pub fn plan_adaptive(
     cfg: &PlannerConfig,
     measure: &mut Measure,
 ) -> Result<AdaptivePlan, PlanError> {
+    plan_adaptive_until(slices, layout, cfg, measure, &mut |_| Ok(false))
+}
+
+/// Asked after each measured round with the plan of the pairs measured so
+/// far: `true` ends planning there (e.g. once the error estimated from the
+/// measured images reaches a target).
+pub type StopRule<'a> = dyn FnMut(&SamplingPlan) -> Result<bool, PlanError> + 'a;
+
+/// [`plan_adaptive`], ending early after the first measured round for
+/// which `stop` says so; the budget (`cfg.target_samples`) is then a cap.
+/// The plan records `stopped_early` and the round it stopped after.
+pub fn plan_adaptive_until(
+    slices: &SliceSet,
+    layout: &Layout,
+    cfg: &PlannerConfig,
+    measure: &mut Measure,
+    stop: &mut StopRule,
+) -> Result<AdaptivePlan, PlanError> {
     if cfg.adaptive_rounds == 0 {
         return Err(PlanError::InvalidArgument(
             "adaptive planning needs at least one round after the first".into(),
@@ -166,6 +184,11 @@ pub fn plan_adaptive(
     // everything the plan records.
     let seed_cfg = PlannerConfig {
         method: Method::Adaptive,
+        target_samples: if cfg.seed_at_own_budget {
+            None
+        } else {
+            cfg.target_samples
+        },
         ..cfg.clone()
     };
     let (seed_plan, mut report) = plan_steps(slices, layout, &seed_cfg, None)?;
@@ -173,6 +196,8 @@ pub fn plan_adaptive(
     let border = border_samples(n, n, cfg.border);
     let paper_count = seed_plan.parameters["paper_count"].as_u64().unwrap_or(0) as usize;
     let budget = hybrid_budget(cfg, paper_count, n, border.len());
+    // Rounds 0 and 1 fill this much; the rest goes in `adaptive_rounds` batches.
+    let first_budget = hybrid_budget(&seed_cfg, paper_count, n, border.len()).min(budget);
     let approx = approximate(slices, layout)?;
     let seed = seed_plan.pairs.clone();
 
@@ -183,6 +208,21 @@ pub fn plan_adaptive(
     let mut round = seed.clone();
     let mut index = 0usize;
     let mut batch = 0usize;
+    let mut stopped_early = false;
+    // The plan of the pairs in `known` and `pending`, as `stop` and the result see it.
+    let plan_of = |known: &BTreeMap<[usize; 2], f64>, pending: &[[usize; 2]]| {
+        let mut pairs: BTreeSet<[usize; 2]> = known.keys().copied().collect();
+        pairs.extend(pending.iter().copied());
+        let pairs: Vec<[usize; 2]> = pairs.into_iter().collect();
+        let mut plan = seed_plan.clone();
+        plan.mandatory = border
+            .iter()
+            .copied()
+            .filter(|b| pairs.binary_search(b).is_ok())
+            .collect();
+        plan.pairs = pairs;
+        plan
+    };
     while !round.is_empty() {
         rounds.push(round.clone());
         let values = measure(&round)?;
@@ -218,9 +258,13 @@ pub fn plan_adaptive(
         if known.len() >= budget {
             break;
         }
+        if stop(&plan_of(&known, &[]))? {
+            stopped_early = true;
+            break;
+        }
         round = if index == 0 {
             let w = trust.unwrap_or(0.0);
-            let target = seed.len() + ((budget - seed.len()) as f64 * w) as usize;
+            let target = seed.len() + (first_budget.saturating_sub(seed.len()) as f64 * w) as usize;
             let reference = Reference {
                 n,
                 ch: 1,
@@ -245,14 +289,11 @@ pub fn plan_adaptive(
         .timings
         .push(("adaptive rounds".into(), clock.elapsed().as_secs_f64()));
 
-    let mut pairs: BTreeSet<[usize; 2]> = known.keys().copied().collect();
-    pairs.extend(next_round.iter().copied());
-    let pairs: Vec<[usize; 2]> = pairs.into_iter().collect();
-    report.pairs = pairs.len();
-    let mut plan = seed_plan;
-    plan.mandatory = border.into_iter().filter(|b| pairs.binary_search(b).is_ok()).collect();
-    plan.pairs = pairs;
+    let mut plan = plan_of(&known, &next_round);
+    report.pairs = plan.pairs.len();
     let p = &mut plan.parameters;
+    p["stopped_early"] = stopped_early.into();
+    p["stopped_after_round"] = serde_json::json!(stopped_early.then_some(index));
     p["strategy"] = "adaptive".into();
     p["greedy_objective"] = "round 1: linear squared error on the slice model × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements".into();
     p["adaptive_rounds"] = cfg.adaptive_rounds.into();

@@ -88,6 +88,13 @@ pub struct PlannerConfig {
     /// from the slices, [`crate::sampling::priors`]); 0 turns them off.
     #[serde(default = "default_prior_share")]
     pub prior_share: f64,
+    /// Adaptive: round 0 is the plan of the planner's own budget (the
+    /// paper count within [min_fraction, max_fraction]) rather than of
+    /// `target_samples`, which is then only the cap of the later rounds: a
+    /// quality target stops measuring early, so the seed must not spend
+    /// most of the cap at once.
+    #[serde(default)]
+    pub seed_at_own_budget: bool,
 }
 
 fn default_prior_share() -> f64 {
@@ -119,6 +126,7 @@ impl Default for PlannerConfig {
             scene_lattice_fraction: default_scene_lattice_fraction(),
             adaptive_rounds: default_adaptive_rounds(),
             prior_share: default_prior_share(),
+            seed_at_own_budget: false,
         }
     }
 }
