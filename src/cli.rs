@@ -305,6 +305,9 @@ pub struct ExportArgs {
     /// Largest in-memory BTF, in GiB.
     #[arg(long, default_value_t = 12.0)]
     pub max_memory_gib: f64,
+    /// Compression of the output EXRs: zip (smallest), rle (fast) or none (fastest, largest).
+    #[arg(long, default_value = "zip", value_parser = tile_compression_parser())]
+    pub compression: btfio::codec::ExrCompression,
 }
 
 pub use btfeval::output::OutputForm;
@@ -607,9 +610,14 @@ pub struct ReconstructArgs {
     #[arg(long)]
     pub store: Option<String>,
     /// Compression of the cluster's tile EXRs: rle (fast), zip (29 % smaller, 4.7× slower
-    /// to encode) or none.
+    /// to encode) or none (--compression, when given, sets it too).
     #[arg(long, default_value = "rle", value_parser = tile_compression_parser())]
     pub tile_compression: btfstore::tile_output::TileCompression,
+    /// Compression of every EXR written: the output archive's (default zip) and, with
+    /// --workers, the cluster's tiles (default rle): rle (fast), zip (smallest) or none
+    /// (fastest, largest).
+    #[arg(long, value_parser = tile_compression_parser())]
+    pub compression: Option<btfio::codec::ExrCompression>,
     /// Skip the error estimate printed after the reconstruction (cross-validated from the
     /// planned images; about a second).
     #[arg(long)]

@@ -62,7 +62,14 @@ fn assert_matches_reference(b: &FullBtf, what: &str) {
 
 async fn export(store: &str, dir: &Path, name: &str) -> anyhow::Result<FullBtf> {
     let out = dir.join(name);
-    btf::cluster::export_job(&StoreLocation::open(store)?, &out, ArchiveForm::ExrFolder, 1 << 34).await?;
+    btf::cluster::export_job(
+        &StoreLocation::open(store)?,
+        &out,
+        ArchiveForm::ExrFolder,
+        btfio::codec::ExrCompression::Zip,
+        1 << 34,
+    )
+    .await?;
     Ok(FullBtf::load(&BtfArchive::open(&out, None)?, 1 << 34)?)
 }
 

@@ -473,13 +473,20 @@ fn sweep_reports_speed_against_error_with_plots() {
     assert!(runs[1]["render_psnr"].as_f64() > runs[0]["render_psnr"].as_f64());
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains("| uniform | 20 |") && md.contains("Best strategy"), "{md}");
-    for fig in [
-        "psnr-vs-throughput",
-        "de2000-vs-throughput",
-        "psnr-vs-plan-time",
-        "psnr-vs-samples",
-        "btf-psnr-vs-samples",
-    ] {
+    // Figures need a TrueType font (present on the CI machines; elsewhere skipped with a warning).
+    let figures: &[&str] = if btf::figures::font_available() {
+        &[
+            "psnr-vs-throughput",
+            "de2000-vs-throughput",
+            "psnr-vs-plan-time",
+            "psnr-vs-samples",
+            "btf-psnr-vs-samples",
+        ]
+    } else {
+        eprintln!("no TrueType font: the figure checks are skipped");
+        &[]
+    };
+    for &fig in figures {
         let s = std::fs::read_to_string(report.join(format!("{fig}.svg"))).unwrap();
         // The legend names strategies and interpolations; markers are polygons.
         assert!(
@@ -838,4 +845,61 @@ fn slices_measured_on_another_layout_are_interpolated_onto_the_slice_lines() {
         e.contains("missing image") && e.contains(want) && e.contains("needed for slice direction"),
         "{e}"
     );
+}
+
+/// `--compression` sets every EXR the command writes: the same values, the
+/// sizes in the documented order (none ≥ rle ≥ zip; on 4 px images RLE
+/// gains nothing and the writer stores those blocks raw).
+#[test]
+fn one_compression_option_for_every_exr_writer() {
+    let (dir, input, plan) = small_input_and_lattice();
+    let mut sizes = Vec::new();
+    let mut first: Option<BtfArchive> = None;
+    for (c, workers) in [("zip", "0"), ("rle", "0"), ("none", "0"), ("none", "2")] {
+        let out = dir.path().join(format!("out-{c}-{workers}.zip"));
+        ok(&[
+            "reconstruct",
+            "-i",
+            p(&input),
+            "-p",
+            p(&plan),
+            "-o",
+            p(&out),
+            "--no-estimate",
+            "--compression",
+            c,
+            "--workers",
+            workers,
+        ]);
+        sizes.push(std::fs::metadata(&out).unwrap().len());
+        let a = BtfArchive::open(&out, None).unwrap();
+        if let Some(f) = &first {
+            for (l, v) in [(0, 0), (40, 17), (80, 80)] {
+                assert_eq!(
+                    a.read_image(l, v).unwrap(),
+                    f.read_image(l, v).unwrap(),
+                    "{c}: pair ({l}, {v})"
+                );
+            }
+        } else {
+            first = Some(a);
+        }
+    }
+    assert!(
+        sizes[2] >= sizes[1] && sizes[1] >= sizes[0] && sizes[2] > sizes[0],
+        "{sizes:?}"
+    );
+    assert_eq!(sizes[2], sizes[3], "--workers writes the same uncompressed archive");
+    let e = fails(&[
+        "reconstruct",
+        "-i",
+        p(&input),
+        "-p",
+        p(&plan),
+        "-o",
+        p(&dir.path().join("x")),
+        "--compression",
+        "lz4",
+    ]);
+    assert!(e.contains("lz4") && e.contains("zip"), "{e}");
 }

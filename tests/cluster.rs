@@ -117,6 +117,7 @@ async fn exported(store: &str, dir: &Path, name: &str) -> FullBtf {
         &StoreLocation::open(store).unwrap(),
         &out,
         ArchiveForm::ExrFolder,
+        btfio::codec::ExrCompression::Zip,
         1 << 34,
     )
     .await

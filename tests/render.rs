@@ -145,13 +145,18 @@ fn simulate_with_a_sparse_plan_reports_finite_errors() {
     ] {
         assert!(dir.path().join(f).exists(), "{f}");
     }
-    // The figures: labelled sheets and maps with a colour bar, linked from report.md.
+    // The figures: labelled sheets and maps with a colour bar, linked from report.md
+    // (they need a TrueType font: present on the CI machines).
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    let figures = btf::figures::font_available();
     for (f, min_size) in [
         ("render-sheet.png", (700, 1000)),
         ("render-error-maps.png", (1000, 300)),
         ("abrdf-error-map.png", (400, 300)),
-    ] {
+    ]
+    .into_iter()
+    .filter(|_| figures)
+    {
         let img = btfeval::metrics::Rgb8Image::read_png(&dir.path().join(f)).unwrap();
         assert!(
             img.width >= min_size.0 && img.height >= min_size.1,

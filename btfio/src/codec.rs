@@ -168,6 +168,57 @@ pub fn encode_exr_half(img: &RgbImage) -> std::result::Result<(Vec<u8>, usize), 
     encode_exr_half_with(img, Compression::ZIP16)
 }
 
+/// The compression of the EXRs a writer makes (all lossless on the half
+/// values): one setting for the archive writer (`btfio::write_btf_with`)
+/// and the cluster's tile EXRs. The default is RLE (fast); `Zip` (16
+/// scanlines per block) is smaller and slower to encode, `None` fastest.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ExrCompression {
+    /// Run-length encoding (the default).
+    #[default]
+    Rle,
+    /// ZIP compression, 16 scanlines per block.
+    Zip,
+    /// No compression.
+    None,
+}
+
+impl ExrCompression {
+    /// The variants' names, as `Display` writes and `FromStr` reads them.
+    pub const NAMES: &'static [&'static str] = &["rle", "zip", "none"];
+
+    /// The exr crate's setting.
+    pub fn exr(self) -> Compression {
+        match self {
+            Self::Rle => Compression::RLE,
+            Self::Zip => Compression::ZIP16,
+            Self::None => Compression::Uncompressed,
+        }
+    }
+}
+
+impl std::fmt::Display for ExrCompression {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Rle => "rle",
+            Self::Zip => "zip",
+            Self::None => "none",
+        })
+    }
+}
+
+impl std::str::FromStr for ExrCompression {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "rle" => Ok(Self::Rle),
+            "zip" => Ok(Self::Zip),
+            "none" => Ok(Self::None),
+            o => Err(format!("EXR compression {o:?} is not one of rle, zip, none")),
+        }
+    }
+}
+
 /// A value as the half-float EXR writer stores it: NaN as 0, beyond the
 /// half range clamped to it, else rounded to the nearest half.
 pub fn as_written_half(v: f32) -> f32 {

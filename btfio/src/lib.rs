@@ -37,4 +37,4 @@ pub use error::{BtfError, Result};
 pub use full::{FullBtf, DEFAULT_MEMORY_LIMIT};
 pub use source::PairImages;
 pub use tile::{Rect, TileSamples};
-pub use writer::{write_btf, ArchiveForm, WriteStats};
+pub use writer::{write_btf, write_btf_with, ArchiveForm, WriteStats};

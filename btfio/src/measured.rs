@@ -130,7 +130,7 @@ pub fn plan_adaptive_to_target<S: PairImages>(
                 samples[(i * plan.pairs.len() + s) * 3..][..3].copy_from_slice(&c[i * 3..i * 3 + 3]);
             }
         }
-        let e = planner::estimate::estimate_error_with_basis(
+        let e = match planner::estimate::estimate_error_with_basis(
             layout,
             plan,
             &samples,
@@ -139,7 +139,14 @@ pub fn plan_adaptive_to_target<S: PairImages>(
             target.clamp,
             planner::estimate::EstimateConfig::default(),
             None,
-        )?;
+        ) {
+            Ok(e) => e,
+            Err(err) => {
+                // Not judged this round (e.g. too few pairs to hold out): keep measuring.
+                tracing::warn!(pairs = plan.pairs.len(), "no error estimate for this round: {err}");
+                return Ok(false);
+            }
+        };
         tracing::info!(
             pairs = plan.pairs.len(),
             estimated = e.estimated_rmse,

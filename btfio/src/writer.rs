@@ -59,12 +59,24 @@ fn layout_json(layout: &Layout) -> Vec<u8> {
     serde_json::to_vec_pretty(layout).expect("layouts serialise")
 }
 
-/// Writes a full BTF. `image(light, view)` produces each pair's image; it
-/// is called in parallel for the folder form, view by view for zips.
+/// Writes a full BTF with ZIP-compressed EXRs (the archive default; see
+/// [`write_btf_with`]). `image(light, view)` produces each pair's image;
+/// it is called in parallel for the folder form, view by view for zips.
 pub fn write_btf(
     out: &Path,
     layout: &Layout,
     form: ArchiveForm,
+    image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
+) -> Result<WriteStats> {
+    write_btf_with(out, layout, form, codec::ExrCompression::Zip, image)
+}
+
+/// [`write_btf`] with the EXR forms' compression chosen (JPEG zips ignore it).
+pub fn write_btf_with(
+    out: &Path,
+    layout: &Layout,
+    form: ArchiveForm,
+    compression: codec::ExrCompression,
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
     let n = layout.len();
@@ -73,7 +85,7 @@ pub fn write_btf(
         let img = image(l, v)?;
         let (ext, bytes, clamped) = match form {
             ArchiveForm::ExrFolder | ArchiveForm::ExrZip => {
-                let (b, c) = codec::encode_exr_half(&img).map_err(|e| write_err(out, e))?;
+                let (b, c) = codec::encode_exr_half_with(&img, compression.exr()).map_err(|e| write_err(out, e))?;
                 (ImageFormat::Exr.extension(), b, c)
             }
             ArchiveForm::JpegZip { exposure, quality } => {

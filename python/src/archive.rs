@@ -134,13 +134,28 @@ impl Archive {
             .detach(|| -> anyhow::Result<Vec<f32>> {
                 let (iw, ih) = a.image_size();
                 rect.check_within(iw, ih)?;
+                let bytes = (n * n * rect.pixels() * 3 * 4) as u64;
+                anyhow::ensure!(
+                    bytes <= btfio::DEFAULT_MEMORY_LIMIT,
+                    "tile {rect}: {} pairs × {}×{} px is {:.1} GiB, over the {:.1} GiB limit; ask for a smaller tile",
+                    n * n,
+                    w,
+                    h,
+                    bytes as f64 / (1u64 << 30) as f64,
+                    btfio::DEFAULT_MEMORY_LIMIT as f64 / (1u64 << 30) as f64
+                );
                 let pairs: Vec<(usize, usize)> = (0..n).flat_map(|l| (0..n).map(move |v| (l, v))).collect();
                 a.require_pairs(&pairs)?;
-                let crops: Vec<Vec<f32>> = pairs
-                    .par_iter()
-                    .map(|&(l, v)| Ok(rect.crop(&a.read_image(l, v)?)))
-                    .collect::<btfio::Result<_>>()?;
-                Ok(crops.concat())
+                // One buffer, each pair's crop written in place (no second copy).
+                let chunk = rect.pixels() * 3;
+                let mut out = vec![0f32; n * n * chunk];
+                out.par_chunks_mut(chunk).zip(pairs.par_iter()).try_for_each(
+                    |(dst, &(l, v))| -> btfio::Result<()> {
+                        dst.copy_from_slice(&rect.crop(&a.read_image(l, v)?));
+                        Ok(())
+                    },
+                )?;
+                Ok(out)
             })
             .or_py()?;
         Ok(Array5::from_shape_vec((n, n, h, w, 3), data).or_py()?.into_pyarray(py))

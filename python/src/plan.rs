@@ -63,6 +63,18 @@ pub fn plan(py: Python<'_>, archive: &Archive, strategy: &str, samples: Option<u
     let made = py
         .detach(|| plan_by_strategy(&**a, strat, samples, Interpolation::CUBIC, 0, None))
         .or_py()?;
+    if made.parameters.get("complete").and_then(|c| c.as_bool()) == Some(false) {
+        // The archive lacks a round's images: say which, not a silent partial plan.
+        let next = made.parameters["next_round"].as_array().map_or(0, |r| r.len());
+        return Err(BtfError::new_err(format!(
+            "{}: the adaptive plan stops at a round whose {next} pairs the archive does not hold (first: {}); \
+             an adaptive plan from an archive needs every pair it asks for",
+            a.path().display(),
+            made.parameters["next_round"]
+                .get(0)
+                .map_or("?".into(), |p| p.to_string())
+        )));
+    }
     let layout = a.layout().clone();
     Ok(Plan { plan: made, layout })
 }
@@ -79,8 +91,8 @@ impl Plan {
         Plan::checked(plan, &path.display().to_string())
     }
 
-    /// A plan of the given `(n, 2)` (light, view) index pairs for a layout
-    /// (`ubo2003` or `ubo2014`): for plans made elsewhere.
+    /// A plan of the given `(n, 2)` (light, view) index pairs for a built-in
+    /// layout (`ubo2003`): for plans made elsewhere.
     #[staticmethod]
     #[pyo3(signature = (pairs, layout = "ubo2003"))]
     fn from_pairs(pairs: Vec<[usize; 2]>, layout: &str) -> PyResult<Plan> {

@@ -224,16 +224,27 @@ impl Reconstruction {
     /// Writes the reconstructed BTF as `btf reconstruct --output` does:
     /// `form` `exr-folder`, `exr-zip` or `jpeg-zip` (default: from the
     /// name, `.zip` → an EXR zip, else an EXR folder); `exposure` for a
-    /// JPEG zip (default: the display rule over the values). Returns the
-    /// number of images written.
-    #[pyo3(signature = (path, form = None, exposure = None))]
-    fn save(&self, py: Python<'_>, path: PathBuf, form: Option<&str>, exposure: Option<f32>) -> PyResult<usize> {
+    /// JPEG zip (default: the display rule over the values); `compression`
+    /// of the EXRs `zip` (default), `rle` or `none`. Returns the number of
+    /// images written.
+    #[pyo3(signature = (path, form = None, exposure = None, compression = "zip"))]
+    fn save(
+        &self,
+        py: Python<'_>,
+        path: PathBuf,
+        form: Option<&str>,
+        exposure: Option<f32>,
+        compression: &str,
+    ) -> PyResult<usize> {
+        let compression = compression
+            .parse::<btfio::codec::ExrCompression>()
+            .map_err(BtfError::new_err)?;
         let form = form.map(|f| f.parse::<OutputForm>()).transpose().or_py()?;
         let archive_form = OutputArchive::for_output(form, &path, exposure).or_py()?;
         let full = self.full(py)?;
         py.detach(|| -> anyhow::Result<usize> {
             let f = archive_form.resolve(&full);
-            let stats = btfio::write_btf(&path, &full.layout, f, |l, v| Ok(full.image(l, v)))?;
+            let stats = btfio::write_btf_with(&path, &full.layout, f, compression, |l, v| Ok(full.image(l, v)))?;
             Ok(stats.images)
         })
         .or_py()

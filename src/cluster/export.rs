@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use btfio::{write_btf, Rect};
+use btfio::Rect;
 use btfstore::manifest::ManifestState;
 use btfstore::{keys, sha256_hex, tile_output, JobManifest, StoreLocation};
 use futures::StreamExt;
@@ -25,6 +25,7 @@ pub async fn export_job(
     location: &StoreLocation,
     out: &Path,
     form: impl Into<btfeval::output::OutputArchive>,
+    compression: btfio::codec::ExrCompression,
     memory_limit: u64,
 ) -> Result<ExportStats> {
     let form = form.into();
@@ -99,7 +100,7 @@ pub async fn export_job(
     let stats = tokio::task::spawn_blocking(move || {
         let form = form.resolve(&full);
         let bar = crate::progress::images_bar(full.n_pairs(), "writing");
-        let stats = write_btf(&out, &full.layout, form, |l, v| {
+        let stats = btfio::write_btf_with(&out, &full.layout, form, compression, |l, v| {
             bar.inc(1);
             Ok(full.image(l, v))
         });

@@ -60,6 +60,8 @@ pub struct ClusterOptions {
     /// Object store for the tiles (default: a temporary folder).
     pub store: Option<String>,
     pub tile_compression: btfstore::tile_output::TileCompression,
+    /// Compression of the exported archive's EXRs.
+    pub output_compression: btfio::codec::ExrCompression,
 }
 
 /// Reconstructs `input` with `plan` on an embedded cluster, the tiles going
@@ -74,6 +76,7 @@ pub fn reconstruct_embedded(
 ) -> anyhow::Result<EmbeddedRun> {
     let form = form.into();
     let (workers, store, tile_compression) = (cluster.workers, cluster.store.as_deref(), &cluster.tile_compression);
+    let output_compression = cluster.output_compression;
     use anyhow::Context;
     let tmp;
     let store_url = match store {
@@ -132,7 +135,7 @@ pub fn reconstruct_embedded(
         let status = status?;
         let t = std::time::Instant::now();
         let location = btfstore::StoreLocation::open(&store_url)?;
-        let export = export_job(&location, out, form, opts.memory_limit).await?;
+        let export = export_job(&location, out, form, output_compression, opts.memory_limit).await?;
         Ok(EmbeddedRun {
             status,
             export,

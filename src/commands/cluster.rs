@@ -292,7 +292,7 @@ pub fn export(args: ExportArgs) -> Result<()> {
     let form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
     runtime()?.block_on(async move {
         let location = StoreLocation::open(&args.from)?;
-        let stats = export_job(&location, &args.output, form, limit).await?;
+        let stats = export_job(&location, &args.output, form, args.compression, limit).await?;
         println!(
             "exported {} tiles ({:.1} MB) into {} images at {}",
             stats.tiles,

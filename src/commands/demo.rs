@@ -82,6 +82,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
                 workers: args.workers,
                 store: Some(store.display().to_string()),
                 tile_compression: btfstore::tile_output::TileCompression::Rle,
+                output_compression: btfio::codec::ExrCompression::Zip,
             },
             &out_dir,
             ArchiveForm::ExrFolder,

@@ -71,9 +71,13 @@ fn quality_target(args: &PlanArgs, _layout: &Layout) -> Result<Option<btfio::mea
             args.strategy
         );
     }
+    let interpolation: planner::Interpolation = args.interpolation.parse()?;
+    if interpolation.needs_basis() {
+        bail!("--target-rmse is estimated for an interpolation; {interpolation} needs a basis fit per round: use cubic, linear or natural");
+    }
     Ok(Some(btfio::measured::QualityTarget {
         rmse,
-        interpolation: args.interpolation.parse()?,
+        interpolation,
         clamp: planner::ValueClamp::Local,
     }))
 }
@@ -153,7 +157,12 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                      [--measured <images measured so far>]"
                 ),
             };
-            let (plan, report) = (a.plan.clone(), a.report.clone());
+            let (mut plan, report) = (a.plan.clone(), a.report.clone());
+            if let Some(t) = target {
+                // What a rig's later run needs to continue the same rounds.
+                plan.parameters["target_rmse"] = t.rmse.into();
+                plan.parameters["target_samples_cap"] = serde_json::json!(cfg.target_samples);
+            }
             pending = Some(a);
             (plan, Some(report))
         }
@@ -236,6 +245,9 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     "not reached within the cap of {} pairs (estimated {e:.5} at {n}); raise --target-samples",
                     plan.pairs.len()
                 ),
+                (false, None) if pending.as_ref().is_some_and(|a| a.complete()) => {
+                    "the cap was spent before any round could be estimated".to_string()
+                }
                 (false, _) => "not reached yet: measure the next round".to_string(),
                 (true, None) => "reached".to_string(),
             },

@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btfio::{write_btf, BtfArchive};
+use btfio::BtfArchive;
 use planner::SamplingPlan;
 
 use crate::cli::ReconstructArgs;
@@ -160,7 +160,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     report.set("interpolation", opts.interpolation.to_string())?;
     report.set("estimated_rmse", estimated)?;
     report.set("measured_pairs", plan.pairs.len())?;
-    report.set("output", &args.output)?;
+    report.set("output", args.output.display().to_string())?;
     report.set("workers", args.workers)?;
     if args.workers > 0 {
         run_on_cluster(&args, &plan, &opts, estimated, &mut report)?;
@@ -173,7 +173,8 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     let t = Instant::now();
     let form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?.resolve(&out);
     let bar = crate::progress::images_bar(out.n_pairs(), "writing");
-    let stats = write_btf(&args.output, &out.layout, form, |l, v| {
+    let compression = args.compression.unwrap_or(btfio::codec::ExrCompression::Zip);
+    let stats = btfio::write_btf_with(&args.output, &out.layout, form, compression, |l, v| {
         bar.inc(1);
         Ok(out.image(l, v))
     })?;
@@ -236,7 +237,8 @@ fn run_on_cluster(
         &crate::cluster::ClusterOptions {
             workers: args.workers,
             store: args.store.clone(),
-            tile_compression: args.tile_compression,
+            tile_compression: args.compression.unwrap_or(args.tile_compression),
+            output_compression: args.compression.unwrap_or(btfio::codec::ExrCompression::Zip),
         },
         &args.output,
         btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?,
@@ -314,7 +316,7 @@ fn print_error_against(
     let reference = FullBtf::load(&BtfArchive::open(r, None)?, memory_limit)?;
     let e = compare(&reference, out, &plan.pair_tuples())?;
     let mut against = serde_json::to_value(e)?;
-    against["reference"] = serde_json::to_value(r)?;
+    against["reference"] = r.display().to_string().into();
     against["estimate_over_truth"] = serde_json::to_value(
         estimated
             .filter(|_| e.rmse_unmeasured > 0.0)

@@ -230,6 +230,7 @@ fn write_figures(
         "RMS (linear)",
         ("view direction index", "light direction index"),
     )?;
+    let figs = crate::figures::font_available();
     let r = &result["render"];
     let b = &result["btf"];
     let num = |v: &serde_json::Value| v.as_f64().map_or("–".to_string(), |x| format!("{x:.5}"));
@@ -239,13 +240,19 @@ fn write_figures(
          ## Scene-free (the whole BTF, every pixel and pair)\n\n\
          | RMSE | unmeasured-pair RMSE | estimated (planned images only) | estimate / truth | PSNR |\n|---|---|---|---|---|\n\
          | {rmse} | {rmse_u} | {est} | {ratio} | {bpsnr} |\n\n\
-         ![mean-ABRDF error per pair](abrdf-error-map.png)\n\n\
+         {abrdf_fig}\
          ## Scene (sphere renders under four lights)\n\n\
          | MSE | PSNR | ΔE76 | ΔE2000 | SSIM |\n|---|---|---|---|---|\n\
          | {mse} | {rpsnr} | {e76} | {e00} | {ssim} |\n\n\
-         ![renders](render-sheet.png)\n\n![per-pixel ΔE2000](render-error-maps.png)\n\n\
+         {render_figs}\
          Also here: `sampling-pattern.png` (measured pairs, light rows × view columns), the mean ABRDF images \
          (`mean-abrdf-*.png`), each render and difference as its own PNG, `report.json` and `plan.json`.\n",
+        abrdf_fig = if figs { "![mean-ABRDF error per pair](abrdf-error-map.png)\n\n" } else { "" },
+        render_figs = if figs {
+            "![renders](render-sheet.png)\n\n![per-pixel ΔE2000](render-error-maps.png)\n\n"
+        } else {
+            "(No figures: no TrueType font was found for their text; set BTF_FONT=<file.ttf>.)\n\n"
+        },
         source = result["source"].as_str().unwrap_or(""),
         strategy = result["strategy"].as_str().unwrap_or(""),
         scene = result["scene"].as_str().map_or("none".to_string(), |s| format!("{s:?}")),

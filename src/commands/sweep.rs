@@ -278,6 +278,15 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
         |r| (r.btf_rmse > 0.0).then(|| -20.0 * r.btf_rmse.log10()),
     )?;
     let scene_name = scene.map_or("none (every pair alike)".to_string(), |s| format!("{s:?}"));
+    // Figures exist only where a font was found (crate::figures).
+    let figures = if crate::figures::font_available() {
+        "![PSNR against throughput](psnr-vs-throughput.svg)\n![ΔE2000 against throughput](de2000-vs-throughput.svg)\n\
+         ![PSNR against planning time](psnr-vs-plan-time.svg)\n![PSNR against samples](psnr-vs-samples.svg)\n\
+         ![whole-BTF PSNR against samples (scene-free)](btf-psnr-vs-samples.svg)\n\n\
+         Every figure is also a PNG of the same name.\n\n"
+    } else {
+        "(No figures: no TrueType font was found for their text; set BTF_FONT=<file.ttf>.)\n\n"
+    };
     let mut md = format!(
         "# Speed against error: {source}\n\n\
          Renders: sphere under four point lights at {render_size}×{render_size} px, 8-bit sRGB (SPEC §9); \
@@ -285,10 +294,7 @@ fn write_report(dir: &Path, source: &str, rows: &[Row], render_size: usize, scen
          (all pairs of each pixel; operator build included), on this machine, in this run. \
          `hybrid` and `uniform-scene` plan for the scene {scene_name}; `hybrid-generic`, `paper`, `uniform` \
          and `random` for every pair alike.\n\n\
-         ![PSNR against throughput](psnr-vs-throughput.svg)\n![ΔE2000 against throughput](de2000-vs-throughput.svg)\n\
-         ![PSNR against planning time](psnr-vs-plan-time.svg)\n![PSNR against samples](psnr-vs-samples.svg)\n\
-         ![whole-BTF PSNR against samples (scene-free)](btf-psnr-vs-samples.svg)\n\n\
-         Every figure is also a PNG of the same name.\n\n\
+         {figures}\
          Scene-free columns: per-pixel RMSE of the whole BTF over every pair, over the unmeasured pairs, \
          and the unmeasured-pair RMSE estimated from the planned images alone (`btf estimate`).\n\n\
          | strategy | target % | pairs | interpolation | plan s | reconstruct s | px/s | render PSNR dB | ΔE2000 | SSIM | mean-ABRDF PSNR dB | BTF RMSE | unmeasured RMSE | estimated | estimate / true |\n\

@@ -5,55 +5,12 @@ use btfio::codec::{decode_exr, encode_exr_half_with, RgbImage};
 
 use crate::error::{Result, StoreError};
 
-/// How tile EXRs are compressed (all lossless on the half values). Measured
-/// on a 16 × 16 px tile of 6561 pairs (docs/results/2026-12-14-cluster.md):
-/// RLE encodes 4.7× faster than ZIP for 1.4× the bytes; uncompressed is 2×
-/// faster again for 1.1× RLE's bytes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum TileCompression {
-    /// Run-length encoding (the default).
-    #[default]
-    Rle,
-    /// ZIP compression, 16 scanlines per block.
-    Zip,
-    /// No compression.
-    None,
-}
-
-impl TileCompression {
-    /// The variants' names, as `Display` writes and `FromStr` reads them.
-    pub const NAMES: &'static [&'static str] = &["rle", "zip", "none"];
-
-    fn exr(self) -> exr::compression::Compression {
-        match self {
-            Self::Rle => exr::compression::Compression::RLE,
-            Self::Zip => exr::compression::Compression::ZIP16,
-            Self::None => exr::compression::Compression::Uncompressed,
-        }
-    }
-}
-
-impl std::fmt::Display for TileCompression {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            Self::Rle => "rle",
-            Self::Zip => "zip",
-            Self::None => "none",
-        })
-    }
-}
-
-impl std::str::FromStr for TileCompression {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "rle" => Ok(Self::Rle),
-            "zip" => Ok(Self::Zip),
-            "none" => Ok(Self::None),
-            o => Err(format!("tile compression {o:?} is not one of rle, zip, none")),
-        }
-    }
-}
+/// How tile EXRs are compressed: the one EXR compression setting of every
+/// writer ([`btfio::codec::ExrCompression`]). Measured on a 16 × 16 px tile
+/// of 6561 pairs (docs/results/2026-12-14-cluster.md): RLE encodes 4.7×
+/// faster than ZIP for 1.4× the bytes; uncompressed is 2× faster again for
+/// 1.1× RLE's bytes. Tiles default to RLE.
+pub use btfio::codec::ExrCompression as TileCompression;
 
 /// Encodes the operator's output for a `width × height` tile
 /// (`[pixel][pair][rgb]`, pixel-major) as the tile EXR; returns the bytes

@@ -191,7 +191,19 @@ pub fn plan_adaptive_until(
         },
         ..cfg.clone()
     };
-    let (seed_plan, mut report) = plan_steps(slices, layout, &seed_cfg, None)?;
+    let (mut seed_plan, mut report) = plan_steps(slices, layout, &seed_cfg, None)?;
+    if cfg.seed_at_own_budget && cfg.target_samples.is_some_and(|cap| seed_plan.pairs.len() > cap) {
+        // A cap below the planner's own budget: the seed is the cap's plan.
+        (seed_plan, report) = plan_steps(
+            slices,
+            layout,
+            &PlannerConfig {
+                method: Method::Adaptive,
+                ..cfg.clone()
+            },
+            None,
+        )?;
+    }
     let clock = std::time::Instant::now();
     let border = border_samples(n, n, cfg.border);
     let paper_count = seed_plan.parameters["paper_count"].as_u64().unwrap_or(0) as usize;
@@ -255,11 +267,12 @@ pub fn plan_adaptive_until(
             let measured: Vec<f64> = seed.iter().map(|p| known[p]).collect();
             trust = Some(correlation(&model, &measured).max(0.0).powi(2));
         }
-        if known.len() >= budget {
-            break;
-        }
+        // Asked at the cap too, so the last round is judged as well.
         if stop(&plan_of(&known, &[]))? {
             stopped_early = true;
+            break;
+        }
+        if known.len() >= budget {
             break;
         }
         round = if index == 0 {
