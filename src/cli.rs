@@ -537,7 +537,8 @@ pub struct InterpolationArgs {
     /// operator), cubic-global (Clough–Tocher with scipy's global gradients, solved exactly),
     /// linear (barycentric), natural (Sibson natural neighbour), basis (a learned basis
     /// fitted per pixel, see --basis) or basis+residual (the basis plus a linear
-    /// interpolation of its residual); for `reconstruct` also auto: the one of
+    /// interpolation of its residual); for `reconstruct`, `render --plan`, `simulate` and `demo`
+    /// also auto: the one of
     /// linear, natural, cubic-local, basis and basis+residual with the lowest error estimated
     /// from the planned images (as `btf estimate` reports it).
     #[arg(long, default_value = "cubic", value_parser = interpolation_parser(true))]

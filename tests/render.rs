@@ -176,3 +176,76 @@ fn simulate_with_a_sparse_plan_reports_finite_errors() {
     let rmse = v["btf"]["rmse"].as_f64().unwrap();
     assert!(md.contains(&format!("{rmse:.5}")), "{md}");
 }
+
+/// `--interpolation auto` in `simulate` and `render` takes the choice
+/// `btf estimate --interpolation auto` makes from the same planned images.
+#[test]
+fn simulate_and_render_take_auto_as_estimate_chooses() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::shared_file("glazed-tile-32.ubo2003.zip");
+    let input = input.to_str().unwrap();
+    let plan = dir.path().join("plan.json");
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_btf"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        o
+    };
+    run(&[
+        "plan",
+        "--input",
+        input,
+        "--scene",
+        "none",
+        "-o",
+        plan.to_str().unwrap(),
+    ]);
+    let est: serde_json::Value = serde_json::from_slice(
+        run(&[
+            "estimate",
+            "--input",
+            input,
+            "--plan",
+            plan.to_str().unwrap(),
+            "--interpolation",
+            "auto",
+            "--json",
+        ])
+        .stdout
+        .rsplit(|&b| b == b'\n')
+        .find(|l| !l.is_empty())
+        .unwrap(),
+    )
+    .unwrap();
+    let chosen = est["interpolation"].as_str().unwrap();
+    let v = simulate_json(
+        &[
+            "simulate",
+            "--input",
+            input,
+            "--plan",
+            plan.to_str().unwrap(),
+            "--interpolation",
+            "auto",
+        ],
+        &["--render-size", "16", "--json"],
+    );
+    assert_eq!(v["interpolation"], chosen, "{v}");
+    let out = run(&[
+        "render",
+        "--input",
+        input,
+        "--plan",
+        plan.to_str().unwrap(),
+        "--interpolation",
+        "auto",
+        "--size",
+        "16",
+        "--output",
+        dir.path().join("r").to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains(&format!("auto: {chosen} ")), "{text}");
+}

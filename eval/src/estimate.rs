@@ -86,6 +86,28 @@ impl PlannedCrop {
         Ok(Self { rect, samples })
     }
 
+    /// The planned images over the estimate crop of any source of pair
+    /// images (an archive, or the truth in memory for a simulation).
+    pub fn from_source(source: &impl btfio::PairImages, plan: &planner::SamplingPlan) -> Result<Self> {
+        let pairs = plan.pairs_for(source.layout())?;
+        source.require_pairs(&pairs)?;
+        let (w, h) = source.image_size();
+        let rect = estimate_rect(w, h);
+        let mut crops = Vec::with_capacity(pairs.len());
+        for &(l, v) in &pairs {
+            let img = source.pair_image(l, v)?;
+            let mut c = Vec::with_capacity(rect.pixels() * 3);
+            for y in rect.y..rect.y + rect.height {
+                c.extend_from_slice(&img[(y * w + rect.x) * 3..(y * w + rect.x + rect.width) * 3]);
+            }
+            crops.push(c);
+        }
+        Ok(Self {
+            rect,
+            samples: btfio::TileSamples::from_pair_crops(rect, &crops),
+        })
+    }
+
     /// The basis fit for a plan: a basis file or the built-in basis, the
     /// rank and ridge fixed where given, else cross-validated on the crop.
     pub fn fit(

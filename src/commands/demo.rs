@@ -14,7 +14,12 @@ use btfeval::reconstruct::reconstruct_archive;
 use btfio::FullBtf;
 
 pub fn run(args: DemoArgs) -> Result<()> {
-    let opts = args.interp.options()?;
+    let auto = args.interp.interpolation == "auto";
+    let mut opts = if auto {
+        args.interp.options_for(planner::Interpolation::CUBIC)?
+    } else {
+        args.interp.options()?
+    };
     std::fs::create_dir_all(&args.workdir).with_context(|| format!("creating {}", args.workdir.display()))?;
     let synth = args.material.spec().synthesise()?;
     let t = Instant::now();
@@ -62,6 +67,26 @@ pub fn run(args: DemoArgs) -> Result<()> {
         plan_path.display()
     );
 
+    if auto {
+        // As `reconstruct --interpolation auto`: chosen from the planned images of the archive.
+        let choice = btfeval::estimate::PlannedCrop::read(&BtfArchive::open(&archive_path, None)?, &plan)?
+            .choose_auto(
+                &synth.layout,
+                &plan,
+                args.interp.auto_basis,
+                opts.clamp,
+                planner::estimate::EstimateConfig::default(),
+                args.interp.basis.as_deref(),
+                args.interp.basis_overrides(),
+            )
+            .context("choosing the interpolation (--interpolation auto)")?;
+        eprintln!(
+            "   auto: {} (estimated RMSE of the unmeasured pairs {:.5}, from the planned images)",
+            choice.interpolation, choice.estimated_rmse
+        );
+        opts.interpolation = choice.interpolation;
+        opts.basis = choice.basis.filter(|_| choice.interpolation.needs_basis());
+    }
     let out_dir = args.workdir.join("reconstructed");
     let t = Instant::now();
     let (px_s, operator_s, how) = if args.workers > 0 {

@@ -27,12 +27,32 @@ pub fn run(args: RenderArgs) -> Result<()> {
         }
         Some(plan_path) => {
             let plan = super::reconstruct::read_plan(plan_path)?;
-            let mut opts = args.interp.options()?;
-            anyhow::ensure!(
-                args.interp.interpolation != "auto",
-                "render takes one interpolation; `btf estimate` says which has the lowest estimated error"
-            );
-            if opts.interpolation.needs_basis() {
+            let auto = args.interp.interpolation == "auto";
+            let mut opts = if auto {
+                args.interp.options_for(planner::Interpolation::CUBIC)?
+            } else {
+                args.interp.options()?
+            };
+            if auto {
+                // As `reconstruct --interpolation auto`.
+                let choice = btfeval::estimate::PlannedCrop::read(&archive, &plan)?
+                    .choose_auto(
+                        &layout,
+                        &plan,
+                        args.interp.auto_basis,
+                        opts.clamp,
+                        planner::estimate::EstimateConfig::default(),
+                        args.interp.basis.as_deref(),
+                        args.interp.basis_overrides(),
+                    )
+                    .context("choosing the interpolation (--interpolation auto)")?;
+                println!(
+                    "auto: {} (estimated RMSE of the unmeasured pairs {:.5})",
+                    choice.interpolation, choice.estimated_rmse
+                );
+                opts.interpolation = choice.interpolation;
+                opts.basis = choice.basis.filter(|_| choice.interpolation.needs_basis());
+            } else if opts.interpolation.needs_basis() {
                 opts.basis = Some(btfeval::estimate::PlannedCrop::read(&archive, &plan)?.fit(
                     &layout,
                     &plan,

@@ -14,7 +14,12 @@ use serde_json::json;
 use crate::cli::SimulateArgs;
 
 pub fn run(args: SimulateArgs) -> Result<()> {
-    let mut opts = args.interp.options()?;
+    let auto = args.interp.interpolation == "auto";
+    let mut opts = if auto {
+        args.interp.options_for(planner::Interpolation::CUBIC)?
+    } else {
+        args.interp.options()?
+    };
     let (truth, eight_bit, source) = load_truth(args.input.as_deref(), &args.material.spec())?;
     let layout = truth.layout.clone();
     let n = layout.len();
@@ -36,7 +41,29 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         )?,
     };
     let plan_s = t.elapsed().as_secs_f64();
-    if opts.interpolation.needs_basis() {
+    if auto {
+        // As `reconstruct --interpolation auto`: the lowest error estimated from the planned images.
+        let choice = btfeval::estimate::PlannedCrop::from_source(&truth, &plan)?
+            .choose_auto(
+                &layout,
+                &plan,
+                args.interp.auto_basis,
+                opts.clamp,
+                planner::estimate::EstimateConfig::default(),
+                args.interp.basis.as_deref(),
+                args.interp.basis_overrides(),
+            )
+            .context("choosing the interpolation (--interpolation auto)")?;
+        opts.interpolation = choice.interpolation;
+        opts.basis = choice.basis.filter(|_| choice.interpolation.needs_basis());
+        say(
+            args.json,
+            &format!(
+                "auto: {} (estimated RMSE of the unmeasured pairs {:.5}, from the planned images)",
+                choice.interpolation, choice.estimated_rmse
+            ),
+        );
+    } else if opts.interpolation.needs_basis() {
         // The fit from the planned images alone, as `reconstruct` chooses it.
         opts.basis = Some(basis_fit_from_truth(
             &truth,
