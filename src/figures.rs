@@ -110,10 +110,22 @@ pub fn scatter(stem: &Path, points: &[Point<'_>], labels: &Labels<'_>) -> Result
         draw_scatter(&root, points, labels)?;
         root.present().map_err(err)?;
     }
-    let mut buf = vec![0u8; (size.0 * size.1 * 3) as usize];
+    bitmap_png(&stem.with_extension("png"), size, |root| {
+        draw_scatter(root, points, labels)
+    })
+}
+
+/// Draws on a white `size` bitmap and writes it as an 8-bit PNG.
+fn bitmap_png(
+    path: &Path,
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
+) -> Result<()> {
+    let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-        draw_scatter(&root, points, labels)?;
+        root.fill(&WHITE).map_err(err)?;
+        draw(&root)?;
         root.present().map_err(err)?;
     }
     btfeval::metrics::Rgb8Image {
@@ -121,7 +133,7 @@ pub fn scatter(stem: &Path, points: &[Point<'_>], labels: &Labels<'_>) -> Result
         height: size.1 as usize,
         data: buf,
     }
-    .write_png(&stem.with_extension("png"))
+    .write_png(path)
 }
 
 fn ordered<'a>(items: impl Iterator<Item = &'a str>) -> Vec<&'a str> {
@@ -391,10 +403,7 @@ pub fn error_maps(path: &Path, title: &str, fields: &[Field<'_>], unit: &str, ax
         .unwrap_or(0.0)
         .max(1e-12);
     let clipped = largest > vmax * (1.0 + 1e-9);
-    let mut buf = vec![0u8; (width * height * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    bitmap_png(path, (width as u32, height as u32), |root| {
         let font = ("sans-serif", 14).into_font();
         root.draw(&Text::new(
             title.to_string(),
@@ -458,14 +467,8 @@ pub fn error_maps(path: &Path, title: &str, fields: &[Field<'_>], unit: &str, ax
         }
         root.draw(&Text::new(unit.to_string(), (bx, top - 22), font.clone()))
             .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    btfeval::metrics::Rgb8Image {
-        width: width as usize,
-        height: height as usize,
-        data: buf,
-    }
-    .write_png(path)
+        Ok(())
+    })
 }
 
 fn format_tick(v: f64) -> String {
@@ -498,10 +501,7 @@ pub fn image_sheet(
     let (left, top, gap, label_h) = (20, 70, 12, 24);
     let width = left + columns.len() as i32 * (cw + gap) + 10;
     let height = top + rows.len() as i32 * (ch + label_h + gap) + 10;
-    let mut buf = vec![0u8; (width * height * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (width as u32, height as u32)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    bitmap_png(path, (width as u32, height as u32), |root| {
         let font = ("sans-serif", 15).into_font();
         root.draw(&Text::new(
             title.to_string(),
@@ -536,12 +536,6 @@ pub fn image_sheet(
                 }
             }
         }
-        root.present().map_err(err)?;
-    }
-    btfeval::metrics::Rgb8Image {
-        width: width as usize,
-        height: height as usize,
-        data: buf,
-    }
-    .write_png(path)
+        Ok(())
+    })
 }

@@ -69,23 +69,12 @@ pub fn run(args: DemoArgs) -> Result<()> {
 
     if auto {
         // As `reconstruct --interpolation auto`: chosen from the planned images of the archive.
-        let choice = btfeval::estimate::PlannedCrop::read(&BtfArchive::open(&archive_path, None)?, &plan)?
-            .choose_auto(
-                &synth.layout,
-                &plan,
-                args.interp.auto_basis,
-                opts.clamp,
-                planner::estimate::EstimateConfig::default(),
-                args.interp.basis.as_deref(),
-                args.interp.basis_overrides(),
-            )
-            .context("choosing the interpolation (--interpolation auto)")?;
+        let crop = btfeval::estimate::PlannedCrop::read(&BtfArchive::open(&archive_path, None)?, &plan)?;
+        let choice = args.interp.apply_auto(&crop, &synth.layout, &plan, &mut opts)?;
         eprintln!(
             "   auto: {} (estimated RMSE of the unmeasured pairs {:.5}, from the planned images)",
             choice.interpolation, choice.estimated_rmse
         );
-        opts.interpolation = choice.interpolation;
-        opts.basis = choice.basis.filter(|_| choice.interpolation.needs_basis());
     }
     let out_dir = args.workdir.join("reconstructed");
     let t = Instant::now();

@@ -53,6 +53,33 @@ impl InterpolationArgs {
         (self.basis_rank, self.basis_ridge)
     }
 
+    /// `--interpolation auto`: `crop`'s choice with these arguments'
+    /// basis file, overrides and `--auto-basis`, applied to `opts` (the
+    /// basis fit kept only for a basis reconstruction). Returns the choice.
+    pub fn apply_auto(
+        &self,
+        crop: &btfeval::estimate::PlannedCrop,
+        layout: &planner::Layout,
+        plan: &planner::SamplingPlan,
+        opts: &mut ReconstructOptions,
+    ) -> Result<btfeval::estimate::AutoDecision> {
+        use anyhow::Context;
+        let mut choice = crop
+            .choose_auto(
+                layout,
+                plan,
+                self.auto_basis,
+                opts.clamp,
+                planner::estimate::EstimateConfig::default(),
+                self.basis.as_deref(),
+                self.basis_overrides(),
+            )
+            .context("choosing the interpolation (--interpolation auto)")?;
+        opts.interpolation = choice.interpolation;
+        opts.basis = choice.basis.take().filter(|_| choice.interpolation.needs_basis());
+        Ok(choice)
+    }
+
     pub fn options(&self) -> Result<ReconstructOptions> {
         self.options_for(self.interpolation.parse()?)
     }

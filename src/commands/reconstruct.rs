@@ -96,19 +96,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     if let (true, Some(crop)) = (auto, &crop) {
         // The interpolation with the lowest error estimated from the planned
         // images themselves.
-        let choice = crop
-            .choose_auto(
-                archive.layout(),
-                &plan,
-                args.interp.auto_basis,
-                opts.clamp,
-                cfg,
-                args.interp.basis.as_deref(),
-                args.interp.basis_overrides(),
-            )
-            .context("choosing the interpolation (--interpolation auto)")?;
-        opts.interpolation = choice.interpolation;
-        opts.basis = choice.basis;
+        let choice = args.interp.apply_auto(crop, archive.layout(), &plan, &mut opts)?;
         estimated = Some(choice.estimated_rmse);
         let mut sorted: Vec<_> = choice.estimates.iter().collect();
         sorted.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));

@@ -35,23 +35,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
             };
             if auto {
                 // As `reconstruct --interpolation auto`.
-                let choice = btfeval::estimate::PlannedCrop::read(&archive, &plan)?
-                    .choose_auto(
-                        &layout,
-                        &plan,
-                        args.interp.auto_basis,
-                        opts.clamp,
-                        planner::estimate::EstimateConfig::default(),
-                        args.interp.basis.as_deref(),
-                        args.interp.basis_overrides(),
-                    )
-                    .context("choosing the interpolation (--interpolation auto)")?;
+                let crop = btfeval::estimate::PlannedCrop::read(&archive, &plan)?;
+                let choice = args.interp.apply_auto(&crop, &layout, &plan, &mut opts)?;
                 println!(
                     "auto: {} (estimated RMSE of the unmeasured pairs {:.5})",
                     choice.interpolation, choice.estimated_rmse
                 );
-                opts.interpolation = choice.interpolation;
-                opts.basis = choice.basis.filter(|_| choice.interpolation.needs_basis());
             } else if opts.interpolation.needs_basis() {
                 opts.basis = Some(btfeval::estimate::PlannedCrop::read(&archive, &plan)?.fit(
                     &layout,

@@ -43,19 +43,8 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let plan_s = t.elapsed().as_secs_f64();
     if auto {
         // As `reconstruct --interpolation auto`: the lowest error estimated from the planned images.
-        let choice = btfeval::estimate::PlannedCrop::from_source(&truth, &plan)?
-            .choose_auto(
-                &layout,
-                &plan,
-                args.interp.auto_basis,
-                opts.clamp,
-                planner::estimate::EstimateConfig::default(),
-                args.interp.basis.as_deref(),
-                args.interp.basis_overrides(),
-            )
-            .context("choosing the interpolation (--interpolation auto)")?;
-        opts.interpolation = choice.interpolation;
-        opts.basis = choice.basis.filter(|_| choice.interpolation.needs_basis());
+        let crop = btfeval::estimate::PlannedCrop::from_source(&truth, &plan)?;
+        let choice = args.interp.apply_auto(&crop, &layout, &plan, &mut opts)?;
         say(
             args.json,
             &format!(
