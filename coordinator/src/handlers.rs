@@ -207,7 +207,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
             let mut inner = self.0.lock();
             let busy = |j: &Job| !j.phase.is_terminal() || j.ingest_task.is_some();
             let reopen = if let Some(existing) = inner.jobs.get(&id) {
-                if existing.spec != spec {
+                if !existing.spec.same_job(&spec) {
                     return Err(Status::already_exists(format!("a different job {id:?} exists")));
                 }
                 if busy(existing) {

@@ -88,6 +88,14 @@ pub fn settings_to_wire(s: &Settings) -> pb::ReconstructionSettings {
 }
 
 impl JobSpec {
+    /// Whether `other` asks for the same job: every field but the
+    /// submission time (a resubmit of the same job is idempotent).
+    pub fn same_job(&self, other: &JobSpec) -> bool {
+        let mut a = self.clone();
+        a.submitted_unix_ms = other.submitted_unix_ms;
+        a == *other
+    }
+
     /// Validates a submission and fills its defaults; `generated_id` is the id
     /// when the request names none.
     pub fn from_request(req: pb::SubmitJobRequest, generated_id: String) -> Result<Self, SpecError> {
@@ -160,6 +168,16 @@ mod tests {
             output: "/tmp/out".into(),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_resubmit_is_the_same_job_whatever_its_time() {
+        let a = JobSpec::from_request(req(), "job-1".into()).unwrap();
+        let mut b = a.clone();
+        b.submitted_unix_ms += 5000;
+        assert!(a.same_job(&b) && a != b);
+        b.tile_size += 1;
+        assert!(!a.same_job(&b));
     }
 
     #[test]
