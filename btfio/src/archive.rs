@@ -123,11 +123,22 @@ impl std::fmt::Debug for BtfArchive {
     }
 }
 
+/// Entry names with their zip indices (folder entries numbered in order).
+type EntryNames = Vec<(String, usize)>;
+
 /// The container of a zip file or folder and its entry names (with their
-/// zip indices), refusing entries that point outside the archive.
-fn open_container(path: &Path, meta: &std::fs::Metadata) -> Result<(Container, Vec<(String, usize)>)> {
+/// zip indices), refusing entries that point outside the archive; `None`
+/// for a UBO2014 `.btf` file (opened by `open_dfmf`).
+fn open_container(path: &Path) -> Result<Option<(Container, EntryNames)>> {
     let path = path.to_path_buf();
-    Ok(if meta.is_dir() {
+    let meta = std::fs::metadata(&path).map_err(|e| BtfError::Open {
+        path: path.clone(),
+        source: e,
+    })?;
+    if !meta.is_dir() && crate::ubo2014::is_dfmf(&path) {
+        return Ok(None);
+    }
+    Ok(Some(if meta.is_dir() {
         let mut names = Vec::new();
         list_folder(&path, &path, &mut names)?;
         names.sort();
@@ -160,7 +171,7 @@ fn open_container(path: &Path, meta: &std::fs::Metadata) -> Result<(Container, V
             });
         }
         (Container::Zip(Mutex::new(Vec::new()), zip), names)
-    })
+    }))
 }
 
 impl BtfArchive {
@@ -168,14 +179,9 @@ impl BtfArchive {
     /// archive's `layout.json`, else UBO2003.
     pub fn open(path: impl AsRef<Path>, layout: Option<Layout>) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
-        let meta = std::fs::metadata(&path).map_err(|e| BtfError::Open {
-            path: path.clone(),
-            source: e,
-        })?;
-        if !meta.is_dir() && crate::ubo2014::is_dfmf(&path) {
+        let Some((container, names)) = open_container(&path)? else {
             return Self::open_dfmf(path, layout);
-        }
-        let (container, names) = open_container(&path, &meta)?;
+        };
         let mut archive = BtfArchive {
             path: path.clone(),
             layout: Layout::ubo2003(),
@@ -214,14 +220,9 @@ impl BtfArchive {
     /// layout has, such as a rig's slices. A UBO2014 file keeps its own.
     pub fn open_named_directions(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
-        let meta = std::fs::metadata(&path).map_err(|e| BtfError::Open {
-            path: path.clone(),
-            source: e,
-        })?;
-        if !meta.is_dir() && crate::ubo2014::is_dfmf(&path) {
+        let Some((container, names)) = open_container(&path)? else {
             return Self::open_dfmf(path, None);
-        }
-        let (container, names) = open_container(&path, &meta)?;
+        };
         let mut dirs = std::collections::BTreeSet::new();
         for (name, _) in &names {
             if ImageFormat::from_name(name).is_none() {

@@ -106,7 +106,7 @@ pub fn plan_adaptive_to_target<S: PairImages>(
                 Some(a) if failure.is_none() && a.has_pair(p[0], p[1]) => match a.pair_image(p[0], p[1]) {
                     Ok(img) => {
                         if let Some(r) = rect {
-                            crops.borrow_mut().insert(*p, crop(&img, a.image_size().0, r));
+                            crops.borrow_mut().insert(*p, r.crop_data(&img, a.image_size().0));
                         }
                         Some(mean_luminance(&img))
                     }
@@ -161,14 +161,4 @@ pub fn plan_adaptive_to_target<S: PairImages>(
         return Err(e);
     }
     Ok((planned?, estimates))
-}
-
-/// The pixels of `rect` of a row-major RGB image `width` px wide.
-fn crop(img: &[f32], width: usize, rect: crate::Rect) -> Vec<f32> {
-    let mut out = Vec::with_capacity(rect.pixels() * 3);
-    for y in rect.y..rect.y + rect.height {
-        let start = (y * width + rect.x) * 3;
-        out.extend_from_slice(&img[start..start + rect.width * 3]);
-    }
-    out
 }

@@ -75,10 +75,15 @@ impl Rect {
 
     /// The rect's pixels of an image, row-major RGB.
     pub fn crop(&self, img: &RgbImage) -> Vec<f32> {
+        self.crop_data(&img.data, img.width)
+    }
+
+    /// The rect's pixels of row-major RGB values of an image `width` px wide.
+    pub fn crop_data(&self, data: &[f32], width: usize) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.pixels() * 3);
         for row in self.y..self.y + self.height {
-            let start = (row * img.width + self.x) * 3;
-            out.extend_from_slice(&img.data[start..start + self.width * 3]);
+            let start = (row * width + self.x) * 3;
+            out.extend_from_slice(&data[start..start + self.width * 3]);
         }
         out
     }

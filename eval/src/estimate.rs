@@ -95,12 +95,7 @@ impl PlannedCrop {
         let rect = estimate_rect(w, h);
         let mut crops = Vec::with_capacity(pairs.len());
         for &(l, v) in &pairs {
-            let img = source.pair_image(l, v)?;
-            let mut c = Vec::with_capacity(rect.pixels() * 3);
-            for y in rect.y..rect.y + rect.height {
-                c.extend_from_slice(&img[(y * w + rect.x) * 3..(y * w + rect.x + rect.width) * 3]);
-            }
-            crops.push(c);
+            crops.push(rect.crop_data(&source.pair_image(l, v)?, w));
         }
         Ok(Self {
             rect,

@@ -353,13 +353,15 @@ pub fn exposure_of_values(values: Vec<f64>) -> f64 {
     planner::color::display_exposure(values)
 }
 
+/// A linear value exposed, clipped to [0, 1] and sRGB-encoded to 8 bits,
+/// as every PNG this tool writes from linear values encodes it.
+pub fn linear_to_srgb8(v: f64, exposure: f64) -> u8 {
+    (255.0 * btfio::codec::linear_to_srgb(((v * exposure) as f32).clamp(0.0, 1.0))).round() as u8
+}
+
 /// Exposes, clips and sRGB-encodes a rendering.
 pub fn to_srgb8(r: &Rendering, exposure: f64) -> crate::metrics::Rgb8Image {
-    let data = r
-        .data
-        .iter()
-        .map(|&v| (255.0 * btfio::codec::linear_to_srgb(((v * exposure) as f32).clamp(0.0, 1.0))).round() as u8)
-        .collect();
+    let data = r.data.iter().map(|&v| linear_to_srgb8(v, exposure)).collect();
     crate::metrics::Rgb8Image {
         width: r.size,
         height: r.size,

@@ -63,7 +63,7 @@ fn as_srgb8(name: &str, x: &Bound<'_, PyAny>, exposure: f64) -> PyResult<Rgb8Ima
     }
     let data = linear
         .iter()
-        .map(|&v| (255.0 * btfio::codec::linear_to_srgb(((v * exposure) as f32).clamp(0.0, 1.0))).round() as u8)
+        .map(|&v| btfeval::render::linear_to_srgb8(v, exposure))
         .collect();
     Ok(Rgb8Image {
         width: shape[1],
