@@ -302,8 +302,9 @@ pub struct ExportArgs {
     /// Exposure of --form jpeg-zip (default: 0.92 / 99.5th percentile of the values).
     #[arg(long)]
     pub exposure: Option<f32>,
-    /// Largest in-memory BTF, in GiB.
-    #[arg(long, default_value_t = 12.0)]
+    /// Memory for the output BTF, in GiB: it is assembled in memory up to half of this, and a
+    /// larger one streams through a file on disk beside the output (any size runs).
+    #[arg(long, default_value_t = 1.0)]
     pub max_memory_gib: f64,
     /// Compression of the output EXRs: zip (smallest), rle (fast) or none (fastest, largest).
     #[arg(long, default_value = "zip", value_parser = tile_compression_parser())]
@@ -537,8 +538,8 @@ pub struct InterpolationArgs {
     /// operator), cubic-global (Clough–Tocher with scipy's global gradients, solved exactly),
     /// linear (barycentric), natural (Sibson natural neighbour), basis (a learned basis
     /// fitted per pixel, see --basis) or basis+residual (the basis plus a linear
-    /// interpolation of its residual); for `reconstruct`, `render --plan`, `simulate` and `demo`
-    /// also auto: the one of
+    /// interpolation of its residual); for `reconstruct`, `render --plan`, `simulate`, `demo`
+    /// and `submit` (the coordinator chooses at ingest) also auto: the one of
     /// linear, natural, cubic-local, basis and basis+residual with the lowest error estimated
     /// from the planned images (as `btf estimate` reports it).
     #[arg(long, default_value = "cubic", value_parser = interpolation_parser(true))]
@@ -553,12 +554,17 @@ pub struct InterpolationArgs {
     /// (docs/results/2026-12-15-planner-priors.md).
     #[arg(long, default_value = "local", value_parser = clamp_parser())]
     pub clamp: planner::ValueClamp,
-    /// Tile size in pixels (tiles are the unit of work).
-    #[arg(long, default_value_t = 64)]
-    pub tile: usize,
-    /// Largest in-memory output, in GiB.
-    #[arg(long, default_value_t = 12.0)]
-    pub max_memory_gib: f64,
+    /// Tile size in pixels (tiles are the unit of work). Default: 64 in a single process; on a
+    /// cluster (`--workers`, `submit`) the largest power of two up to 64 whose output
+    /// (pixels × pairs × 12 B) fits 128 MiB — 32 px for 6561 pairs, 16 px for 22801 — so a
+    /// worker's memory stays bounded whatever the layout.
+    #[arg(long)]
+    pub tile: Option<usize>,
+    /// Memory for whole BTFs, in GiB. `reconstruct` (default 1) holds its output in memory up
+    /// to half of this and streams a larger one through a file on disk beside the output, so
+    /// any size runs; `render`, `simulate` and `demo` (default 12) refuse a larger BTF.
+    #[arg(long)]
+    pub max_memory_gib: Option<f64>,
     /// Basis file (`btf basis learn`) for --interpolation basis / basis+residual (and
     /// auto); default: the built-in basis (learned from procedural materials on first use,
     /// then cached).

@@ -903,3 +903,164 @@ fn one_compression_option_for_every_exr_writer() {
     ]);
     assert!(e.contains("lz4") && e.contains("zip"), "{e}");
 }
+
+/// An output over half of `--max-memory-gib` streams through a file on
+/// disk (single process and the cluster's export) and is the in-memory
+/// output byte for byte, with the same error figures and the same JPEG
+/// exposure.
+#[test]
+fn outputs_over_the_memory_budget_stream_through_disk_identically() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.zip");
+    ok(&["synth", "--size", "8", "--output", p(&input)]);
+    let plan = dir.path().join("plan.json");
+    ok(&["plan", "--input", p(&input), "-o", p(&plan)]);
+    // 8² px × 6561 pairs × 12 B = 5 MB; 2 MB of budget streams it in 2 px tiles.
+    let run = |name: &str, extra: &[&str]| -> serde_json::Value {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "reconstruct",
+            "-i",
+            p(&input),
+            "-p",
+            p(&plan),
+            "-o",
+            p(&out),
+            "--reference",
+            p(&input),
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let stdout = ok(&args);
+        serde_json::from_str(stdout.lines().last().unwrap()).unwrap()
+    };
+    let small = ["--max-memory-gib", "0.002"];
+    let memory = run("memory", &[]);
+    let streamed = run("streamed", &small);
+    assert_eq!(memory["streamed"], false);
+    assert_eq!(streamed["streamed"], true);
+    assert_eq!(memory["error"], streamed["error"], "the same error figures");
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                walk(root, &path, out);
+            } else {
+                let name = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                out.push((name, std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    let files = |name: &str| {
+        let root = dir.path().join(name);
+        let mut v = Vec::new();
+        walk(&root, &root, &mut v);
+        v.sort();
+        v
+    };
+    let (a, b) = (files("memory"), files("streamed"));
+    assert_eq!(a.len(), 6562, "6561 images and layout.json");
+    assert!(a == b, "streamed EXRs differ from the in-memory ones");
+    // The JPEG form's exposure comes from two passes over the spilled BTF.
+    let jpeg = ["--form", "jpeg-zip"];
+    run("memory-jpeg.zip", &jpeg);
+    run("streamed-jpeg.zip", &[&jpeg[..], &small[..]].concat());
+    // The cluster's export streams too.
+    let cluster = run("cluster", &[&["--workers", "1"][..], &small[..]].concat());
+    assert_eq!(cluster["streamed"], true);
+    // (Its error figures are of the half-float output as written: not the same numbers.)
+    let (mj, sj, c) = (
+        BtfArchive::open(dir.path().join("memory-jpeg.zip"), None).unwrap(),
+        BtfArchive::open(dir.path().join("streamed-jpeg.zip"), None).unwrap(),
+        BtfArchive::open(dir.path().join("cluster"), None).unwrap(),
+    );
+    let folder = BtfArchive::open(dir.path().join("memory"), None).unwrap();
+    let n = folder.layout().len();
+    for l in 0..n {
+        for v in 0..n {
+            assert_eq!(
+                mj.read_image(l, v).unwrap(),
+                sj.read_image(l, v).unwrap(),
+                "JPEG ({l}, {v})"
+            );
+            assert_eq!(
+                folder.read_image(l, v).unwrap(),
+                c.read_image(l, v).unwrap(),
+                "cluster ({l}, {v})"
+            );
+        }
+    }
+}
+
+/// A UBO2014-sized layout (151 directions, 22801 pairs) through plan,
+/// the streamed single process, the cluster and its export, at 16 px
+/// (the 64² and larger runs are in docs/results/2026-12-16-bounded-memory.md).
+#[test]
+fn a_151_direction_layout_runs_through_plan_reconstruct_and_the_cluster() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.zip");
+    let rings = "0:1,15:10,30:20,45:30,60:40,75:50";
+    ok(&["synth", "--size", "16", "--rings", rings, "--output", p(&input)]);
+    let plan_path = dir.path().join("plan.json");
+    ok(&["plan", "--input", p(&input), "-o", p(&plan_path)]);
+    let plan = SamplingPlan::from_json(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
+    let archive = BtfArchive::open(&input, None).unwrap();
+    assert_eq!(archive.layout().len(), 151);
+    let pairs = plan.pairs_for(archive.layout()).unwrap();
+    assert!(
+        (0.10..=0.30).contains(&(pairs.len() as f64 / 22801.0)),
+        "{} pairs",
+        pairs.len()
+    );
+    let single = dir.path().join("single");
+    let json = ok(&[
+        "reconstruct",
+        "-i",
+        p(&input),
+        "-p",
+        p(&plan_path),
+        "-o",
+        p(&single),
+        "--no-estimate",
+        "--max-memory-gib",
+        "0.01",
+        "--json",
+    ]);
+    let json: serde_json::Value = serde_json::from_str(json.lines().last().unwrap()).unwrap();
+    assert_eq!(
+        (json["streamed"].as_bool(), json["images"].as_u64()),
+        (Some(true), Some(22801))
+    );
+    let cluster = dir.path().join("cluster");
+    ok(&[
+        "reconstruct",
+        "-i",
+        p(&input),
+        "-p",
+        p(&plan_path),
+        "-o",
+        p(&cluster),
+        "--no-estimate",
+        "--workers",
+        "2",
+        "--tile",
+        "8",
+    ]);
+    let (a, b) = (
+        BtfArchive::open(&single, None).unwrap(),
+        BtfArchive::open(&cluster, None).unwrap(),
+    );
+    for (l, v) in [(0, 0), (10, 140), (150, 75), (77, 3)] {
+        assert_eq!(
+            a.read_image(l, v).unwrap(),
+            b.read_image(l, v).unwrap(),
+            "pair ({l}, {v})"
+        );
+    }
+    // The measured pairs come through exactly (as half floats).
+    let (l, v) = pairs[pairs.len() / 2];
+    let measured = archive.read_image(l, v).unwrap();
+    let mut expected = measured.data.clone();
+    btfio::codec::round_to_half(&mut expected);
+    assert_eq!(a.read_image(l, v).unwrap().data, expected);
+}

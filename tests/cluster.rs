@@ -629,3 +629,51 @@ async fn a_cancelled_job_stays_cancelled_after_a_restart() {
         .into_inner();
     assert!(lease.task.is_none(), "a cancelled job handed out a tile");
 }
+
+/// `auto_interpolation`: the coordinator chooses at ingest from the
+/// planned images what `btf reconstruct --interpolation auto` chooses, and
+/// the manifest records the choice and every candidate's estimate.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn auto_interpolation_is_chosen_at_ingest_as_in_a_single_process() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = BtfArchive::open(input(), None).unwrap();
+    let crop = btfeval::estimate::PlannedCrop::read(&archive, &plan()).unwrap();
+    let choice = crop
+        .choose_auto(
+            archive.layout(),
+            &plan(),
+            btfeval::estimate::AutoBasis::MaterialPlans,
+            planner::ValueClamp::Local,
+            planner::estimate::EstimateConfig::default(),
+            None,
+            (None, None),
+        )
+        .unwrap();
+    let cluster = btf::cluster::EmbeddedCluster::start(2, 2, fast_config()).await.unwrap();
+    let mut client = cluster.client().await.unwrap();
+    let store = dir.path().join("store").display().to_string();
+    let req = pb::SubmitJobRequest {
+        auto_interpolation: true,
+        ..submit_request(&store)
+    };
+    let s = btf::cluster::submit_and_wait(&mut client, req, &indicatif::ProgressBar::hidden())
+        .await
+        .unwrap();
+    assert_eq!(s.tiles_done, s.tiles_total);
+    let location = StoreLocation::open(&store).unwrap();
+    let manifest = btfstore::JobManifest::from_json(&location.get(keys::MANIFEST).await.unwrap(), "m").unwrap();
+    assert_eq!(manifest.settings.interpolation, choice.interpolation);
+    assert_eq!(manifest.estimated_rmse, Some(choice.estimated_rmse));
+    let expected: std::collections::BTreeMap<String, f64> = choice
+        .estimates
+        .iter()
+        .map(|e| (e.interpolation.clone(), e.estimated_rmse))
+        .collect();
+    assert_eq!(manifest.auto_estimates.as_ref(), Some(&expected));
+    assert_eq!(
+        expected.len(),
+        3,
+        "a lattice plan weighs the interpolations only: {expected:?}"
+    );
+    cluster.stop().await.unwrap();
+}

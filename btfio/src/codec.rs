@@ -236,31 +236,43 @@ pub fn round_to_half(values: &mut [f32]) {
     values.iter_mut().for_each(|v| *v = as_written_half(*v));
 }
 
+/// One value as the half-float writer stores it ([`as_written_half`]),
+/// counting it in `clamped` if it was beyond the half range or NaN.
+pub fn to_half_counting(v: f32, clamped: &mut usize) -> f16 {
+    if v.is_nan() {
+        *clamped += 1;
+        f16::ZERO
+    } else if v.abs() > HALF_MAX {
+        *clamped += 1;
+        f16::from_f32(v.clamp(-HALF_MAX, HALF_MAX))
+    } else {
+        f16::from_f32(v)
+    }
+}
+
 /// [`encode_exr_half`] with a chosen compression (scanline blocks).
 pub fn encode_exr_half_with(img: &RgbImage, compression: Compression) -> std::result::Result<(Vec<u8>, usize), String> {
     let mut clamped = 0usize;
-    let halves: Vec<f16> = img
-        .data
-        .iter()
-        .map(|&v| {
-            if v.is_nan() {
-                clamped += 1;
-                f16::ZERO
-            } else if v.abs() > HALF_MAX {
-                clamped += 1;
-                f16::from_f32(v.clamp(-HALF_MAX, HALF_MAX))
-            } else {
-                f16::from_f32(v)
-            }
-        })
-        .collect();
-    let width = img.width;
+    let halves: Vec<f16> = img.data.iter().map(|&v| to_half_counting(v, &mut clamped)).collect();
+    Ok((encode_exr_halves(img.width, img.height, &halves, compression)?, clamped))
+}
+
+/// A half-float scanline EXR of RGB values already converted
+/// (`width × height × 3`, row-major), e.g. by [`to_half_counting`] while
+/// reordering: no `f32` copy of a large image is made.
+pub fn encode_exr_halves(
+    width: usize,
+    height: usize,
+    halves: &[f16],
+    compression: Compression,
+) -> std::result::Result<Vec<u8>, String> {
+    assert_eq!(halves.len(), width * height * 3, "EXR size");
     let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
         let i = (pos.y() * width + pos.x()) * 3;
         (halves[i], halves[i + 1], halves[i + 2])
     });
     let layer = Layer::new(
-        (img.width, img.height),
+        (width, height),
         LayerAttributes::default(),
         Encoding {
             compression,
@@ -275,7 +287,7 @@ pub fn encode_exr_half_with(img: &RgbImage, compression: Compression) -> std::re
         .non_parallel()
         .to_buffered(&mut out)
         .map_err(|e| format!("EXR encoding: {e}"))?;
-    Ok((out.into_inner(), clamped))
+    Ok(out.into_inner())
 }
 
 #[cfg(test)]

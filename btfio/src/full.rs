@@ -30,11 +30,7 @@ impl FullBtf {
     /// than `limit` bytes (12 bytes per pixel and pair).
     pub fn zeros(layout: Layout, width: usize, height: usize, limit: u64) -> Result<Self> {
         let n = layout.len() as u64;
-        let bytes = (n * n)
-            .checked_mul(width as u64)
-            .and_then(|b| b.checked_mul(height as u64))
-            .and_then(|b| b.checked_mul(12))
-            .unwrap_or(u64::MAX);
+        let bytes = Self::bytes_for(&layout, width, height);
         if bytes > limit {
             return Err(BtfError::OverMemoryLimit {
                 width,
@@ -50,6 +46,17 @@ impl FullBtf {
             height,
             data: vec![0.0; (bytes / 4) as usize],
         })
+    }
+
+    /// Bytes a BTF of this layout and image size takes in memory (12 per
+    /// pixel and pair; `u64::MAX` if that overflows).
+    pub fn bytes_for(layout: &Layout, width: usize, height: usize) -> u64 {
+        let n = layout.len() as u64;
+        (n * n)
+            .checked_mul(width as u64)
+            .and_then(|b| b.checked_mul(height as u64))
+            .and_then(|b| b.checked_mul(12))
+            .unwrap_or(u64::MAX)
     }
 
     /// Number of (light, view) pairs: n².

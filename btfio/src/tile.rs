@@ -123,9 +123,19 @@ impl TileSamples {
     /// Transposes per-pair crops (each rect-sized, row-major RGB) into the
     /// pixel-major layout.
     pub fn from_pair_crops(rect: Rect, crops: &[Vec<f32>]) -> Self {
+        Self::from_crops(rect, crops.iter().map(Vec::as_slice))
+    }
+
+    /// [`Self::from_pair_crops`] of crops stored one after another
+    /// (`[sample][y][x][rgb]`, as a spill file holds a tile).
+    pub fn from_sample_major(rect: Rect, values: &[f32]) -> Self {
+        Self::from_crops(rect, values.chunks(rect.pixels().max(1) * 3))
+    }
+
+    fn from_crops<'a>(rect: Rect, crops: impl ExactSizeIterator<Item = &'a [f32]>) -> Self {
         let n = crops.len();
         let mut data = vec![0.0; rect.pixels() * n * 3];
-        for (s, crop) in crops.iter().enumerate() {
+        for (s, crop) in crops.enumerate() {
             for p in 0..rect.pixels() {
                 let dst = (p * n + s) * 3;
                 data[dst..dst + 3].copy_from_slice(&crop[p * 3..p * 3 + 3]);

@@ -52,7 +52,9 @@ impl Default for CoordinatorConfig {
             retry_backoff: Duration::from_millis(200),
             max_retry_backoff: Duration::from_secs(10),
             tick: Duration::from_millis(200),
-            ingest_band_bytes: 512 << 20,
+            // With the workers of an embedded cluster in the same process this
+            // keeps a 256² UBO2003 job under 1 GiB (1019 MiB peak at 512 MiB).
+            ingest_band_bytes: 256 << 20,
             store_outage_budget: Duration::from_secs(300),
             max_leases_per_worker: 4,
             max_concurrent_ingests: 2,

@@ -111,12 +111,12 @@ pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
 /// and the fit. An unreadable or unfitting basis fails the ingest.
 async fn resolve_basis(
     spec: &JobSpec,
+    mut settings: btfstore::manifest::Settings,
     archive: &Arc<BtfArchive>,
     plan: &SamplingPlan,
     crop: &Arc<Result<(Rect, TileSamples)>>,
     location: &StoreLocation,
 ) -> Result<(btfstore::manifest::Settings, Option<planner::basis::BasisFit>)> {
-    let mut settings = spec.settings.clone();
     let Some(b) = settings.basis.clone() else {
         return Ok((settings, None));
     };
@@ -337,6 +337,57 @@ pub async fn remove_replaced(location: &StoreLocation, replaced: &JobManifest) -
     Ok(keys_owned.len())
 }
 
+/// What `auto_interpolation` chose at ingest.
+struct AutoChoice {
+    interpolation: planner::Interpolation,
+    estimated_rmse: f64,
+    /// Every candidate's estimate, by name (the manifest's `auto_estimates`).
+    estimates: std::collections::BTreeMap<String, f64>,
+}
+
+/// `auto_interpolation`: estimates every candidate on the crop and takes
+/// `planner::estimate::auto_choice`'s, as `btf reconstruct --interpolation
+/// auto` does.
+async fn choose_interpolation(
+    layout: &planner::Layout,
+    plan: &SamplingPlan,
+    crop: &Arc<Result<(Rect, TileSamples)>>,
+    clamp: planner::ValueClamp,
+    fit: Option<planner::basis::BasisFit>,
+    candidates: Vec<planner::Interpolation>,
+) -> Result<AutoChoice> {
+    let (layout, plan, crop) = (layout.clone(), plan.clone(), crop.clone());
+    tokio::task::spawn_blocking(move || -> Result<AutoChoice> {
+        let (rect, samples) = crop.as_ref().as_ref().map_err(|e| anyhow::anyhow!("{e:#}"))?;
+        let estimates = candidates
+            .iter()
+            .map(|&i| {
+                planner::estimate::estimate_error_with_basis(
+                    &layout,
+                    &plan,
+                    &samples.data,
+                    rect.pixels(),
+                    i,
+                    clamp,
+                    planner::estimate::EstimateConfig::default(),
+                    fit.as_ref().filter(|_| i.needs_basis()),
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let best = planner::estimate::auto_choice(&estimates);
+        Ok(AutoChoice {
+            interpolation: best.interpolation.parse().map_err(|e| anyhow::anyhow!("{e}"))?,
+            estimated_rmse: best.estimated_rmse,
+            estimates: estimates
+                .iter()
+                .map(|e| (e.interpolation.clone(), e.estimated_rmse))
+                .collect(),
+        })
+    })
+    .await?
+    .context("choosing the interpolation (auto) from the planned images")
+}
+
 /// Runs the ingest of one job into `location`; `progress` gets the
 /// fraction of tiles written. Everything is validated (archive, plan,
 /// images) before the first write, and the job writes only below its own
@@ -366,17 +417,56 @@ pub async fn ingest(
             .await?,
         )
     };
-    let (settings, fit) = resolve_basis(spec, &archive, &plan, &crop, location).await?;
-    let estimated_rmse = {
-        let (layout, plan, settings) = (layout.clone(), plan.clone(), settings.clone());
-        tokio::task::spawn_blocking(move || estimate(&layout, &plan, &crop, &settings, fit.as_ref())).await?
+    let mut settings = spec.settings.clone();
+    let offer_basis = spec.auto_basis.offers(&plan);
+    let candidates = planner::estimate::auto_candidates(offer_basis);
+    if spec.auto_interpolation && !offer_basis {
+        // No basis candidate: a basis named for auto is not read at all
+        // (as in a single process).
+        settings.basis = None;
+    }
+    if spec.auto_interpolation && settings.basis.is_none() && offer_basis {
+        // auto weighs the basis reconstructions too: the built-in basis
+        // unless the submission named one.
+        settings.basis = Some(btfstore::manifest::BasisSettings {
+            source: btfio::basis::BUILTIN.into(),
+            rank: None,
+            ridge: None,
+            key: String::new(),
+            sha256: String::new(),
+        });
+    }
+    let (mut settings, mut fit) = resolve_basis(spec, settings, &archive, &plan, &crop, location).await?;
+    let auto = match spec.auto_interpolation {
+        true => Some(choose_interpolation(&layout, &plan, &crop, settings.clamp, fit.clone(), candidates).await?),
+        false => None,
     };
+    if let Some(a) = &auto {
+        settings.interpolation = a.interpolation;
+        tracing::info!(job = %spec.job_id, interpolation = %a.interpolation, estimated_rmse = a.estimated_rmse, "auto: interpolation chosen");
+        if !a.interpolation.needs_basis() {
+            settings.basis = None;
+            fit = None;
+        }
+    }
+    let estimated_rmse = match &auto {
+        // auto has estimated its choice already.
+        Some(a) => Some(a.estimated_rmse),
+        None => {
+            let (layout, plan, settings) = (layout.clone(), plan.clone(), settings.clone());
+            tokio::task::spawn_blocking(move || estimate(&layout, &plan, &crop, &settings, fit.as_ref())).await?
+        }
+    };
+    let auto_estimates = auto.map(|a| a.estimates);
     let plan_text = plan.to_json();
     let plan_sha256 = sha256_hex(plan_text.as_bytes());
     location.put(&keys::plan(job), Bytes::from(plan_text)).await?;
 
     let (width, height) = archive.image_size();
-    let tile = spec.tile_size;
+    let tile = match spec.tile_size {
+        0 => btfstore::default_tile_edge(archive.layout().len() * archive.layout().len()),
+        t => t,
+    };
     let grid_cols = width.div_ceil(tile);
     let grid_rows = height.div_ceil(tile);
     let band = rows_per_band(width, tile, pairs.len(), band_bytes);
@@ -465,6 +555,7 @@ pub async fn ingest(
         input: spec.input.clone(),
         ingest_s: t0.elapsed().as_secs_f64(),
         estimated_rmse,
+        auto_estimates,
         tiles,
     };
     location.put(keys::MANIFEST, Bytes::from(manifest.to_json())).await?;
@@ -525,6 +616,8 @@ mod tests {
             settings: crate::spec::settings_from_wire(None).unwrap(),
             max_attempts: 3,
             overwrite: false,
+            auto_interpolation: false,
+            auto_basis: Default::default(),
             submitted_unix_ms: 0,
         };
         let e = make_plan(&spec, &archive).unwrap_err().to_string();

@@ -95,6 +95,8 @@ impl Shared {
             output: String::new(),
             tile_size: 0,
             settings: crate::spec::settings_from_wire(None).expect("defaults are valid"),
+            auto_interpolation: false,
+            auto_basis: Default::default(),
             max_attempts: 1,
             overwrite: false,
             submitted_unix_ms: 0,

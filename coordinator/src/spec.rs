@@ -5,8 +5,42 @@ use serde::{Deserialize, Serialize};
 use btfstore::manifest::Settings;
 use proto::pb;
 
-/// Tile edge in pixels when a submission gives none.
-pub const DEFAULT_TILE_SIZE: usize = 64;
+/// When `auto` weighs the basis reconstructions (the CLI's `--auto-basis`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AutoBasisRule {
+    /// On plans placed for the material ([`planner::estimate::is_material_plan`]).
+    #[default]
+    MaterialPlans,
+    /// On every plan.
+    Always,
+    /// Never.
+    Never,
+}
+
+impl AutoBasisRule {
+    /// Whether the basis reconstructions are candidates for this plan.
+    pub fn offers(self, plan: &planner::SamplingPlan) -> bool {
+        match self {
+            Self::MaterialPlans => planner::estimate::is_material_plan(plan),
+            Self::Always => true,
+            Self::Never => false,
+        }
+    }
+}
+
+impl std::str::FromStr for AutoBasisRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "" | "material-plans" => Ok(Self::MaterialPlans),
+            "always" => Ok(Self::Always),
+            "never" => Ok(Self::Never),
+            o => Err(format!("auto_basis {o:?} is not one of material-plans, always, never")),
+        }
+    }
+}
+
 /// Attempts per tile when a submission gives none.
 pub const DEFAULT_MAX_ATTEMPTS: u32 = 3;
 /// The most attempts per tile a submission may ask for.
@@ -34,10 +68,19 @@ pub struct JobSpec {
     pub target_samples: Option<usize>,
     /// Where the output goes (a folder or an object-store URL).
     pub output: String,
-    /// Tile edge in pixels.
+    /// Tile edge in pixels; 0: [`btfstore::default_tile_edge`] for the
+    /// input's layout, chosen at ingest.
     pub tile_size: usize,
     /// The reconstruction settings, defaults filled in.
     pub settings: Settings,
+    /// Choose the interpolation at ingest from the planned images
+    /// (`--interpolation auto`); `settings.interpolation` is then replaced.
+    #[serde(default)]
+    pub auto_interpolation: bool,
+    /// With `auto_interpolation`: when the basis reconstructions are weighed
+    /// (`material-plans`, `always`, `never`).
+    #[serde(default)]
+    pub auto_basis: AutoBasisRule,
     /// Attempts per tile before the job fails.
     pub max_attempts: u32,
     /// Replace an earlier job's output (see `SubmitJobRequest.overwrite`).
@@ -111,11 +154,8 @@ impl JobSpec {
         if req.output.trim().is_empty() {
             return Err(SpecError("no output location".into()));
         }
-        let tile_size = if req.tile_size == 0 {
-            DEFAULT_TILE_SIZE
-        } else {
-            req.tile_size as usize
-        };
+        // 0: chosen at ingest for the layout (btfstore::default_tile_edge).
+        let tile_size = req.tile_size as usize;
         if tile_size > btfstore::MAX_TILE_EDGE {
             return Err(SpecError(format!(
                 "tile size {tile_size} over the limit of {}",
@@ -151,6 +191,8 @@ impl JobSpec {
             output: req.output,
             tile_size,
             settings: settings_from_wire(req.settings.as_ref())?,
+            auto_interpolation: req.auto_interpolation,
+            auto_basis: req.auto_basis.parse().map_err(SpecError)?,
             max_attempts,
             overwrite: req.overwrite,
             submitted_unix_ms: unix_ms_now(),
@@ -183,7 +225,11 @@ mod tests {
     #[test]
     fn defaults_and_refusals() {
         let s = JobSpec::from_request(req(), "job-1".into()).unwrap();
-        assert_eq!((s.tile_size, s.max_attempts, s.planner.as_str()), (64, 3, "hybrid"));
+        assert_eq!(
+            (s.tile_size, s.max_attempts, s.planner.as_str()),
+            (0, 3, "hybrid"),
+            "tile 0: chosen at ingest for the layout"
+        );
         assert_eq!(s.settings, Settings::default());
         for bad in [
             pb::SubmitJobRequest {

@@ -413,6 +413,8 @@ mod tests {
             settings: manifest.settings.clone(),
             max_attempts: 2,
             overwrite: false,
+            auto_interpolation: false,
+            auto_basis: Default::default(),
             submitted_unix_ms: 0,
         };
         let location = StoreLocation::open(std::env::temp_dir().to_str().unwrap()).unwrap();

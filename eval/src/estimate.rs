@@ -23,37 +23,17 @@ pub enum AutoBasis {
     Never,
 }
 
-/// The reconstructions `auto` chooses between.
-pub const AUTO_CANDIDATES: [Interpolation; 5] = [
-    Interpolation::Linear,
-    Interpolation::Natural,
-    Interpolation::CUBIC,
-    Interpolation::Basis,
-    Interpolation::BasisResidual,
-];
+pub use planner::estimate::{auto_choice, AUTO_CANDIDATES, BASIS_MARGIN};
 
-/// The candidates of `auto` for a plan: the interpolations, and the basis
-/// reconstructions for plans placed for the material (`--auto-basis
-/// material-plans`, the default: strategies basis, hybrid, adaptive and
-/// paper, which sample where the slices show highlights). On a sparse
-/// plain lattice the basis is fitted from pairs that miss the highlights
-/// and mispredicts them while the held-out lattice pairs look fine: at 5 %
-/// on the glazed tile it measured 0.115 against linear's 0.093, estimated
-/// 0.018 (docs/results/2026-12-16-basis.md).
+/// The candidates of `auto` for a plan ([`planner::estimate::auto_candidates`]),
+/// with the basis reconstructions offered as `with_basis` says.
 pub fn auto_candidates(plan: &planner::SamplingPlan, with_basis: AutoBasis) -> Vec<Interpolation> {
     let offer = match with_basis {
-        AutoBasis::MaterialPlans => matches!(
-            plan.parameters.get("strategy").and_then(|s| s.as_str()),
-            Some("basis" | "hybrid" | "adaptive" | "paper")
-        ),
+        AutoBasis::MaterialPlans => planner::estimate::is_material_plan(plan),
         AutoBasis::Always => true,
         AutoBasis::Never => false,
     };
-    AUTO_CANDIDATES
-        .iter()
-        .copied()
-        .filter(|i| offer || !i.needs_basis())
-        .collect()
+    planner::estimate::auto_candidates(offer)
 }
 
 /// The pixels an estimate reads: the whole image up to 64×64 px, else a
@@ -197,35 +177,5 @@ impl PlannedCrop {
             basis: fit,
             estimates,
         })
-    }
-}
-
-/// A basis reconstruction is chosen over the best interpolation only when
-/// its estimate is at most this share of the interpolation's: the
-/// estimates are within 0.67–1.5× of the truth, so a closer call is not a
-/// reliable order. On a procedural diffuse material (hybrid plan, 12 %) the
-/// basis was estimated 0.965× cubic's and measured 1.15× it.
-pub const BASIS_MARGIN: f64 = 0.8;
-
-/// The estimate `auto` takes: the lowest, except that a basis
-/// reconstruction must beat the best interpolation by [`BASIS_MARGIN`].
-pub fn auto_choice(estimates: &[ErrorEstimate]) -> &ErrorEstimate {
-    let is_basis = |e: &ErrorEstimate| e.interpolation.parse::<Interpolation>().is_ok_and(|i| i.needs_basis());
-    let min = |basis: bool| {
-        estimates
-            .iter()
-            .filter(|e| is_basis(e) == basis)
-            .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))
-    };
-    match (min(false), min(true)) {
-        (Some(i), Some(b)) => {
-            if b.estimated_rmse <= BASIS_MARGIN * i.estimated_rmse {
-                b
-            } else {
-                i
-            }
-        }
-        (Some(e), None) | (None, Some(e)) => e,
-        (None, None) => panic!("auto estimates at least one candidate"),
     }
 }

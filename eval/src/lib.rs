@@ -36,6 +36,6 @@ pub mod render;
 pub mod scene;
 pub mod simulate;
 
-pub use difference::{compare, BtfDifference};
+pub use difference::{compare, compare_streamed, BtfDifference};
 pub use material::{MaterialSpec, SynthPreset};
 pub use reconstruct::ReconstructOptions;

@@ -71,6 +71,38 @@ impl OutputArchive {
         })
     }
 
+    /// The form to write a BTF that `source` holds (on disk, or too large
+    /// to copy): the display rule's exposure comes from two passes over its
+    /// images ([`planner::color::display_exposure_in_passes`]), the same
+    /// value [`OutputArchive::resolve`] gives in memory.
+    pub fn resolve_streamed(self, source: &impl btfio::PairImages) -> btfio::Result<ArchiveForm> {
+        use rayon::prelude::*;
+        Ok(match self {
+            OutputArchive::Fixed(f) => f,
+            OutputArchive::JpegZip { exposure: Some(e) } => ArchiveForm::JpegZip {
+                exposure: e,
+                quality: JPEG_QUALITY,
+            },
+            OutputArchive::JpegZip { exposure: None } => {
+                let n = source.layout().len();
+                let exposure = planner::color::display_exposure_in_passes(|h| -> btfio::Result<_> {
+                    (0..n * n)
+                        .into_par_iter()
+                        .map(|p| {
+                            let mut part = h.clone();
+                            part.add(source.pair_image(p / n, p % n)?.iter().copied());
+                            Ok::<_, btfio::BtfError>(part)
+                        })
+                        .try_reduce(|| h.clone(), |a, b| Ok(a.merge(&b)))
+                })?;
+                ArchiveForm::JpegZip {
+                    exposure: exposure as f32,
+                    quality: JPEG_QUALITY,
+                }
+            }
+        })
+    }
+
     /// The form to write `full` in.
     pub fn resolve(self, full: &FullBtf) -> ArchiveForm {
         match self {
@@ -81,5 +113,27 @@ impl OutputArchive {
                 quality: JPEG_QUALITY,
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The exposure from two passes over the images is the in-memory one.
+    #[test]
+    fn streamed_exposure_equals_in_memory() {
+        let layout = planner::Layout::from_ring_spec("rings", &[(0.0, 1), (30.0, 6)]).unwrap();
+        let mut full = FullBtf::zeros(layout, 4, 3, u64::MAX).unwrap();
+        for (i, v) in full.data.iter_mut().enumerate() {
+            *v = ((i * 7919) % 1013) as f32 * 0.003 - 0.5;
+        }
+        let jpeg = OutputArchive::JpegZip { exposure: None };
+        let (ArchiveForm::JpegZip { exposure: a, .. }, ArchiveForm::JpegZip { exposure: b, .. }) =
+            (jpeg.resolve(&full), jpeg.resolve_streamed(&full).unwrap())
+        else {
+            panic!("a JPEG form");
+        };
+        assert_eq!(a, b);
     }
 }

@@ -74,6 +74,13 @@ pub fn compile(plan: &SamplingPlan, layout: &Layout, opts: &ReconstructOptions) 
     .context("compiling the interpolation operator")
 }
 
+/// The bar of a reconstruction's tiles.
+fn tiles_style() -> ProgressStyle {
+    ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} tiles, {elapsed} (eta {eta})")
+        .expect("valid template")
+        .progress_chars("=> ")
+}
+
 /// Reconstructs every pair of every pixel from a source of tile samples.
 pub fn reconstruct_with(
     layout: &Layout,
@@ -91,11 +98,7 @@ pub fn reconstruct_with(
     timings.operator_build_s = t0.elapsed().as_secs_f64();
     let tiles = Rect::grid(size.0, size.1, opts.tile);
     progress.set_length(tiles.len() as u64);
-    progress.set_style(
-        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} tiles, {elapsed} (eta {eta})")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
+    progress.set_style(tiles_style());
     progress.set_message("reconstructing");
     let np = out.n_pairs();
     for rect in tiles {
@@ -110,6 +113,81 @@ pub fn reconstruct_with(
         let t = Instant::now();
         out.scatter_tile(rect, &values);
         timings.assemble_s += t.elapsed().as_secs_f64();
+        timings.pixels += rect.pixels();
+        progress.inc(1);
+    }
+    progress.finish_and_clear();
+    Ok((out, timings))
+}
+
+/// Pixels of a tile reconstructed at once when streaming: within a
+/// quarter of `budget` bytes of output, and a multiple of 16 so that the
+/// operator's pixel blocks (8 px, 16 px for a basis) fall where they fall
+/// on the whole tile. (The values would not differ otherwise: a partial
+/// block is padded to a whole one; this only saves the padding.)
+pub fn streamed_chunk(n_pairs: usize, budget: u64) -> usize {
+    let px = (budget / 4 / (n_pairs as u64 * 12).max(1)) as usize;
+    (px / 16 * 16).max(16)
+}
+
+/// [`reconstruct_with`] for outputs larger than memory: the planned images
+/// are read once into a [`btfio::SpilledSamples`] file in `dir`, each
+/// tile's output goes to a [`btfio::SpilledBtf`] there, a
+/// [`streamed_chunk`] of pixels at a time, and memory is a tile's samples,
+/// a chunk's output and one image per thread. The tiles are those of
+/// [`reconstruct_with`], and so are the values.
+pub fn reconstruct_spilled(
+    source: &impl btfio::PairImages,
+    plan: &SamplingPlan,
+    opts: &ReconstructOptions,
+    dir: &std::path::Path,
+    budget: u64,
+    progress: &ProgressBar,
+) -> Result<(btfio::SpilledBtf, ReconstructTimings)> {
+    let layout = source.layout();
+    let size = source.image_size();
+    let pairs = plan_pairs_for(plan, layout)?;
+    source.require_pairs(&pairs)?;
+    let np = layout.len() * layout.len();
+    let rects = Rect::grid(size.0, size.1, opts.tile);
+    let chunk = streamed_chunk(np, budget);
+    let out = btfio::SpilledBtf::create_in(dir, layout.clone(), size.0, size.1, rects.clone())?;
+    let mut timings = ReconstructTimings::default();
+    let t0 = Instant::now();
+    let op = compile(plan, layout, opts)?;
+    timings.operator_build_s = t0.elapsed().as_secs_f64();
+    progress.set_length(pairs.len() as u64);
+    progress.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} images, {per_sec}, {elapsed} (eta {eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    progress.set_message("reading the planned images");
+    let t = Instant::now();
+    let samples = btfio::SpilledSamples::read(source, &pairs, rects.clone(), dir, || progress.inc(1))?;
+    timings.read_s += t.elapsed().as_secs_f64();
+    progress.set_position(0);
+    progress.set_length(rects.len() as u64);
+    progress.set_style(tiles_style());
+    progress.set_message("reconstructing (through a file on disk)");
+    let ns = pairs.len();
+    let mut values = Vec::new();
+    for rect in rects {
+        let t = Instant::now();
+        let s = samples.tile(rect)?;
+        timings.read_s += t.elapsed().as_secs_f64();
+        for first in (0..rect.pixels()).step_by(chunk) {
+            let last = (first + chunk).min(rect.pixels());
+            let t = Instant::now();
+            values.clear();
+            values.resize((last - first) * np * 3, 0.0f32);
+            op.apply_tile(&s.data[first * ns * 3..last * ns * 3], 3, &mut values)
+                .with_context(|| format!("tile {rect}"))?;
+            timings.interpolate_s += t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            out.write_pixel_major(rect, first, &values)?;
+            timings.assemble_s += t.elapsed().as_secs_f64();
+        }
         timings.pixels += rect.pixels();
         progress.inc(1);
     }

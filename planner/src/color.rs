@@ -50,9 +50,36 @@ pub fn display_exposure(values: impl IntoIterator<Item = f64>) -> f64 {
     EXPOSURE_WHITE / *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
+/// [`display_exposure`] of `f32` values that `pass` enumerates twice,
+/// adding every value (positive or not) to the histogram it is given and
+/// returning it ([`crate::quantile::select`]): the same exposure without
+/// holding the values, for BTFs larger than memory.
+pub fn display_exposure_in_passes<E>(
+    pass: impl FnMut(crate::quantile::KeyHistogram) -> Result<crate::quantile::KeyHistogram, E>,
+) -> Result<f64, E> {
+    let q = crate::quantile::select(true, |n| ((n as f64 * EXPOSURE_QUANTILE) as u64).min(n - 1), pass)?;
+    Ok(q.map_or(1.0, |q| EXPOSURE_WHITE / q as f64))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The streamed exposure is the in-memory one, value for value.
+    #[test]
+    fn exposure_in_passes_equals_in_memory() {
+        let values: Vec<f32> = (0..5000).map(|i| ((i * 7919) % 1013) as f32 * 0.01 - 2.0).collect();
+        let direct = display_exposure(values.iter().map(|&v| v as f64));
+        let streamed = display_exposure_in_passes::<()>(|mut h| {
+            for chunk in values.chunks(333) {
+                h.add(chunk.iter().copied());
+            }
+            Ok(h)
+        })
+        .unwrap();
+        assert_eq!(direct, streamed);
+        assert_eq!(display_exposure_in_passes::<()>(Ok).unwrap(), 1.0);
+    }
 
     /// Fixed values of IEC 61966-2-1, not a round trip: a changed exponent
     /// or breakpoint fails here.

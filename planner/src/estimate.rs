@@ -226,6 +226,69 @@ pub fn estimate_error_with_basis(
     })
 }
 
+/// The reconstructions `auto` chooses between.
+pub const AUTO_CANDIDATES: [Interpolation; 5] = [
+    Interpolation::Linear,
+    Interpolation::Natural,
+    Interpolation::CUBIC,
+    Interpolation::Basis,
+    Interpolation::BasisResidual,
+];
+
+/// Whether a plan was placed for the material (`basis`, `hybrid`,
+/// `adaptive`, `paper`), where `auto` offers the basis reconstructions by
+/// default. A lattice or random plan hits few highlights, and the basis
+/// fills the unseen ones with a library material's and mispredicts them
+/// while the held-out lattice pairs look fine: at 5 % on the glazed tile it
+/// measured 0.115 against linear's 0.093, estimated 0.018
+/// (docs/results/2026-12-16-basis.md).
+pub fn is_material_plan(plan: &crate::SamplingPlan) -> bool {
+    matches!(
+        plan.parameters.get("strategy").and_then(|s| s.as_str()),
+        Some("basis" | "hybrid" | "adaptive" | "paper")
+    )
+}
+
+/// The candidates of `auto`: the interpolations, and the basis
+/// reconstructions when `offer_basis`.
+pub fn auto_candidates(offer_basis: bool) -> Vec<Interpolation> {
+    AUTO_CANDIDATES
+        .iter()
+        .copied()
+        .filter(|i| offer_basis || !i.needs_basis())
+        .collect()
+}
+
+/// A basis reconstruction is chosen over the best interpolation only when
+/// its estimate is at most this share of the interpolation's: the
+/// estimates are within 0.67–1.5× of the truth, so a closer call is not a
+/// reliable order. On a procedural diffuse material (hybrid plan, 12 %) the
+/// basis was estimated 0.965× cubic's and measured 1.15× it.
+pub const BASIS_MARGIN: f64 = 0.8;
+
+/// The estimate `auto` takes: the lowest, except that a basis
+/// reconstruction must beat the best interpolation by [`BASIS_MARGIN`].
+pub fn auto_choice(estimates: &[ErrorEstimate]) -> &ErrorEstimate {
+    let is_basis = |e: &ErrorEstimate| e.interpolation.parse::<Interpolation>().is_ok_and(|i| i.needs_basis());
+    let min = |basis: bool| {
+        estimates
+            .iter()
+            .filter(|e| is_basis(e) == basis)
+            .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))
+    };
+    match (min(false), min(true)) {
+        (Some(i), Some(b)) => {
+            if b.estimated_rmse <= BASIS_MARGIN * i.estimated_rmse {
+                b
+            } else {
+                i
+            }
+        }
+        (Some(e), None) | (None, Some(e)) => e,
+        (None, None) => panic!("auto estimates at least one candidate"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

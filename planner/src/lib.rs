@@ -24,6 +24,7 @@ pub mod estimate;
 pub mod interp;
 pub mod layout;
 pub mod plan;
+pub mod quantile;
 pub mod sampling;
 pub mod vec3;
 

@@ -10,6 +10,7 @@ use btfstore::manifest::ManifestState;
 use btfstore::{keys, sha256_hex, tile_output, JobManifest, StoreLocation};
 use futures::StreamExt;
 
+use btfio::spill::HeldBtf;
 use btfio::FullBtf;
 
 #[derive(Debug, Clone, Copy, serde::Serialize)]
@@ -18,6 +19,8 @@ pub struct ExportStats {
     pub images: usize,
     pub bytes_read: u64,
     pub clamped_values: usize,
+    /// Whether the BTF went through a file on disk (larger than half the memory budget).
+    pub streamed: bool,
 }
 
 /// Reads a job's manifest, its tiles, and writes the full BTF to `out`.
@@ -52,13 +55,32 @@ pub async fn export_job(
             manifest.directions
         );
     }
-    let mut full = FullBtf::zeros(
-        layout.clone(),
-        manifest.image_width,
-        manifest.image_height,
-        memory_limit,
-    )?;
+    let (w, h) = (manifest.image_width, manifest.image_height);
+    // Up to half the budget the BTF is assembled in memory; a larger one
+    // goes through a file on disk beside the output.
+    let streamed = btfio::spill::must_spill(&layout, w, h, memory_limit);
+    let mut full = if streamed {
+        let rects = manifest
+            .tiles
+            .iter()
+            .map(|t| Rect {
+                x: t.x,
+                y: t.y,
+                width: t.width,
+                height: t.height,
+            })
+            .collect();
+        let dir = btfio::spill::spill_dir_for(out);
+        tracing::info!(dir = %dir.display(), "the BTF is over half of --max-memory-gib: exporting through a file on disk");
+        HeldBtf::Spilled(btfio::SpilledBtf::create_in(&dir, layout.clone(), w, h, rects)?)
+    } else {
+        HeldBtf::Memory(FullBtf::zeros(layout.clone(), w, h, memory_limit)?)
+    };
     let np = manifest.n_pairs();
+    // Decoded tiles in flight: 4, or fewer when they would not fit in a
+    // quarter of the budget.
+    let largest_tile = manifest.tiles.iter().map(|t| t.width * t.height).max().unwrap_or(0) as u64 * np as u64 * 12;
+    let in_flight = (memory_limit / 4 / largest_tile.max(1)).clamp(1, 4) as usize;
     let mut bytes_read = 0u64;
     let mut reads = futures::stream::iter(manifest.tiles.iter().map(|t| async move {
         let sha = t
@@ -79,7 +101,7 @@ pub async fn export_job(
         let values = tokio::task::spawn_blocking(move || tile_output::decode(&bytes, &key, w, h, np)).await??;
         Ok::<_, anyhow::Error>((t, values, len))
     }))
-    .buffer_unordered(4);
+    .buffer_unordered(in_flight);
     let mut tiles = 0;
     let bar = crate::progress::counting_bar(manifest.tiles.len(), "reading", "tiles");
     while let Some(r) = reads.next().await {
@@ -91,18 +113,24 @@ pub async fn export_job(
             width: t.width,
             height: t.height,
         };
-        full.scatter_pair_major_tile(rect, &values);
+        match &mut full {
+            HeldBtf::Memory(m) => m.scatter_pair_major_tile(rect, &values),
+            HeldBtf::Spilled(s) => s.write_pair_major_tile(rect, &values)?,
+        }
         tiles += 1;
         bar.inc(1);
     }
     bar.finish_and_clear();
     let out = out.to_path_buf();
     let stats = tokio::task::spawn_blocking(move || {
-        let form = form.resolve(&full);
+        let form = match &full {
+            HeldBtf::Memory(m) => form.resolve(m),
+            HeldBtf::Spilled(s) => form.resolve_streamed(s)?,
+        };
         let bar = crate::progress::images_bar(full.n_pairs(), "writing");
-        let stats = btfio::write_btf_with(&out, &full.layout, form, compression, |l, v| {
+        let stats = btfio::write_btf_with(&out, full.layout(), form, compression, |l, v| {
             bar.inc(1);
-            Ok(full.image(l, v))
+            full.image(l, v)
         });
         bar.finish_and_clear();
         stats
@@ -113,5 +141,6 @@ pub async fn export_job(
         images: stats.images,
         bytes_read,
         clamped_values: stats.clamped_values,
+        streamed,
     })
 }

@@ -62,6 +62,9 @@ pub struct ClusterOptions {
     pub tile_compression: btfstore::tile_output::TileCompression,
     /// Compression of the exported archive's EXRs.
     pub output_compression: btfio::codec::ExrCompression,
+    /// Tile edge; `None`: the coordinator's default for the layout
+    /// ([`btfstore::default_tile_edge`]).
+    pub tile_size: Option<usize>,
 }
 
 /// Reconstructs `input` with `plan` on an embedded cluster, the tiles going
@@ -76,7 +79,7 @@ pub fn reconstruct_embedded(
 ) -> anyhow::Result<EmbeddedRun> {
     let form = form.into();
     let (workers, store, tile_compression) = (cluster.workers, cluster.store.as_deref(), &cluster.tile_compression);
-    let output_compression = cluster.output_compression;
+    let (output_compression, tile_size) = (cluster.output_compression, cluster.tile_size);
     use anyhow::Context;
     let tmp;
     let store_url = match store {
@@ -121,7 +124,7 @@ pub fn reconstruct_embedded(
             input: input.display().to_string(),
             plan_json: plan.to_json(),
             output: store_url.clone(),
-            tile_size: u32::try_from(opts.tile).context("tile size too large")?,
+            tile_size: u32::try_from(tile_size.unwrap_or(0)).context("tile size too large")?,
             settings: Some(btfstore::wire::to_wire(&settings)),
             // A store given for the embedded run is scratch space: a rerun
             // replaces the previous run's tiles (never other files).

@@ -125,7 +125,15 @@ pub fn worker(args: WorkerArgs) -> Result<()> {
 }
 
 pub fn submit(args: SubmitArgs) -> Result<()> {
-    let opts = args.interp.options()?;
+    // auto: the coordinator chooses at ingest, from the planned images.
+    let auto = args.interp.interpolation == "auto";
+    let opts = if auto {
+        args.interp.options_for(planner::Interpolation::CUBIC)?
+    } else {
+        args.interp.options()?
+    };
+    let named_basis =
+        args.interp.basis.is_some() || args.interp.basis_rank.is_some() || args.interp.basis_ridge.is_some();
     let plan_json = match &args.plan {
         Some(p) => super::reconstruct::read_plan(p)?.to_json(),
         None => String::new(),
@@ -138,16 +146,14 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
         planner: args.planner.clone(),
         target_samples: args.target_samples.unwrap_or(0),
         output: args.output.clone(),
-        tile_size: u32::try_from(opts.tile).context("--tile too large")?,
+        tile_size: u32::try_from(args.interp.tile.unwrap_or(0)).context("--tile too large")?,
         settings: Some(btfstore::wire::to_wire(&btfstore::ReconstructionSettings {
             interpolation: opts.interpolation,
             outside_hull: opts.outside,
             clamp: opts.clamp,
             tile_compression: args.tile_compression,
-            basis: opts
-                .interpolation
-                .needs_basis()
-                .then(|| btfstore::manifest::BasisSettings {
+            basis: (opts.interpolation.needs_basis() && !auto || auto && named_basis).then(|| {
+                btfstore::manifest::BasisSettings {
                     source: args
                         .interp
                         .basis
@@ -157,10 +163,18 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
                     ridge: args.interp.basis_ridge,
                     key: String::new(),
                     sha256: String::new(),
-                }),
+                }
+            }),
         })),
         max_attempts: args.max_attempts,
         overwrite: args.overwrite,
+        auto_interpolation: auto,
+        auto_basis: match args.interp.auto_basis {
+            btfeval::estimate::AutoBasis::MaterialPlans => "material-plans",
+            btfeval::estimate::AutoBasis::Always => "always",
+            btfeval::estimate::AutoBasis::Never => "never",
+        }
+        .into(),
     };
     runtime()?.block_on(async move {
         let mut c = client(&args.connect).await?;
@@ -284,11 +298,7 @@ pub fn cancel(args: CancelArgs) -> Result<()> {
 }
 
 pub fn export(args: ExportArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.max_memory_gib.is_finite() && args.max_memory_gib > 0.0,
-        "--max-memory-gib must be positive"
-    );
-    let limit = (args.max_memory_gib * (1u64 << 30) as f64) as u64;
+    let limit = super::gib_to_bytes(args.max_memory_gib)?;
     let form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
     runtime()?.block_on(async move {
         let location = StoreLocation::open(&args.from)?;

@@ -97,6 +97,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
                 store: Some(store.display().to_string()),
                 tile_compression: btfstore::tile_output::TileCompression::Rle,
                 output_compression: btfio::codec::ExrCompression::Zip,
+                tile_size: Some(opts.tile),
             },
             &out_dir,
             ArchiveForm::ExrFolder,

@@ -88,21 +88,31 @@ impl InterpolationArgs {
     /// choices made later, like `auto`).
     pub fn options_for(&self, interpolation: Interpolation) -> Result<ReconstructOptions> {
         let (outside, clamp) = (self.outside, self.clamp);
-        if self.tile == 0 {
+        if self.tile == Some(0) {
             return Err(anyhow!("--tile must be at least 1 pixel"));
-        }
-        if !self.max_memory_gib.is_finite() || self.max_memory_gib <= 0.0 {
-            return Err(anyhow!("--max-memory-gib must be positive"));
         }
         Ok(ReconstructOptions {
             interpolation,
-            tile: self.tile,
+            tile: self.tile.unwrap_or(64),
             outside,
             clamp,
-            memory_limit: (self.max_memory_gib * (1u64 << 30) as f64) as u64,
+            memory_limit: self.memory_bytes(12.0)?,
             basis: None,
         })
     }
+
+    /// `--max-memory-gib` in bytes, or `default_gib` (each command's own).
+    pub fn memory_bytes(&self, default_gib: f64) -> Result<u64> {
+        gib_to_bytes(self.max_memory_gib.unwrap_or(default_gib))
+    }
+}
+
+/// A positive `--max-memory-gib` in bytes.
+pub fn gib_to_bytes(gib: f64) -> Result<u64> {
+    if !gib.is_finite() || gib <= 0.0 {
+        return Err(anyhow!("--max-memory-gib must be positive"));
+    }
+    Ok((gib * (1u64 << 30) as f64) as u64)
 }
 
 pub use crate::progress::progress_bar;

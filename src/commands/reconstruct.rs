@@ -9,6 +9,7 @@ use planner::SamplingPlan;
 use crate::cli::ReconstructArgs;
 use btfeval::compare;
 use btfeval::reconstruct::reconstruct_archive;
+use btfio::spill::HeldBtf;
 use btfio::FullBtf;
 
 /// What `reconstruct` says: its lines (on stdout, or on stderr with
@@ -56,6 +57,8 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     } else {
         args.interp.options()?
     };
+    // reconstruct's own default: 1 GiB, above which outputs stream (never refused).
+    opts.memory_limit = args.interp.memory_bytes(1.0)?;
     let archive = BtfArchive::open(&args.input, None)?;
     if let Some(r) = &args.reference {
         // Before anything is computed or written: a reference that cannot
@@ -155,19 +158,47 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         report.finish();
         return Ok(());
     }
+    let (w, h) = archive.image_size();
+    let streamed = btfio::spill::must_spill(archive.layout(), w, h, opts.memory_limit);
+    let output = if streamed {
+        let dir = btfio::spill::spill_dir_for(&args.output);
+        report.say(format!(
+            "the output ({:.2} GiB) is over half of --max-memory-gib ({:.2} GiB): streaming it through a file in {}",
+            FullBtf::bytes_for(archive.layout(), w, h) as f64 / (1u64 << 30) as f64,
+            opts.memory_limit as f64 / (1u64 << 30) as f64,
+            dir.display()
+        ));
+        let t = Instant::now();
+        let (out, timings) = btfeval::reconstruct::reconstruct_spilled(
+            &archive,
+            &plan,
+            &opts,
+            &dir,
+            opts.memory_limit,
+            &super::progress_bar(),
+        )?;
+        (HeldBtf::Spilled(out), timings, t.elapsed().as_secs_f64())
+    } else {
+        let t = Instant::now();
+        let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
+        (HeldBtf::Memory(out), timings, t.elapsed().as_secs_f64())
+    };
+    let (out, timings, t_rec) = output;
     let t = Instant::now();
-    let (out, timings) = reconstruct_archive(&archive, &plan, &opts, &super::progress_bar())?;
-    let t_rec = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    let form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?.resolve(&out);
+    let archive_form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
+    let form = match &out {
+        HeldBtf::Memory(m) => archive_form.resolve(m),
+        HeldBtf::Spilled(s) => archive_form.resolve_streamed(s)?,
+    };
     let bar = crate::progress::images_bar(out.n_pairs(), "writing");
     let compression = args.compression.unwrap_or(btfio::codec::ExrCompression::Zip);
-    let stats = btfio::write_btf_with(&args.output, &out.layout, form, compression, |l, v| {
+    let stats = btfio::write_btf_with(&args.output, out.layout(), form, compression, |l, v| {
         bar.inc(1);
-        Ok(out.image(l, v))
+        out.image(l, v)
     })?;
     bar.finish_and_clear();
     let t_write = t.elapsed().as_secs_f64();
+    report.set("streamed", streamed)?;
     report.set("pairs", out.n_pairs())?;
     report.set("pixels", out.pixels())?;
     report.set("images", stats.images)?;
@@ -180,9 +211,15 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         }),
     )?;
     report.set("pixels_per_s", timings.pixels as f64 / timings.interpolate_s.max(1e-9))?;
+    let bytes = path_bytes(&args.output);
+    let total_s = t_rec + t_write;
+    report.set("output_bytes", bytes)?;
+    report.set("end_to_end_pixels_per_s", timings.pixels as f64 / total_s.max(1e-9))?;
+    report.set("write_mb_per_s", bytes as f64 / 1e6 / t_write.max(1e-9))?;
     report.say(format!(
         "reconstructed {} pairs × {} px from {} measured pairs with {} in {:.2} s \
-         (operator {:.3} s, reading {:.2} s, interpolation {:.2} s = {:.0} px/s); wrote {} EXR images to {} in {:.2} s",
+         (operator {:.3} s, reading {:.2} s, interpolation {:.2} s = {:.0} px/s); wrote {} EXR images to {} in {:.2} s \
+         ({:.0} MB at {:.0} MB/s; end to end {:.0} px/s)",
         out.n_pairs(),
         out.pixels(),
         plan.pairs.len(),
@@ -194,7 +231,10 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         timings.pixels as f64 / timings.interpolate_s.max(1e-9),
         stats.images,
         args.output.display(),
-        t_write
+        t_write,
+        bytes as f64 / 1e6,
+        bytes as f64 / 1e6 / t_write.max(1e-9),
+        timings.pixels as f64 / total_s.max(1e-9)
     ));
     if stats.clamped_values > 0 {
         report.say(format!(
@@ -203,10 +243,29 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         ));
     }
     if let Some(r) = &args.reference {
-        print_error_against(r, &out, &plan, opts.memory_limit, estimated, &mut report)?;
+        let e = match &out {
+            HeldBtf::Memory(m) => compare(
+                &FullBtf::load(&BtfArchive::open(r, None)?, opts.memory_limit)?,
+                m,
+                &plan.pair_tuples(),
+            )?,
+            HeldBtf::Spilled(s) => btfeval::compare_streamed(&BtfArchive::open(r, None)?, s, &plan.pair_tuples())?,
+        };
+        print_error_against(r, e, estimated, &mut report)?;
     }
     report.finish();
     Ok(())
+}
+
+/// Bytes of a file, or of every file below a folder (0 if unreadable).
+pub fn path_bytes(path: &std::path::Path) -> u64 {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => m.len(),
+        Ok(m) if m.is_dir() => std::fs::read_dir(path)
+            .map(|rd| rd.flatten().map(|e| path_bytes(&e.path())).sum())
+            .unwrap_or(0),
+        _ => 0,
+    }
 }
 
 /// `--workers N`: the same job on an embedded cluster (coordinator and N
@@ -227,6 +286,7 @@ fn run_on_cluster(
             store: args.store.clone(),
             tile_compression: args.compression.unwrap_or(args.tile_compression),
             output_compression: args.compression.unwrap_or(btfio::codec::ExrCompression::Zip),
+            tile_size: args.interp.tile,
         },
         &args.output,
         btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?,
@@ -234,6 +294,7 @@ fn run_on_cluster(
     let s = &run.status;
     let t = s.timings.unwrap_or_default();
     report.set("tiles", s.tiles_total)?;
+    report.set("streamed", run.export.streamed)?;
     report.set("images", run.export.images)?;
     report.set("clamped_values", run.export.clamped_values)?;
     report.set(
@@ -245,10 +306,13 @@ fn run_on_cluster(
         }),
     )?;
     report.set("pixels_per_s", s.pixels_per_s)?;
+    let bytes = path_bytes(&args.output);
+    report.set("output_bytes", bytes)?;
+    report.set("export_mb_per_s", bytes as f64 / 1e6 / run.export_s.max(1e-9))?;
     report.say(format!(
         "reconstructed {} tiles on {} workers in {:.2} s (ingest {:.2} s, {:.0} px/s; worker time: read {:.2} s, \
          operator {:.2} s, interpolation {:.2} s, EXR encoding {:.2} s, store writes {:.2} s); exported {} images \
-         to {} in {:.2} s",
+         to {} in {:.2} s ({:.0} MB at {:.0} MB/s)",
         s.tiles_total,
         args.workers,
         run.job_s,
@@ -261,11 +325,18 @@ fn run_on_cluster(
         t.write_s,
         run.export.images,
         args.output.display(),
-        run.export_s
+        run.export_s,
+        bytes as f64 / 1e6,
+        bytes as f64 / 1e6 / run.export_s.max(1e-9)
     ));
     if let Some(r) = &args.reference {
-        let out = FullBtf::load(&BtfArchive::open(&args.output, None)?, opts.memory_limit)?;
-        print_error_against(r, &out, plan, opts.memory_limit, estimated, report)?;
+        // Read image by image: the output may be larger than memory.
+        let e = btfeval::compare_streamed(
+            &BtfArchive::open(r, None)?,
+            &BtfArchive::open(&args.output, None)?,
+            &plan.pair_tuples(),
+        )?;
+        print_error_against(r, e, estimated, report)?;
     }
     Ok(())
 }
@@ -295,14 +366,10 @@ fn check_reference(r: &std::path::Path, input: &BtfArchive) -> Result<()> {
 /// `--reference`: RMSE and PSNR of a reconstruction against a full archive.
 fn print_error_against(
     r: &std::path::Path,
-    out: &FullBtf,
-    plan: &SamplingPlan,
-    memory_limit: u64,
+    e: btfeval::difference::BtfDifference,
     estimated: Option<f64>,
     report: &mut Report,
 ) -> Result<()> {
-    let reference = FullBtf::load(&BtfArchive::open(r, None)?, memory_limit)?;
-    let e = compare(&reference, out, &plan.pair_tuples())?;
     let mut against = serde_json::to_value(e)?;
     against["reference"] = r.display().to_string().into();
     against["estimate_over_truth"] = serde_json::to_value(

@@ -33,6 +33,33 @@ pub use manifest::{JobManifest, ManifestTile, ReconstructionSettings};
 /// ≈ 5 GB is already more than a worker wants.
 pub const MAX_TILE_EDGE: usize = 256;
 
+/// A tile's output (edge² × pairs × 12 B in `f32`) the default tile edge
+/// keeps within: a worker then holds about twice this (the values and their
+/// half-float reordering), whatever the layout.
+pub const TILE_OUTPUT_BUDGET: usize = 128 << 20;
+
+/// The tile edge of a job that asks for none: the largest power of two up
+/// to 64 whose output fits [`TILE_OUTPUT_BUDGET`] — 64 px for 2025 pairs,
+/// 32 px for UBO2003's 6561, 16 px for UBO2014's 22801. Smaller tiles
+/// also give a cluster more units of work. (Values do not depend on the
+/// tile size: the kernels pad a tile's last partial pixel block.)
+pub fn default_tile_edge(n_pairs: usize) -> usize {
+    let mut edge = 64;
+    while edge > 1 && (edge * edge) as u128 * n_pairs.max(1) as u128 * 12 > TILE_OUTPUT_BUDGET as u128 {
+        edge /= 2;
+    }
+    edge
+}
+
+#[cfg(test)]
+#[test]
+fn default_tile_edges() {
+    assert_eq!(default_tile_edge(45 * 45), 64);
+    assert_eq!(default_tile_edge(81 * 81), 32);
+    assert_eq!(default_tile_edge(151 * 151), 16);
+    assert_eq!(default_tile_edge(usize::MAX / 1024), 1);
+}
+
 /// Hex SHA-256 of a byte string (object checksums, plan hashes).
 pub fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;

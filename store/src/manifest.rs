@@ -199,6 +199,10 @@ pub struct JobManifest {
     /// on a central crop of at most 64×64 px; `planner::estimate`).
     #[serde(default)]
     pub estimated_rmse: Option<f64>,
+    /// For a job submitted with `auto_interpolation`: the estimate of every
+    /// candidate, from which `settings.interpolation` was chosen.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub auto_estimates: Option<std::collections::BTreeMap<String, f64>>,
     /// One entry per tile of the grid, row by row.
     pub tiles: Vec<ManifestTile>,
 }

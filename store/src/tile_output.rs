@@ -1,7 +1,7 @@
 //! A tile's reconstruction as one half-float EXR (see
 //! [`crate::manifest::TILE_ENCODING`] for the arrangement).
 
-use btfio::codec::{decode_exr, encode_exr_half_with, RgbImage};
+use btfio::codec::{decode_exr, encode_exr_halves, to_half_counting};
 
 use crate::error::{Result, StoreError};
 
@@ -24,23 +24,26 @@ pub fn encode(
 ) -> Result<(Vec<u8>, usize)> {
     let pixels = width * height;
     assert_eq!(values.len(), pixels * n_pairs * 3, "tile output size");
-    let mut data = vec![0f32; values.len()];
+    // Reordered straight into halves: no f32 copy of the tile (a 64 px
+    // tile of 6561 pairs is 320 MB in f32).
+    let mut clamped = 0usize;
+    let mut halves = vec![half::f16::ZERO; values.len()];
     for p in 0..pixels {
         for t in 0..n_pairs {
             let src = (p * n_pairs + t) * 3;
             let dst = (t * pixels + p) * 3;
-            data[dst..dst + 3].copy_from_slice(&values[src..src + 3]);
+            for c in 0..3 {
+                halves[dst + c] = to_half_counting(values[src + c], &mut clamped);
+            }
         }
     }
-    let img = RgbImage {
-        width,
-        height: height * n_pairs,
-        data,
-    };
-    encode_exr_half_with(&img, compression.exr()).map_err(|message| StoreError::Corrupt {
-        key: "(tile being encoded)".into(),
-        message,
-    })
+    let bytes = encode_exr_halves(width, height * n_pairs, &halves, compression.exr()).map_err(|message| {
+        StoreError::Corrupt {
+            key: "(tile being encoded)".into(),
+            message,
+        }
+    })?;
+    Ok((bytes, clamped))
 }
 
 /// Decodes a tile EXR to pair-major values (`[pair][y][x][rgb]`), checking

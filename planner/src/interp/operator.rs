@@ -527,6 +527,8 @@ impl InterpolationOperator {
                     self.apply_block_global(inp, nb, ch, out);
                 } else if ch == 3 && nb == PIXEL_BLOCK {
                     self.apply_block_rgb(inp, out, scratch);
+                } else if ch == 3 {
+                    self.apply_partial_block_rgb(inp, nb, out, scratch);
                 } else {
                     for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
                         self.apply_pixel_f32(i, ch, o);
@@ -539,7 +541,7 @@ impl InterpolationOperator {
                         }
                     }
                     // The blocked RGB kernel clamps as it goes.
-                    ValueClamp::Local if self.global.is_none() && ch == 3 && nb == PIXEL_BLOCK => {}
+                    ValueClamp::Local if self.global.is_none() && ch == 3 => {}
                     ValueClamp::Local => {
                         for (o, i) in out.chunks_mut(outs).zip(inp.chunks(ins)) {
                             self.clamp_local(i, ch, o);
@@ -578,6 +580,8 @@ impl InterpolationOperator {
                     for (o, i) in out.chunks_mut(outs * PIXEL_BLOCK).zip(inp.chunks(ins * PIXEL_BLOCK)) {
                         if ch == 3 && i.len() == ins * PIXEL_BLOCK && self.clamp != ValueClamp::Local {
                             self.apply_block_rgb(i, o, scratch);
+                        } else if ch == 3 && self.clamp != ValueClamp::Local {
+                            self.apply_partial_block_rgb(i, i.len() / ins, o, scratch);
                         } else {
                             for (o, i) in o.chunks_mut(outs).zip(i.chunks(ins)) {
                                 self.apply_pixel_f32(i, ch, o);
@@ -673,6 +677,23 @@ impl InterpolationOperator {
     /// Eight RGB pixels at once: each operator weight is loaded once and
     /// applied to 24 lanes (8 pixels × 3 channels) that the compiler
     /// vectorises; AVX2 is used when the processor has it.
+    /// [`Self::apply_block_rgb`] on the last `nb < PIXEL_BLOCK` pixels of a
+    /// tile, padded with copies of its last pixel: every pixel takes the
+    /// blocked kernel's arithmetic (its rounding differs from the per-pixel
+    /// path's), so values do not depend on how an image is cut into tiles
+    /// or chunks.
+    fn apply_partial_block_rgb(&self, inp: &[f32], nb: usize, out: &mut [f32], xs: &mut Vec<[f32; RGB_LANES]>) {
+        let (ins, outs) = (self.n_samples * 3, self.n_targets * 3);
+        let mut padded = Vec::with_capacity(ins * PIXEL_BLOCK);
+        padded.extend_from_slice(&inp[..nb * ins]);
+        for _ in nb..PIXEL_BLOCK {
+            padded.extend_from_slice(&inp[(nb - 1) * ins..nb * ins]);
+        }
+        let mut block_out = vec![0f32; outs * PIXEL_BLOCK];
+        self.apply_block_rgb(&padded, &mut block_out, xs);
+        out[..nb * outs].copy_from_slice(&block_out[..nb * outs]);
+    }
+
     fn apply_block_rgb(&self, inp: &[f32], out: &mut [f32], xs: &mut Vec<[f32; RGB_LANES]>) {
         let ns = self.n_samples;
         xs.resize(ns, [0f32; RGB_LANES]);
@@ -969,6 +990,46 @@ mod tests {
                 for (a, b) in o.iter().zip(&out[p * n * n * 3..(p + 1) * n * n * 3]) {
                     assert!((a - *b as f64).abs() < 1e-4, "{m} pixel {p}: {a} vs {b}");
                 }
+            }
+        }
+    }
+
+    /// A pixel's values do not depend on how an image is cut into tiles:
+    /// the tile as a whole equals the tile in pieces of 5, 3 and 11 pixels
+    /// (partial blocks take the blocked kernel, padded), bit for bit, with
+    /// every clamp.
+    #[test]
+    fn values_do_not_depend_on_the_tiling() {
+        let n = 15;
+        let pairs = lattice(n, 3);
+        let (pixels, ns, nt) = (19, pairs.len(), n * n);
+        let input: Vec<f32> = (0..pixels * ns * 3)
+            .map(|i| ((i * 7919) % 1009) as f32 / 97.0 - 1.0)
+            .collect();
+        for m in all_schemes() {
+            for clamp in [
+                ValueClamp::Local,
+                ValueClamp::SampleRange,
+                ValueClamp::None,
+                ValueClamp::NonNegative,
+            ] {
+                let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error)
+                    .unwrap()
+                    .with_clamp(clamp);
+                let mut whole = vec![0.0f32; pixels * nt * 3];
+                op.apply_tile(&input, 3, &mut whole).unwrap();
+                let mut pieces = vec![0.0f32; pixels * nt * 3];
+                let mut first = 0;
+                for len in [5, 3, 11] {
+                    op.apply_tile(
+                        &input[first * ns * 3..(first + len) * ns * 3],
+                        3,
+                        &mut pieces[first * nt * 3..(first + len) * nt * 3],
+                    )
+                    .unwrap();
+                    first += len;
+                }
+                assert!(whole == pieces, "{m}, clamp {clamp:?}");
             }
         }
     }

@@ -1,0 +1,446 @@
+//! BTFs larger than memory, held in an anonymous file on disk: the output
+//! of a reconstruction or an export streams through one ([`SpilledBtf`],
+//! written tile by tile, read pair by pair), and its planned images
+//! through another ([`SpilledSamples`], written image by image, read tile
+//! by tile). Each tile is one block of the file, laid out item-major
+//! (`[item][y][x][rgb]`, an item being a pair or a sample), so one item of
+//! one tile is one contiguous read or write. Memory is then a tile and a
+//! few images, whatever the BTF's size; the file is removed when the value
+//! is dropped (or the process ends).
+
+use std::borrow::Cow;
+use std::fs::File;
+use std::os::unix::fs::FileExt;
+use std::path::{Path, PathBuf};
+
+use planner::Layout;
+use rayon::prelude::*;
+
+use crate::error::{BtfError, Result};
+use crate::source::PairImages;
+use crate::{Rect, RgbImage, TileSamples};
+
+/// Whether an output BTF goes through a file on disk under a memory
+/// budget of `budget` bytes: when it takes more than half of it (the rest
+/// is for the planned images, a tile and the encoders).
+pub fn must_spill(layout: &Layout, width: usize, height: usize, budget: u64) -> bool {
+    crate::FullBtf::bytes_for(layout, width, height) > budget / 2
+}
+
+/// Where an output too large for memory is spilled: beside it, on the
+/// disk that has to hold it anyway.
+pub fn spill_dir_for(output: &Path) -> PathBuf {
+    match output.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// An anonymous file of tile blocks, each `items × rect.pixels() × 3` f32.
+struct TileBlocks {
+    file: File,
+    dir: PathBuf,
+    rects: Vec<Rect>,
+    offsets: Vec<u64>,
+    items: usize,
+}
+
+fn spill_err(dir: &Path, reason: impl std::fmt::Display) -> BtfError {
+    BtfError::Write {
+        path: dir.to_path_buf(),
+        reason: format!("spill file for a BTF larger than --max-memory-gib: {reason}"),
+    }
+}
+
+impl TileBlocks {
+    fn create(dir: &Path, rects: Vec<Rect>, items: usize) -> Result<Self> {
+        let dir = if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        };
+        std::fs::create_dir_all(dir).map_err(|e| spill_err(dir, e))?;
+        let file = tempfile::tempfile_in(dir).map_err(|e| spill_err(dir, e))?;
+        let mut offsets = Vec::with_capacity(rects.len());
+        let mut end = 0u64;
+        for r in &rects {
+            offsets.push(end);
+            end += (r.pixels() * items * 12) as u64;
+        }
+        // Sized up front (sparse): blocks never written read as zeros, as a
+        // BTF in memory starts. A full disk shows as a write error naming
+        // the folder.
+        file.set_len(end).map_err(|e| spill_err(dir, e))?;
+        Ok(Self {
+            file,
+            dir: dir.to_path_buf(),
+            rects,
+            offsets,
+            items,
+        })
+    }
+
+    fn index_of(&self, rect: Rect) -> Result<usize> {
+        self.rects
+            .iter()
+            .position(|r| *r == rect)
+            .ok_or_else(|| spill_err(&self.dir, format!("tile {rect} is not one of the spill's tiles")))
+    }
+
+    /// Writes the crops of items `first..` (item-major, each rect-sized) of tile `t`.
+    fn write_items(&self, t: usize, first: usize, values: &[f32]) -> Result<()> {
+        let crop = self.rects[t].pixels() * 3;
+        debug_assert!(values.len().is_multiple_of(crop.max(1)) && first + values.len() / crop.max(1) <= self.items);
+        let mut bytes = vec![0u8; values.len() * 4];
+        for (d, v) in bytes.chunks_exact_mut(4).zip(values) {
+            d.copy_from_slice(&v.to_le_bytes());
+        }
+        self.file
+            .write_all_at(&bytes, self.offsets[t] + (first * crop * 4) as u64)
+            .map_err(|e| spill_err(&self.dir, e))
+    }
+
+    /// Reads the crops of items `first..first + count` of tile `t`.
+    fn read_items(&self, t: usize, first: usize, count: usize) -> Result<Vec<f32>> {
+        let crop = self.rects[t].pixels() * 3;
+        let mut bytes = vec![0u8; count * crop * 4];
+        self.file
+            .read_exact_at(&mut bytes, self.offsets[t] + (first * crop * 4) as u64)
+            .map_err(|e| spill_err(&self.dir, e))?;
+        let mut out = vec![0f32; count * crop];
+        for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+            *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        Ok(out)
+    }
+}
+
+/// A whole BTF on disk: what [`crate::FullBtf`] holds in memory, for
+/// outputs larger than memory. Written tile by tile (in either of the two
+/// tile layouts the reconstruction and the cluster produce), read image by
+/// image through [`PairImages`], e.g. by [`crate::write_btf_with`].
+pub struct SpilledBtf {
+    /// The direction layout; n² pairs.
+    pub layout: Layout,
+    /// Image width in pixels.
+    pub width: usize,
+    /// Image height in pixels.
+    pub height: usize,
+    blocks: TileBlocks,
+}
+
+impl SpilledBtf {
+    /// An all-zero BTF of `width × height` px in an anonymous file in
+    /// `dir`, written by the tiles `rects` (which must cover the image).
+    pub fn create_in(dir: &Path, layout: Layout, width: usize, height: usize, rects: Vec<Rect>) -> Result<Self> {
+        let n = layout.len();
+        // Every pixel in exactly one tile (a manifest's tiles are checked
+        // here too: a gap would export as zeros).
+        let mut covered = vec![false; width * height];
+        for r in &rects {
+            r.check_within(width, height)?;
+            for y in r.y..r.y + r.height {
+                for c in &mut covered[y * width + r.x..y * width + r.x + r.width] {
+                    if std::mem::replace(c, true) {
+                        return Err(spill_err(dir, format!("tile {r} overlaps another tile")));
+                    }
+                }
+            }
+        }
+        let n_covered = covered.iter().filter(|c| **c).count();
+        if n_covered != width * height {
+            return Err(spill_err(
+                dir,
+                format!(
+                    "its {} tiles cover {n_covered} px of a {width}×{height} px image",
+                    rects.len()
+                ),
+            ));
+        }
+        Ok(Self {
+            blocks: TileBlocks::create(dir, rects, n * n)?,
+            layout,
+            width,
+            height,
+        })
+    }
+
+    /// Number of (light, view) pairs: n².
+    pub fn n_pairs(&self) -> usize {
+        self.layout.len() * self.layout.len()
+    }
+
+    /// Number of pixels per image.
+    pub fn pixels(&self) -> usize {
+        self.width * self.height
+    }
+
+    /// Writes pixels `first..` (row-major within the tile) of a
+    /// reconstructed tile, pixel-major (`[pixel][pair][rgb]`, the
+    /// operator's output; what [`crate::FullBtf::scatter_tile`] takes for
+    /// a whole tile).
+    pub fn write_pixel_major(&self, rect: Rect, first: usize, values: &[f32]) -> Result<()> {
+        let t = self.blocks.index_of(rect)?;
+        let (np, tile_px) = (self.n_pairs(), rect.pixels());
+        let px = values.len() / (np * 3).max(1);
+        assert!(values.len() == px * np * 3 && first + px <= tile_px, "tile output size");
+        // Bands of 64 pairs transposed at once, in parallel: each pixel's
+        // 64 pairs are one contiguous read, each pair's pixels one write.
+        const BAND: usize = 64;
+        (0..np.div_ceil(BAND)).into_par_iter().try_for_each(|b| -> Result<()> {
+            let (p0, p1) = (b * BAND, ((b + 1) * BAND).min(np));
+            let n = p1 - p0;
+            let mut band = vec![0f32; n * px * 3];
+            for i in 0..px {
+                let src = &values[(i * np + p0) * 3..(i * np + p1) * 3];
+                for k in 0..n {
+                    band[(k * px + i) * 3..(k * px + i) * 3 + 3].copy_from_slice(&src[k * 3..k * 3 + 3]);
+                }
+            }
+            let mut bytes = vec![0u8; px * 12];
+            for k in 0..n {
+                for (d, v) in bytes.chunks_exact_mut(4).zip(&band[k * px * 3..(k + 1) * px * 3]) {
+                    d.copy_from_slice(&v.to_le_bytes());
+                }
+                let at = self.blocks.offsets[t] + (((p0 + k) * tile_px + first) * 12) as u64;
+                self.blocks
+                    .file
+                    .write_all_at(&bytes, at)
+                    .map_err(|e| spill_err(&self.blocks.dir, e))?;
+            }
+            Ok(())
+        })
+    }
+
+    /// Writes a tile stored pair-major (`[pair][y][x][rgb]`, the cluster's
+    /// tile EXR order; what [`crate::FullBtf::scatter_pair_major_tile`] takes).
+    pub fn write_pair_major_tile(&self, rect: Rect, values: &[f32]) -> Result<()> {
+        let t = self.blocks.index_of(rect)?;
+        assert_eq!(values.len(), rect.pixels() * self.n_pairs() * 3, "tile output size");
+        let band = ((8 << 20) / (rect.pixels() * 12).max(1)).max(1) * rect.pixels() * 3;
+        for (i, chunk) in values.chunks(band).enumerate() {
+            self.blocks.write_items(t, i * band / (rect.pixels() * 3), chunk)?;
+        }
+        Ok(())
+    }
+
+    /// The image of pair (light, view), assembled from its tiles.
+    pub fn image(&self, light: usize, view: usize) -> Result<RgbImage> {
+        let p = light * self.layout.len() + view;
+        let mut data = vec![0f32; self.pixels() * 3];
+        for (t, r) in self.blocks.rects.iter().enumerate() {
+            let crop = self.blocks.read_items(t, p, 1)?;
+            for row in 0..r.height {
+                let dst = ((r.y + row) * self.width + r.x) * 3;
+                data[dst..dst + r.width * 3].copy_from_slice(&crop[row * r.width * 3..(row + 1) * r.width * 3]);
+            }
+        }
+        Ok(RgbImage {
+            width: self.width,
+            height: self.height,
+            data,
+        })
+    }
+}
+
+impl PairImages for SpilledBtf {
+    fn layout(&self) -> &Layout {
+        &self.layout
+    }
+    fn image_size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+    fn has_pair(&self, light: usize, view: usize) -> bool {
+        light < self.layout.len() && view < self.layout.len()
+    }
+    fn pair_image(&self, light: usize, view: usize) -> Result<Cow<'_, [f32]>> {
+        Ok(Cow::Owned(self.image(light, view)?.data))
+    }
+    fn require_all_pairs(&self) -> Result<()> {
+        Ok(())
+    }
+    fn require_pairs(&self, _pairs: &[(usize, usize)]) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// A whole BTF in memory, or (larger than the memory budget) on disk:
+/// what a reconstruction or an export writes out.
+pub enum HeldBtf {
+    /// In memory.
+    Memory(crate::FullBtf),
+    /// In a file on disk.
+    Spilled(SpilledBtf),
+}
+
+impl HeldBtf {
+    /// The direction layout.
+    pub fn layout(&self) -> &Layout {
+        match self {
+            HeldBtf::Memory(m) => &m.layout,
+            HeldBtf::Spilled(s) => &s.layout,
+        }
+    }
+    /// Number of (light, view) pairs: n².
+    pub fn n_pairs(&self) -> usize {
+        self.layout().len() * self.layout().len()
+    }
+    /// Number of pixels per image.
+    pub fn pixels(&self) -> usize {
+        match self {
+            HeldBtf::Memory(m) => m.pixels(),
+            HeldBtf::Spilled(s) => s.pixels(),
+        }
+    }
+    /// A copy of the image of pair (light, view).
+    pub fn image(&self, light: usize, view: usize) -> Result<RgbImage> {
+        match self {
+            HeldBtf::Memory(m) => Ok(m.image(light, view)),
+            HeldBtf::Spilled(s) => s.image(light, view),
+        }
+    }
+}
+
+/// The planned images of a reconstruction on disk, cut into tiles: each
+/// image is decoded once (not once per tile), and a tile's samples are
+/// one read.
+pub struct SpilledSamples {
+    blocks: TileBlocks,
+}
+
+impl SpilledSamples {
+    /// Reads the images of `pairs` (in order; in parallel, one image per
+    /// thread in memory) from `source` into a file in `dir`, cut into
+    /// `rects`; `progress` is called once per image read.
+    pub fn read(
+        source: &impl PairImages,
+        pairs: &[(usize, usize)],
+        rects: Vec<Rect>,
+        dir: &Path,
+        progress: impl Fn() + Sync,
+    ) -> Result<Self> {
+        source.require_pairs(pairs)?;
+        let (w, h) = source.image_size();
+        for r in &rects {
+            r.check_within(w, h)?;
+        }
+        let blocks = TileBlocks::create(dir, rects, pairs.len())?;
+        pairs
+            .par_iter()
+            .enumerate()
+            .try_for_each(|(s, &(l, v))| -> Result<()> {
+                let img = RgbImage {
+                    width: w,
+                    height: h,
+                    data: source.pair_image(l, v)?.into_owned(),
+                };
+                for (t, r) in blocks.rects.iter().enumerate() {
+                    blocks.write_items(t, s, &r.crop(&img))?;
+                }
+                progress();
+                Ok(())
+            })?;
+        Ok(Self { blocks })
+    }
+
+    /// The samples of one of the tiles, pixel-major (what the operator takes).
+    pub fn tile(&self, rect: Rect) -> Result<TileSamples> {
+        let t = self.blocks.index_of(rect)?;
+        let n = self.blocks.items;
+        Ok(TileSamples::from_sample_major(rect, &self.blocks.read_items(t, 0, n)?))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::FullBtf;
+
+    fn small() -> FullBtf {
+        let layout = Layout::from_ring_spec("rings", &[(0.0, 1), (30.0, 6), (60.0, 8)]).unwrap();
+        let (w, h) = (7, 5);
+        let mut full = FullBtf::zeros(layout, w, h, u64::MAX).unwrap();
+        for (i, v) in full.data.iter_mut().enumerate() {
+            *v = (i % 1009) as f32 * 0.5 - 3.0;
+        }
+        full
+    }
+
+    /// Both tile layouts in, every image out, equal to the BTF in memory.
+    #[test]
+    fn spilled_btf_equals_the_one_in_memory() {
+        let full = small();
+        let dir = tempfile::tempdir().unwrap();
+        let rects = Rect::grid(full.width, full.height, 3);
+        let np = full.n_pairs();
+        for pair_major in [false, true] {
+            let spill =
+                SpilledBtf::create_in(dir.path(), full.layout.clone(), full.width, full.height, rects.clone()).unwrap();
+            for &r in &rects {
+                let all: Vec<(usize, usize)> = (0..np)
+                    .map(|p| (p / full.layout.len(), p % full.layout.len()))
+                    .collect();
+                let pixel_major = full.tile_samples(&all, r).data;
+                if pair_major {
+                    let mut pm = vec![0f32; pixel_major.len()];
+                    for i in 0..r.pixels() {
+                        for p in 0..np {
+                            let (s, d) = ((i * np + p) * 3, (p * r.pixels() + i) * 3);
+                            pm[d..d + 3].copy_from_slice(&pixel_major[s..s + 3]);
+                        }
+                    }
+                    spill.write_pair_major_tile(r, &pm).unwrap();
+                } else {
+                    // In two parts, as a streamed reconstruction writes a tile.
+                    let cut = r.pixels() / 2 * np * 3;
+                    spill.write_pixel_major(r, 0, &pixel_major[..cut]).unwrap();
+                    spill.write_pixel_major(r, r.pixels() / 2, &pixel_major[cut..]).unwrap();
+                }
+            }
+            for (l, v) in [(0, 0), (3, 17), (14, 14)] {
+                assert_eq!(
+                    spill.image(l, v).unwrap().data,
+                    full.pair_slice(l, v),
+                    "pair ({l}, {v})"
+                );
+            }
+        }
+        let e = SpilledBtf::create_in(dir.path(), full.layout.clone(), 7, 5, rects[1..].to_vec())
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("cover"), "{e}");
+        let mut overlapping = rects.clone();
+        overlapping[1] = overlapping[0];
+        let e = SpilledBtf::create_in(dir.path(), full.layout.clone(), 7, 5, overlapping)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("overlaps"), "{e}");
+    }
+
+    #[test]
+    fn spilled_samples_equal_the_tiles_in_memory() {
+        let full = small();
+        let dir = tempfile::tempdir().unwrap();
+        let rects = Rect::grid(full.width, full.height, 4);
+        let pairs = [(1, 2), (14, 3), (0, 0)];
+        let count = std::sync::atomic::AtomicUsize::new(0);
+        let s = SpilledSamples::read(&full, &pairs, rects.clone(), dir.path(), || {
+            count.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .unwrap();
+        assert_eq!(count.into_inner(), 3);
+        for r in rects {
+            assert_eq!(s.tile(r).unwrap(), full.tile_samples(&pairs, r));
+        }
+        assert!(s
+            .tile(Rect {
+                x: 1,
+                y: 0,
+                width: 2,
+                height: 2
+            })
+            .is_err());
+    }
+}
