@@ -261,6 +261,11 @@ pub struct SubmitArgs {
     /// Return after submitting instead of following the job.
     #[arg(long)]
     pub no_wait: bool,
+    /// Do not estimate the job's error at ingest (the manifest then has no estimated_rmse);
+    /// saves decoding the planned images once more (--interpolation auto estimates anyway:
+    /// it chooses by the estimates).
+    #[arg(long)]
+    pub no_estimate: bool,
     /// Print the final status as one JSON line.
     #[arg(long)]
     pub json: bool,
@@ -815,6 +820,24 @@ pub struct BenchArgs {
     /// Print the results as one JSON line at the end.
     #[arg(long)]
     pub json: bool,
+    /// Instead of the kernels: time every step a lab runs (synth unless --input, plan,
+    /// reconstruct in one process and with --workers, export), each as its own process
+    /// with its peak RSS, beside the time this disk takes to write the same bytes.
+    #[arg(long)]
+    pub end_to_end: bool,
+    /// --end-to-end: EXR compressions to measure, comma-separated (rle, zip, none).
+    #[arg(long, default_value = "zip,none")]
+    pub compressions: String,
+    /// --end-to-end: embedded workers of the cluster step.
+    #[arg(long, default_value_t = 2)]
+    pub workers: usize,
+    /// --end-to-end: folder for the input, plan and outputs (default:
+    /// target/bench-end-to-end-<size>).
+    #[arg(long)]
+    pub workdir: Option<PathBuf>,
+    /// --end-to-end: keep the outputs (they are deleted once compared).
+    #[arg(long)]
+    pub keep: bool,
 }
 
 #[derive(Subcommand, Debug)]

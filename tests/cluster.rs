@@ -189,6 +189,10 @@ async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
     let s3loc = StoreLocation::open("s3://btf-test/jobs/one").unwrap();
     let manifest = btfstore::JobManifest::from_json(&s3loc.get(keys::MANIFEST).await.unwrap(), "m").unwrap();
     assert_eq!(manifest.tiles_done(), 16);
+    assert!(
+        manifest.estimated_rmse.is_some_and(|e| e > 0.0),
+        "a job estimates its error"
+    );
 
     // The input itself from S3, and no plan: the coordinator fetches the
     // archive and plans from slices cut out of it (a full BTF).
@@ -200,6 +204,7 @@ async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
         output: "s3://btf-test/jobs/planned".into(),
         tile_size: 8,
         planner: "hybrid".into(),
+        skip_estimate: true,
         ..Default::default()
     };
     let s = btf::cluster::submit_and_wait(&mut client, req, &indicatif::ProgressBar::hidden())
@@ -214,6 +219,8 @@ async fn two_workers_reproduce_single_process_on_local_and_s3_stores() {
             .unwrap();
     assert_eq!(plan.pairs.len() as u32, s.pairs_planned);
     assert_eq!(plan.parameters["strategy"], "hybrid", "{}", plan.parameters);
+    let manifest = btfstore::JobManifest::from_json(&planned.get(keys::MANIFEST).await.unwrap(), "m").unwrap();
+    assert_eq!(manifest.estimated_rmse, None, "skip_estimate: no estimate at ingest");
     // The adaptive planner measures its rounds from the same input.
     let req = pb::SubmitJobRequest {
         input: "s3://btf-test/inputs/weave-gold-16.exr.zip".into(),

@@ -165,7 +165,7 @@ pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
 /// Values beyond the half-float range are clamped to ±65504 (NaN to 0);
 /// returns the bytes and how many values were clamped.
 pub fn encode_exr_half(img: &RgbImage) -> std::result::Result<(Vec<u8>, usize), String> {
-    encode_exr_half_with(img, Compression::ZIP16)
+    encode_exr_half_with(img, ExrCompression::Zip)
 }
 
 /// The compression of the EXRs a writer makes (all lossless on the half
@@ -250,11 +250,13 @@ pub fn to_half_counting(v: f32, clamped: &mut usize) -> f16 {
     }
 }
 
-/// [`encode_exr_half`] with a chosen compression (scanline blocks).
-pub fn encode_exr_half_with(img: &RgbImage, compression: Compression) -> std::result::Result<(Vec<u8>, usize), String> {
-    let mut clamped = 0usize;
-    let halves: Vec<f16> = img.data.iter().map(|&v| to_half_counting(v, &mut clamped)).collect();
-    Ok((encode_exr_halves(img.width, img.height, &halves, compression)?, clamped))
+/// [`encode_exr_half`] with a chosen compression (scanline blocks), by
+/// the direct writer ([`crate::exr_write`]: the exr crate's bytes, faster).
+pub fn encode_exr_half_with(
+    img: &RgbImage,
+    compression: ExrCompression,
+) -> std::result::Result<(Vec<u8>, usize), String> {
+    crate::exr_write::encode_rgb_f32(img.width, img.height, &img.data, compression)
 }
 
 /// A half-float scanline EXR of RGB values already converted
@@ -264,30 +266,9 @@ pub fn encode_exr_halves(
     width: usize,
     height: usize,
     halves: &[f16],
-    compression: Compression,
+    compression: ExrCompression,
 ) -> std::result::Result<Vec<u8>, String> {
-    assert_eq!(halves.len(), width * height * 3, "EXR size");
-    let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
-        let i = (pos.y() * width + pos.x()) * 3;
-        (halves[i], halves[i + 1], halves[i + 2])
-    });
-    let layer = Layer::new(
-        (width, height),
-        LayerAttributes::default(),
-        Encoding {
-            compression,
-            blocks: Blocks::ScanLines,
-            line_order: LineOrder::Increasing,
-        },
-        channels,
-    );
-    let mut out = Cursor::new(Vec::new());
-    Image::from_layer(layer)
-        .write()
-        .non_parallel()
-        .to_buffered(&mut out)
-        .map_err(|e| format!("EXR encoding: {e}"))?;
-    Ok(out.into_inner())
+    crate::exr_write::encode_rgb_halves(width, height, halves, compression)
 }
 
 #[cfg(test)]

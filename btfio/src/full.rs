@@ -135,16 +135,29 @@ impl FullBtf {
     /// Writes a reconstructed tile (pixels × all pairs × 3, pixel-major in
     /// HU row-major pair order) into place.
     pub fn scatter_tile(&mut self, rect: Rect, values: &[f32]) {
+        // A transposition: bands of pairs in parallel, each reading a short
+        // contiguous run per pixel and writing its pairs' images in order
+        // (one pixel at a time across all pairs strided every write).
+        const BAND: usize = 16;
         let np = self.n_pairs();
         let (w, px) = (self.width, self.pixels());
-        for (i, pix) in values.chunks(np * 3).enumerate() {
-            let (x, y) = (rect.x + i % rect.width, rect.y + i / rect.width);
-            let dst_px = y * w + x;
-            for p in 0..np {
-                let d = (p * px + dst_px) * 3;
-                self.data[d..d + 3].copy_from_slice(&pix[p * 3..p * 3 + 3]);
-            }
+        if px == 0 || np == 0 {
+            return;
         }
+        self.data
+            .par_chunks_mut(px * 3 * BAND)
+            .enumerate()
+            .for_each(|(b, dst)| {
+                let (p0, k) = (b * BAND, dst.len() / (px * 3));
+                for (i, pix) in values.chunks_exact(np * 3).enumerate() {
+                    let dst_px = (rect.y + i / rect.width) * w + rect.x + i % rect.width;
+                    let src = &pix[p0 * 3..(p0 + k) * 3];
+                    for (j, v) in src.chunks_exact(3).enumerate() {
+                        let d = (j * px + dst_px) * 3;
+                        dst[d..d + 3].copy_from_slice(v);
+                    }
+                }
+            });
     }
 
     /// Copies a tile stored pair-major (`[pair][y][x][rgb]`, the cluster's
@@ -180,5 +193,55 @@ impl FullBtf {
                 s.map(|x| x / px as f64)
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scatter_tile_puts_every_value_where_the_naive_loop_does() {
+        let layout = Layout::ubo2003();
+        let (w, h) = (7, 5);
+        let mut full = FullBtf::zeros(layout.clone(), w, h, u64::MAX).unwrap();
+        let np = full.n_pairs();
+        let tiles = [
+            Rect {
+                x: 0,
+                y: 0,
+                width: 4,
+                height: 5,
+            },
+            Rect {
+                x: 4,
+                y: 0,
+                width: 3,
+                height: 2,
+            },
+            Rect {
+                x: 4,
+                y: 2,
+                width: 3,
+                height: 3,
+            },
+        ];
+        let value = |x: usize, y: usize, p: usize, c: usize| (((y * w + x) * np + p) * 3 + c) as f32;
+        for t in tiles {
+            let values: Vec<f32> = (0..t.pixels())
+                .flat_map(|i| {
+                    let (x, y) = (t.x + i % t.width, t.y + i / t.width);
+                    (0..np * 3).map(move |k| value(x, y, k / 3, k % 3))
+                })
+                .collect();
+            full.scatter_tile(t, &values);
+        }
+        for p in 0..np {
+            let img = full.pair_slice(p / layout.len(), p % layout.len());
+            for (k, v) in img.iter().enumerate() {
+                let (px, c) = (k / 3, k % 3);
+                assert_eq!(*v, value(px % w, px / w, p, c), "pair {p} pixel {px} channel {c}");
+            }
+        }
     }
 }

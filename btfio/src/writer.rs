@@ -85,7 +85,7 @@ pub fn write_btf_with(
         let img = image(l, v)?;
         let (ext, bytes, clamped) = match form {
             ArchiveForm::ExrFolder | ArchiveForm::ExrZip => {
-                let (b, c) = codec::encode_exr_half_with(&img, compression.exr()).map_err(|e| write_err(out, e))?;
+                let (b, c) = codec::encode_exr_half_with(&img, compression).map_err(|e| write_err(out, e))?;
                 (ImageFormat::Exr.extension(), b, c)
             }
             ArchiveForm::JpegZip { exposure, quality } => {
@@ -120,22 +120,57 @@ pub fn write_btf_with(
             }
             let tmp = out.with_extension("partial");
             let file = std::fs::File::create(&tmp).map_err(|e| write_err(&tmp, e))?;
-            let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(file));
+            let mut zip = zip::ZipWriter::new(std::io::BufWriter::with_capacity(1 << 20, file));
             // Images are already compressed: store them.
             let opts = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
             zip.start_file(LAYOUT_ENTRY, opts).map_err(|e| write_err(&tmp, e))?;
             zip.write_all(&layout_json(layout)).map_err(|e| write_err(&tmp, e))?;
-            for v in 0..n {
-                let batch: Vec<(String, Vec<u8>, usize)> =
-                    (0..n).into_par_iter().map(|l| encode(l, v)).collect::<Result<_>>()?;
-                for (name, bytes, c) in batch {
-                    zip.start_file(name, opts).map_err(|e| write_err(&tmp, e))?;
-                    zip.write_all(&bytes).map_err(|e| write_err(&tmp, e))?;
-                    stats.images += 1;
-                    stats.clamped_values += c;
+            // One view's images are encoded in parallel while a writer
+            // thread stores the previous view's: the write overlaps the
+            // encoding instead of following it.
+            type Batch = Vec<(String, Vec<u8>, usize)>;
+            let (send, receive) = std::sync::mpsc::sync_channel::<Batch>(1);
+            let written = std::thread::scope(|scope| -> Result<WriteStats> {
+                let tmp_path: &Path = &tmp;
+                let writer = scope.spawn(move || -> Result<(zip::ZipWriter<_>, WriteStats)> {
+                    let mut stats = WriteStats::default();
+                    for batch in receive {
+                        for (name, bytes, c) in batch {
+                            zip.start_file(name, opts).map_err(|e| write_err(tmp_path, e))?;
+                            zip.write_all(&bytes).map_err(|e| write_err(tmp_path, e))?;
+                            stats.images += 1;
+                            stats.clamped_values += c;
+                        }
+                    }
+                    Ok((zip, stats))
+                });
+                let mut produced = Ok(());
+                for v in 0..n {
+                    match (0..n).into_par_iter().map(|l| encode(l, v)).collect::<Result<Batch>>() {
+                        Ok(batch) => {
+                            if send.send(batch).is_err() {
+                                break; // the writer failed: its error is returned below
+                            }
+                        }
+                        Err(e) => {
+                            produced = Err(e);
+                            break;
+                        }
+                    }
                 }
-            }
-            zip.finish().map_err(|e| write_err(&tmp, e))?;
+                drop(send);
+                let (zip, stats) = writer
+                    .join()
+                    .map_err(|_| write_err(&tmp, "the zip writer thread panicked"))??;
+                produced?;
+                zip.finish().map_err(|e| write_err(&tmp, e))?;
+                Ok(stats)
+            });
+            let written = written.inspect_err(|_| {
+                let _ = std::fs::remove_file(&tmp);
+            })?;
+            stats.images = written.images;
+            stats.clamped_values = written.clamped_values;
             std::fs::rename(&tmp, out).map_err(|e| write_err(out, e))?;
         }
     }

@@ -405,8 +405,10 @@ pub async fn ingest(
     let layout = archive.layout().clone();
     let job = spec.job_id.as_str();
     // The planned images of the estimate's central crop, decoded once for
-    // the basis fit and the error estimate.
-    let crop = {
+    // the basis fit, auto's choice and the error estimate; not at all when
+    // none of them is wanted.
+    let crop_needed = !spec.skip_estimate || spec.auto_interpolation || spec.settings.basis.is_some();
+    let crop = if crop_needed {
         let (archive, pairs) = (archive.clone(), pairs.clone());
         Arc::new(
             tokio::task::spawn_blocking(move || -> Result<(Rect, TileSamples)> {
@@ -416,6 +418,8 @@ pub async fn ingest(
             })
             .await?,
         )
+    } else {
+        Arc::new(Err(anyhow::anyhow!("the job asked for no error estimate")))
     };
     let mut settings = spec.settings.clone();
     let offer_basis = spec.auto_basis.offers(&plan);
@@ -452,6 +456,7 @@ pub async fn ingest(
     let estimated_rmse = match &auto {
         // auto has estimated its choice already.
         Some(a) => Some(a.estimated_rmse),
+        None if spec.skip_estimate => None,
         None => {
             let (layout, plan, settings) = (layout.clone(), plan.clone(), settings.clone());
             tokio::task::spawn_blocking(move || estimate(&layout, &plan, &crop, &settings, fit.as_ref())).await?
@@ -618,6 +623,7 @@ mod tests {
             overwrite: false,
             auto_interpolation: false,
             auto_basis: Default::default(),
+            skip_estimate: false,
             submitted_unix_ms: 0,
         };
         let e = make_plan(&spec, &archive).unwrap_err().to_string();

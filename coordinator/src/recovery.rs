@@ -97,6 +97,7 @@ impl Shared {
             settings: crate::spec::settings_from_wire(None).expect("defaults are valid"),
             auto_interpolation: false,
             auto_basis: Default::default(),
+            skip_estimate: false,
             max_attempts: 1,
             overwrite: false,
             submitted_unix_ms: 0,

@@ -81,6 +81,9 @@ pub struct JobSpec {
     /// (`material-plans`, `always`, `never`).
     #[serde(default)]
     pub auto_basis: AutoBasisRule,
+    /// No error estimate at ingest (`SubmitJobRequest.skip_estimate`).
+    #[serde(default)]
+    pub skip_estimate: bool,
     /// Attempts per tile before the job fails.
     pub max_attempts: u32,
     /// Replace an earlier job's output (see `SubmitJobRequest.overwrite`).
@@ -193,6 +196,7 @@ impl JobSpec {
             settings: settings_from_wire(req.settings.as_ref())?,
             auto_interpolation: req.auto_interpolation,
             auto_basis: req.auto_basis.parse().map_err(SpecError)?,
+            skip_estimate: req.skip_estimate,
             max_attempts,
             overwrite: req.overwrite,
             submitted_unix_ms: unix_ms_now(),

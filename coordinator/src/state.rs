@@ -415,6 +415,7 @@ mod tests {
             overwrite: false,
             auto_interpolation: false,
             auto_basis: Default::default(),
+            skip_estimate: false,
             submitted_unix_ms: 0,
         };
         let location = StoreLocation::open(std::env::temp_dir().to_str().unwrap()).unwrap();

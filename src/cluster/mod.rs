@@ -129,6 +129,8 @@ pub fn reconstruct_embedded(
             // A store given for the embedded run is scratch space: a rerun
             // replaces the previous run's tiles (never other files).
             overwrite: true,
+            // `reconstruct` estimates (or skips) the error itself.
+            skip_estimate: true,
             ..Default::default()
         };
         let t = std::time::Instant::now();

@@ -17,6 +17,9 @@ use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 const SCIPY_SCRIPT: &str = include_str!("../../tests/reference/bench_scipy.py");
 
 pub fn run(args: BenchArgs) -> Result<()> {
+    if args.end_to_end {
+        return super::bench_end_to_end::run(&args);
+    }
     let (truth, source) = match &args.input {
         Some(p) => (
             FullBtf::load(&BtfArchive::open(p, None)?, DEFAULT_MEMORY_LIMIT)?,

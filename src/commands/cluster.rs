@@ -175,6 +175,7 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
             btfeval::estimate::AutoBasis::Never => "never",
         }
         .into(),
+        skip_estimate: args.no_estimate,
     };
     runtime()?.block_on(async move {
         let mut c = client(&args.connect).await?;

@@ -2,6 +2,7 @@
 
 mod basis;
 mod bench;
+mod bench_end_to_end;
 mod cluster;
 mod compare;
 mod demo;

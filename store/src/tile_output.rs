@@ -37,12 +37,11 @@ pub fn encode(
             }
         }
     }
-    let bytes = encode_exr_halves(width, height * n_pairs, &halves, compression.exr()).map_err(|message| {
-        StoreError::Corrupt {
+    let bytes =
+        encode_exr_halves(width, height * n_pairs, &halves, compression).map_err(|message| StoreError::Corrupt {
             key: "(tile being encoded)".into(),
             message,
-        }
-    })?;
+        })?;
     Ok((bytes, clamped))
 }
 

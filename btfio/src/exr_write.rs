@@ -1,0 +1,355 @@
+//! A direct writer of half-float RGB scanline EXRs.
+//!
+//! It writes, byte for byte, the file the exr crate writes for the same
+//! image and compression (tested against it below), without the crate's
+//! per-pixel closures and intermediate copies: a line is converted to
+//! halves with the CPU's vector conversion straight into the block that
+//! is compressed. Writing a BTF is 6561 images per archive, so this is
+//! on the critical path of `reconstruct` and `export` (issue 15 §2).
+//!
+//! The layout is OpenEXR's single-part scanline file: magic and version,
+//! the header attributes (in the exr crate's order), the chunk offset
+//! table, then chunks of `y`, size and data. A block holds its lines one
+//! after another, each line the channels in name order (B, G, R). RLE and
+//! ZIP first split the block's bytes into even and odd halves and take
+//! byte differences (OpenEXR's predictor); a block that does not shrink is
+//! stored raw, as OpenEXR and the exr crate do.
+
+use half::f16;
+use half::slice::HalfFloatSliceExt;
+
+use crate::codec::{ExrCompression, HALF_MAX};
+
+/// The zlib level of ZIP blocks: the exr crate's (so files match it).
+const ZIP_LEVEL: u8 = 4;
+
+impl ExrCompression {
+    /// Scanlines per chunk (OpenEXR: 16 for ZIP, 1 for RLE and none).
+    fn lines_per_block(self) -> usize {
+        match self {
+            Self::Zip => 16,
+            Self::Rle | Self::None => 1,
+        }
+    }
+
+    /// The header's compression code.
+    fn code(self) -> u8 {
+        match self {
+            Self::None => 0,
+            Self::Rle => 1,
+            Self::Zip => 3,
+        }
+    }
+}
+
+fn attribute(out: &mut Vec<u8>, name: &str, kind: &str, value: &[u8]) {
+    out.extend_from_slice(name.as_bytes());
+    out.push(0);
+    out.extend_from_slice(kind.as_bytes());
+    out.push(0);
+    out.extend_from_slice(&(value.len() as i32).to_le_bytes());
+    out.extend_from_slice(value);
+}
+
+fn header(width: usize, height: usize, compression: ExrCompression, chunks: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(400 + chunks * 8);
+    out.extend_from_slice(&[0x76, 0x2f, 0x31, 0x01]);
+    out.extend_from_slice(&2u32.to_le_bytes());
+    attribute(&mut out, "chunkCount", "int", &(chunks as i32).to_le_bytes());
+    let mut channels = Vec::with_capacity(55);
+    for name in [b'B', b'G', b'R'] {
+        channels.extend_from_slice(&[name, 0]);
+        channels.extend_from_slice(&1i32.to_le_bytes()); // HALF
+        channels.extend_from_slice(&[0, 0, 0, 0]); // pLinear, reserved
+        channels.extend_from_slice(&1i32.to_le_bytes()); // x sampling
+        channels.extend_from_slice(&1i32.to_le_bytes()); // y sampling
+    }
+    channels.push(0);
+    attribute(&mut out, "channels", "chlist", &channels);
+    attribute(&mut out, "compression", "compression", &[compression.code()]);
+    attribute(&mut out, "lineOrder", "lineOrder", &[0]);
+    let window: Vec<u8> = [0, 0, width as i32 - 1, height as i32 - 1]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    attribute(&mut out, "displayWindow", "box2i", &window);
+    attribute(&mut out, "pixelAspectRatio", "float", &1f32.to_le_bytes());
+    attribute(&mut out, "screenWindowCenter", "v2f", &[0; 8]);
+    attribute(&mut out, "screenWindowWidth", "float", &1f32.to_le_bytes());
+    attribute(&mut out, "dataWindow", "box2i", &window);
+    attribute(&mut out, "type", "string", b"scanlineimage");
+    out.push(0);
+    out
+}
+
+/// OpenEXR's byte reordering (even bytes, then odd) and predictor, in place.
+fn predict(block: &mut [u8], scratch: &mut Vec<u8>) {
+    scratch.clear();
+    scratch.extend(block.iter().step_by(2));
+    scratch.extend(block.iter().skip(1).step_by(2));
+    block.copy_from_slice(scratch);
+    if let Some(&first) = block.first() {
+        let mut previous = first;
+        for b in &mut block[1..] {
+            let v = *b;
+            *b = v.wrapping_sub(previous).wrapping_add(128);
+            previous = v;
+        }
+    }
+}
+
+/// OpenEXR's run-length tokens (as the exr crate packs them).
+fn rle_tokens(data: &[u8], out: &mut Vec<u8>) {
+    const MIN_RUN: usize = 3;
+    const MAX_RUN: usize = 127;
+    out.clear();
+    let (mut start, mut end) = (0usize, 1usize);
+    while start < data.len() {
+        while end < data.len() && data[start] == data[end] && end - start <= MAX_RUN {
+            end += 1;
+        }
+        if end - start >= MIN_RUN {
+            out.push((end - start - 1) as u8);
+            out.push(data[start]);
+            start = end;
+        } else {
+            while end < data.len()
+                && (end + 1 >= data.len()
+                    || data[end] != data[end + 1]
+                    || end + 2 >= data.len()
+                    || data[end + 1] != data[end + 2])
+                && end - start < MAX_RUN
+            {
+                end += 1;
+            }
+            out.push((start as i32 - end as i32) as u8);
+            out.extend_from_slice(&data[start..end]);
+            start = end;
+            end += 1;
+        }
+    }
+}
+
+/// An RGB half scanline EXR whose lines `fill(y, line)` provides as halves
+/// in file order (`width` B, then G, then R values), each line once.
+pub(crate) fn encode_planar(
+    width: usize,
+    height: usize,
+    compression: ExrCompression,
+    mut fill: impl FnMut(usize, &mut [f16]),
+) -> Result<Vec<u8>, String> {
+    if width == 0 || height == 0 || width > i32::MAX as usize || height > i32::MAX as usize {
+        return Err(format!("EXR encoding: cannot write a {width}×{height} image"));
+    }
+    let lines = compression.lines_per_block();
+    let chunks = height.div_ceil(lines);
+    let mut out = header(width, height, compression, chunks);
+    let table = out.len();
+    out.resize(table + chunks * 8, 0);
+    let raw_bound = lines * width * 6;
+    out.reserve(match compression {
+        ExrCompression::None => height * width * 6 + chunks * 8,
+        _ => height * width * 3,
+    });
+    let mut line = vec![f16::ZERO; width * 3];
+    let (mut block, mut raw, mut scratch, mut packed) = (
+        Vec::with_capacity(raw_bound),
+        Vec::new(),
+        Vec::with_capacity(raw_bound),
+        Vec::with_capacity(raw_bound + raw_bound / 64 + 16),
+    );
+    for c in 0..chunks {
+        let y0 = c * lines;
+        let y1 = (y0 + lines).min(height);
+        block.clear();
+        for y in y0..y1 {
+            fill(y, &mut line);
+            block.extend(line.iter().flat_map(|h| h.to_bits().to_le_bytes()));
+        }
+        let offset = out.len() as u64;
+        out[table + c * 8..table + c * 8 + 8].copy_from_slice(&offset.to_le_bytes());
+        out.extend_from_slice(&(y0 as i32).to_le_bytes());
+        let data: &[u8] = match compression {
+            ExrCompression::None => &block,
+            ExrCompression::Rle | ExrCompression::Zip => {
+                // Kept for a block that does not shrink (stored raw).
+                raw.clear();
+                raw.extend_from_slice(&block);
+                predict(&mut block, &mut scratch);
+                if compression == ExrCompression::Rle {
+                    rle_tokens(&block, &mut packed);
+                } else {
+                    packed = miniz_oxide::deflate::compress_to_vec_zlib(&block, ZIP_LEVEL);
+                }
+                if packed.len() < raw.len() {
+                    &packed
+                } else {
+                    &raw
+                }
+            }
+        };
+        out.extend_from_slice(&(data.len() as i32).to_le_bytes());
+        out.extend_from_slice(data);
+    }
+    Ok(out)
+}
+
+/// Half-float values as the writer stores them, with clamps counted:
+/// NaN → 0, beyond ±65504 → ±65504 (`codec::to_half_counting`, in bulk).
+pub(crate) fn halves_into(values: impl Iterator<Item = f32>, staging: &mut Vec<f32>, out: &mut [f16]) -> usize {
+    staging.clear();
+    let mut clamped = 0usize;
+    staging.extend(values.map(|v| {
+        let c = if v.is_nan() { 0.0 } else { v.clamp(-HALF_MAX, HALF_MAX) };
+        clamped += usize::from(c != v || v.is_nan());
+        c
+    }));
+    out.convert_from_f32_slice(staging);
+    clamped
+}
+
+/// An RGB half EXR of row-major interleaved `f32` values; returns the bytes
+/// and how many values were clamped.
+pub fn encode_rgb_f32(
+    width: usize,
+    height: usize,
+    data: &[f32],
+    compression: ExrCompression,
+) -> Result<(Vec<u8>, usize), String> {
+    if data.len() != width * height * 3 {
+        return Err(format!(
+            "EXR encoding: {} values for a {width}×{height} RGB image",
+            data.len()
+        ));
+    }
+    let mut staging = Vec::with_capacity(width);
+    let mut clamped = 0usize;
+    let bytes = encode_planar(width, height, compression, |y, line| {
+        let row = &data[y * width * 3..(y + 1) * width * 3];
+        for (k, c) in [2usize, 1, 0].into_iter().enumerate() {
+            clamped += halves_into(
+                row.iter().skip(c).step_by(3).copied(),
+                &mut staging,
+                &mut line[k * width..(k + 1) * width],
+            );
+        }
+    })?;
+    Ok((bytes, clamped))
+}
+
+/// An RGB half EXR of row-major interleaved halves.
+pub fn encode_rgb_halves(
+    width: usize,
+    height: usize,
+    halves: &[f16],
+    compression: ExrCompression,
+) -> Result<Vec<u8>, String> {
+    if halves.len() != width * height * 3 {
+        return Err(format!(
+            "EXR encoding: {} values for a {width}×{height} RGB image",
+            halves.len()
+        ));
+    }
+    encode_planar(width, height, compression, |y, line| {
+        let row = &halves[y * width * 3..(y + 1) * width * 3];
+        for (k, c) in [2usize, 1, 0].into_iter().enumerate() {
+            for (d, s) in line[k * width..(k + 1) * width]
+                .iter_mut()
+                .zip(row.iter().skip(c).step_by(3))
+            {
+                *d = *s;
+            }
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use exr::prelude::*;
+
+    /// The exr crate's file for the same halves: the reference.
+    fn exr_crate(width: usize, height: usize, halves: &[f16], compression: ExrCompression) -> Vec<u8> {
+        let channels = SpecificChannels::rgb(|pos: Vec2<usize>| {
+            let i = (pos.y() * width + pos.x()) * 3;
+            (halves[i], halves[i + 1], halves[i + 2])
+        });
+        let layer = Layer::new(
+            (width, height),
+            LayerAttributes::default(),
+            Encoding {
+                compression: compression.exr(),
+                blocks: Blocks::ScanLines,
+                line_order: LineOrder::Increasing,
+            },
+            channels,
+        );
+        let mut out = std::io::Cursor::new(Vec::new());
+        Image::from_layer(layer)
+            .write()
+            .non_parallel()
+            .to_buffered(&mut out)
+            .unwrap();
+        out.into_inner()
+    }
+
+    fn image(width: usize, height: usize, kind: u32) -> Vec<f32> {
+        (0..width * height * 3)
+            .map(|i| match kind {
+                // smooth, compressible
+                0 => ((i / 3) % width) as f32 / width as f32 + (i % 3) as f32 * 0.25,
+                // noise: RLE and ZIP blocks that do not shrink are stored raw
+                1 => {
+                    let x = (i as u32).wrapping_mul(2_654_435_761).rotate_left(13);
+                    (x % 100_000) as f32 / 997.0
+                }
+                // flat: long runs
+                _ => 0.5,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn files_equal_the_exr_crates_byte_for_byte() {
+        for &(w, h) in &[(1, 1), (7, 5), (64, 33), (3, 17), (128, 16), (20, 300)] {
+            for kind in 0..3 {
+                let data = image(w, h, kind);
+                let halves: Vec<f16> = data.iter().map(|&v| f16::from_f32(v)).collect();
+                for c in [ExrCompression::None, ExrCompression::Rle, ExrCompression::Zip] {
+                    let reference = exr_crate(w, h, &halves, c);
+                    let (direct, clamped) = encode_rgb_f32(w, h, &data, c).unwrap();
+                    assert_eq!(clamped, 0);
+                    assert!(
+                        direct == reference,
+                        "{w}×{h} kind {kind} {c}: differs from the exr crate"
+                    );
+                    assert!(encode_rgb_halves(w, h, &halves, c).unwrap() == reference);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn clamps_are_counted_once_and_decode_as_written() {
+        let mut data = image(9, 20, 1);
+        data[0] = f32::NAN;
+        data[4] = 1e9;
+        data[50] = -70000.0;
+        data[51] = f32::INFINITY;
+        for c in [ExrCompression::None, ExrCompression::Rle, ExrCompression::Zip] {
+            let (bytes, clamped) = encode_rgb_f32(9, 20, &data, c).unwrap();
+            assert_eq!(clamped, 4, "{c}");
+            let back = crate::codec::decode_exr(&bytes).unwrap();
+            for (a, b) in data.iter().zip(&back.data) {
+                assert_eq!(crate::codec::as_written_half(*a), *b);
+            }
+        }
+    }
+
+    #[test]
+    fn wrong_sizes_are_errors() {
+        assert!(encode_rgb_f32(0, 4, &[], ExrCompression::Zip).is_err());
+        assert!(encode_rgb_f32(2, 2, &[0.0; 5], ExrCompression::Zip).is_err());
+        assert!(encode_rgb_halves(2, 2, &[f16::ZERO; 3], ExrCompression::None).is_err());
+    }
+}
