@@ -13,7 +13,9 @@ fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .with_ansi(ansi)
         .init();
-    match btf::commands::run(cli) {
+    let result = btf::commands::run(cli);
+    btf::commands::write_peak_rss_if_asked();
+    match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", btfeval::errors::chain_once(&e));

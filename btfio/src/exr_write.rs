@@ -131,25 +131,34 @@ fn rle_tokens(data: &[u8], out: &mut Vec<u8>) {
 }
 
 /// An RGB half scanline EXR whose lines `fill(y, line)` provides as halves
-/// in file order (`width` B, then G, then R values), each line once.
-pub(crate) fn encode_planar(
+/// in file order (`width` B, then G, then R values), each line once and in
+/// order: a caller gathers each line from its own layout, with no
+/// intermediate image (e.g. a cluster tile, `[pixel][pair][rgb]`).
+pub fn encode_lines(
     width: usize,
     height: usize,
     compression: ExrCompression,
     mut fill: impl FnMut(usize, &mut [f16]),
 ) -> Result<Vec<u8>, String> {
-    if width == 0 || height == 0 || width > i32::MAX as usize || height > i32::MAX as usize {
+    let lines = compression.lines_per_block();
+    // A chunk's size is an i32 in the file, and so are the line numbers.
+    let fits = |v: Option<usize>| v.is_some_and(|v| v <= i32::MAX as usize);
+    if width == 0
+        || height == 0
+        || !fits(Some(height))
+        || !fits(lines.checked_mul(width).and_then(|b| b.checked_mul(6)))
+    {
         return Err(format!("EXR encoding: cannot write a {width}×{height} image"));
     }
-    let lines = compression.lines_per_block();
     let chunks = height.div_ceil(lines);
     let mut out = header(width, height, compression, chunks);
     let table = out.len();
     out.resize(table + chunks * 8, 0);
     let raw_bound = lines * width * 6;
-    out.reserve(match compression {
-        ExrCompression::None => height * width * 6 + chunks * 8,
-        _ => height * width * 3,
+    // A hint only: a failed reservation grows the buffer as it goes.
+    let _ = out.try_reserve(match compression {
+        ExrCompression::None => height.saturating_mul(width).saturating_mul(6),
+        _ => height.saturating_mul(width).saturating_mul(3),
     });
     let mut line = vec![f16::ZERO; width * 3];
     let (mut block, mut raw, mut scratch, mut packed) = (
@@ -195,8 +204,10 @@ pub(crate) fn encode_planar(
 }
 
 /// Half-float values as the writer stores them, with clamps counted:
-/// NaN → 0, beyond ±65504 → ±65504 (`codec::to_half_counting`, in bulk).
-pub(crate) fn halves_into(values: impl Iterator<Item = f32>, staging: &mut Vec<f32>, out: &mut [f16]) -> usize {
+/// NaN → 0, beyond ±65504 → ±65504 (`codec::to_half_counting`, in bulk):
+/// `values` (as many as `out` holds) go through `staging` and the CPU's
+/// vector conversion into `out`; returns how many were clamped.
+pub fn halves_into(values: impl Iterator<Item = f32>, staging: &mut Vec<f32>, out: &mut [f16]) -> usize {
     staging.clear();
     let mut clamped = 0usize;
     staging.extend(values.map(|v| {
@@ -216,7 +227,7 @@ pub fn encode_rgb_f32(
     data: &[f32],
     compression: ExrCompression,
 ) -> Result<(Vec<u8>, usize), String> {
-    if data.len() != width * height * 3 {
+    if Some(data.len()) != width.checked_mul(height).and_then(|p| p.checked_mul(3)) {
         return Err(format!(
             "EXR encoding: {} values for a {width}×{height} RGB image",
             data.len()
@@ -224,7 +235,7 @@ pub fn encode_rgb_f32(
     }
     let mut staging = Vec::with_capacity(width);
     let mut clamped = 0usize;
-    let bytes = encode_planar(width, height, compression, |y, line| {
+    let bytes = encode_lines(width, height, compression, |y, line| {
         let row = &data[y * width * 3..(y + 1) * width * 3];
         for (k, c) in [2usize, 1, 0].into_iter().enumerate() {
             clamped += halves_into(
@@ -244,13 +255,13 @@ pub fn encode_rgb_halves(
     halves: &[f16],
     compression: ExrCompression,
 ) -> Result<Vec<u8>, String> {
-    if halves.len() != width * height * 3 {
+    if Some(halves.len()) != width.checked_mul(height).and_then(|p| p.checked_mul(3)) {
         return Err(format!(
             "EXR encoding: {} values for a {width}×{height} RGB image",
             halves.len()
         ));
     }
-    encode_planar(width, height, compression, |y, line| {
+    encode_lines(width, height, compression, |y, line| {
         let row = &halves[y * width * 3..(y + 1) * width * 3];
         for (k, c) in [2usize, 1, 0].into_iter().enumerate() {
             for (d, s) in line[k * width..(k + 1) * width]

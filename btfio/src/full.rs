@@ -141,6 +141,7 @@ impl FullBtf {
         const BAND: usize = 16;
         let np = self.n_pairs();
         let (w, px) = (self.width, self.pixels());
+        assert_eq!(values.len(), rect.pixels() * np * 3, "tile {rect}: output size");
         if px == 0 || np == 0 {
             return;
         }

@@ -55,6 +55,23 @@ fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
     std::fs::rename(&tmp, path).map_err(|e| write_err(path, e))
 }
 
+/// Removes a temporary file when dropped, unless disarmed.
+struct RemoveOnDrop(Option<PathBuf>);
+
+impl RemoveOnDrop {
+    fn disarm(mut self) {
+        self.0 = None;
+    }
+}
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        if let Some(p) = self.0.take() {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+}
+
 fn layout_json(layout: &Layout) -> Vec<u8> {
     serde_json::to_vec_pretty(layout).expect("layouts serialise")
 }
@@ -119,6 +136,8 @@ pub fn write_btf_with(
                 std::fs::create_dir_all(dir).map_err(|e| write_err(dir, e))?;
             }
             let tmp = out.with_extension("partial");
+            // Whatever fails below (or panics), no torn file stays behind.
+            let guard = RemoveOnDrop(Some(tmp.clone()));
             let file = std::fs::File::create(&tmp).map_err(|e| write_err(&tmp, e))?;
             let mut zip = zip::ZipWriter::new(std::io::BufWriter::with_capacity(1 << 20, file));
             // Images are already compressed: store them.
@@ -129,7 +148,9 @@ pub fn write_btf_with(
             // thread stores the previous view's: the write overlaps the
             // encoding instead of following it.
             type Batch = Vec<(String, Vec<u8>, usize)>;
-            let (send, receive) = std::sync::mpsc::sync_channel::<Batch>(1);
+            // A rendezvous channel: at most the batch being written and the one
+            // being encoded are held.
+            let (send, receive) = std::sync::mpsc::sync_channel::<Batch>(0);
             let written = std::thread::scope(|scope| -> Result<WriteStats> {
                 let tmp_path: &Path = &tmp;
                 let writer = scope.spawn(move || -> Result<(zip::ZipWriter<_>, WriteStats)> {
@@ -159,19 +180,16 @@ pub fn write_btf_with(
                     }
                 }
                 drop(send);
-                let (zip, stats) = writer
-                    .join()
-                    .map_err(|_| write_err(&tmp, "the zip writer thread panicked"))??;
+                let (zip, stats) = writer.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
                 produced?;
                 zip.finish().map_err(|e| write_err(&tmp, e))?;
                 Ok(stats)
             });
-            let written = written.inspect_err(|_| {
-                let _ = std::fs::remove_file(&tmp);
-            })?;
+            let written = written?;
             stats.images = written.images;
             stats.clamped_values = written.clamped_values;
             std::fs::rename(&tmp, out).map_err(|e| write_err(out, e))?;
+            guard.disarm();
         }
     }
     if stats.clamped_values > 0 {

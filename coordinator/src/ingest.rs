@@ -407,7 +407,14 @@ pub async fn ingest(
     // The planned images of the estimate's central crop, decoded once for
     // the basis fit, auto's choice and the error estimate; not at all when
     // none of them is wanted.
-    let crop_needed = !spec.skip_estimate || spec.auto_interpolation || spec.settings.basis.is_some();
+    // (A basis with rank and ridge fixed is not fitted: resolve_basis.)
+    let crop_needed = !spec.skip_estimate
+        || spec.auto_interpolation
+        || spec
+            .settings
+            .basis
+            .as_ref()
+            .is_some_and(|b| b.rank.is_none() || b.ridge.is_none());
     let crop = if crop_needed {
         let (archive, pairs) = (archive.clone(), pairs.clone());
         Arc::new(

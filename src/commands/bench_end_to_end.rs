@@ -1,8 +1,9 @@
 //! `btf bench --end-to-end`: every step a lab runs on an archive (plan,
 //! reconstruct in one process and with embedded workers, export), each as
-//! its own `btf` process so that its peak RSS is its own, beside the time
+//! its own `btf` process that reports its own peak RSS, beside the time
 //! this disk takes to write the same output bytes (measured in the same
-//! run: a plain write of that many bytes, then fsync).
+//! run: a plain write of that many bytes, then fsync; each step's time
+//! includes the fsync of its output likewise).
 //!
 //! It answers issue 15's question "how far from the I/O limit, in how
 //! much memory" with one command; tests/bench/bounded_memory.sh was its
@@ -76,7 +77,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let p = work.join("input.zip");
             let mut a: Vec<OsString> = vec!["synth".into(), "--output".into(), p.clone().into()];
             a.extend(material_args(args));
-            let mut s = run_step(&exe, &work, "synth (the input)", &a)?;
+            let mut s = run_step(&exe, &work, "synth (the input)", &a, Some(&p))?;
             s.bytes_written = file_len(&p)?;
             steps.push(s);
             p
@@ -106,6 +107,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "-o".into(),
             plan.clone().into(),
         ],
+        Some(&plan),
     )?;
     s.bytes_written = file_len(&plan)?;
     steps.push(s);
@@ -139,6 +141,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             &work,
             &format!("reconstruct, one process ({c})"),
             &common(&single),
+            Some(&single),
         )?;
         s.bytes_written = file_len(&single)?;
         s.pixels = Some(pixels);
@@ -159,6 +162,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             &work,
             &format!("reconstruct --workers {} ({c})", args.workers),
             &a,
+            Some(&workers_out),
         )?;
         s.bytes_written = file_len(&workers_out)?;
         s.pixels = Some(pixels);
@@ -178,6 +182,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 "--compression".into(),
                 c.into(),
             ],
+            Some(&exported),
         )?;
         s.bytes_written = file_len(&exported)?;
         s.pixels = Some(pixels);
@@ -261,8 +266,9 @@ fn file_len(p: &Path) -> Result<u64> {
 }
 
 /// Runs `btf <args>` with its stderr in `<work>/<n>.log`; returns its wall
-/// time and peak RSS. A failure names the step and the end of its log.
-fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString]) -> Result<Step> {
+/// time (with the fsync of `output`, as the disk-write limit is timed)
+/// and peak RSS. A failure names the step and the end of its log.
+fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString], output: Option<&Path>) -> Result<Step> {
     let slug: String = name
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
@@ -271,21 +277,35 @@ fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString]) -> Result<St
     let err = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
     eprintln!("  {name} …");
     let t = Instant::now();
-    let child = Command::new(exe)
+    let rss_file = work.join(format!("{}.peak-rss", slug.trim_matches('-')));
+    let _ = std::fs::remove_file(&rss_file);
+    let status = Command::new(exe)
         .args(args)
+        .env(PEAK_RSS_FILE_ENV, &rss_file)
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .stderr(err)
-        .spawn()
-        .with_context(|| format!("starting {} for {name}", exe.display()))?;
-    let (ok, code, peak_rss) = wait_with_peak_rss(child)?;
+        .status()
+        .with_context(|| format!("running {} for {name}", exe.display()))?;
+    // The output's bytes on the disk, as the disk-write limit has them.
+    if let Some(out) = output {
+        sync_path(out)?;
+    }
     let seconds = t.elapsed().as_secs_f64();
-    if !ok {
+    let peak_rss = std::fs::read_to_string(&rss_file)
+        .ok()
+        .and_then(|s| s.trim().parse::<u64>().ok());
+    if !status.success() {
         let mut text = String::new();
         let _ = std::fs::File::open(&log).and_then(|mut f| f.read_to_string(&mut text));
         let tail: Vec<&str> = text.lines().rev().take(8).collect();
+        let killed = if status.to_string().contains("SIGKILL") {
+            " (killed: out of memory?)"
+        } else {
+            ""
+        };
         bail!(
-            "step {name:?} failed (exit {code:?}): btf {}\nlast lines of {}:\n{}",
+            "step {name:?} failed ({status}{killed}): btf {}\nlast lines of {}:\n{}",
             args.iter().map(|a| a.to_string_lossy()).collect::<Vec<_>>().join(" "),
             log.display(),
             tail.into_iter().rev().collect::<Vec<_>>().join("\n")
@@ -301,36 +321,27 @@ fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString]) -> Result<St
     })
 }
 
-/// Waits for the child and returns (success, exit code, peak RSS in bytes).
-/// On Linux the kernel's own figure for exactly this process (wait4's
-/// rusage), so nothing is sampled or missed.
-#[cfg(target_os = "linux")]
-fn wait_with_peak_rss(child: std::process::Child) -> Result<(bool, Option<i32>, Option<u64>)> {
-    let pid = child.id() as libc::pid_t;
-    let mut status: libc::c_int = 0;
-    // SAFETY: an all-zero rusage is a valid value of this plain C struct.
-    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    loop {
-        // SAFETY: pid is our own unreaped child; status and usage are valid
-        // exclusive pointers for the call. `child` is not waited on afterwards.
-        let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
-        if r == pid {
-            break;
-        }
-        let e = std::io::Error::last_os_error();
-        if e.kind() != std::io::ErrorKind::Interrupted {
-            return Err(e).context("waiting for a bench step");
-        }
-    }
-    let code = libc::WIFEXITED(status).then(|| libc::WEXITSTATUS(status));
-    // ru_maxrss is in KiB on Linux.
-    Ok((code == Some(0), code, Some(usage.ru_maxrss as u64 * 1024)))
-}
+/// The environment variable naming the file a `btf` process writes its
+/// peak RSS to (bytes, decimal) as it exits: set for each bench step.
+pub const PEAK_RSS_FILE_ENV: &str = "BTF_PEAK_RSS_FILE";
 
-#[cfg(not(target_os = "linux"))]
-fn wait_with_peak_rss(mut child: std::process::Child) -> Result<(bool, Option<i32>, Option<u64>)> {
-    let s = child.wait().context("waiting for a bench step")?;
-    Ok((s.success(), s.code(), None))
+/// Called as `btf` exits: with [`PEAK_RSS_FILE_ENV`] set, writes this
+/// process's own peak RSS (Linux `VmHWM`) there. The process reports it
+/// itself because what a parent can read (`wait4`'s `ru_maxrss`) also
+/// holds the spawning process's high-water mark, which an `exec` carries
+/// over.
+pub fn write_peak_rss_if_asked() {
+    let Some(path) = std::env::var_os(PEAK_RSS_FILE_ENV) else {
+        return;
+    };
+    let hwm_kib = std::fs::read_to_string("/proc/self/status").ok().and_then(|s| {
+        s.lines()
+            .find_map(|l| l.strip_prefix("VmHWM:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+    });
+    if let Some(kib) = hwm_kib {
+        let _ = std::fs::write(path, (kib * 1024).to_string());
+    }
 }
 
 /// Seconds to write `bytes` to a file in `dir` and fsync it: the disk-write
@@ -360,6 +371,20 @@ fn disk_write_seconds(dir: &Path, bytes: u64) -> Result<f64> {
     drop(f);
     let _ = std::fs::remove_file(&path);
     Ok(secs)
+}
+
+/// fsync of a file, or of every file in a folder.
+fn sync_path(p: &Path) -> Result<()> {
+    if p.is_dir() {
+        for e in std::fs::read_dir(p).with_context(|| format!("listing {}", p.display()))? {
+            sync_path(&e?.path())?;
+        }
+        Ok(())
+    } else {
+        std::fs::File::open(p)
+            .and_then(|f| f.sync_all())
+            .with_context(|| format!("fsync of {}", p.display()))
+    }
 }
 
 fn same_bytes(a: &Path, b: &Path) -> Result<bool> {

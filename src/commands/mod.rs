@@ -3,6 +3,7 @@
 mod basis;
 mod bench;
 mod bench_end_to_end;
+pub use bench_end_to_end::write_peak_rss_if_asked;
 mod cluster;
 mod compare;
 mod demo;

@@ -1,7 +1,8 @@
 //! A tile's reconstruction as one half-float EXR (see
 //! [`crate::manifest::TILE_ENCODING`] for the arrangement).
 
-use btfio::codec::{decode_exr, encode_exr_halves, to_half_counting};
+use btfio::codec::decode_exr;
+use btfio::exr_write::{encode_lines, halves_into};
 
 use crate::error::{Result, StoreError};
 
@@ -24,24 +25,26 @@ pub fn encode(
 ) -> Result<(Vec<u8>, usize)> {
     let pixels = width * height;
     assert_eq!(values.len(), pixels * n_pairs * 3, "tile output size");
-    // Reordered straight into halves: no f32 copy of the tile (a 64 px
-    // tile of 6561 pairs is 320 MB in f32).
+    // Each EXR line (one row of one pair) is gathered from the pixel-major
+    // values straight into halves: no reordered copy of the tile (a 64 px
+    // tile of 6561 pairs is 320 MB in f32). Consecutive pairs of a pixel
+    // share cache lines, so the gather reads the tile about once.
     let mut clamped = 0usize;
-    let mut halves = vec![half::f16::ZERO; values.len()];
-    for p in 0..pixels {
-        for t in 0..n_pairs {
-            let src = (p * n_pairs + t) * 3;
-            let dst = (t * pixels + p) * 3;
-            for c in 0..3 {
-                halves[dst + c] = to_half_counting(values[src + c], &mut clamped);
-            }
+    let mut staging = Vec::with_capacity(width);
+    let bytes = encode_lines(width, height * n_pairs, compression, |line_y, line| {
+        let (t, r) = (line_y / height, line_y % height);
+        for (k, c) in [2usize, 1, 0].into_iter().enumerate() {
+            clamped += halves_into(
+                (0..width).map(|x| values[((r * width + x) * n_pairs + t) * 3 + c]),
+                &mut staging,
+                &mut line[k * width..(k + 1) * width],
+            );
         }
-    }
-    let bytes =
-        encode_exr_halves(width, height * n_pairs, &halves, compression).map_err(|message| StoreError::Corrupt {
-            key: "(tile being encoded)".into(),
-            message,
-        })?;
+    })
+    .map_err(|message| StoreError::Corrupt {
+        key: "(tile being encoded)".into(),
+        message,
+    })?;
     Ok((bytes, clamped))
 }
 
