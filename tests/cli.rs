@@ -1064,3 +1064,43 @@ fn a_151_direction_layout_runs_through_plan_reconstruct_and_the_cluster() {
     btfio::codec::round_to_half(&mut expected);
     assert_eq!(a.read_image(l, v).unwrap().data, expected);
 }
+
+#[test]
+fn bench_end_to_end_times_every_step_with_its_own_peak_rss() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = ok(&[
+        "bench",
+        "--end-to-end",
+        "--size",
+        "16",
+        "--compressions",
+        "none,rle",
+        "--workdir",
+        p(dir.path()),
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    let steps = v["steps"].as_array().unwrap();
+    // synth, plan, then per compression: one process, workers, export, disk.
+    assert_eq!(steps.len(), 2 + 2 * 4, "{out}");
+    for s in steps {
+        assert!(s["seconds"].as_f64().unwrap() > 0.0, "{s}");
+        assert!(s["bytes_written"].as_u64().unwrap() > 0, "{s}");
+        let name = s["step"].as_str().unwrap();
+        if !name.starts_with("disk write") {
+            // Each step reports its own peak (a few MiB at least).
+            let rss = s["peak_rss_bytes"].as_u64().unwrap_or(0);
+            assert!(rss > (2 << 20), "{name}: {rss}");
+        }
+        if name.starts_with("reconstruct") || name.starts_with("export") {
+            assert!(s["times_disk_write"].as_f64().unwrap() > 0.0, "{s}");
+            assert!(s["pixels_per_s"].as_f64().unwrap() > 0.0, "{s}");
+        }
+    }
+    for i in v["identical"].as_array().unwrap() {
+        assert_eq!(i["identical"], true, "{i}");
+    }
+    // The outputs are removed once compared (no --keep); the plan and input stay.
+    assert!(dir.path().join("plan.json").is_file());
+    assert!(!dir.path().join("single-none.zip").exists());
+}

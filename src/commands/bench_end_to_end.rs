@@ -276,6 +276,9 @@ fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString], output: Opti
     let log = work.join(format!("{}.log", slug.trim_matches('-')));
     let err = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
     eprintln!("  {name} …");
+    // Earlier steps' dirty pages are written back first, so that their
+    // writeback does not land in this step's time (best effort: `sync`).
+    let _ = Command::new("sync").status();
     let t = Instant::now();
     let rss_file = work.join(format!("{}.peak-rss", slug.trim_matches('-')));
     let _ = std::fs::remove_file(&rss_file);
