@@ -832,7 +832,7 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 2)]
     pub workers: usize,
     /// --end-to-end: folder for the input, plan and outputs (default:
-    /// target/bench-end-to-end-<size>).
+    /// `target/bench-end-to-end-<size>`).
     #[arg(long)]
     pub workdir: Option<PathBuf>,
     /// --end-to-end: keep the outputs (they are deleted once compared).

@@ -328,7 +328,7 @@ fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString], output: Opti
 /// peak RSS to (bytes, decimal) as it exits: set for each bench step.
 pub const PEAK_RSS_FILE_ENV: &str = "BTF_PEAK_RSS_FILE";
 
-/// Called as `btf` exits: with [`PEAK_RSS_FILE_ENV`] set, writes this
+/// Called as `btf` exits: with `BTF_PEAK_RSS_FILE` set, writes this
 /// process's own peak RSS (Linux `VmHWM`) there. The process reports it
 /// itself because what a parent can read (`wait4`'s `ru_maxrss`) also
 /// holds the spawning process's high-water mark, which an `exec` carries
