@@ -236,20 +236,6 @@ pub fn round_to_half(values: &mut [f32]) {
     values.iter_mut().for_each(|v| *v = as_written_half(*v));
 }
 
-/// One value as the half-float writer stores it ([`as_written_half`]),
-/// counting it in `clamped` if it was beyond the half range or NaN.
-pub fn to_half_counting(v: f32, clamped: &mut usize) -> f16 {
-    if v.is_nan() {
-        *clamped += 1;
-        f16::ZERO
-    } else if v.abs() > HALF_MAX {
-        *clamped += 1;
-        f16::from_f32(v.clamp(-HALF_MAX, HALF_MAX))
-    } else {
-        f16::from_f32(v)
-    }
-}
-
 /// [`encode_exr_half`] with a chosen compression (scanline blocks), by
 /// the direct writer ([`crate::exr_write`]: the exr crate's bytes, faster).
 pub fn encode_exr_half_with(
@@ -257,18 +243,6 @@ pub fn encode_exr_half_with(
     compression: ExrCompression,
 ) -> std::result::Result<(Vec<u8>, usize), String> {
     crate::exr_write::encode_rgb_f32(img.width, img.height, &img.data, compression)
-}
-
-/// A half-float scanline EXR of RGB values already converted
-/// (`width × height × 3`, row-major), e.g. by [`to_half_counting`] while
-/// reordering: no `f32` copy of a large image is made.
-pub fn encode_exr_halves(
-    width: usize,
-    height: usize,
-    halves: &[f16],
-    compression: ExrCompression,
-) -> std::result::Result<Vec<u8>, String> {
-    crate::exr_write::encode_rgb_halves(width, height, halves, compression)
 }
 
 #[cfg(test)]

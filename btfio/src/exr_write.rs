@@ -204,7 +204,7 @@ pub fn encode_lines(
 }
 
 /// Half-float values as the writer stores them, with clamps counted:
-/// NaN → 0, beyond ±65504 → ±65504 (`codec::to_half_counting`, in bulk):
+/// NaN → 0, beyond ±65504 → ±65504 (`codec::as_written_half`, in bulk):
 /// `values` (as many as `out` holds) go through `staging` and the CPU's
 /// vector conversion into `out`; returns how many were clamped.
 pub fn halves_into(values: impl Iterator<Item = f32>, staging: &mut Vec<f32>, out: &mut [f16]) -> usize {
@@ -212,7 +212,7 @@ pub fn halves_into(values: impl Iterator<Item = f32>, staging: &mut Vec<f32>, ou
     let mut clamped = 0usize;
     staging.extend(values.map(|v| {
         let c = if v.is_nan() { 0.0 } else { v.clamp(-HALF_MAX, HALF_MAX) };
-        clamped += usize::from(c != v || v.is_nan());
+        clamped += usize::from(c != v); // NaN != anything
         c
     }));
     out.convert_from_f32_slice(staging);

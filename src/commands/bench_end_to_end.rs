@@ -77,8 +77,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             let p = work.join("input.zip");
             let mut a: Vec<OsString> = vec!["synth".into(), "--output".into(), p.clone().into()];
             a.extend(material_args(args));
-            let mut s = run_step(&exe, &work, "synth (the input)", &a, Some(&p))?;
-            s.bytes_written = file_len(&p)?;
+            let s = run_step(&exe, &work, "synth (the input)", &a, &p)?;
             steps.push(s);
             p
         }
@@ -96,7 +95,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     );
 
     let plan = work.join("plan.json");
-    let mut s = run_step(
+    let s = run_step(
         &exe,
         &work,
         "plan --input",
@@ -107,9 +106,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             "-o".into(),
             plan.clone().into(),
         ],
-        Some(&plan),
+        &plan,
     )?;
-    s.bytes_written = file_len(&plan)?;
     steps.push(s);
 
     let mut identical = Vec::new();
@@ -141,9 +139,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             &work,
             &format!("reconstruct, one process ({c})"),
             &common(&single),
-            Some(&single),
+            &single,
         )?;
-        s.bytes_written = file_len(&single)?;
         s.pixels = Some(pixels);
         let bytes = s.bytes_written;
         let disk = disk_write_seconds(&work, bytes)?;
@@ -162,9 +159,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             &work,
             &format!("reconstruct --workers {} ({c})", args.workers),
             &a,
-            Some(&workers_out),
+            &workers_out,
         )?;
-        s.bytes_written = file_len(&workers_out)?;
         s.pixels = Some(pixels);
         s.disk_seconds = Some(disk);
         steps.push(s);
@@ -182,9 +178,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 "--compression".into(),
                 c.into(),
             ],
-            Some(&exported),
+            &exported,
         )?;
-        s.bytes_written = file_len(&exported)?;
         s.pixels = Some(pixels);
         s.disk_seconds = Some(disk);
         steps.push(s);
@@ -268,7 +263,7 @@ fn file_len(p: &Path) -> Result<u64> {
 /// Runs `btf <args>` with its stderr in `<work>/<n>.log`; returns its wall
 /// time (with the fsync of `output`, as the disk-write limit is timed)
 /// and peak RSS. A failure names the step and the end of its log.
-fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString], output: Option<&Path>) -> Result<Step> {
+fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString], output: &Path) -> Result<Step> {
     let slug: String = name
         .chars()
         .map(|c| if c.is_ascii_alphanumeric() { c } else { '-' })
@@ -290,10 +285,9 @@ fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString], output: Opti
         .stderr(err)
         .status()
         .with_context(|| format!("running {} for {name}", exe.display()))?;
-    // The output's bytes on the disk, as the disk-write limit has them.
-    if let Some(out) = output {
-        sync_path(out)?;
-    }
+    // The output's bytes on the disk, as the disk-write limit has them
+    // (after the status check: a failed step may have written nothing).
+    let synced = status.success().then(|| sync_path(output));
     let seconds = t.elapsed().as_secs_f64();
     let peak_rss = std::fs::read_to_string(&rss_file)
         .ok()
@@ -314,11 +308,12 @@ fn run_step(exe: &Path, work: &Path, name: &str, args: &[OsString], output: Opti
             tail.into_iter().rev().collect::<Vec<_>>().join("\n")
         );
     }
+    synced.transpose()?;
     Ok(Step {
         name: name.to_string(),
         seconds,
         peak_rss,
-        bytes_written: 0,
+        bytes_written: file_len(output)?,
         pixels: None,
         disk_seconds: None,
     })
