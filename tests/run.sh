@@ -23,7 +23,11 @@ if ! command -v s3s-fs >/dev/null 2>&1; then
         "once per machine, several minutes on 2 cores; cargo shows its progress" >&2
     cargo install s3s-fs --version 0.14.1 --features binary --locked
 fi
-cargo test --workspace "$@"
+# The release profile: the suite is numeric (whole BTFs reconstructed,
+# planned and compared), and it shares one build with the README's main
+# command and the compose images instead of compiling everything twice
+# (CI time, issue 20's budget).
+cargo test --workspace --release "$@"
 # The Python package (python/, btfkit) is tested from Python; with
 # arguments (a subset of the Rust tests) it is left out.
 if [ $# -eq 0 ]; then
