@@ -674,9 +674,6 @@ impl InterpolationOperator {
         }))
     }
 
-    /// Eight RGB pixels at once: each operator weight is loaded once and
-    /// applied to 24 lanes (8 pixels × 3 channels) that the compiler
-    /// vectorises; AVX2 is used when the processor has it.
     /// [`Self::apply_block_rgb`] on the last `nb < PIXEL_BLOCK` pixels of a
     /// tile, padded with copies of its last pixel: every pixel takes the
     /// blocked kernel's arithmetic (its rounding differs from the per-pixel
@@ -694,60 +691,61 @@ impl InterpolationOperator {
         out[..nb * outs].copy_from_slice(&block_out[..nb * outs]);
     }
 
+    /// Eight RGB pixels at once: their samples transposed to 24 lanes
+    /// (8 pixels × 3 channels), then every target through the row kernel
+    /// (AVX2 where the processor has it) and, for the local clamp, its
+    /// support's bounds.
     fn apply_block_rgb(&self, inp: &[f32], out: &mut [f32], xs: &mut Vec<[f32; RGB_LANES]>) {
         let ns = self.n_samples;
         xs.resize(ns, [0f32; RGB_LANES]);
-        for b in 0..PIXEL_BLOCK {
-            for (s, x) in xs.iter_mut().enumerate() {
-                let i = (b * ns + s) * 3;
-                x[b * 3..b * 3 + 3].copy_from_slice(&inp[i..i + 3]);
+        // Sample-major: each sample's 24 lanes are written together (one
+        // cache line and a half), reading the eight pixels' rows in step.
+        let rows: [&[f32]; PIXEL_BLOCK] = std::array::from_fn(|b| &inp[b * ns * 3..(b + 1) * ns * 3]);
+        for (s, x) in xs.iter_mut().enumerate() {
+            for (b, row) in rows.iter().enumerate() {
+                x[b * 3..b * 3 + 3].copy_from_slice(&row[s * 3..s * 3 + 3]);
             }
         }
         let d = &self.direct;
         let nt = self.n_targets;
         let local = self.clamp == ValueClamp::Local;
-        let mut acc = [0f32; RGB_LANES];
-        // The kernel's contract (see `row_rgb_avx2`): the operator's columns
+        // The kernel's contract (see `target_rgb_avx2`): the operator's columns
         // index `xs`. `Csr::from_rows` checked them against n_cols.
         assert_eq!(d.n_cols(), xs.len(), "operator columns against samples");
+        assert!(
+            !local || self.support.n_cols() == xs.len(),
+            "clamp support against samples"
+        );
         #[cfg(target_arch = "x86_64")]
         let avx = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
-        for t in 0..nt {
-            let (a, b) = (d.row_ptr[t], d.row_ptr[t + 1]);
-            let (cols, weights) = (&d.cols[a..b], &self.direct_f32[a..b]);
+        // Targets go through an L1-resident buffer of TARGET_CHUNK targets per
+        // pixel, then each pixel's run is copied out whole: wide, sequential
+        // stores instead of eight interleaved 12-byte streams per target.
+        let mut buf = [[0f32; 3 * TARGET_CHUNK]; PIXEL_BLOCK];
+        let rows = RgbRows {
+            row_ptr: &d.row_ptr,
+            cols: &d.cols,
+            weights: &self.direct_f32,
+            sup_ptr: if local { &self.support.row_ptr } else { &[] },
+            sup: &self.support.cols,
+        };
+        for t0 in (0..nt).step_by(TARGET_CHUNK) {
+            let tn = TARGET_CHUNK.min(nt - t0);
             #[cfg(target_arch = "x86_64")]
             if avx {
                 // SAFETY: AVX2 and FMA are present (checked above); every column
                 // index is < d.n_cols (checked by Csr::from_rows) = xs.len()
-                // (asserted above).
-                unsafe { row_rgb_avx2(cols, weights, xs, &mut acc) };
+                // (asserted above), and so is every support index (the
+                // support's n_cols, asserted above, checked by Csr::from_rows).
+                unsafe { chunk_rgb_avx2(&rows, t0, tn, xs, &mut buf) };
             } else {
-                row_rgb_generic(cols, weights, xs, &mut acc);
+                chunk_rgb_body(&rows, t0, tn, xs, &mut buf, target_rgb_generic);
             }
             #[cfg(not(target_arch = "x86_64"))]
-            row_rgb_generic(cols, weights, xs, &mut acc);
-            if local {
-                // ValueClamp::Local in the kernel: the support's samples are
-                // already transposed to 24 lanes, so the bounds cost a few
-                // vector min/max per target instead of a second pass.
-                let sup = &self.support.cols[self.support.row_ptr[t]..self.support.row_ptr[t + 1]];
-                if let Some((&first, rest)) = sup.split_first() {
-                    let (mut lo, mut hi) = (xs[first as usize], xs[first as usize]);
-                    for &k in rest {
-                        let x = &xs[k as usize];
-                        for l in 0..RGB_LANES {
-                            lo[l] = lo[l].min(x[l]);
-                            hi[l] = hi[l].max(x[l]);
-                        }
-                    }
-                    for l in 0..RGB_LANES {
-                        acc[l] = acc[l].max(lo[l]).min(hi[l]);
-                    }
-                }
-            }
-            for b in 0..PIXEL_BLOCK {
-                let o = (b * nt + t) * 3;
-                out[o..o + 3].copy_from_slice(&acc[b * 3..b * 3 + 3]);
+            chunk_rgb_body(&rows, t0, tn, xs, &mut buf, target_rgb_generic);
+            for (b, row) in buf.iter().enumerate() {
+                let o = (b * nt + t0) * 3;
+                out[o..o + tn * 3].copy_from_slice(&row[..tn * 3]);
             }
         }
     }
@@ -809,6 +807,172 @@ type SparseRow = Vec<(usize, f64)>;
 /// Pixels per block in the tile kernels.
 const PIXEL_BLOCK: usize = 8;
 const RGB_LANES: usize = 3 * PIXEL_BLOCK;
+/// Targets per output chunk of the blocked RGB kernel (8 × 3 × 64 floats: 6 KiB).
+const TARGET_CHUNK: usize = 64;
+
+/// What the blocked RGB kernel reads of an operator: its rows (CSR, f32
+/// weights) and, for the local clamp, the support rows (`sup_ptr` empty:
+/// no clamp).
+struct RgbRows<'a> {
+    row_ptr: &'a [usize],
+    cols: &'a [u32],
+    weights: &'a [f32],
+    sup_ptr: &'a [usize],
+    sup: &'a [u32],
+}
+
+/// Targets `t0..t0 + tn` of a block into `buf` (per pixel, 3 × tn values),
+/// each through `target`. Inlined into its callers so that the AVX2 one
+/// inlines the AVX2 target kernel (a call per target costs as much as a
+/// linear row).
+#[inline(always)]
+fn chunk_rgb_body(
+    r: &RgbRows,
+    t0: usize,
+    tn: usize,
+    xs: &[[f32; RGB_LANES]],
+    buf: &mut [[f32; 3 * TARGET_CHUNK]; PIXEL_BLOCK],
+    target: impl Fn(&[u32], &[f32], &[u32], &[[f32; RGB_LANES]], &mut [f32; RGB_LANES]),
+) {
+    let mut acc = [0f32; RGB_LANES];
+    for tt in 0..tn {
+        let t = t0 + tt;
+        let (a, b) = (r.row_ptr[t], r.row_ptr[t + 1]);
+        // ValueClamp::Local in the kernel: the support's samples are already
+        // transposed to 24 lanes, so the bounds cost a few vector min/max per
+        // target instead of a second pass.
+        let sup = if r.sup_ptr.is_empty() {
+            &[][..]
+        } else {
+            &r.sup[r.sup_ptr[t]..r.sup_ptr[t + 1]]
+        };
+        target(&r.cols[a..b], &r.weights[a..b], sup, xs, &mut acc);
+        for (p, row) in buf.iter_mut().enumerate() {
+            row[tt * 3..tt * 3 + 3].copy_from_slice(&acc[p * 3..p * 3 + 3]);
+        }
+    }
+}
+
+/// [`chunk_rgb_body`] with [`target_rgb_avx2`].
+///
+/// # Safety
+///
+/// As [`target_rgb_avx2`], for every row of `r` in the chunk.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn chunk_rgb_avx2(
+    r: &RgbRows,
+    t0: usize,
+    tn: usize,
+    xs: &[[f32; RGB_LANES]],
+    buf: &mut [[f32; 3 * TARGET_CHUNK]; PIXEL_BLOCK],
+) {
+    // SAFETY: the caller's contract.
+    chunk_rgb_body(r, t0, tn, xs, buf, |c, w, s, x, a| unsafe {
+        target_rgb_avx2(c, w, s, x, a)
+    });
+}
+
+/// One target of a block: the operator row (`acc = Σ w · xs[col]`), then,
+/// for a non-empty `sup`, the local clamp to the range of those samples.
+fn target_rgb_generic(cols: &[u32], weights: &[f32], sup: &[u32], xs: &[[f32; RGB_LANES]], acc: &mut [f32; RGB_LANES]) {
+    row_rgb_generic(cols, weights, xs, acc);
+    if let Some((&first, rest)) = sup.split_first() {
+        let (mut lo, mut hi) = (xs[first as usize], xs[first as usize]);
+        for &k in rest {
+            let x = &xs[k as usize];
+            for l in 0..RGB_LANES {
+                lo[l] = lo[l].min(x[l]);
+                hi[l] = hi[l].max(x[l]);
+            }
+        }
+        for l in 0..RGB_LANES {
+            acc[l] = acc[l].max(lo[l]).min(hi[l]);
+        }
+    }
+}
+
+/// [`target_rgb_generic`] in AVX2: the row in two interleaved chains of
+/// fused multiply-adds (one chain is bound by the FMA latency, not its
+/// throughput: a cubic row has ~19 weights) and the clamp in vector
+/// min/max. The sum's order differs from the scalar kernel's by rounding
+/// only.
+///
+/// # Safety
+///
+/// The processor must have AVX2 and FMA, and every index in `cols` and
+/// `sup` must be `< xs.len()`: `xs` is read without bounds checks (extra
+/// entries of the longer of `cols` and `weights` are ignored). Operator
+/// rows satisfy it because [`Csr::from_rows`] refuses any column `>= n_cols`,
+/// and the block kernel asserts both matrices' `n_cols == xs.len()` before
+/// calling.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn target_rgb_avx2(
+    cols: &[u32],
+    weights: &[f32],
+    sup: &[u32],
+    xs: &[[f32; RGB_LANES]],
+    acc: &mut [f32; RGB_LANES],
+) {
+    use std::arch::x86_64::*;
+    let z = _mm256_setzero_ps();
+    let (mut a0, mut a1, mut a2, mut b0, mut b1, mut b2) = (z, z, z, z, z, z);
+    let len = cols.len().min(weights.len());
+    let mut i = 0;
+    while i + 1 < len {
+        let x = xs.get_unchecked(*cols.get_unchecked(i) as usize).as_ptr();
+        let y = xs.get_unchecked(*cols.get_unchecked(i + 1) as usize).as_ptr();
+        let (wx, wy) = (
+            _mm256_set1_ps(*weights.get_unchecked(i)),
+            _mm256_set1_ps(*weights.get_unchecked(i + 1)),
+        );
+        a0 = _mm256_fmadd_ps(wx, _mm256_loadu_ps(x), a0);
+        a1 = _mm256_fmadd_ps(wx, _mm256_loadu_ps(x.add(8)), a1);
+        a2 = _mm256_fmadd_ps(wx, _mm256_loadu_ps(x.add(16)), a2);
+        b0 = _mm256_fmadd_ps(wy, _mm256_loadu_ps(y), b0);
+        b1 = _mm256_fmadd_ps(wy, _mm256_loadu_ps(y.add(8)), b1);
+        b2 = _mm256_fmadd_ps(wy, _mm256_loadu_ps(y.add(16)), b2);
+        i += 2;
+    }
+    if i < len {
+        let x = xs.get_unchecked(*cols.get_unchecked(i) as usize).as_ptr();
+        let wx = _mm256_set1_ps(*weights.get_unchecked(i));
+        a0 = _mm256_fmadd_ps(wx, _mm256_loadu_ps(x), a0);
+        a1 = _mm256_fmadd_ps(wx, _mm256_loadu_ps(x.add(8)), a1);
+        a2 = _mm256_fmadd_ps(wx, _mm256_loadu_ps(x.add(16)), a2);
+    }
+    let (mut a0, mut a1, mut a2) = (_mm256_add_ps(a0, b0), _mm256_add_ps(a1, b1), _mm256_add_ps(a2, b2));
+    if let Some((&first, rest)) = sup.split_first() {
+        let x = xs.get_unchecked(first as usize).as_ptr();
+        let (mut l0, mut l1, mut l2) = (
+            _mm256_loadu_ps(x),
+            _mm256_loadu_ps(x.add(8)),
+            _mm256_loadu_ps(x.add(16)),
+        );
+        let (mut h0, mut h1, mut h2) = (l0, l1, l2);
+        for &k in rest {
+            let x = xs.get_unchecked(k as usize).as_ptr();
+            let (v0, v1, v2) = (
+                _mm256_loadu_ps(x),
+                _mm256_loadu_ps(x.add(8)),
+                _mm256_loadu_ps(x.add(16)),
+            );
+            (l0, l1, l2) = (_mm256_min_ps(l0, v0), _mm256_min_ps(l1, v1), _mm256_min_ps(l2, v2));
+            (h0, h1, h2) = (_mm256_max_ps(h0, v0), _mm256_max_ps(h1, v1), _mm256_max_ps(h2, v2));
+        }
+        // max(acc, lo) then min(·, hi), as the scalar f32::max/min (the
+        // samples are finite: readers refuse NaN and infinities).
+        a0 = _mm256_min_ps(_mm256_max_ps(a0, l0), h0);
+        a1 = _mm256_min_ps(_mm256_max_ps(a1, l1), h1);
+        a2 = _mm256_min_ps(_mm256_max_ps(a2, l2), h2);
+    }
+    let p = acc.as_mut_ptr();
+    _mm256_storeu_ps(p, a0);
+    _mm256_storeu_ps(p.add(8), a1);
+    _mm256_storeu_ps(p.add(16), a2);
+}
 
 /// One operator row applied to a block: acc = Σ w · xs[col].
 fn row_rgb_generic(cols: &[u32], weights: &[f32], xs: &[[f32; RGB_LANES]], acc: &mut [f32; RGB_LANES]) {
@@ -818,34 +982,6 @@ fn row_rgb_generic(cols: &[u32], weights: &[f32], xs: &[[f32; RGB_LANES]], acc: 
             *a += w * x;
         }
     }
-}
-
-/// [`row_rgb_generic`] with three 8-wide AVX2 fused multiply-adds per weight.
-///
-/// # Safety
-///
-/// The processor must have AVX2 and FMA, `cols` and `weights` must be of
-/// equal length (the extra entries of the longer one are ignored), and
-/// every column index must be `< xs.len()`: `xs` is read without bounds
-/// checks. Operator rows satisfy the last because [`Csr::from_rows`]
-/// refuses any column `>= n_cols`, and the block kernel asserts
-/// `n_cols == xs.len()` before calling.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn row_rgb_avx2(cols: &[u32], weights: &[f32], xs: &[[f32; RGB_LANES]], acc: &mut [f32; RGB_LANES]) {
-    use std::arch::x86_64::*;
-    let (mut a0, mut a1, mut a2) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
-    for (&c, &w) in cols.iter().zip(weights) {
-        let x = xs.get_unchecked(c as usize).as_ptr();
-        let wv = _mm256_set1_ps(w);
-        a0 = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x), a0);
-        a1 = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x.add(8)), a1);
-        a2 = _mm256_fmadd_ps(wv, _mm256_loadu_ps(x.add(16)), a2);
-    }
-    let p = acc.as_mut_ptr();
-    _mm256_storeu_ps(p, a0);
-    _mm256_storeu_ps(p.add(8), a1);
-    _mm256_storeu_ps(p.add(16), a2);
 }
 
 fn clamp_pixel(inp: &[f32], ch: usize, out: &mut [f32]) {
@@ -1223,11 +1359,12 @@ mod tests {
         assert!(e.contains("sample 1 is pair (light 5, view 0)"), "{e}");
     }
 
-    /// The scalar row kernel is what every non-AVX2 machine runs; on an
+    /// The scalar target kernel is what every non-AVX2 machine runs; on an
     /// AVX2 machine the block kernel never calls it, so compare the two
-    /// directly (random columns with repeats, weights and values).
+    /// directly (random columns with repeats, weights and values), without
+    /// and with a clamp support, and the scalar one against an f64 sum.
     #[test]
-    fn scalar_and_avx2_row_kernels_agree() {
+    fn scalar_and_avx2_target_kernels_agree() {
         let mut seed = 0x2545_f491_4f6c_dd1du64;
         let mut next = move || {
             seed ^= seed << 13;
@@ -1239,39 +1376,49 @@ mod tests {
         let xs: Vec<[f32; RGB_LANES]> = (0..ns)
             .map(|_| std::array::from_fn(|_| (next() % 10_000) as f32 / 997.0 - 3.0))
             .collect();
-        for len in [0usize, 1, 3, 16, 64] {
+        for len in [0usize, 1, 2, 3, 16, 19, 64] {
             let mut cols: Vec<u32> = (0..len).map(|_| (next() % ns as u64) as u32).collect();
             if len > 2 {
                 cols[1] = cols[0]; // a repeated column
             }
             let weights: Vec<f32> = (0..len).map(|_| (next() % 2000) as f32 / 1000.0 - 1.0).collect();
-            let mut scalar = [f32::NAN; RGB_LANES];
-            row_rgb_generic(&cols, &weights, &xs, &mut scalar);
-            // An independent sum in f64.
-            for l in 0..RGB_LANES {
-                let want: f64 = cols
-                    .iter()
-                    .zip(&weights)
-                    .map(|(&c, &w)| w as f64 * xs[c as usize][l] as f64)
-                    .sum();
-                assert!(
-                    (scalar[l] as f64 - want).abs() < 1e-4,
-                    "scalar lane {l}: {} vs {want}",
-                    scalar[l]
-                );
-            }
-            #[cfg(target_arch = "x86_64")]
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                let mut avx = [f32::NAN; RGB_LANES];
-                // SAFETY: the features are present and every column is < xs.len().
-                unsafe { row_rgb_avx2(&cols, &weights, &xs, &mut avx) };
+            let sup: Vec<u32> = (0..3).map(|_| (next() % ns as u64) as u32).collect();
+            for support in [&[][..], &sup[..1], &sup[..]] {
+                let mut scalar = [f32::NAN; RGB_LANES];
+                target_rgb_generic(&cols, &weights, support, &xs, &mut scalar);
+                // An independent sum in f64, clamped to the support's range.
                 for l in 0..RGB_LANES {
+                    let mut want: f64 = cols
+                        .iter()
+                        .zip(&weights)
+                        .map(|(&c, &w)| w as f64 * xs[c as usize][l] as f64)
+                        .sum();
+                    if !support.is_empty() {
+                        let v = support.iter().map(|&k| xs[k as usize][l] as f64);
+                        let (lo, hi) = (v.clone().fold(f64::MAX, f64::min), v.fold(f64::MIN, f64::max));
+                        want = want.clamp(lo, hi);
+                    }
                     assert!(
-                        (avx[l] - scalar[l]).abs() < 1e-4,
-                        "len {len} lane {l}: {} vs {}",
-                        avx[l],
+                        (scalar[l] as f64 - want).abs() < 1e-4,
+                        "scalar len {len} lane {l}: {} vs {want}",
                         scalar[l]
                     );
+                }
+                #[cfg(target_arch = "x86_64")]
+                if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                    let mut avx = [f32::NAN; RGB_LANES];
+                    // SAFETY: the features are present and every column and
+                    // support index is < xs.len().
+                    unsafe { target_rgb_avx2(&cols, &weights, support, &xs, &mut avx) };
+                    for l in 0..RGB_LANES {
+                        assert!(
+                            (avx[l] - scalar[l]).abs() < 1e-4,
+                            "len {len} support {} lane {l}: {} vs {}",
+                            support.len(),
+                            avx[l],
+                            scalar[l]
+                        );
+                    }
                 }
             }
         }
