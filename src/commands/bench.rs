@@ -154,8 +154,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
         );
     }
     if let Some(s) = &scipy {
+        // Our values on scipy's pixels exist only when cubic-global (the same
+        // estimator) was among the interpolations measured.
+        let against = match (s["ours_global_rmse_subset"].as_f64(), s["max_abs_vs_global"].as_f64()) {
+            (Some(ours), Some(diff)) => format!(" vs ours {ours:.5}; max |scipy − cubic-global| {diff:.2e}"),
+            _ => "; add cubic-global to --interpolations to compare values".to_string(),
+        };
         println!(
-            "{:<14} {:>10.2} {:>9} {:>12.1} {:>10} {:>10} {:>9}   (scipy {}, {} px; RMSE on them {:.5} vs ours {:.5}; max |scipy − cubic-global| {:.2e})",
+            "{:<14} {:>10.2} {:>9} {:>12.1} {:>10} {:>10} {:>9}   (scipy {}, {} px; RMSE on them {:.5}{against})",
             "scipy-ct",
             s["triangulate_s"].as_f64().unwrap_or(0.0) * 1e3,
             "-",
@@ -166,8 +172,6 @@ pub fn run(args: BenchArgs) -> Result<()> {
             s["scipy"].as_str().unwrap_or("?"),
             s["pixels"],
             s["rmse_subset"].as_f64().unwrap_or(f64::NAN),
-            s["ours_global_rmse_subset"].as_f64().unwrap_or(f64::NAN),
-            s["max_abs_vs_global"].as_f64().unwrap_or(f64::NAN),
         );
     }
     if args.json {
