@@ -9,9 +9,10 @@
 //! share of the ceiling's gain; planning times.
 //!
 //!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]
-//!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic]
+//!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic] [--only NAME]
 //!
-//! `--quick`: the planner's own count only. Prints a Markdown table and,
+//! `--quick`: the planner's own count only; `--only NAME`: the materials
+//! whose name contains NAME. Prints a Markdown table and,
 //! last, a summary line with the worst cells. Shares of a ceiling under
 //! 1 dB are left out (—): there only the loss to the lattice counts.
 //! `SLICE_STATS=1` also prints each material's slice contrasts on stderr.
@@ -34,7 +35,8 @@ struct Material {
     truth: FullBtf,
 }
 
-fn materials(data: &Path) -> Result<Vec<Material>> {
+fn materials(data: &Path, only: Option<&str>) -> Result<Vec<Material>> {
+    let wanted = |name: &str| only.is_none_or(|o| name.contains(o));
     let mut out = Vec::new();
     for f in [
         "glazed-tile-32.ubo2003.zip",
@@ -43,6 +45,9 @@ fn materials(data: &Path) -> Result<Vec<Material>> {
         "weave-gold-32.ubo2003.zip",
         "weave-gold-16.exr.zip",
     ] {
+        if !wanted(f) {
+            continue;
+        }
         let path = data.join(f);
         let archive = BtfArchive::open(&path, None).with_context(|| format!("opening {}", path.display()))?;
         out.push(Material {
@@ -66,9 +71,26 @@ fn materials(data: &Path) -> Result<Vec<Material>> {
         ("synth sharp s4 α0.06", synth(SynthPreset::Sharp, 4, Some(0.06))),
         ("synth broad s2", synth(SynthPreset::Broad, 2, None)),
         ("synth anisotropic s1", synth(SynthPreset::Anisotropic, 1, None)),
+        (
+            "synth anisotropic s2 ×3",
+            MaterialSpec {
+                anisotropy: Some(3.0),
+                ..synth(SynthPreset::Anisotropic, 2, None)
+            },
+        ),
+        (
+            "synth anisotropic s3 ×12 α0.03",
+            MaterialSpec {
+                anisotropy: Some(12.0),
+                ..synth(SynthPreset::Anisotropic, 3, Some(0.03))
+            },
+        ),
         ("synth diffuse s1", synth(SynthPreset::Diffuse, 1, None)),
         ("synth diffuse s6", synth(SynthPreset::Diffuse, 6, None)),
     ] {
+        if !wanted(label) {
+            continue;
+        }
         let s = args.synthesise()?;
         out.push(Material {
             name: label.to_string(),
@@ -80,7 +102,7 @@ fn materials(data: &Path) -> Result<Vec<Material>> {
 
 /// The one-shot plan of every material at its own count, reconstructed
 /// with each interpolation and clamp: per-pixel RMSE over all pairs.
-fn compare_interpolations(data: &Path, cfg: &PlannerConfig) -> Result<()> {
+fn compare_interpolations(data: &Path, only: Option<&str>, cfg: &PlannerConfig) -> Result<()> {
     use planner::ValueClamp;
     let variants = [
         (Interpolation::CUBIC, ValueClamp::SampleRange),
@@ -92,7 +114,7 @@ fn compare_interpolations(data: &Path, cfg: &PlannerConfig) -> Result<()> {
     let names: Vec<String> = variants.iter().map(|(i, c)| format!("{i} / {c}")).collect();
     println!("| material | pairs | {} |", names.join(" | "));
     println!("|---|---|{}", "---|".repeat(variants.len()));
-    for m in materials(data)? {
+    for m in materials(data, only)? {
         let slices = cut_slices(&m.truth)?;
         let (plan, _) = plan_from_slices(&slices, &m.truth.layout, cfg)?;
         let mut cells = Vec::new();
@@ -116,6 +138,7 @@ fn main() -> Result<()> {
     let mut cfg = PlannerConfig::default();
     let mut clamp: Option<planner::ValueClamp> = None;
     let mut compare = false;
+    let mut only: Option<String> = None;
     while let Some(a) = args.next() {
         let mut value = || args.next().with_context(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -126,6 +149,7 @@ fn main() -> Result<()> {
             "--interpolation" => cfg.interpolation = value()?.parse()?,
             "--clamp" => clamp = Some(value()?.parse()?),
             "--compare-interpolations" => compare = true,
+            "--only" => only = Some(value()?),
             o => anyhow::bail!("unknown argument {o:?}"),
         }
     }
@@ -138,7 +162,7 @@ fn main() -> Result<()> {
         opts.clamp = c;
     }
     if compare {
-        return compare_interpolations(&data, &cfg);
+        return compare_interpolations(&data, only.as_deref(), &cfg);
     }
     println!(
         "interpolation {interp}, prior share {}, lattice fraction {}\n",
@@ -151,7 +175,7 @@ fn main() -> Result<()> {
         (f64::MAX, String::new()),
         (f64::MAX, String::new()),
     );
-    for m in materials(&data)? {
+    for m in materials(&data, only.as_deref())? {
         let n = m.truth.layout.len();
         let slices = cut_slices(&m.truth)?;
         if std::env::var_os("SLICE_STATS").is_some() {
