@@ -1,6 +1,6 @@
 """Fixtures of the btfkit tests: the shared data (../shared/data beside the
 checkout, or BTF_SHARED_DATA) and the `btf` binary the values are checked
-against (BTF_BIN, else target/debug/btf or target/release/btf)."""
+against (BTF_BIN, else target/release/btf or target/debug/btf)."""
 
 import json
 import os
@@ -19,7 +19,8 @@ def _shared_data() -> pathlib.Path:
 def _btf_binary() -> pathlib.Path:
     if "BTF_BIN" in os.environ:
         return pathlib.Path(os.environ["BTF_BIN"])
-    for profile in ("debug", "release"):
+    # The release binary first: tests/run.sh builds the suite in release.
+    for profile in ("release", "debug"):
         p = REPO / "target" / profile / "btf"
         if p.exists():
             return p

@@ -959,11 +959,15 @@ unsafe fn target_rgb_avx2(
                 _mm256_loadu_ps(x.add(8)),
                 _mm256_loadu_ps(x.add(16)),
             );
-            (l0, l1, l2) = (_mm256_min_ps(l0, v0), _mm256_min_ps(l1, v1), _mm256_min_ps(l2, v2));
-            (h0, h1, h2) = (_mm256_max_ps(h0, v0), _mm256_max_ps(h1, v1), _mm256_max_ps(h2, v2));
+            (l0, l1, l2) = (_mm256_min_ps(v0, l0), _mm256_min_ps(v1, l1), _mm256_min_ps(v2, l2));
+            (h0, h1, h2) = (_mm256_max_ps(v0, h0), _mm256_max_ps(v1, h1), _mm256_max_ps(v2, h2));
         }
-        // max(acc, lo) then min(·, hi), as the scalar f32::max/min (the
-        // samples are finite: readers refuse NaN and infinities).
+        // max(acc, lo) then min(·, hi). Equal to the scalar f32::max/min for
+        // finite samples (readers refuse NaN and infinities). With a NaN the
+        // vector min/max return their second operand: the order above skips
+        // a NaN after the first support sample, as f32::min does, and a NaN
+        // `acc` becomes `lo`, as `acc.max(lo)` does; only a NaN first
+        // support sample differs (the scalar kernel skips it too).
         a0 = _mm256_min_ps(_mm256_max_ps(a0, l0), h0);
         a1 = _mm256_min_ps(_mm256_max_ps(a1, l1), h1);
         a2 = _mm256_min_ps(_mm256_max_ps(a2, l2), h2);
