@@ -26,7 +26,7 @@ fi
 # The release profile: the suite is numeric (whole BTFs reconstructed,
 # planned and compared), and it shares one build with the README's main
 # command and the compose images instead of compiling everything twice
-# (CI time, issue 20's budget).
+# (CI's time budget: docs/decisions/2026-12-17-release-test-profile.md).
 cargo test --workspace --release "$@"
 # The Python package (python/, btfkit) is tested from Python; with
 # arguments (a subset of the Rust tests) it is left out.

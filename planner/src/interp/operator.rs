@@ -723,11 +723,9 @@ impl InterpolationOperator {
         // stores instead of eight interleaved 12-byte streams per target.
         let mut buf = [[0f32; 3 * TARGET_CHUNK]; PIXEL_BLOCK];
         let rows = RgbRows {
-            row_ptr: &d.row_ptr,
-            cols: &d.cols,
+            direct: d,
             weights: &self.direct_f32,
-            sup_ptr: if local { &self.support.row_ptr } else { &[] },
-            sup: &self.support.cols,
+            support: local.then_some(&self.support),
         };
         for t0 in (0..nt).step_by(TARGET_CHUNK) {
             let tn = TARGET_CHUNK.min(nt - t0);
@@ -810,15 +808,12 @@ const RGB_LANES: usize = 3 * PIXEL_BLOCK;
 /// Targets per output chunk of the blocked RGB kernel (8 × 3 × 64 floats: 6 KiB).
 const TARGET_CHUNK: usize = 64;
 
-/// What the blocked RGB kernel reads of an operator: its rows (CSR, f32
-/// weights) and, for the local clamp, the support rows (`sup_ptr` empty:
-/// no clamp).
+/// What the blocked RGB kernel reads of an operator: its rows, their f32
+/// weights, and the clamp support's rows when the clamp is local.
 struct RgbRows<'a> {
-    row_ptr: &'a [usize],
-    cols: &'a [u32],
+    direct: &'a Csr,
     weights: &'a [f32],
-    sup_ptr: &'a [usize],
-    sup: &'a [u32],
+    support: Option<&'a Csr>,
 }
 
 /// Targets `t0..t0 + tn` of a block into `buf` (per pixel, 3 × tn values),
@@ -837,16 +832,12 @@ fn chunk_rgb_body(
     let mut acc = [0f32; RGB_LANES];
     for tt in 0..tn {
         let t = t0 + tt;
-        let (a, b) = (r.row_ptr[t], r.row_ptr[t + 1]);
+        let (a, b) = (r.direct.row_ptr[t], r.direct.row_ptr[t + 1]);
         // ValueClamp::Local in the kernel: the support's samples are already
         // transposed to 24 lanes, so the bounds cost a few vector min/max per
         // target instead of a second pass.
-        let sup = if r.sup_ptr.is_empty() {
-            &[][..]
-        } else {
-            &r.sup[r.sup_ptr[t]..r.sup_ptr[t + 1]]
-        };
-        target(&r.cols[a..b], &r.weights[a..b], sup, xs, &mut acc);
+        let sup = r.support.map_or(&[][..], |s| s.row(t).0);
+        target(&r.direct.cols[a..b], &r.weights[a..b], sup, xs, &mut acc);
         for (p, row) in buf.iter_mut().enumerate() {
             row[tt * 3..tt * 3 + 3].copy_from_slice(&acc[p * 3..p * 3 + 3]);
         }
