@@ -13,6 +13,6 @@ echo "python package: fresh venv $venv, pip install ./python[test] (builds the e
 rm -rf "$venv"
 python3 -m venv "$venv"
 "$venv/bin/pip" install --quiet --disable-pip-version-check "./python[test]"
-[ -n "${BTF_BIN:-}" ] || { cargo build --release --quiet --bin btf; export BTF_BIN="$PWD/target/release/btf"; }
+[ -n "${BTF_BIN:-}" ] || { cargo build --release --quiet --bin btf; export BTF_BIN="${CARGO_TARGET_DIR:-$PWD/target}/release/btf"; }
 # Run from python/ so `import btfkit` is the installed package.
 cd python && exec "../$venv/bin/python" -m pytest -q tests
