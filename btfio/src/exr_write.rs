@@ -1,7 +1,11 @@
 //! A direct writer of half-float RGB scanline EXRs.
 //!
-//! It writes, byte for byte, the file the exr crate writes for the same
-//! image and compression (tested against it below), without the crate's
+//! With `none` and RLE it writes, byte for byte, the file the exr crate
+//! writes for the same image (tested against it below); with ZIP the same
+//! file except for the zlib streams, which come from libdeflate (level 1)
+//! instead of miniz_oxide (level 4): 4× the speed for ~2 % more bytes, and
+//! deflate was most of the time of writing a BTF (issue 15 §2,
+//! docs/results/2026-12-17-zip-deflate.md). It has none of the crate's
 //! per-pixel closures and intermediate copies: a line is converted to
 //! halves with the CPU's vector conversion straight into the block that
 //! is compressed. Writing a BTF is 6561 images per archive, so this is
@@ -20,8 +24,34 @@ use half::slice::HalfFloatSliceExt;
 
 use crate::codec::{ExrCompression, HALF_MAX};
 
-/// The zlib level of ZIP blocks: the exr crate's (so files match it).
-const ZIP_LEVEL: u8 = 4;
+/// The libdeflate level of ZIP blocks. Measured on 1312 blocks of a
+/// reconstructed 128² BTF (per core; docs/results/2026-12-17-zip-deflate.md):
+/// level 1 107 MB/s for 0.658 of the raw size, level 4 51 MB/s for 0.639,
+/// and the exr crate's miniz_oxide level 4 24 MB/s for 0.643.
+const ZIP_LEVEL: i32 = 1;
+
+thread_local! {
+    /// One compressor per thread (its tables are ~0.3 MB; images are
+    /// encoded in parallel on rayon's threads).
+    static DEFLATE: std::cell::RefCell<Option<libdeflater::Compressor>> = const { std::cell::RefCell::new(None) };
+}
+
+/// The zlib stream of `data` into `out` (cleared first).
+fn deflate_zlib(data: &[u8], out: &mut Vec<u8>) -> Result<(), String> {
+    DEFLATE.with(|cell| {
+        let mut cell = cell.borrow_mut();
+        let compressor = cell.get_or_insert_with(|| {
+            libdeflater::Compressor::new(libdeflater::CompressionLvl::new(ZIP_LEVEL).expect("a valid libdeflate level"))
+        });
+        out.clear();
+        out.resize(compressor.zlib_compress_bound(data.len()), 0);
+        let n = compressor
+            .zlib_compress(data, out)
+            .map_err(|e| format!("EXR encoding: deflate failed: {e}"))?;
+        out.truncate(n);
+        Ok(())
+    })
+}
 
 impl ExrCompression {
     /// Scanlines per chunk (OpenEXR: 16 for ZIP, 1 for RLE and none).
@@ -188,7 +218,7 @@ pub fn encode_lines(
                 if compression == ExrCompression::Rle {
                     rle_tokens(&block, &mut packed);
                 } else {
-                    packed = miniz_oxide::deflate::compress_to_vec_zlib(&block, ZIP_LEVEL);
+                    deflate_zlib(&block, &mut packed)?;
                 }
                 if packed.len() < raw.len() {
                     &packed
@@ -321,7 +351,7 @@ mod tests {
     }
 
     #[test]
-    fn files_equal_the_exr_crates_byte_for_byte() {
+    fn files_equal_the_exr_crates_byte_for_byte_but_for_the_zlib_streams() {
         for &(w, h) in &[(1, 1), (7, 5), (64, 33), (3, 17), (128, 16), (20, 300)] {
             for kind in 0..3 {
                 let data = image(w, h, kind);
@@ -330,11 +360,24 @@ mod tests {
                     let reference = exr_crate(w, h, &halves, c);
                     let (direct, clamped) = encode_rgb_f32(w, h, &data, c).unwrap();
                     assert_eq!(clamped, 0);
-                    assert!(
-                        direct == reference,
-                        "{w}×{h} kind {kind} {c}: differs from the exr crate"
-                    );
-                    assert!(encode_rgb_halves(w, h, &halves, c).unwrap() == reference);
+                    assert!(encode_rgb_halves(w, h, &halves, c).unwrap() == direct);
+                    if c != ExrCompression::Zip {
+                        assert!(
+                            direct == reference,
+                            "{w}×{h} kind {kind} {c}: differs from the exr crate"
+                        );
+                        continue;
+                    }
+                    // ZIP: the same header and offset table size, and the
+                    // same values decoded (only the zlib streams differ).
+                    let header = super::header(w, h, c, h.div_ceil(16)).len();
+                    assert_eq!(direct[..header], reference[..header], "{w}×{h} kind {kind}: header");
+                    let theirs = crate::codec::decode_exr(&reference).unwrap();
+                    assert_eq!(theirs.data, crate::codec::decode_exr(&direct).unwrap().data);
+                    let back = crate::codec::decode_exr(&direct).unwrap();
+                    for (v, b) in halves.iter().zip(&back.data) {
+                        assert_eq!(v.to_f32(), *b);
+                    }
                 }
             }
         }
