@@ -638,6 +638,25 @@ pub struct ReconstructArgs {
     /// output, and with --reference the error); the text lines go to stderr.
     #[arg(long)]
     pub json: bool,
+    /// How an output over half of --max-memory-gib is streamed: bands (every pixel's planned
+    /// samples in memory, the output computed and written a band of views at a time), file
+    /// (through a file on disk beside the output), or auto (bands when the samples and one
+    /// view fit in --max-memory-gib, the form is EXR without --reference and the interpolation is
+    /// not cubic-global, whose gradient solve would repeat per band; else file).
+    /// The files written are the same.
+    #[arg(long, value_enum, default_value_t = StreamVia::Auto)]
+    pub stream_via: StreamVia,
+}
+
+/// How `reconstruct` streams an output larger than memory.
+#[derive(Copy, Clone, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum StreamVia {
+    /// Bands where they fit, else a file.
+    Auto,
+    /// A band of views at a time from the planned samples in memory.
+    Bands,
+    /// Through a file on disk.
+    File,
 }
 
 #[derive(Args, Debug)]

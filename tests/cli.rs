@@ -961,6 +961,48 @@ fn outputs_over_the_memory_budget_stream_through_disk_identically() {
     let (a, b) = (files("memory"), files("streamed"));
     assert_eq!(a.len(), 6562, "6561 images and layout.json");
     assert!(a == b, "streamed EXRs differ from the in-memory ones");
+    // Without --reference, 4 MB of budget computes and writes the output a
+    // band of views at a time from the planned samples in memory; --stream-via
+    // file keeps the file. Both are the in-memory output.
+    let budget = ["--max-memory-gib", "0.004"];
+    for via in ["auto", "bands", "file"] {
+        let out = dir.path().join(format!("via-{via}"));
+        let stdout = ok(&[
+            &["reconstruct", "-i", p(&input), "-p", p(&plan), "-o", p(&out), "--json"][..],
+            &budget[..],
+            &["--stream-via", via][..],
+        ]
+        .concat());
+        let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        assert_eq!(json["streamed"], true, "{via}");
+        assert_eq!(
+            json["stream_via"],
+            if via == "file" { "file" } else { "bands" },
+            "{via}"
+        );
+        assert!(
+            files(&format!("via-{via}")) == a,
+            "--stream-via {via}: EXRs differ from the in-memory ones"
+        );
+    }
+    // Bands that cannot hold the samples (0.6 MB) are refused when asked
+    // for, not silently replaced.
+    let e = fails(
+        &[
+            &[
+                "reconstruct",
+                "-i",
+                p(&input),
+                "-p",
+                p(&plan),
+                "-o",
+                p(&dir.path().join("x")),
+            ][..],
+            &["--max-memory-gib", "0.0005", "--stream-via", "bands"][..],
+        ]
+        .concat(),
+    );
+    assert!(e.contains("--stream-via bands") && e.contains("do not fit"), "{e}");
     // The JPEG form's exposure comes from two passes over the spilled BTF.
     let jpeg = ["--form", "jpeg-zip"];
     run("memory-jpeg.zip", &jpeg);

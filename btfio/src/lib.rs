@@ -40,4 +40,4 @@ pub use full::{FullBtf, DEFAULT_MEMORY_LIMIT};
 pub use source::PairImages;
 pub use spill::{SpilledBtf, SpilledSamples};
 pub use tile::{Rect, TileSamples};
-pub use writer::{write_btf, write_btf_with, ArchiveForm, WriteStats};
+pub use writer::{write_btf, write_btf_views, write_btf_with, ArchiveForm, WriteStats};

@@ -96,6 +96,20 @@ pub fn write_btf_with(
     compression: codec::ExrCompression,
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
+    write_btf_views(out, layout, form, compression, |_| Ok(()), image)
+}
+
+/// [`write_btf_with`], view by view: `prepare(view)` is called on the
+/// calling thread before that view's images are asked for (in parallel), so
+/// that a source can compute a band of views at a time (`btfeval::banded`).
+pub fn write_btf_views(
+    out: &Path,
+    layout: &Layout,
+    form: ArchiveForm,
+    compression: codec::ExrCompression,
+    mut prepare: impl FnMut(usize) -> Result<()>,
+    image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
+) -> Result<WriteStats> {
     let n = layout.len();
     crate::naming::check_unique_names(layout).map_err(|reason| write_err(out, reason))?;
     let encode = |l: usize, v: usize| -> Result<(String, Vec<u8>, usize)> {
@@ -117,17 +131,20 @@ pub fn write_btf_with(
         ArchiveForm::ExrFolder => {
             std::fs::create_dir_all(out).map_err(|e| write_err(out, e))?;
             atomic_write(&out.join(LAYOUT_ENTRY), &layout_json(layout))?;
-            let clamped: usize = (0..n * n)
-                .into_par_iter()
-                .map(|i| {
-                    let (v, l) = (i / n, i % n);
-                    let (name, bytes, c) = encode(l, v)?;
-                    atomic_write(&out.join(name), &bytes)?;
-                    Ok(c)
-                })
-                .collect::<Result<Vec<usize>>>()?
-                .into_iter()
-                .sum();
+            let mut clamped = 0usize;
+            for v in 0..n {
+                prepare(v)?;
+                clamped += (0..n)
+                    .into_par_iter()
+                    .map(|l| {
+                        let (name, bytes, c) = encode(l, v)?;
+                        atomic_write(&out.join(name), &bytes)?;
+                        Ok(c)
+                    })
+                    .collect::<Result<Vec<usize>>>()?
+                    .into_iter()
+                    .sum::<usize>();
+            }
             stats.images = n * n;
             stats.clamped_values = clamped;
         }
@@ -167,6 +184,10 @@ pub fn write_btf_with(
                 });
                 let mut produced = Ok(());
                 for v in 0..n {
+                    if let Err(e) = prepare(v) {
+                        produced = Err(e);
+                        break;
+                    }
                     match (0..n).into_par_iter().map(|l| encode(l, v)).collect::<Result<Batch>>() {
                         Ok(batch) => {
                             if send.send(batch).is_err() {

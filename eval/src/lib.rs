@@ -4,6 +4,8 @@
 //!
 //! * [`reconstruct`]: a plan's operator compiled once, applied tile by tile
 //!   to an archive's planned images;
+//! * [`banded`]: outputs larger than memory written a band of views at a
+//!   time, from every pixel's planned samples in memory;
 //! * [`estimate`]: the error estimated from the planned images alone, and
 //!   the choice of `auto`;
 //! * [`basis`]: the built-in or a file's basis, fitted to a plan;
@@ -22,6 +24,7 @@
 //!   renders and scores.
 
 #![warn(missing_docs)]
+pub mod banded;
 pub mod basis;
 pub mod difference;
 pub mod errors;

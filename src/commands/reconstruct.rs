@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use btfio::BtfArchive;
 use planner::SamplingPlan;
 
-use crate::cli::ReconstructArgs;
+use crate::cli::{ReconstructArgs, StreamVia};
 use btfeval::compare;
 use btfeval::reconstruct::reconstruct_archive;
 use btfio::spill::HeldBtf;
@@ -160,6 +160,38 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     }
     let (w, h) = archive.image_size();
     let streamed = btfio::spill::must_spill(archive.layout(), w, h, opts.memory_limit);
+    let archive_form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
+    if streamed && args.stream_via != StreamVia::File {
+        let bands = btfeval::banded::views_per_band(archive.layout().len(), w * h, plan.pairs.len(), opts.memory_limit);
+        // Bands write as they compute: nothing is left to compare with a
+        // reference, or to take a JPEG exposure from, before writing.
+        let fixed_form = !matches!(archive_form, btfeval::output::OutputArchive::JpegZip { exposure: None });
+        // cubic-global solves each pixel's gradients once per band.
+        let solve_per_band = opts.interpolation == planner::Interpolation::Cubic(planner::GradientEstimator::Global)
+            && bands.is_some_and(|v| v < archive.layout().len());
+        let why_not = match (bands, fixed_form, args.reference.is_some()) {
+            _ if solve_per_band && args.stream_via == StreamVia::Auto => {
+                Some("cubic-global would solve every pixel's gradients once per band (the file is faster)".into())
+            }
+            (None, _, _) => Some(format!(
+                "the planned samples ({:.2} GiB) and one view of output do not fit in --max-memory-gib",
+                (w * h * plan.pairs.len() * 12) as f64 / (1u64 << 30) as f64
+            )),
+            (_, false, _) => Some("the JPEG form takes its exposure from the whole output first".into()),
+            (_, _, true) => Some("--reference compares the whole output after it is written".into()),
+            (Some(_), true, false) => None,
+        };
+        match (why_not, bands) {
+            (None, Some(views)) => {
+                let form = archive_form.resolve_streamed(&archive)?;
+                return write_banded(&args, &archive, &plan, &opts, views, form, report);
+            }
+            (Some(why), _) if args.stream_via == StreamVia::Bands => {
+                anyhow::bail!("--stream-via bands: {why}")
+            }
+            _ => {}
+        }
+    }
     let output = if streamed {
         let dir = btfio::spill::spill_dir_for(&args.output);
         report.say(format!(
@@ -185,7 +217,6 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     };
     let (out, timings, t_rec) = output;
     let t = Instant::now();
-    let archive_form = btfeval::output::OutputArchive::for_output(args.form, &args.output, args.exposure)?;
     let form = match &out {
         HeldBtf::Memory(m) => archive_form.resolve(m),
         HeldBtf::Spilled(s) => archive_form.resolve_streamed(s)?,
@@ -199,6 +230,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
     bar.finish_and_clear();
     let t_write = t.elapsed().as_secs_f64();
     report.set("streamed", streamed)?;
+    report.set("stream_via", if streamed { Some("file") } else { None })?;
     report.set("pairs", out.n_pairs())?;
     report.set("pixels", out.pixels())?;
     report.set("images", stats.images)?;
@@ -252,6 +284,96 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
             HeldBtf::Spilled(s) => btfeval::compare_streamed(&BtfArchive::open(r, None)?, s, &plan.pair_tuples())?,
         };
         print_error_against(r, e, estimated, &mut report)?;
+    }
+    report.finish();
+    Ok(())
+}
+
+/// An output larger than memory, computed and written a band of views at a
+/// time from every pixel's planned samples in memory (`--stream-via bands`).
+fn write_banded(
+    args: &ReconstructArgs,
+    archive: &BtfArchive,
+    plan: &SamplingPlan,
+    opts: &btfeval::reconstruct::ReconstructOptions,
+    views: usize,
+    form: btfio::ArchiveForm,
+    mut report: Report,
+) -> Result<()> {
+    let t = Instant::now();
+    let bar = crate::progress::images_bar(plan.pairs.len(), "reading the planned images");
+    let (banded, timings) = btfeval::banded::BandedBtf::read(archive, plan, opts, views, || bar.inc(1))?;
+    bar.finish_and_clear();
+    let t_read = t.elapsed().as_secs_f64();
+    report.say(format!(
+        "the output ({:.2} GiB) is over half of --max-memory-gib: computing and writing it {views} view(s) at a time \
+         from the planned samples in memory",
+        FullBtf::bytes_for(archive.layout(), archive.image_size().0, archive.image_size().1) as f64
+            / (1u64 << 30) as f64
+    ));
+    let n = banded.layout().len();
+    let t = Instant::now();
+    let bar = crate::progress::images_bar(n * n, "reconstructing and writing");
+    let compression = args.compression.unwrap_or(btfio::codec::ExrCompression::Zip);
+    let stats = btfio::write_btf_views(
+        &args.output,
+        banded.layout(),
+        form,
+        compression,
+        |v| banded.prepare_view(v),
+        |l, v| {
+            bar.inc(1);
+            banded.image(l, v)
+        },
+    )?;
+    bar.finish_and_clear();
+    let t_all = t.elapsed().as_secs_f64();
+    let t_interp = banded.interpolate_s();
+    let t_write = (t_all - t_interp).max(0.0);
+    let px = timings.pixels;
+    report.set("streamed", true)?;
+    report.set("stream_via", "bands")?;
+    report.set("views_per_band", banded.views_per_band())?;
+    report.set("pairs", n * n)?;
+    report.set("pixels", px)?;
+    report.set("images", stats.images)?;
+    report.set("clamped_values", stats.clamped_values)?;
+    report.set(
+        "seconds",
+        serde_json::json!({
+            "reconstruct": t_read + t_interp, "operator": timings.operator_build_s, "read": timings.read_s,
+            "interpolate": t_interp, "write": t_write,
+        }),
+    )?;
+    report.set("pixels_per_s", px as f64 / t_interp.max(1e-9))?;
+    let bytes = path_bytes(&args.output);
+    let total_s = t_read + t_all;
+    report.set("output_bytes", bytes)?;
+    report.set("end_to_end_pixels_per_s", px as f64 / total_s.max(1e-9))?;
+    report.set("write_mb_per_s", bytes as f64 / 1e6 / t_write.max(1e-9))?;
+    report.say(format!(
+        "reconstructed {} pairs × {px} px from {} measured pairs with {} in bands of {views} view(s) \
+         (operator {:.3} s, reading {:.2} s, interpolation {:.2} s = {:.0} px/s); wrote {} EXR images to {} \
+         ({:.0} MB; {:.2} s besides the interpolation; end to end {:.2} s = {:.0} px/s)",
+        n * n,
+        plan.pairs.len(),
+        opts.interpolation,
+        timings.operator_build_s,
+        timings.read_s,
+        t_interp,
+        px as f64 / t_interp.max(1e-9),
+        stats.images,
+        args.output.display(),
+        bytes as f64 / 1e6,
+        t_write,
+        total_s,
+        px as f64 / total_s.max(1e-9)
+    ));
+    if stats.clamped_values > 0 {
+        report.say(format!(
+            "warning: {} values beyond the half-float range were clamped",
+            stats.clamped_values
+        ));
     }
     report.finish();
     Ok(())

@@ -107,6 +107,7 @@ impl std::str::FromStr for ValueClamp {
     }
 }
 
+#[derive(Clone)]
 struct GlobalPart {
     /// B (2N × N): right-hand side of the gradient system.
     rhs: Csr,
@@ -336,6 +337,50 @@ impl InterpolationOperator {
         self.direct_f32 = self.direct.vals.iter().map(|&v| v as f32).collect();
         self.n_samples = n_real;
         Ok(self)
+    }
+
+    /// The operator on the targets `targets` only, in that order: output
+    /// target `j` of the result is target `targets[j]` of `self`, computed
+    /// from the same rows, so its values are bit for bit those of the whole
+    /// operator (tested). A band of pairs can then be reconstructed for
+    /// every pixel without holding the whole output (issue 15 §1, §2).
+    pub fn select_targets(&self, targets: &[usize]) -> Result<Self, PlanError> {
+        let out_of_range = || {
+            PlanError::InvalidArgument(format!(
+                "selecting targets of an operator with {} targets: {:?} is out of range",
+                self.n_targets,
+                targets.iter().find(|&&t| t >= self.n_targets)
+            ))
+        };
+        let direct = self.direct.select_rows(targets).ok_or_else(out_of_range)?;
+        let support = self.support.select_rows(targets).ok_or_else(out_of_range)?;
+        let global = match &self.global {
+            None => None,
+            Some(g) => Some(GlobalPart {
+                rhs: g.rhs.clone(),
+                factor: g.factor.clone(),
+                gradient_weights: g.gradient_weights.select_rows(targets).ok_or_else(out_of_range)?,
+            }),
+        };
+        let low_rank = self.low_rank.as_ref().map(|lr| crate::basis::lowrank::LowRank {
+            rank: lr.rank,
+            u: targets
+                .iter()
+                .flat_map(|&t| lr.u[t * lr.rank..(t + 1) * lr.rank].iter().copied())
+                .collect(),
+            v: lr.v.clone(),
+        });
+        Ok(Self {
+            interpolation: self.interpolation,
+            n_samples: self.n_samples,
+            n_targets: targets.len(),
+            direct_f32: direct.vals.iter().map(|&v| v as f32).collect(),
+            direct,
+            global,
+            support,
+            clamp: self.clamp,
+            low_rank,
+        })
     }
 
     /// The same operator with clamp `clamp`.
@@ -1163,6 +1208,48 @@ mod tests {
                 assert!(whole == pieces, "{m}, clamp {clamp:?}");
             }
         }
+    }
+
+    #[test]
+    fn selected_targets_equal_the_whole_operators_bit_for_bit() {
+        let n = 15;
+        let pairs = lattice(n, 3);
+        let (pixels, ns, nt) = (19, pairs.len(), n * n);
+        let input: Vec<f32> = (0..pixels * ns * 3)
+            .map(|i| ((i * 7919) % 1009) as f32 / 97.0 - 1.0)
+            .collect();
+        // A band of two views (targets light · n + view), and an unordered
+        // pick with a repeat.
+        let band: Vec<usize> = (3..5).flat_map(|v| (0..n).map(move |l| l * n + v)).collect();
+        let pick = vec![200, 0, 17, 17, 224, 96];
+        for m in all_schemes() {
+            for clamp in [ValueClamp::Local, ValueClamp::SampleRange, ValueClamp::None] {
+                let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error)
+                    .unwrap()
+                    .with_clamp(clamp);
+                let mut whole = vec![0.0f32; pixels * nt * 3];
+                op.apply_tile(&input, 3, &mut whole).unwrap();
+                for targets in [&band, &pick] {
+                    let sub = op.select_targets(targets).unwrap();
+                    assert_eq!(sub.n_targets(), targets.len());
+                    let k = targets.len();
+                    let mut part = vec![0.0f32; pixels * k * 3];
+                    sub.apply_tile(&input, 3, &mut part).unwrap();
+                    for p in 0..pixels {
+                        for (j, &t) in targets.iter().enumerate() {
+                            let a = &part[(p * k + j) * 3..(p * k + j) * 3 + 3];
+                            let b = &whole[(p * nt + t) * 3..(p * nt + t) * 3 + 3];
+                            assert!(
+                                a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                                "{m}, clamp {clamp:?}, pixel {p}, target {t}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::Linear, OutsideHull::Error).unwrap();
+        assert!(op.select_targets(&[nt]).is_err());
     }
 
     #[test]

@@ -79,6 +79,27 @@ impl Csr {
         (&self.cols[a..b], &self.vals[a..b])
     }
 
+    /// The rows `rows` (in that order, repeats allowed) as a matrix of
+    /// their own; `None` if a row is out of range.
+    pub fn select_rows(&self, rows: &[usize]) -> Option<Csr> {
+        let mut m = Csr {
+            n_cols: self.n_cols,
+            row_ptr: Vec::with_capacity(rows.len() + 1),
+            ..Default::default()
+        };
+        m.row_ptr.push(0);
+        for &r in rows {
+            if r >= self.n_rows() {
+                return None;
+            }
+            let (cols, vals) = self.row(r);
+            m.cols.extend_from_slice(cols);
+            m.vals.extend_from_slice(vals);
+            m.row_ptr.push(m.cols.len());
+        }
+        Some(m)
+    }
+
     /// y = M x for `ch` interleaved channels (x: n_cols × ch, y: n_rows × ch).
     pub fn mul_interleaved(&self, x: &[f64], ch: usize, y: &mut [f64]) {
         for r in 0..self.n_rows() {
