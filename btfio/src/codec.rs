@@ -134,6 +134,10 @@ pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
 
 /// Decodes the first RGB layer of an EXR (any sample type) to `f32`.
 pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
+    // The files this project writes, directly (the same values, ~N× faster).
+    if let Some(image) = crate::exr_read::decode_own(bytes) {
+        return Ok(image);
+    }
     let (w, h) = exr_size(bytes)?;
     check_claim("EXR", w, h, bytes.len())?;
     let image = read()

@@ -55,7 +55,7 @@ fn deflate_zlib(data: &[u8], out: &mut Vec<u8>) -> Result<(), String> {
 
 impl ExrCompression {
     /// Scanlines per chunk (OpenEXR: 16 for ZIP, 1 for RLE and none).
-    fn lines_per_block(self) -> usize {
+    pub(crate) fn lines_per_block(self) -> usize {
         match self {
             Self::Zip => 16,
             Self::Rle | Self::None => 1,
@@ -81,7 +81,9 @@ fn attribute(out: &mut Vec<u8>, name: &str, kind: &str, value: &[u8]) {
     out.extend_from_slice(value);
 }
 
-fn header(width: usize, height: usize, compression: ExrCompression, chunks: usize) -> Vec<u8> {
+/// The header (magic, version, attributes, end) of the file `encode_lines`
+/// writes: [`crate::exr_read`] recognises the writer's files by it.
+pub(crate) fn header(width: usize, height: usize, compression: ExrCompression, chunks: usize) -> Vec<u8> {
     let mut out = Vec::with_capacity(400 + chunks * 8);
     out.extend_from_slice(&[0x76, 0x2f, 0x31, 0x01]);
     out.extend_from_slice(&2u32.to_le_bytes());

@@ -21,6 +21,7 @@ pub mod archive;
 pub mod basis;
 pub mod codec;
 pub mod error;
+pub mod exr_read;
 pub mod exr_write;
 pub mod full;
 pub mod measured;

@@ -188,7 +188,8 @@ impl BandedBtf {
         let sub = self.op.select_targets(&targets)?;
         let (px, k) = (self.width * self.height, targets.len());
         let ns = self.op.n_samples();
-        band.values.clear();
+        // Every value is overwritten: only a first (or larger) band is
+        // zero-filled.
         band.values.resize(px * k * 3, 0.0);
         // Each chunk of pixels is reconstructed into a scratch buffer and
         // stored pair-major within the chunk, so that an image is a run of
@@ -198,13 +199,17 @@ impl BandedBtf {
             .zip(self.samples.par_chunks(CHUNK_PX * ns * 3))
             .try_for_each_init(Vec::new, |scratch: &mut Vec<f32>, (dst, inp)| {
                 let c = inp.len() / (ns * 3);
-                scratch.clear();
+                // The operator writes every value of its output.
                 scratch.resize(c * k * 3, 0.0);
+                let scratch = &mut scratch[..c * k * 3];
                 sub.apply_tile(inp, 3, scratch)?;
-                for (p, pixel) in scratch.chunks_exact(k * 3).enumerate() {
-                    for (j, v) in pixel.chunks_exact(3).enumerate() {
-                        let at = (j * c + p) * 3;
-                        dst[at..at + 3].copy_from_slice(v);
+                // Target by target: the reads of a target's c pixels stay in
+                // the same c cache lines for the next targets, the writes run
+                // contiguously.
+                for (j, run) in dst.chunks_exact_mut(c * 3).enumerate() {
+                    for (p, d) in run.chunks_exact_mut(3).enumerate() {
+                        let at = (p * k + j) * 3;
+                        d.copy_from_slice(&scratch[at..at + 3]);
                     }
                 }
                 Ok::<_, planner::PlanError>(())

@@ -1,0 +1,264 @@
+//! A direct reader of the files [`crate::exr_write`] writes.
+//!
+//! Reading the planned images, the cluster's tiles and its export decode
+//! thousands of EXRs that this project wrote itself: half-float B, G, R
+//! scanlines, uncompressed, RLE or ZIP. The exr crate decodes them through a
+//! per-pixel closure; this reader checks that a file's header is exactly the
+//! one the writer makes for its size and compression (regenerated and
+//! compared byte for byte), then inflates each chunk with libdeflate and
+//! converts whole lines to `f32` with the CPU's vector conversion. Any other
+//! file, and any chunk that is not exactly as the writer makes it, goes to
+//! the exr crate ([`crate::codec::decode_exr`] falls back), so errors and
+//! other layouts are reported as before. Values are the crate's bit for bit
+//! (tested on every compression, odd sizes, raw-stored blocks).
+
+use half::f16;
+use half::slice::HalfFloatSliceExt;
+
+use crate::codec::{ExrCompression, RgbImage};
+
+fn read_i32(bytes: &[u8], at: usize) -> Option<i32> {
+    Some(i32::from_le_bytes(bytes.get(at..at.checked_add(4)?)?.try_into().ok()?))
+}
+
+fn read_u64(bytes: &[u8], at: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(bytes.get(at..at.checked_add(8)?)?.try_into().ok()?))
+}
+
+/// The NUL-terminated string at `at` and the position after its NUL.
+fn c_str(bytes: &[u8], at: usize) -> Option<(&[u8], usize)> {
+    let rest = bytes.get(at..)?;
+    let end = rest.iter().take(256).position(|&b| b == 0)?;
+    Some((&rest[..end], at + end + 1))
+}
+
+/// Size and compression from the header's `compression` and `dataWindow`
+/// attributes (a single-part scanline header; anything else is `None`).
+fn size_and_compression(bytes: &[u8]) -> Option<(usize, usize, ExrCompression)> {
+    if bytes.get(..8)? != [0x76, 0x2f, 0x31, 0x01, 2, 0, 0, 0] {
+        return None;
+    }
+    let (mut at, mut compression, mut window) = (8usize, None, None);
+    for _ in 0..64 {
+        let (name, next) = c_str(bytes, at)?;
+        if name.is_empty() {
+            break;
+        }
+        let (_, next) = c_str(bytes, next)?;
+        let size = usize::try_from(read_i32(bytes, next)?).ok()?;
+        let value = bytes.get(next + 4..next.checked_add(4)?.checked_add(size)?)?;
+        match name {
+            b"compression" => {
+                compression = Some(match value {
+                    [0] => ExrCompression::None,
+                    [1] => ExrCompression::Rle,
+                    [3] => ExrCompression::Zip,
+                    _ => return None,
+                })
+            }
+            b"dataWindow" if size == 16 => {
+                let v: Vec<i32> = (0..4).map(|i| read_i32(value, i * 4)).collect::<Option<_>>()?;
+                window = Some(v);
+            }
+            _ => {}
+        }
+        at = next + 4 + size;
+    }
+    let w = window?;
+    if w[0] != 0 || w[1] != 0 || w[2] < 0 || w[3] < 0 {
+        return None;
+    }
+    Some((w[2] as usize + 1, w[3] as usize + 1, compression?))
+}
+
+/// OpenEXR's predictor and byte reordering undone: `packed` (the
+/// predicted, even-then-odd bytes) into `out` (the block's bytes).
+fn unpredict(packed: &mut [u8], out: &mut [u8]) {
+    let mut previous = 0u8;
+    for (i, b) in packed.iter_mut().enumerate() {
+        if i > 0 {
+            *b = b.wrapping_add(previous).wrapping_sub(128);
+        }
+        previous = *b;
+    }
+    let half = packed.len().div_ceil(2);
+    let (even, odd) = packed.split_at(half);
+    for (i, pair) in out.chunks_mut(2).enumerate() {
+        pair[0] = even[i];
+        if let (Some(o), Some(&v)) = (pair.get_mut(1), odd.get(i)) {
+            *o = v;
+        }
+    }
+}
+
+/// OpenEXR's run-length tokens into exactly `out.len()` bytes, or `None`.
+fn unrle(data: &[u8], out: &mut [u8]) -> Option<()> {
+    let (mut i, mut o) = (0usize, 0usize);
+    while i < data.len() {
+        let count = data[i] as i8;
+        i += 1;
+        if count < 0 {
+            let n = (-(count as i32)) as usize;
+            out.get_mut(o..o + n)?.copy_from_slice(data.get(i..i + n)?);
+            i += n;
+            o += n;
+        } else {
+            let n = count as usize + 1;
+            let v = *data.get(i)?;
+            out.get_mut(o..o + n)?.fill(v);
+            i += 1;
+            o += n;
+        }
+    }
+    (o == out.len()).then_some(())
+}
+
+/// The image of a file [`crate::exr_write`] wrote, or `None` for any other
+/// file or any chunk that is not as it writes them.
+pub fn decode_own(bytes: &[u8]) -> Option<RgbImage> {
+    let (width, height, compression) = size_and_compression(bytes)?;
+    crate::codec::check_claim("EXR", width, height, bytes.len()).ok()?;
+    let lines = compression.lines_per_block();
+    let chunks = height.div_ceil(lines);
+    let header = crate::exr_write::header(width, height, compression, chunks);
+    if bytes.get(..header.len())? != header.as_slice() {
+        return None;
+    }
+    let table = header.len();
+    let mut data = vec![0f32; width.checked_mul(height)?.checked_mul(3)?];
+    let block_bytes = lines.min(height).checked_mul(width)?.checked_mul(6)?;
+    let mut raw = vec![0u8; block_bytes];
+    let mut packed = vec![0u8; block_bytes];
+    let mut halves = vec![f16::ZERO; width * 3];
+    let mut line = vec![0f32; width * 3];
+    let mut inflater = libdeflater::Decompressor::new();
+    for c in 0..chunks {
+        let at = usize::try_from(read_u64(bytes, table + c * 8)?).ok()?;
+        let y0 = c * lines;
+        if read_i32(bytes, at)? != i32::try_from(y0).ok()? {
+            return None;
+        }
+        let size = usize::try_from(read_i32(bytes, at.checked_add(4)?)?).ok()?;
+        let start = at.checked_add(8)?;
+        let chunk = bytes.get(start..start.checked_add(size)?)?;
+        let n_lines = lines.min(height - y0);
+        let raw_len = n_lines * width * 6;
+        let block: &[u8] = if size == raw_len {
+            chunk // stored raw (always so for `none`)
+        } else {
+            if compression == ExrCompression::None || size > raw_len {
+                return None;
+            }
+            let packed = &mut packed[..raw_len];
+            if compression == ExrCompression::Zip {
+                let n = inflater.zlib_decompress(chunk, packed).ok()?;
+                if n != raw_len {
+                    return None;
+                }
+            } else {
+                unrle(chunk, packed)?;
+            }
+            unpredict(packed, &mut raw[..raw_len]);
+            &raw[..raw_len]
+        };
+        for (k, row) in block.chunks_exact(width * 6).enumerate() {
+            for (h, b) in halves.iter_mut().zip(row.chunks_exact(2)) {
+                *h = f16::from_bits(u16::from_le_bytes([b[0], b[1]]));
+            }
+            halves.convert_to_f32_slice(&mut line);
+            let (bl, gr) = line.split_at(width);
+            let (gl, rl) = gr.split_at(width);
+            let y = y0 + k;
+            for (x, px) in data[y * width * 3..(y + 1) * width * 3].chunks_exact_mut(3).enumerate() {
+                px.copy_from_slice(&[rl[x], gl[x], bl[x]]);
+            }
+        }
+    }
+    Some(RgbImage { width, height, data })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::exr_write::encode_rgb_f32;
+
+    /// The exr crate's decode (the fallback) of the same bytes.
+    fn by_the_crate(bytes: &[u8]) -> Vec<f32> {
+        use exr::prelude::*;
+        let image = read()
+            .no_deep_data()
+            .largest_resolution_level()
+            .rgb_channels(
+                |size, _| (size.width(), vec![0f32; size.width() * size.height() * 3]),
+                |(width, buf): &mut (usize, Vec<f32>), pos, (r, g, b): (f32, f32, f32)| {
+                    let i = (pos.y() * *width + pos.x()) * 3;
+                    buf[i..i + 3].copy_from_slice(&[r, g, b]);
+                },
+            )
+            .first_valid_layer()
+            .all_attributes()
+            .non_parallel()
+            .from_buffered(std::io::Cursor::new(bytes))
+            .unwrap();
+        image.layer_data.channel_data.pixels.1
+    }
+
+    #[test]
+    fn own_files_decode_as_the_exr_crate_decodes_them() {
+        for &(w, h) in &[(1, 1), (7, 5), (64, 33), (3, 17), (128, 16), (20, 300)] {
+            for kind in 0..4 {
+                let data: Vec<f32> = (0..w * h * 3)
+                    .map(|i| match kind {
+                        0 => ((i / 3) % w) as f32 / w as f32 + (i % 3) as f32 * 0.25,
+                        // noise: blocks that do not shrink are stored raw
+                        1 => ((i as u32).wrapping_mul(2_654_435_761).rotate_left(13) % 100_000) as f32 / 997.0,
+                        2 => 0.5,
+                        // specials: infinities, NaN (written as 0), negatives, subnormals
+                        _ => [f32::INFINITY, -3.5, 1e-7, f32::NAN, 65504.0, 0.0][i % 6],
+                    })
+                    .collect();
+                for c in [ExrCompression::None, ExrCompression::Rle, ExrCompression::Zip] {
+                    let (bytes, _) = encode_rgb_f32(w, h, &data, c).unwrap();
+                    let own = decode_own(&bytes).unwrap_or_else(|| panic!("{w}×{h} kind {kind} {c}: not read"));
+                    assert_eq!((own.width, own.height), (w, h));
+                    let theirs = by_the_crate(&bytes);
+                    assert!(
+                        own.data.iter().zip(&theirs).all(|(a, b)| a.to_bits() == b.to_bits()),
+                        "{w}×{h} kind {kind} {c}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn other_or_damaged_files_are_left_to_the_exr_crate() {
+        let data: Vec<f32> = (0..64 * 33 * 3).map(|i| (i % 97) as f32 / 13.0).collect();
+        let (good, _) = encode_rgb_f32(64, 33, &data, ExrCompression::Zip).unwrap();
+        assert!(decode_own(&good).is_some());
+        // Every truncation, and a flipped byte anywhere, is either read as
+        // the crate reads it or left to it; never a panic.
+        for cut in (0..good.len()).step_by(97) {
+            assert!(decode_own(&good[..cut]).is_none(), "cut at {cut}");
+        }
+        for at in (0..good.len()).step_by(31) {
+            let mut bad = good.clone();
+            bad[at] ^= 0x5a;
+            if let Some(img) = decode_own(&bad) {
+                // A flipped bit in a raw block's data is still a valid file.
+                assert_eq!(img.data.len(), data.len());
+            }
+        }
+        // A file the exr crate wrote with float channels is not ours.
+        use exr::prelude::*;
+        let mut out = std::io::Cursor::new(Vec::new());
+        Image::from_channels(
+            (4, 4),
+            SpecificChannels::rgb(|_: Vec2<usize>| (0.5f32, 0.25f32, 1.0f32)),
+        )
+        .write()
+        .to_buffered(&mut out)
+        .unwrap();
+        assert!(decode_own(&out.into_inner()).is_none());
+    }
+}
