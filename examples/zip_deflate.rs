@@ -1,5 +1,5 @@
 //! Deflate speed and size on the blocks of a ZIP EXR, for the choice of
-//! the writer's compressor and level (docs/results/2026-12-17-zip-deflate.md):
+//! the writer's compressor and level (docs/results/2026-12-17-streaming-and-codecs.md §1):
 //! every `--every`-th pair image of an archive is cut into OpenEXR ZIP
 //! blocks (16 lines of half B, G, R; bytes split even/odd and
 //! delta-predicted, as `btfio::exr_write` does), and each block is

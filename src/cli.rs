@@ -641,7 +641,8 @@ pub struct ReconstructArgs {
     /// How an output over half of --max-memory-gib is streamed: bands (every pixel's planned
     /// samples in memory, the output computed and written a band of views at a time), file
     /// (through a file on disk beside the output), or auto (bands when the samples and one
-    /// view fit in --max-memory-gib, the form is EXR without --reference and the interpolation is
+    /// view fit in --max-memory-gib, the form is fixed in advance (EXR, or JPEG with --exposure),
+    /// there is no --reference and the interpolation is
     /// not cubic-global, whose gradient solve would repeat per band; else file).
     /// The files written are the same.
     #[arg(long, value_enum, default_value_t = StreamVia::Auto)]

@@ -134,7 +134,7 @@ pub fn exr_size(bytes: &[u8]) -> std::result::Result<(usize, usize), String> {
 
 /// Decodes the first RGB layer of an EXR (any sample type) to `f32`.
 pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
-    // The files this project writes, directly (the same values, ~N× faster).
+    // The files this project writes, directly (the same values; the exr crate for any other file).
     if let Some(image) = crate::exr_read::decode_own(bytes) {
         return Ok(image);
     }

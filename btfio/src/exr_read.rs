@@ -57,8 +57,12 @@ fn size_and_compression(bytes: &[u8]) -> Option<(usize, usize, ExrCompression)> 
                 })
             }
             b"dataWindow" if size == 16 => {
-                let v: Vec<i32> = (0..4).map(|i| read_i32(value, i * 4)).collect::<Option<_>>()?;
-                window = Some(v);
+                window = Some([
+                    read_i32(value, 0)?,
+                    read_i32(value, 4)?,
+                    read_i32(value, 8)?,
+                    read_i32(value, 12)?,
+                ]);
             }
             _ => {}
         }
@@ -125,14 +129,11 @@ pub fn decode_own(bytes: &[u8]) -> Option<RgbImage> {
         return None;
     }
     let table = header.len();
-    let mut data = vec![0f32; width.checked_mul(height)?.checked_mul(3)?];
-    let block_bytes = lines.min(height).checked_mul(width)?.checked_mul(6)?;
-    let mut raw = vec![0u8; block_bytes];
-    let mut packed = vec![0u8; block_bytes];
-    let mut halves = vec![f16::ZERO; width * 3];
-    let mut line = vec![0f32; width * 3];
-    let mut inflater = libdeflater::Decompressor::new();
-    for c in 0..chunks {
+    // Every chunk where the table says, with its own line number and a size
+    // it can expand from (deflate at most ~1032:1, RLE 64:1), before any
+    // image-sized allocation: a small file cannot make this reader reserve
+    // what no chunk could fill.
+    let chunk_at = |c: usize| -> Option<(&[u8], usize)> {
         let at = usize::try_from(read_u64(bytes, table + c * 8)?).ok()?;
         let y0 = c * lines;
         if read_i32(bytes, at)? != i32::try_from(y0).ok()? {
@@ -140,14 +141,39 @@ pub fn decode_own(bytes: &[u8]) -> Option<RgbImage> {
         }
         let size = usize::try_from(read_i32(bytes, at.checked_add(4)?)?).ok()?;
         let start = at.checked_add(8)?;
-        let chunk = bytes.get(start..start.checked_add(size)?)?;
-        let n_lines = lines.min(height - y0);
-        let raw_len = n_lines * width * 6;
+        let raw_len = lines.min(height - y0) * width * 6;
+        let expands = match compression {
+            ExrCompression::None => size == raw_len,
+            ExrCompression::Rle => size == raw_len || (size < raw_len && raw_len <= size.saturating_mul(64)),
+            ExrCompression::Zip => size == raw_len || (size < raw_len && raw_len <= size.saturating_mul(1032) + 64),
+        };
+        expands.then_some(())?;
+        Some((bytes.get(start..start.checked_add(size)?)?, raw_len))
+    };
+    for c in 0..chunks {
+        chunk_at(c)?;
+    }
+    let values = width.checked_mul(height)?.checked_mul(3)?;
+    let mut data = Vec::new();
+    data.try_reserve_exact(values).ok()?;
+    data.resize(values, 0f32);
+    // Only for compressed chunks.
+    let (mut raw, mut packed) = (Vec::new(), Vec::new());
+    let mut halves = vec![f16::ZERO; width * 3];
+    let mut line = vec![0f32; width * 3];
+    let mut inflater = libdeflater::Decompressor::new();
+    for c in 0..chunks {
+        let (chunk, raw_len) = chunk_at(c)?;
+        let (y0, size) = (c * lines, chunk.len());
         let block: &[u8] = if size == raw_len {
             chunk // stored raw (always so for `none`)
         } else {
             if compression == ExrCompression::None || size > raw_len {
                 return None;
+            }
+            if packed.len() < raw_len {
+                packed.resize(raw_len, 0u8);
+                raw.resize(raw_len, 0u8);
             }
             let packed = &mut packed[..raw_len];
             if compression == ExrCompression::Zip {
@@ -178,12 +204,12 @@ pub fn decode_own(bytes: &[u8]) -> Option<RgbImage> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::exr_write::encode_rgb_f32;
 
     /// The exr crate's decode (the fallback) of the same bytes.
-    fn by_the_crate(bytes: &[u8]) -> Vec<f32> {
+    pub(crate) fn by_the_crate(bytes: &[u8]) -> Vec<f32> {
         use exr::prelude::*;
         let image = read()
             .no_deep_data()
@@ -245,8 +271,13 @@ mod tests {
             let mut bad = good.clone();
             bad[at] ^= 0x5a;
             if let Some(img) = decode_own(&bad) {
-                // A flipped bit in a raw block's data is still a valid file.
-                assert_eq!(img.data.len(), data.len());
+                // A flipped bit in a raw block's data is still a valid file:
+                // then it reads as the crate reads it.
+                let theirs = by_the_crate(&bad);
+                assert!(
+                    img.data.iter().zip(&theirs).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "flip at {at}"
+                );
             }
         }
         // A file the exr crate wrote with float channels is not ours.

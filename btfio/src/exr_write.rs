@@ -3,9 +3,9 @@
 //! With `none` and RLE it writes, byte for byte, the file the exr crate
 //! writes for the same image (tested against it below); with ZIP the same
 //! file except for the zlib streams, which come from libdeflate (level 1)
-//! instead of miniz_oxide (level 4): 4× the speed for ~2 % more bytes, and
-//! deflate was most of the time of writing a BTF (issue 15 §2,
-//! docs/results/2026-12-17-zip-deflate.md). It has none of the crate's
+//! instead of miniz_oxide (level 4): 3–5× the speed for 1–2.4 % more bytes,
+//! and deflate was most of the time of writing a BTF (issue 15 §2,
+//! docs/results/2026-12-17-streaming-and-codecs.md §1). It has none of the crate's
 //! per-pixel closures and intermediate copies: a line is converted to
 //! halves with the CPU's vector conversion straight into the block that
 //! is compressed. Writing a BTF is 6561 images per archive, so this is
@@ -24,10 +24,10 @@ use half::slice::HalfFloatSliceExt;
 
 use crate::codec::{ExrCompression, HALF_MAX};
 
-/// The libdeflate level of ZIP blocks. Measured on 1312 blocks of a
-/// reconstructed 128² BTF (per core; docs/results/2026-12-17-zip-deflate.md):
-/// level 1 107 MB/s for 0.658 of the raw size, level 4 51 MB/s for 0.639,
-/// and the exr crate's miniz_oxide level 4 24 MB/s for 0.643.
+/// The libdeflate level of ZIP blocks. Measured on 1320 blocks of a
+/// reconstructed 128² BTF (per thread; docs/results/2026-12-17-streaming-and-codecs.md §1):
+/// level 1 108.7 MB/s for 0.657 of the raw size, level 4 70.8 MB/s for 0.637,
+/// and the exr crate's miniz_oxide level 4 21.1 MB/s for 0.642.
 const ZIP_LEVEL: i32 = 1;
 
 thread_local! {
@@ -251,8 +251,8 @@ pub fn halves_into(values: impl Iterator<Item = f32>, staging: &mut Vec<f32>, ou
     staging.clear();
     let mut clamped = 0usize;
     staging.extend(values.map(|v| {
-        let c = if v.is_nan() { 0.0 } else { v.clamp(-HALF_MAX, HALF_MAX) };
-        clamped += usize::from(c != v); // NaN != anything
+        let (c, changed) = as_written(v);
+        clamped += usize::from(changed);
         c
     }));
     out.convert_from_f32_slice(staging);
@@ -388,9 +388,11 @@ mod tests {
                     // same values decoded (only the zlib streams differ).
                     let header = super::header(w, h, c, h.div_ceil(16)).len();
                     assert_eq!(direct[..header], reference[..header], "{w}×{h} kind {kind}: header");
-                    let theirs = crate::codec::decode_exr(&reference).unwrap();
-                    assert_eq!(theirs.data, crate::codec::decode_exr(&direct).unwrap().data);
-                    let back = crate::codec::decode_exr(&direct).unwrap();
+                    // Both through the exr crate's own inflater (decode_exr
+                    // would take the direct reader for both).
+                    let crate_decode = crate::exr_read::tests::by_the_crate;
+                    assert_eq!(crate_decode(&reference), crate_decode(&direct));
+                    let back = crate::codec::decode_exr(&direct).unwrap(); // the direct reader
                     for (v, b) in halves.iter().zip(&back.data) {
                         assert_eq!(v.to_f32(), *b);
                     }

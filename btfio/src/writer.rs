@@ -96,7 +96,7 @@ pub fn write_btf_with(
     compression: codec::ExrCompression,
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
-    write_btf_views(out, layout, form, compression, |_| Ok(()), image)
+    write_impl(out, layout, form, compression, None, image)
 }
 
 /// [`write_btf_with`], view by view: `prepare(view)` is called on the
@@ -108,6 +108,19 @@ pub fn write_btf_views(
     form: ArchiveForm,
     compression: codec::ExrCompression,
     mut prepare: impl FnMut(usize) -> Result<()>,
+    image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
+) -> Result<WriteStats> {
+    write_impl(out, layout, form, compression, Some(&mut prepare), image)
+}
+
+type Prepare<'a> = Option<&'a mut dyn FnMut(usize) -> Result<()>>;
+
+fn write_impl(
+    out: &Path,
+    layout: &Layout,
+    form: ArchiveForm,
+    compression: codec::ExrCompression,
+    mut prepare: Prepare<'_>,
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
     let n = layout.len();
@@ -131,20 +144,25 @@ pub fn write_btf_views(
         ArchiveForm::ExrFolder => {
             std::fs::create_dir_all(out).map_err(|e| write_err(out, e))?;
             atomic_write(&out.join(LAYOUT_ENTRY), &layout_json(layout))?;
-            let mut clamped = 0usize;
-            for v in 0..n {
-                prepare(v)?;
-                clamped += (0..n)
-                    .into_par_iter()
-                    .map(|l| {
-                        let (name, bytes, c) = encode(l, v)?;
-                        atomic_write(&out.join(name), &bytes)?;
-                        Ok(c)
-                    })
-                    .collect::<Result<Vec<usize>>>()?
-                    .into_iter()
-                    .sum::<usize>();
-            }
+            let write_pair = |l: usize, v: usize| -> Result<usize> {
+                let (name, bytes, c) = encode(l, v)?;
+                atomic_write(&out.join(name), &bytes)?;
+                Ok(c)
+            };
+            let sum = |r: Result<Vec<usize>>| r.map(|v| v.into_iter().sum::<usize>());
+            let clamped = match prepare.as_mut() {
+                // Every pair in parallel.
+                None => sum((0..n * n).into_par_iter().map(|i| write_pair(i % n, i / n)).collect())?,
+                // View by view, each view prepared first.
+                Some(prepare) => {
+                    let mut clamped = 0usize;
+                    for v in 0..n {
+                        prepare(v)?;
+                        clamped += sum((0..n).into_par_iter().map(|l| write_pair(l, v)).collect())?;
+                    }
+                    clamped
+                }
+            };
             stats.images = n * n;
             stats.clamped_values = clamped;
         }
@@ -184,7 +202,7 @@ pub fn write_btf_views(
                 });
                 let mut produced = Ok(());
                 for v in 0..n {
-                    if let Err(e) = prepare(v) {
+                    if let Some(Err(e)) = prepare.as_mut().map(|p| p(v)) {
                         produced = Err(e);
                         break;
                     }

@@ -25,8 +25,9 @@ use crate::reconstruct::{compile, plan_pairs_for, ReconstructOptions, Reconstruc
 
 /// Bytes the writer holds besides the band: two views of encoded images
 /// (the one being written, the one being encoded) and a copy of one image
-/// per thread, and an eighth of the budget for the rest (the operator,
-/// buffers, the allocator's slack).
+/// per thread, and an eighth of the budget for the rest: the band
+/// operator, each thread's chunk scratch (32 px × the band's targets), the
+/// encoded images of the folder form, buffers and the allocator's slack.
 fn writer_bytes(n: usize, pixels: usize, budget: u64) -> Option<u64> {
     let view = (n as u64).checked_mul(pixels as u64)?.checked_mul(6)?;
     let images = (rayon::current_num_threads() as u64)
@@ -39,8 +40,8 @@ fn writer_bytes(n: usize, pixels: usize, budget: u64) -> Option<u64> {
 /// `pixels` pixels and `n_samples` planned pairs, or `None` if not even one
 /// view fits beside the samples (then the output goes through a file).
 pub fn views_per_band(n: usize, pixels: usize, n_samples: usize, budget: u64) -> Option<usize> {
-    let samples = (pixels as u64).checked_mul(n_samples as u64 * 12)?;
-    let view = (pixels as u64).checked_mul(n as u64 * 12)?;
+    let samples = (pixels as u64).checked_mul((n_samples as u64).checked_mul(12)?)?;
+    let view = (pixels as u64).checked_mul((n as u64).checked_mul(12)?)?;
     let left = budget
         .checked_sub(samples)?
         .checked_sub(writer_bytes(n, pixels, budget)?)?;
@@ -169,7 +170,9 @@ impl BandedBtf {
 
     /// Makes view `view`'s band the current one (computing it if it is not):
     /// called before the images of a view are asked for, on a thread that
-    /// is not inside the rayon pool's work (the operator runs on the pool).
+    /// is not inside the rayon pool's work (the operator runs on the pool),
+    /// and never while [`Self::image`] calls are running: it takes the
+    /// band's write lock, they take its read lock.
     pub fn prepare_view(&self, view: usize) -> btfio::Result<()> {
         let n = self.layout.len();
         if view >= n {
@@ -180,17 +183,32 @@ impl BandedBtf {
             return Ok(());
         }
         let t = Instant::now();
+        // Until the new band is complete, no image is served from it (an
+        // error below leaves no band, not a mislabelled one).
+        band.first_view = usize::MAX;
+        band.views = 0;
         let first_view = view / self.views_per_band * self.views_per_band;
         let views = self.views_per_band.min(n - first_view);
+        let context = |e: &dyn std::fmt::Display| {
+            invalid(format!(
+                "computing views {first_view}..{} of the output: {e}",
+                first_view + views
+            ))
+        };
         let targets: Vec<usize> = (first_view..first_view + views)
             .flat_map(|v| (0..n).map(move |l| l * n + v))
             .collect();
-        let sub = self.op.select_targets(&targets)?;
+        let sub = self.op.select_targets(&targets).map_err(|e| context(&e))?;
         let (px, k) = (self.width * self.height, targets.len());
         let ns = self.op.n_samples();
         // Every value is overwritten: only a first (or larger) band is
         // zero-filled.
-        band.values.resize(px * k * 3, 0.0);
+        let len = px * k * 3;
+        let have = band.values.len();
+        if len > have {
+            band.values.try_reserve_exact(len - have).map_err(|e| context(&e))?;
+        }
+        band.values.resize(len, 0.0);
         // Each chunk of pixels is reconstructed into a scratch buffer and
         // stored pair-major within the chunk, so that an image is a run of
         // CHUNK_PX pixels per chunk (not one strided read per pixel).
@@ -213,7 +231,8 @@ impl BandedBtf {
                     }
                 }
                 Ok::<_, planner::PlanError>(())
-            })?;
+            })
+            .map_err(|e| context(&e))?;
         band.first_view = first_view;
         band.views = views;
         *self.interpolate_s.lock().unwrap_or_else(|e| e.into_inner()) += t.elapsed().as_secs_f64();

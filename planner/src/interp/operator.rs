@@ -346,10 +346,14 @@ impl InterpolationOperator {
     /// every pixel without holding the whole output (issue 15 §1, §2).
     pub fn select_targets(&self, targets: &[usize]) -> Result<Self, PlanError> {
         let out_of_range = || {
+            let bad = targets
+                .iter()
+                .find(|&&t| t >= self.n_targets)
+                .copied()
+                .unwrap_or_default();
             PlanError::InvalidArgument(format!(
-                "selecting targets of an operator with {} targets: {:?} is out of range",
-                self.n_targets,
-                targets.iter().find(|&&t| t >= self.n_targets)
+                "selecting targets of an operator with {} targets: target {bad} is out of range",
+                self.n_targets
             ))
         };
         let direct = self.direct.select_rows(targets).ok_or_else(out_of_range)?;
