@@ -138,6 +138,11 @@ pub fn decode_exr(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     if let Some(image) = crate::exr_read::decode_own(bytes) {
         return Ok(image);
     }
+    decode_exr_by_the_crate(bytes)
+}
+
+/// [`decode_exr`] through the exr crate only (any EXR it reads).
+pub fn decode_exr_by_the_crate(bytes: &[u8]) -> std::result::Result<RgbImage, String> {
     let (w, h) = exr_size(bytes)?;
     check_claim("EXR", w, h, bytes.len())?;
     let image = read()

@@ -210,23 +210,7 @@ pub(crate) mod tests {
 
     /// The exr crate's decode (the fallback) of the same bytes.
     pub(crate) fn by_the_crate(bytes: &[u8]) -> Vec<f32> {
-        use exr::prelude::*;
-        let image = read()
-            .no_deep_data()
-            .largest_resolution_level()
-            .rgb_channels(
-                |size, _| (size.width(), vec![0f32; size.width() * size.height() * 3]),
-                |(width, buf): &mut (usize, Vec<f32>), pos, (r, g, b): (f32, f32, f32)| {
-                    let i = (pos.y() * *width + pos.x()) * 3;
-                    buf[i..i + 3].copy_from_slice(&[r, g, b]);
-                },
-            )
-            .first_valid_layer()
-            .all_attributes()
-            .non_parallel()
-            .from_buffered(std::io::Cursor::new(bytes))
-            .unwrap();
-        image.layer_data.channel_data.pixels.1
+        crate::codec::decode_exr_by_the_crate(bytes).unwrap().data
     }
 
     #[test]

@@ -12,7 +12,7 @@
 //! value is bit for bit what the whole operator gives, so the files are
 //! those of the in-memory and the spilled paths (tested).
 
-use std::sync::{Mutex, RwLock};
+use std::sync::RwLock;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -65,6 +65,8 @@ struct Band {
     first_view: usize,
     views: usize,
     values: Vec<f32>,
+    /// Seconds spent computing bands so far.
+    interpolate_s: f64,
 }
 
 /// A reconstruction whose images are computed a band of views at a time.
@@ -77,7 +79,6 @@ pub struct BandedBtf {
     samples: Vec<f32>,
     views_per_band: usize,
     band: RwLock<Band>,
-    interpolate_s: Mutex<f64>,
 }
 
 impl BandedBtf {
@@ -146,8 +147,8 @@ impl BandedBtf {
                     first_view: usize::MAX,
                     views: 0,
                     values: Vec::new(),
+                    interpolate_s: 0.0,
                 }),
-                interpolate_s: Mutex::new(0.0),
             },
             timings,
         ))
@@ -165,7 +166,7 @@ impl BandedBtf {
 
     /// Seconds spent applying the operator so far.
     pub fn interpolate_s(&self) -> f64 {
-        *self.interpolate_s.lock().unwrap_or_else(|e| e.into_inner())
+        self.band.read().unwrap_or_else(|e| e.into_inner()).interpolate_s
     }
 
     /// Makes view `view`'s band the current one (computing it if it is not):
@@ -235,7 +236,7 @@ impl BandedBtf {
             .map_err(|e| context(&e))?;
         band.first_view = first_view;
         band.views = views;
-        *self.interpolate_s.lock().unwrap_or_else(|e| e.into_inner()) += t.elapsed().as_secs_f64();
+        band.interpolate_s += t.elapsed().as_secs_f64();
         Ok(())
     }
 

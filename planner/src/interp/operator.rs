@@ -1178,14 +1178,22 @@ mod tests {
     /// the tile as a whole equals the tile in pieces of 5, 3 and 11 pixels
     /// (partial blocks take the blocked kernel, padded), bit for bit, with
     /// every clamp.
-    #[test]
-    fn values_do_not_depend_on_the_tiling() {
+    /// 19 pixels of samples on a 15-direction lattice: (n, pairs, pixels,
+    /// samples, targets, input).
+    #[allow(clippy::type_complexity)]
+    fn nineteen_pixels() -> (usize, Vec<(usize, usize)>, usize, usize, usize, Vec<f32>) {
         let n = 15;
         let pairs = lattice(n, 3);
         let (pixels, ns, nt) = (19, pairs.len(), n * n);
         let input: Vec<f32> = (0..pixels * ns * 3)
             .map(|i| ((i * 7919) % 1009) as f32 / 97.0 - 1.0)
             .collect();
+        (n, pairs, pixels, ns, nt, input)
+    }
+
+    #[test]
+    fn values_do_not_depend_on_the_tiling() {
+        let (n, pairs, pixels, ns, nt, input) = nineteen_pixels();
         for m in all_schemes() {
             for clamp in [
                 ValueClamp::Local,
@@ -1216,12 +1224,7 @@ mod tests {
 
     #[test]
     fn selected_targets_equal_the_whole_operators_bit_for_bit() {
-        let n = 15;
-        let pairs = lattice(n, 3);
-        let (pixels, ns, nt) = (19, pairs.len(), n * n);
-        let input: Vec<f32> = (0..pixels * ns * 3)
-            .map(|i| ((i * 7919) % 1009) as f32 / 97.0 - 1.0)
-            .collect();
+        let (n, pairs, pixels, _, nt, input) = nineteen_pixels();
         // A band of two views (targets light · n + view), and an unordered
         // pick with a repeat.
         let band: Vec<usize> = (3..5).flat_map(|v| (0..n).map(move |l| l * n + v)).collect();
