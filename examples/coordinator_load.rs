@@ -139,7 +139,7 @@ async fn simulated_worker(
             }
         };
         let bytes = Bytes::from(format!("simulated output of {}", task.lease_id).into_bytes());
-        let sha = btfstore::sha256_hex(&bytes);
+        let sha = btfstore::blake3_hex(&bytes);
         let len = bytes.len() as u64;
         store.put(&task.output_key, bytes).await?;
         client
@@ -148,7 +148,7 @@ async fn simulated_worker(
                 lease_id: task.lease_id.clone(),
                 outcome: Some(pb::report_tile_request::Outcome::Done(pb::TileDone {
                     output_key: task.output_key.clone(),
-                    output_sha256: sha,
+                    output_blake3: sha,
                     output_bytes: len,
                     ..Default::default()
                 })),

@@ -69,14 +69,14 @@ put("plan_json", "explicit", json.dumps({
 tile = b"BTFTILE1" + struct.pack("<6I", 0, 0, 2, 2, 3, 3) + struct.pack("<36f", *[0.1 * i for i in range(36)])
 put("cluster_objects", "tile-input", tile)
 put("cluster_objects", "manifest", json.dumps({
-    "format": "btf-cluster-manifest", "format_version": 1, "software_version": "0.1.0", "job_id": "j",
+    "format": "btf-cluster-manifest", "format_version": 2, "software_version": "0.1.0", "job_id": "j",
     "state": "running", "layout": "ubo2003", "directions": 81, "image_width": 2, "image_height": 2,
-    "tile_size": 2, "grid_rows": 1, "grid_cols": 1, "plan_key": "plan.json", "plan_sha256": "0" * 64,
+    "tile_size": 2, "grid_rows": 1, "grid_cols": 1, "plan_key": "plan.json", "plan_blake3": "0" * 64,
     "pairs_planned": 3, "settings": {"interpolation": "cubic", "outside_hull": "error", "clamp": "sample-range",
                                      "tile_compression": "rle"},
     "max_attempts": 3, "tile_encoding": "", "input": "in.zip", "ingest_s": 0.1,
     "tiles": [{"row": 0, "col": 0, "x": 0, "y": 0, "width": 2, "height": 2, "input_key": "input/r0_c0.tile",
-               "input_sha256": "0" * 64, "output_key": "tiles/r0_c0.exr"}]}).encode())
+               "input_blake3": "0" * 64, "output_key": "tiles/r0_c0.exr"}]}).encode())
 # A tiny basis file (planner/src/basis/format.rs): 5 directions, 25 pairs, 2 vectors.
 basis_dirs = [{"theta_deg": 0.0, "phi_deg": 0.0}] + [{"theta_deg": 45.0, "phi_deg": 90.0 * i} for i in range(4)]
 basis_header = json.dumps({"layout": {"name": "rings", "directions": basis_dirs}, "pairs": 25, "k": 2,

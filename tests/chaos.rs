@@ -298,7 +298,7 @@ impl FakeWorker {
                 lease_id: task.lease_id.clone(),
                 outcome: Some(pb::report_tile_request::Outcome::Done(pb::TileDone {
                     output_key: task.output_key.clone(),
-                    output_sha256: sha.into(),
+                    output_blake3: sha.into(),
                     output_bytes: bytes,
                     timings: None,
                     clamped_values: 0,
@@ -491,7 +491,7 @@ async fn a_stale_worker_cannot_overwrite_a_committed_tile() {
         .unwrap();
     let m = manifest(&store);
     assert!(m.tiles.iter().all(|t| t.output_key != task.output_key));
-    let sha = btfstore::sha256_hex(b"stale garbage");
+    let sha = btfstore::blake3_hex(b"stale garbage");
     assert!(!stale.report_done(&task, &sha, 13).await.unwrap_or(false));
     assert_matches_reference(&export(&store, dir.path(), "x").await.unwrap(), "after a stale write");
     coord.stop().await;
@@ -1234,5 +1234,86 @@ async fn a_full_or_read_only_disk_pauses_the_job() {
         "after a read-only disk",
     );
     w.stop().await;
+    coord.stop().await;
+}
+
+/// An output written before the digests became BLAKE3 (manifest format
+/// version 1, SHA-256 digests in `*_sha256` fields) still exports, its
+/// tiles verified with SHA-256, and a corrupt tile is still caught; the
+/// coordinator does not resume such a job (its workers check BLAKE3) but
+/// fails it with a message naming the version, leaving the output as it was.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_version_1_output_still_exports_and_is_not_resumed() {
+    let dir = tempfile::tempdir().unwrap();
+    let state = dir.path().join("state");
+    let coord = Coord::start(fast(Some(&state)), 0).await.unwrap();
+    let store = dir.path().join("out").display().to_string();
+    run_to_success(&coord, &store, "old").await;
+    coord.stop().await;
+    // Rewrite the manifest as version 1 wrote it.
+    let root = Path::new(&store);
+    let mut m: serde_json::Value = serde_json::from_slice(&std::fs::read(root.join(keys::MANIFEST)).unwrap()).unwrap();
+    let sha_of = |key: &str| btfstore::sha256_hex(&std::fs::read(root.join(key)).unwrap());
+    m["format_version"] = 1.into();
+    let plan_key = m["plan_key"].as_str().unwrap().to_string();
+    let o = m.as_object_mut().unwrap();
+    o.remove("plan_blake3");
+    o.insert("plan_sha256".into(), sha_of(&plan_key).into());
+    for t in o["tiles"].as_array_mut().unwrap() {
+        let t = t.as_object_mut().unwrap();
+        let (input, output) = (
+            t["input_key"].as_str().unwrap().to_string(),
+            t["output_key"].as_str().unwrap().to_string(),
+        );
+        t.remove("input_blake3");
+        t.remove("output_blake3");
+        t.insert("input_sha256".into(), sha_of(&input).into());
+        t.insert("output_sha256".into(), sha_of(&output).into());
+    }
+    std::fs::write(root.join(keys::MANIFEST), serde_json::to_vec_pretty(&m).unwrap()).unwrap();
+    assert_eq!(manifest(&store).digest_name(), "SHA-256");
+    let b = export(&store, dir.path(), "v1").await.unwrap();
+    assert_matches_reference(&b, "export of a version-1 output");
+
+    // A coordinator of this version, on the same state: a resubmit of the
+    // job reopens it, which is refused, naming the version.
+    let coord = Coord::start(fast(Some(&state)), 0).await.unwrap();
+    let before = snapshot(root);
+    let mut c = coord.client().await;
+    let id = submit(
+        &mut c,
+        pb::SubmitJobRequest {
+            job_id: "old".into(),
+            ..request(&store)
+        },
+    )
+    .await
+    .unwrap();
+    let s = wait_until(&mut c, &id, |_| false).await;
+    assert_eq!(state_of(&s), JobState::Failed, "{s:?}");
+    assert!(
+        s.message.contains("format version 1") && s.message.contains("SHA-256") && s.message.contains("export"),
+        "{}",
+        s.message
+    );
+    let after = snapshot(root);
+    let changed: Vec<_> = after
+        .iter()
+        .filter(|f| !before.contains(f))
+        .map(|f| f.0.display().to_string())
+        .collect();
+    assert!(before == after, "the version-1 output was changed: {changed:?}");
+
+    // A tile that does not match its SHA-256 is refused by the export.
+    let first = manifest(&store).tiles[0].output_key.clone();
+    let mut bytes = std::fs::read(root.join(&first)).unwrap();
+    let last = bytes.len() - 1;
+    bytes[last] ^= 1;
+    std::fs::write(root.join(&first), bytes).unwrap();
+    let Err(e) = export(&store, dir.path(), "v1-corrupt").await else {
+        panic!("a corrupt tile exported")
+    };
+    let e = format!("{e:#}");
+    assert!(e.contains(&first) && e.contains("SHA-256"), "{e}");
     coord.stop().await;
 }

@@ -205,7 +205,13 @@ pub fn encode_lines(
         block.clear();
         for y in y0..y1 {
             fill(y, &mut line);
-            block.extend(line.iter().flat_map(|h| h.to_bits().to_le_bytes()));
+            // Bytes by fixed-size chunks, which compiles to a copy (a
+            // flat_map extend was 10-16 % of a cluster run's profile).
+            let start = block.len();
+            block.resize(start + line.len() * 2, 0);
+            for (dst, h) in block[start..].chunks_exact_mut(2).zip(&line) {
+                dst.copy_from_slice(&h.to_bits().to_le_bytes());
+            }
         }
         let offset = out.len() as u64;
         out[table + c * 8..table + c * 8 + 8].copy_from_slice(&offset.to_le_bytes());
@@ -243,19 +249,32 @@ fn as_written(v: f32) -> (f32, bool) {
     (c, c != v) // NaN != anything
 }
 
-/// Half-float values as the writer stores them, with clamps counted:
-/// NaN → 0, beyond ±65504 → ±65504 (`codec::as_written_half`, in bulk):
-/// `values` (as many as `out` holds) go through `staging` and the CPU's
-/// vector conversion into `out`; returns how many were clamped.
-pub fn halves_into(values: impl Iterator<Item = f32>, staging: &mut Vec<f32>, out: &mut [f16]) -> usize {
-    staging.clear();
+/// One line of B, G, R halves from `width` interleaved RGB pixels that lie
+/// `stride` values apart starting at `first`, as the writer stores them
+/// (NaN → 0, beyond ±65504 → ±65504, `codec::as_written_half`); returns how
+/// many values were clamped. One pass reads each pixel's three values
+/// together (they share a cache line), then one vector conversion.
+/// `staging` holds at least `3 × width` values, `out` exactly that many.
+pub fn strided_rgb_line_into(
+    values: &[f32],
+    first: usize,
+    stride: usize,
+    width: usize,
+    staging: &mut [f32],
+    out: &mut [f16],
+) -> usize {
+    let (b, gr) = staging[..3 * width].split_at_mut(width);
+    let (g, r) = gr.split_at_mut(width);
     let mut clamped = 0usize;
-    staging.extend(values.map(|v| {
-        let (c, changed) = as_written(v);
-        clamped += usize::from(changed);
-        c
-    }));
-    out.convert_from_f32_slice(staging);
+    for x in 0..width {
+        let px = &values[first + x * stride..first + x * stride + 3];
+        let (vr, cr) = as_written(px[0]);
+        let (vg, cg) = as_written(px[1]);
+        let (vb, cb) = as_written(px[2]);
+        (r[x], g[x], b[x]) = (vr, vg, vb);
+        clamped += usize::from(cr) + usize::from(cg) + usize::from(cb);
+    }
+    out.convert_from_f32_slice(&staging[..3 * width]);
     clamped
 }
 
@@ -276,20 +295,10 @@ pub fn encode_rgb_f32(
     let mut staging = vec![0f32; width * 3];
     let mut clamped = 0usize;
     let bytes = encode_lines(width, height, compression, |y, line| {
-        let row = &data[y * width * 3..(y + 1) * width * 3];
         // One pass de-interleaves and clamps into B, G, R runs (three
         // strided passes cost 13 % of a streamed reconstruction), then one
         // vector conversion to halves.
-        let (b, gr) = staging.split_at_mut(width);
-        let (g, r) = gr.split_at_mut(width);
-        for (x, px) in row.chunks_exact(3).enumerate() {
-            let (vr, cr) = as_written(px[0]);
-            let (vg, cg) = as_written(px[1]);
-            let (vb, cb) = as_written(px[2]);
-            (r[x], g[x], b[x]) = (vr, vg, vb);
-            clamped += usize::from(cr) + usize::from(cg) + usize::from(cb);
-        }
-        line.convert_from_f32_slice(&staging);
+        clamped += strided_rgb_line_into(data, y * width * 3, 3, width, &mut staging, line);
     })?;
     Ok((bytes, clamped))
 }

@@ -32,6 +32,7 @@ pub mod spill;
 pub mod synth;
 pub mod tile;
 pub mod ubo2014;
+pub mod view_bands;
 pub mod writer;
 
 pub use archive::{BtfArchive, ImageFormat};
@@ -41,4 +42,5 @@ pub use full::{FullBtf, DEFAULT_MEMORY_LIMIT};
 pub use source::PairImages;
 pub use spill::{SpilledBtf, SpilledSamples};
 pub use tile::{Rect, TileSamples};
+pub use view_bands::HalfViewSpill;
 pub use writer::{write_btf, write_btf_views, write_btf_with, ArchiveForm, WriteStats};

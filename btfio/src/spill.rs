@@ -36,6 +36,33 @@ pub fn spill_dir_for(output: &Path) -> PathBuf {
     }
 }
 
+/// Every pixel in exactly one of `rects` (a manifest's tiles are checked
+/// here too: a gap would export as zeros).
+pub(crate) fn check_cover(dir: &Path, width: usize, height: usize, rects: &[Rect]) -> Result<()> {
+    let mut covered = vec![false; width * height];
+    for r in rects {
+        r.check_within(width, height)?;
+        for y in r.y..r.y + r.height {
+            for c in &mut covered[y * width + r.x..y * width + r.x + r.width] {
+                if std::mem::replace(c, true) {
+                    return Err(spill_err(dir, format!("tile {r} overlaps another tile")));
+                }
+            }
+        }
+    }
+    let n_covered = covered.iter().filter(|c| **c).count();
+    if n_covered != width * height {
+        return Err(spill_err(
+            dir,
+            format!(
+                "its {} tiles cover {n_covered} px of a {width}×{height} px image",
+                rects.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// An anonymous file of tile blocks, each `items × rect.pixels() × 3` f32.
 struct TileBlocks {
     file: File,
@@ -134,29 +161,7 @@ impl SpilledBtf {
     /// `dir`, written by the tiles `rects` (which must cover the image).
     pub fn create_in(dir: &Path, layout: Layout, width: usize, height: usize, rects: Vec<Rect>) -> Result<Self> {
         let n = layout.len();
-        // Every pixel in exactly one tile (a manifest's tiles are checked
-        // here too: a gap would export as zeros).
-        let mut covered = vec![false; width * height];
-        for r in &rects {
-            r.check_within(width, height)?;
-            for y in r.y..r.y + r.height {
-                for c in &mut covered[y * width + r.x..y * width + r.x + r.width] {
-                    if std::mem::replace(c, true) {
-                        return Err(spill_err(dir, format!("tile {r} overlaps another tile")));
-                    }
-                }
-            }
-        }
-        let n_covered = covered.iter().filter(|c| **c).count();
-        if n_covered != width * height {
-            return Err(spill_err(
-                dir,
-                format!(
-                    "its {} tiles cover {n_covered} px of a {width}×{height} px image",
-                    rects.len()
-                ),
-            ));
-        }
+        check_cover(dir, width, height, &rects)?;
         Ok(Self {
             blocks: TileBlocks::create(dir, rects, n * n)?,
             layout,

@@ -112,7 +112,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                     let attempt = job.table.as_ref().map_or(0, |t| t.tiles[lease.tile].attempts);
                     (job.location.clone(), m.tiles[lease.tile].clone(), attempt)
                 };
-                if done.output_key != lease.output_key || !is_lower_hex_sha256(&done.output_sha256) {
+                if done.output_key != lease.output_key || !is_lower_hex_digest(&done.output_blake3) {
                     let msg = format!(
                         "report for tile r{} c{} names output {:?} (expected {:?}) or a checksum that is not 64 hex digits",
                         tile.row,
@@ -142,7 +142,7 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
                     row: tile.row,
                     col: tile.col,
                     output_key: lease.output_key.clone(),
-                    output_sha256: done.output_sha256.clone(),
+                    output_blake3: done.output_blake3.clone(),
                     output_bytes: done.output_bytes,
                     worker: r.worker_id.clone(),
                     attempt,
@@ -320,7 +320,7 @@ fn checked_job_id(id: &str) -> Result<(), Status> {
     btfstore::keys::validate_job_id(id).map_err(|e| Status::invalid_argument(e.to_string()))
 }
 
-fn is_lower_hex_sha256(s: &str) -> bool {
+fn is_lower_hex_digest(s: &str) -> bool {
     s.len() == 64 && s.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }
 
@@ -342,7 +342,7 @@ enum Unverified {
 }
 
 /// Checks that a reported tile output is in the store with the reported
-/// size and SHA-256.
+/// size and BLAKE3.
 async fn verify_reported(location: &StoreLocation, key: &str, done: &pb::TileDone) -> Result<(), Unverified> {
     match location.size(key).await.map_err(Unverified::Store)? {
         None => return Err(Unverified::Missing(key.into())),
@@ -360,14 +360,14 @@ async fn verify_reported(location: &StoreLocation, key: &str, done: &pb::TileDon
         Err(btfstore::StoreError::NotFound { .. }) => return Err(Unverified::Missing(key.into())),
         Err(e) => return Err(Unverified::Store(e)),
     };
-    let found = tokio::task::spawn_blocking(move || btfstore::sha256_hex(&bytes))
+    let found = tokio::task::spawn_blocking(move || btfstore::blake3_hex(&bytes))
         .await
         .unwrap_or_default();
-    if found != done.output_sha256 {
+    if found != done.output_blake3 {
         return Err(Unverified::Checksum {
             key: key.into(),
             found,
-            reported: done.output_sha256.clone(),
+            reported: done.output_blake3.clone(),
         });
     }
     Ok(())

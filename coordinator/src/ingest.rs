@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use btfio::{BtfArchive, Rect, TileSamples};
 use btfstore::manifest::{self, JobManifest, ManifestState, ManifestTile};
-use btfstore::{keys, sha256_hex, tile_input, StoreLocation};
+use btfstore::{blake3_hex, keys, tile_input, StoreLocation};
 use planner::{plan_from_slices, Method, PlannerConfig, SamplingPlan};
 
 use crate::spec::JobSpec;
@@ -147,7 +147,7 @@ async fn resolve_basis(
     let truncated = fit.basis.truncated(fit.rank);
     let bytes = truncated.to_bytes();
     let key = keys::basis(&spec.job_id);
-    let sha256 = sha256_hex(&bytes);
+    let blake3 = blake3_hex(&bytes);
     location.put(&key, Bytes::from(bytes)).await?;
     tracing::info!(job = %spec.job_id, rank = fit.rank, ridge = fit.ridge, source = %source, "basis fit chosen");
     settings.basis = Some(btfstore::manifest::BasisSettings {
@@ -155,7 +155,7 @@ async fn resolve_basis(
         rank: Some(fit.rank),
         ridge: Some(fit.ridge),
         key,
-        sha256,
+        blake3,
     });
     let fit = planner::basis::BasisFit {
         basis: Arc::new(truncated),
@@ -444,7 +444,7 @@ pub async fn ingest(
             rank: None,
             ridge: None,
             key: String::new(),
-            sha256: String::new(),
+            blake3: String::new(),
         });
     }
     let (mut settings, mut fit) = resolve_basis(spec, settings, &archive, &plan, &crop, location).await?;
@@ -471,7 +471,7 @@ pub async fn ingest(
     };
     let auto_estimates = auto.map(|a| a.estimates);
     let plan_text = plan.to_json();
-    let plan_sha256 = sha256_hex(plan_text.as_bytes());
+    let plan_blake3 = blake3_hex(plan_text.as_bytes());
     location.put(&keys::plan(job), Bytes::from(plan_text)).await?;
 
     let (width, height) = archive.image_size();
@@ -526,7 +526,7 @@ pub async fn ingest(
         };
         for ((row, col, rect), blob) in rects.into_iter().zip(blobs) {
             let input_key = keys::tile_input(job, row, col);
-            let input_sha256 = sha256_hex(&blob);
+            let input_blake3 = blake3_hex(&blob);
             location.put(&input_key, Bytes::from(blob)).await?;
             tiles.push(ManifestTile {
                 row,
@@ -536,9 +536,9 @@ pub async fn ingest(
                 width: rect.width,
                 height: rect.height,
                 input_key,
-                input_sha256,
+                input_blake3,
                 output_key: keys::tile_output(job, row, col),
-                output_sha256: None,
+                output_blake3: None,
                 output_bytes: 0,
             });
             progress(tiles.len() as f64 / total);
@@ -559,7 +559,7 @@ pub async fn ingest(
         grid_rows,
         grid_cols,
         plan_key: keys::plan(job),
-        plan_sha256,
+        plan_blake3,
         pairs_planned: pairs.len(),
         settings,
         max_attempts: spec.max_attempts,

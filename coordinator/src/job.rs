@@ -254,14 +254,14 @@ impl Job {
         );
         let mut manifest = manifest;
         for (i, t) in manifest.tiles.iter().enumerate() {
-            if t.output_sha256.is_some() {
+            if t.output_blake3.is_some() {
                 table.mark_done(i);
             }
         }
         for (i, c) in done {
             let t = &mut manifest.tiles[*i];
             t.output_key = c.output_key.clone();
-            t.output_sha256 = Some(c.output_sha256.clone());
+            t.output_blake3 = Some(c.output_blake3.clone());
             t.output_bytes = c.output_bytes;
             table.mark_done(*i);
         }

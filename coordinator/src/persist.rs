@@ -126,7 +126,7 @@ impl Shared {
             } else {
                 for (i, why) in &lost {
                     tracing::warn!(job = %job_id, tile = %format!("r{} c{}", m.tiles[*i].row, m.tiles[*i].col), "{why}; recomputing the tile");
-                    m.tiles[*i].output_sha256 = None;
+                    m.tiles[*i].output_blake3 = None;
                     m.tiles[*i].output_bytes = 0;
                     t.reopen(*i, now, why.clone());
                 }

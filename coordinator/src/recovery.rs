@@ -169,7 +169,7 @@ impl Shared {
                         let lost: std::collections::HashSet<usize> = lost.into_iter().map(|(i, _)| i).collect();
                         for (i, t) in manifest.tiles.iter_mut().enumerate() {
                             if lost.contains(&i) {
-                                t.output_sha256 = None;
+                                t.output_blake3 = None;
                                 t.output_bytes = 0;
                             }
                         }
@@ -290,12 +290,23 @@ pub(crate) async fn load_for_reopen(location: &StoreLocation, job_id: &str) -> a
     let Some(manifest) = job::load_manifest(location).await?.filter(|m| m.job_id == job_id) else {
         return Ok(None);
     };
+    if manifest.format_version < btfstore::manifest::FORMAT_VERSION {
+        // Its digests are of another algorithm than the workers check
+        // (SHA-256 in version 1); resuming would fail every tile on a
+        // checksum. What it committed still exports.
+        anyhow::bail!(
+            "the job's manifest is format version {} ({} digests), written by an earlier version; \
+             its committed tiles still export (btf export); submit it again as a new job with overwrite to recompute it",
+            manifest.format_version,
+            manifest.digest_name()
+        );
+    }
     let commits = job::read_commits(location, &manifest).await?;
     let mut committed: BTreeMap<usize, (String, u64)> = manifest
         .tiles
         .iter()
         .enumerate()
-        .filter(|(_, t)| t.output_sha256.is_some())
+        .filter(|(_, t)| t.output_blake3.is_some())
         .map(|(i, t)| (i, (t.output_key.clone(), t.output_bytes)))
         .collect();
     for (i, c) in &commits {

@@ -123,7 +123,7 @@ pub fn settings_from_wire(s: Option<&pb::ReconstructionSettings>) -> Result<Sett
     let mut settings = btfstore::wire::from_wire(s).map_err(|e| SpecError(e.to_string()))?;
     if let Some(b) = &mut settings.basis {
         b.key.clear();
-        b.sha256.clear();
+        b.blake3.clear();
     }
     Ok(settings)
 }

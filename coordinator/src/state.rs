@@ -210,9 +210,9 @@ impl State {
                 height: t.height as u32,
                 store_url,
                 plan_key: m.plan_key.clone(),
-                plan_sha256: m.plan_sha256.clone(),
+                plan_blake3: m.plan_blake3.clone(),
                 input_key: t.input_key.clone(),
-                input_sha256: t.input_sha256.clone(),
+                input_blake3: t.input_blake3.clone(),
                 output_key: keys::tile_output_attempt(&job_id, t.row, t.col, &lease_id),
                 settings: Some(settings_to_wire(&m.settings)),
             };
@@ -290,7 +290,7 @@ impl State {
         let mt = &mut m.tiles[lease.tile];
         let pixels = (mt.width * mt.height) as u64;
         mt.output_key = lease.output_key.clone();
-        mt.output_sha256 = Some(done.output_sha256);
+        mt.output_blake3 = Some(done.output_blake3);
         mt.output_bytes = done.output_bytes;
         job.computed_here += 1;
         job.pixels_here += pixels;
@@ -382,17 +382,17 @@ mod tests {
         let tile = |col: usize| {
             format!(
                 r#"{{"row": 0, "col": {col}, "x": {x}, "y": 0, "width": 2, "height": 2,
-                "input_key": "runs/j/input/r0_c{col}.tile", "input_sha256": "{z}",
+                "input_key": "runs/j/input/r0_c{col}.tile", "input_blake3": "{z}",
                 "output_key": "runs/j/tiles/r0_c{col}.exr"}}"#,
                 x = 2 * col,
                 z = "0".repeat(64)
             )
         };
         let manifest = format!(
-            r#"{{"format": "btf-cluster-manifest", "format_version": 1, "software_version": "0.1.0",
+            r#"{{"format": "btf-cluster-manifest", "format_version": 2, "software_version": "0.1.0",
             "job_id": "j", "state": "running", "layout": "ubo2003", "directions": 81,
             "image_width": 4, "image_height": 2, "tile_size": 2, "grid_rows": 1, "grid_cols": 2,
-            "plan_key": "runs/j/plan.json", "plan_sha256": "{z}", "pairs_planned": 3,
+            "plan_key": "runs/j/plan.json", "plan_blake3": "{z}", "pairs_planned": 3,
             "settings": {{"interpolation": "cubic", "outside_hull": "error", "clamp": "local",
             "tile_compression": "rle"}}, "max_attempts": 2, "tile_encoding": "", "input": "in.zip",
             "ingest_s": 0.1, "tiles": [{}, {}]}}"#,
@@ -427,7 +427,7 @@ mod tests {
 
     fn done(sha: char) -> pb::TileDone {
         pb::TileDone {
-            output_sha256: sha.to_string().repeat(64),
+            output_blake3: sha.to_string().repeat(64),
             output_bytes: 10,
             ..Default::default()
         }
@@ -458,7 +458,7 @@ mod tests {
         let m = st.jobs["j"].manifest.as_ref().unwrap();
         assert_eq!(m.tiles[a.tile_col as usize].output_key, a.output_key);
         assert_eq!(
-            m.tiles[a.tile_col as usize].output_sha256.as_deref(),
+            m.tiles[a.tile_col as usize].output_blake3.as_deref(),
             Some(&*"a".repeat(64))
         );
         let lb = st.lease_of(&b.lease_id, "w2").unwrap();

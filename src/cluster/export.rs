@@ -7,11 +7,24 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use btfio::Rect;
 use btfstore::manifest::ManifestState;
-use btfstore::{keys, sha256_hex, tile_output, JobManifest, StoreLocation};
+use btfstore::{keys, tile_output, JobManifest, StoreLocation};
 use futures::StreamExt;
 
-use btfio::spill::HeldBtf;
-use btfio::FullBtf;
+use btfio::{FullBtf, HalfViewSpill};
+
+/// A decoded tile, pair-major: `f32` for the BTF in memory, the file's
+/// halves for the one on disk.
+enum TileValues {
+    F32(Vec<f32>),
+    Halves(Vec<half::f16>),
+}
+
+/// Where the tiles are assembled: in memory, or (over half the memory
+/// budget) as halves on disk, read back a band of views at a time.
+enum Assembly {
+    Memory(FullBtf),
+    OnDisk(HalfViewSpill),
+}
 
 #[derive(Debug, Clone, Copy, serde::Serialize)]
 pub struct ExportStats {
@@ -72,9 +85,9 @@ pub async fn export_job(
             .collect();
         let dir = btfio::spill::spill_dir_for(out);
         tracing::info!(dir = %dir.display(), "the BTF is over half of --max-memory-gib: exporting through a file on disk");
-        HeldBtf::Spilled(btfio::SpilledBtf::create_in(&dir, layout.clone(), w, h, rects)?)
+        Assembly::OnDisk(HalfViewSpill::create_in(&dir, layout.clone(), w, h, rects)?)
     } else {
-        HeldBtf::Memory(FullBtf::zeros(layout.clone(), w, h, memory_limit)?)
+        Assembly::Memory(FullBtf::zeros(layout.clone(), w, h, memory_limit)?)
     };
     let np = manifest.n_pairs();
     // Decoded tiles in flight: 4, or fewer when they would not fit in a
@@ -82,27 +95,38 @@ pub async fn export_job(
     let largest_tile = manifest.tiles.iter().map(|t| t.width * t.height).max().unwrap_or(0) as u64 * np as u64 * 12;
     let in_flight = (memory_limit / 4 / largest_tile.max(1)).clamp(1, 4) as usize;
     let mut bytes_read = 0u64;
+    let manifest_ref = &manifest;
+    let on_disk = matches!(full, Assembly::OnDisk(_));
     let mut reads = futures::stream::iter(manifest.tiles.iter().map(|t| async move {
         let sha = t
-            .output_sha256
+            .output_blake3
             .as_deref()
             .with_context(|| format!("tile r{} c{} has no committed output", t.row, t.col))?;
         let bytes = location.get(&t.output_key).await?;
-        let found = sha256_hex(&bytes);
+        let found = manifest_ref.object_digest(&bytes);
         if found != sha {
             bail!(
-                "tile {} in {}: checksum {found} differs from the manifest's {sha}",
+                "tile {} in {}: {} {found} differs from the manifest's {sha}",
                 t.output_key,
-                location.url()
+                location.url(),
+                manifest_ref.digest_name()
             );
         }
         let (key, w, h) = (t.output_key.clone(), t.width, t.height);
         let len = bytes.len() as u64;
-        let values = tokio::task::spawn_blocking(move || tile_output::decode(&bytes, &key, w, h, np)).await??;
+        let values = tokio::task::spawn_blocking(move || -> Result<TileValues> {
+            Ok(if on_disk {
+                TileValues::Halves(tile_output::decode_halves(&bytes, &key, w, h, np)?)
+            } else {
+                TileValues::F32(tile_output::decode(&bytes, &key, w, h, np)?)
+            })
+        })
+        .await??;
         Ok::<_, anyhow::Error>((t, values, len))
     }))
     .buffer_unordered(in_flight);
     let mut tiles = 0;
+    let started = std::time::Instant::now();
     let bar = crate::progress::counting_bar(manifest.tiles.len(), "reading", "tiles");
     while let Some(r) = reads.next().await {
         let (t, values, len) = r?;
@@ -113,29 +137,64 @@ pub async fn export_job(
             width: t.width,
             height: t.height,
         };
-        match &mut full {
-            HeldBtf::Memory(m) => m.scatter_pair_major_tile(rect, &values),
-            HeldBtf::Spilled(s) => s.write_pair_major_tile(rect, &values)?,
+        match (&mut full, values) {
+            (Assembly::Memory(m), TileValues::F32(v)) => m.scatter_pair_major_tile(rect, &v),
+            (Assembly::OnDisk(s), TileValues::Halves(v)) => s.write_pair_major_tile(rect, &v)?,
+            _ => unreachable!("tiles are decoded for where they are assembled"),
         }
         tiles += 1;
         bar.inc(1);
     }
     bar.finish_and_clear();
+    tracing::info!(
+        tiles,
+        seconds = started.elapsed().as_secs_f64(),
+        "tiles read, verified and assembled"
+    );
+    let started = std::time::Instant::now();
     let out = out.to_path_buf();
     let stats = tokio::task::spawn_blocking(move || {
-        let form = match &full {
-            HeldBtf::Memory(m) => form.resolve(m),
-            HeldBtf::Spilled(s) => form.resolve_streamed(s)?,
+        let bar = crate::progress::images_bar(np, "writing");
+        let stats = match &full {
+            Assembly::Memory(m) => btfio::write_btf_with(&out, &m.layout, form.resolve(m), compression, |l, v| {
+                bar.inc(1);
+                Ok(m.image(l, v))
+            }),
+            Assembly::OnDisk(s) => {
+                // A band of views at a time, a quarter of the budget, read
+                // from every tile at once just before the writer needs it.
+                let form = form.resolve_streamed(s)?;
+                let per_band = s.views_per_band(memory_limit / 4);
+                let n = s.layout.len();
+                let mut loaded = 0..0;
+                btfio::write_btf_views(
+                    &out,
+                    &s.layout,
+                    form,
+                    compression,
+                    |v| {
+                        if !loaded.contains(&v) {
+                            loaded = v..(v + per_band).min(n);
+                            s.load_views(loaded.start, loaded.end)?;
+                        }
+                        Ok(())
+                    },
+                    |l, v| {
+                        bar.inc(1);
+                        s.image(l, v)
+                    },
+                )
+            }
         };
-        let bar = crate::progress::images_bar(full.n_pairs(), "writing");
-        let stats = btfio::write_btf_with(&out, full.layout(), form, compression, |l, v| {
-            bar.inc(1);
-            full.image(l, v)
-        });
         bar.finish_and_clear();
         stats
     })
     .await??;
+    tracing::info!(
+        images = stats.images,
+        seconds = started.elapsed().as_secs_f64(),
+        "images written"
+    );
     Ok(ExportStats {
         tiles,
         images: stats.images,

@@ -104,7 +104,7 @@ pub fn reconstruct_embedded(
                 rank: Some(fit.rank),
                 ridge: Some(fit.ridge),
                 key: String::new(),
-                sha256: String::new(),
+                blake3: String::new(),
             })
         }
         None => None,

@@ -162,7 +162,7 @@ pub fn submit(args: SubmitArgs) -> Result<()> {
                     rank: args.interp.basis_rank,
                     ridge: args.interp.basis_ridge,
                     key: String::new(),
-                    sha256: String::new(),
+                    blake3: String::new(),
                 }
             }),
         })),

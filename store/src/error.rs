@@ -56,14 +56,14 @@ pub enum StoreError {
         /// What is wrong with it.
         message: String,
     },
-    /// An object whose SHA-256 differs from the one expected.
+    /// An object whose BLAKE3 differs from the one expected.
     #[error("object {key}: checksum mismatch (expected {expected}, found {found})")]
     Checksum {
         /// The object's key.
         key: String,
-        /// The expected hex SHA-256.
+        /// The expected hex BLAKE3.
         expected: String,
-        /// The hex SHA-256 of the bytes read.
+        /// The hex BLAKE3 of the bytes read.
         found: String,
     },
     /// A manifest that does not parse or fails its checks.

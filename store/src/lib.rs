@@ -60,9 +60,14 @@ fn default_tile_edges() {
     assert_eq!(default_tile_edge(usize::MAX / 1024), 1);
 }
 
-/// Hex SHA-256 of a byte string (object checksums, plan hashes).
+/// Hex BLAKE3 of a byte string (object checksums, plan hashes).
+pub fn blake3_hex(bytes: &[u8]) -> String {
+    blake3::hash(bytes).to_hex().to_string()
+}
+
+/// Hex SHA-256 of a byte string: the digest of version-1 manifests, kept so
+/// that their outputs still verify and export ([`JobManifest::object_digest`]).
 pub fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
-    let digest = sha2::Sha256::digest(bytes);
-    digest.iter().map(|b| format!("{b:02x}")).collect()
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
 }

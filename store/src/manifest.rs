@@ -15,8 +15,16 @@ use crate::tile_output::TileCompression;
 
 /// The `format` every manifest names.
 pub const FORMAT: &str = "btf-cluster-manifest";
-/// The `format_version` this crate writes and accepts.
-pub const FORMAT_VERSION: u32 = 1;
+/// The `format_version` this crate writes. Version 2 (2026-12-17): object
+/// digests are BLAKE3 (`*_blake3`), about 4× (SHA-NI) to 20× (no SHA-NI)
+/// faster than the SHA-256 of version 1 (`*_sha256`), which the cluster
+/// computed three times per tile output. Version-1 manifests are still read
+/// (their outputs export, verified with SHA-256, [`JobManifest::object_digest`]);
+/// the coordinator does not resume a running version-1 job.
+pub const FORMAT_VERSION: u32 = 2;
+
+/// The oldest `format_version` this crate reads.
+pub const OLDEST_FORMAT_VERSION: u32 = 1;
 
 /// How each tile's EXR arranges the direction pairs (also in the README).
 pub const TILE_ENCODING: &str =
@@ -100,9 +108,9 @@ pub struct BasisSettings {
     /// Key of the truncated basis below the output (empty as submitted).
     #[serde(default)]
     pub key: String,
-    /// Hex SHA-256 of the basis object at `key`.
-    #[serde(default)]
-    pub sha256: String,
+    /// Hex digest of the basis object at `key` (see [`JobManifest::object_digest`]).
+    #[serde(default, alias = "sha256")]
+    pub blake3: String,
 }
 
 /// A job's state as recorded in its manifest.
@@ -136,13 +144,15 @@ pub struct ManifestTile {
     pub height: usize,
     /// Key of the tile's measured samples ([`crate::tile_input`]).
     pub input_key: String,
-    /// Hex SHA-256 of the tile input object.
-    pub input_sha256: String,
+    /// Hex digest of the tile input object (see [`JobManifest::object_digest`]).
+    #[serde(alias = "input_sha256")]
+    pub input_blake3: String,
     /// Key of the tile's EXR: the committed lease's object once the tile is done.
     pub output_key: String,
-    /// Set once the tile's output is committed.
-    #[serde(default)]
-    pub output_sha256: Option<String>,
+    /// Hex digest of the committed output, set once it is committed (see
+    /// [`JobManifest::object_digest`]).
+    #[serde(default, alias = "output_sha256")]
+    pub output_blake3: Option<String>,
     /// Size of the committed output in bytes (0 until committed).
     #[serde(default)]
     pub output_bytes: u64,
@@ -180,8 +190,9 @@ pub struct JobManifest {
     pub grid_cols: usize,
     /// Key of the job's sampling plan.
     pub plan_key: String,
-    /// Hex SHA-256 of the plan object.
-    pub plan_sha256: String,
+    /// Hex digest of the plan object (see [`JobManifest::object_digest`]).
+    #[serde(alias = "plan_sha256")]
+    pub plan_blake3: String,
     /// Number of direction pairs the plan measures (samples per pixel).
     pub pairs_planned: usize,
     /// How the job reconstructs.
@@ -220,9 +231,9 @@ impl JobManifest {
             message,
         };
         let m: JobManifest = serde_json::from_slice(text).map_err(|e| bad(e.to_string()))?;
-        if m.format != FORMAT || m.format_version != FORMAT_VERSION {
+        if m.format != FORMAT || !(OLDEST_FORMAT_VERSION..=FORMAT_VERSION).contains(&m.format_version) {
             return Err(bad(format!(
-                "format {:?} version {} (expected {FORMAT:?} version {FORMAT_VERSION})",
+                "format {:?} version {} (expected {FORMAT:?} version {OLDEST_FORMAT_VERSION} to {FORMAT_VERSION})",
                 m.format, m.format_version
             )));
         }
@@ -255,9 +266,29 @@ impl JobManifest {
         Ok(m)
     }
 
+    /// Hex digest of an object of this job, by the algorithm of the
+    /// manifest's version: SHA-256 for version 1, BLAKE3 since version 2.
+    /// Every digest the manifest and its commit markers hold is of this kind.
+    pub fn object_digest(&self, bytes: &[u8]) -> String {
+        if self.format_version == 1 {
+            crate::sha256_hex(bytes)
+        } else {
+            crate::blake3_hex(bytes)
+        }
+    }
+
+    /// The name of [`Self::object_digest`]'s algorithm, for messages.
+    pub fn digest_name(&self) -> &'static str {
+        if self.format_version == 1 {
+            "SHA-256"
+        } else {
+            "BLAKE3"
+        }
+    }
+
     /// How many tiles have a committed output.
     pub fn tiles_done(&self) -> usize {
-        self.tiles.iter().filter(|t| t.output_sha256.is_some()).count()
+        self.tiles.iter().filter(|t| t.output_blake3.is_some()).count()
     }
 
     /// Direction pairs of the full BTF (directions²).
@@ -275,12 +306,71 @@ pub struct TileCommit {
     pub col: usize,
     /// Key of the committed tile EXR (the accepted lease's object).
     pub output_key: String,
-    /// Hex SHA-256 of the committed output.
-    pub output_sha256: String,
+    /// Hex digest of the committed output (the algorithm of the job's
+    /// manifest, [`JobManifest::object_digest`]).
+    #[serde(alias = "output_sha256")]
+    pub output_blake3: String,
     /// Size of the committed output in bytes.
     pub output_bytes: u64,
     /// Id of the worker that reported the tile.
     pub worker: String,
     /// How many times the tile had been leased when it was committed.
     pub attempt: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A manifest of `version` with the digest fields named `digest_suffix`.
+    fn manifest_json(version: u32, digest_suffix: &str, digest: &str) -> String {
+        format!(
+            r#"{{"format": "btf-cluster-manifest", "format_version": {version}, "software_version": "0.1.0",
+            "job_id": "j", "state": "succeeded", "layout": "ubo2003", "directions": 81,
+            "image_width": 2, "image_height": 2, "tile_size": 2, "grid_rows": 1, "grid_cols": 1,
+            "plan_key": "runs/j/plan.json", "plan_{digest_suffix}": "{digest}", "pairs_planned": 3,
+            "settings": {{"interpolation": "cubic", "outside_hull": "error", "clamp": "local",
+            "tile_compression": "rle"}}, "max_attempts": 2, "tile_encoding": "", "input": "in.zip",
+            "ingest_s": 0.1, "tiles": [{{"row": 0, "col": 0, "x": 0, "y": 0, "width": 2, "height": 2,
+            "input_key": "runs/j/input/r0_c0.tile", "input_{digest_suffix}": "{digest}",
+            "output_key": "runs/j/tiles/r0_c0.exr", "output_{digest_suffix}": "{digest}", "output_bytes": 5}}]}}"#
+        )
+    }
+
+    #[test]
+    fn digests_follow_the_manifest_version() {
+        let object = b"tile bytes";
+        // Version 1 (SHA-256, `*_sha256` fields) is still read, and its
+        // digests are checked as SHA-256: a finished job of an earlier
+        // version exports.
+        let sha = crate::sha256_hex(object);
+        let v1 = JobManifest::from_json(manifest_json(1, "sha256", &sha).as_bytes(), "m").unwrap();
+        assert_eq!(v1.tiles[0].output_blake3.as_deref(), Some(sha.as_str()));
+        assert_eq!(v1.object_digest(object), sha);
+        assert_eq!(v1.digest_name(), "SHA-256");
+        // Version 2 is BLAKE3.
+        let b3 = crate::blake3_hex(object);
+        let v2 = JobManifest::from_json(manifest_json(2, "blake3", &b3).as_bytes(), "m").unwrap();
+        assert_eq!(v2.object_digest(object), b3);
+        assert_eq!(v2.plan_blake3, b3);
+        assert_ne!(b3, sha);
+        // Versions outside the range are refused, naming the range.
+        let e = JobManifest::from_json(manifest_json(3, "blake3", &b3).as_bytes(), "m").unwrap_err();
+        assert!(e.to_string().contains("version 3 (expected"), "{e}");
+        let e = JobManifest::from_json(manifest_json(0, "blake3", &b3).as_bytes(), "m").unwrap_err();
+        assert!(e.to_string().contains("version 1 to 2"), "{e}");
+    }
+
+    #[test]
+    fn digest_functions_match_published_vectors() {
+        // FIPS 180-2 and the BLAKE3 reference test vector of the empty input.
+        assert_eq!(
+            crate::sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+        assert_eq!(
+            crate::blake3_hex(b""),
+            "af1349b9f5f9a1a6a0404dea36dcc9499bcb25c9adc112b7cc9a93cae41f3262"
+        );
+    }
 }

@@ -2,7 +2,9 @@
 //! [`crate::manifest::TILE_ENCODING`] for the arrangement).
 
 use btfio::codec::decode_exr;
-use btfio::exr_write::{encode_lines, halves_into};
+use btfio::exr_write::{encode_lines, strided_rgb_line_into};
+use half::f16;
+use half::slice::HalfFloatSliceExt;
 
 use crate::error::{Result, StoreError};
 
@@ -25,21 +27,35 @@ pub fn encode(
 ) -> Result<(Vec<u8>, usize)> {
     let pixels = width * height;
     assert_eq!(values.len(), pixels * n_pairs * 3, "tile output size");
-    // Each EXR line (one row of one pair) is gathered from the pixel-major
-    // values straight into halves: no reordered copy of the tile (a 64 px
-    // tile of 6561 pairs is 320 MB in f32). Consecutive pairs of a pixel
-    // share cache lines, so the gather reads the tile about once.
+    // The lines (one row of one pair each) come pair by pair, but the
+    // values are pixel-major, each pixel's pairs `n_pairs × 12` bytes apart
+    // (a page or more). So a block of PAIR_BLOCK pairs is transposed at a
+    // time: every pixel's block is one contiguous read (16× fewer pages
+    // touched than gathering line by line), into a pair-major buffer of
+    // `PAIR_BLOCK × pixels × 3` values that the lines then read in order.
+    // No reordered copy of the whole tile (a 64 px tile of 6561 pairs is
+    // 320 MB in f32).
+    const PAIR_BLOCK: usize = 16;
     let mut clamped = 0usize;
-    let mut staging = Vec::with_capacity(width);
+    let mut staging = vec![0f32; 3 * width];
+    let mut block = vec![0f32; PAIR_BLOCK.min(n_pairs) * pixels * 3];
+    let mut block_start = usize::MAX;
     let bytes = encode_lines(width, height * n_pairs, compression, |line_y, line| {
         let (t, r) = (line_y / height, line_y % height);
-        for (k, c) in [2usize, 1, 0].into_iter().enumerate() {
-            clamped += halves_into(
-                (0..width).map(|x| values[((r * width + x) * n_pairs + t) * 3 + c]),
-                &mut staging,
-                &mut line[k * width..(k + 1) * width],
-            );
+        let t0 = t - t % PAIR_BLOCK;
+        if t0 != block_start {
+            let span = PAIR_BLOCK.min(n_pairs - t0);
+            for p in 0..pixels {
+                let from = &values[(p * n_pairs + t0) * 3..(p * n_pairs + t0 + span) * 3];
+                for (k, px) in from.chunks_exact(3).enumerate() {
+                    let at = (k * pixels + p) * 3;
+                    block[at..at + 3].copy_from_slice(px);
+                }
+            }
+            block_start = t0;
         }
+        let first = ((t - t0) * pixels + r * width) * 3;
+        clamped += strided_rgb_line_into(&block, first, 3, width, &mut staging, line);
     })
     .map_err(|message| StoreError::Corrupt {
         key: "(tile being encoded)".into(),
@@ -63,6 +79,30 @@ pub fn decode(bytes: &[u8], key: &str, width: usize, height: usize, n_pairs: usi
         )));
     }
     Ok(decode_exr(bytes).map_err(corrupt)?.data)
+}
+
+/// [`decode`] as half floats (what a tile EXR holds; for assembling on disk
+/// without an `f32` copy): files the project wrote are read directly, any
+/// other through the exr crate and converted (exactly, for half-float files).
+pub fn decode_halves(bytes: &[u8], key: &str, width: usize, height: usize, n_pairs: usize) -> Result<Vec<f16>> {
+    let corrupt = |message: String| StoreError::Corrupt {
+        key: key.into(),
+        message,
+    };
+    let (w, h) = btfio::codec::exr_size(bytes).map_err(corrupt)?;
+    if (w, h) != (width, height * n_pairs) {
+        return Err(corrupt(format!(
+            "EXR of {w}×{h} px, expected {width}×{} ({n_pairs} pairs of {width}×{height})",
+            height * n_pairs
+        )));
+    }
+    if let Some((_, _, halves)) = btfio::exr_read::decode_own_halves(bytes) {
+        return Ok(halves);
+    }
+    let values = decode_exr(bytes).map_err(corrupt)?.data;
+    let mut halves = vec![f16::ZERO; values.len()];
+    halves.convert_from_f32_slice(&values);
+    Ok(halves)
 }
 
 #[cfg(test)]
@@ -90,6 +130,16 @@ mod tests {
                 }
             }
         }
+        for c in TileCompression::NAMES {
+            let (bytes, _) = encode(&values, w, h, np, c.parse::<TileCompression>().unwrap()).unwrap();
+            let halves = decode_halves(&bytes, "k", w, h, np).unwrap();
+            let f32s = decode(&bytes, "k", w, h, np).unwrap();
+            assert!(halves.iter().zip(&f32s).all(|(a, b)| a.to_f32() == *b), "{c}");
+        }
+        let e = decode_halves(&bytes, "tiles/r0_c0.exr", w, h, np + 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("tiles/r0_c0.exr"), "{e}");
         let e = decode(&bytes, "tiles/r0_c0.exr", w, h, np + 1).unwrap_err().to_string();
         assert!(e.contains("tiles/r0_c0.exr"), "{e}");
         assert!(decode(b"nope", "k", w, h, np).is_err());

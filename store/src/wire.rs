@@ -110,7 +110,7 @@ pub fn to_wire(s: &ReconstructionSettings) -> pb::ReconstructionSettings {
         basis_rank: b.and_then(|b| b.rank).unwrap_or(0) as u32,
         basis_ridge: b.and_then(|b| b.ridge).unwrap_or(0.0),
         basis_key: b.map_or_else(String::new, |b| b.key.clone()),
-        basis_sha256: b.map_or_else(String::new, |b| b.sha256.clone()),
+        basis_blake3: b.map_or_else(String::new, |b| b.blake3.clone()),
     }
 }
 
@@ -141,7 +141,7 @@ pub fn from_wire(m: Option<&pb::ReconstructionSettings>) -> Result<Reconstructio
             rank: (m.basis_rank > 0).then_some(m.basis_rank as usize),
             ridge: (m.basis_ridge > 0.0).then_some(m.basis_ridge),
             key: m.basis_key.clone(),
-            sha256: m.basis_sha256.clone(),
+            blake3: m.basis_blake3.clone(),
         })
     } else {
         if !m.basis.is_empty() || !m.basis_key.is_empty() {
@@ -194,7 +194,7 @@ mod tests {
                                 rank: Some(32),
                                 ridge: Some(1e-3),
                                 key: "runs/j/basis.btfbasis".into(),
-                                sha256: "ab".repeat(32),
+                                blake3: "ab".repeat(32),
                             }),
                         };
                         assert_eq!(from_wire(Some(&to_wire(&s))).unwrap(), s);

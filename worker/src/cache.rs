@@ -57,14 +57,14 @@ impl OperatorCache {
 
     /// The cache key of a plan (store URL and plan checksum) under `s`: interpolation,
     /// basis, outside-hull handling and clamp.
-    pub fn key(store_url: &str, plan_sha256: &str, s: &ReconstructionSettings) -> Key {
+    pub fn key(store_url: &str, plan_blake3: &str, s: &ReconstructionSettings) -> Key {
         let basis = s
             .basis
             .as_ref()
-            .map(|b| format!("{}|{:?}|{:?}", b.sha256, b.rank, b.ridge))
+            .map(|b| format!("{}|{:?}|{:?}", b.blake3, b.rank, b.ridge))
             .unwrap_or_default();
         (
-            format!("{store_url}#{plan_sha256}"),
+            format!("{store_url}#{plan_blake3}"),
             format!("{}|{basis}", s.interpolation),
             s.outside_hull.to_string(),
             s.clamp.to_string(),

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use btfio::Rect;
-use btfstore::{sha256_hex, tile_input, tile_output, StoreError, StoreLocation};
+use btfstore::{blake3_hex, tile_input, tile_output, StoreError, StoreLocation};
 use bytes::Bytes;
 use proto::pb;
 
@@ -121,12 +121,12 @@ impl Executor {
         let mut timings = pb::TileTimings::default();
 
         let t = Instant::now();
-        let key = OperatorCache::key(&task.store_url, &task.plan_sha256, &settings);
+        let key = OperatorCache::key(&task.store_url, &task.plan_blake3, &settings);
         let compiled = match self.cache.get(&key) {
             Some(c) => c,
             None => {
                 let text = store.get(&task.plan_key).await?;
-                verify(&task.plan_key, &text, &task.plan_sha256)?;
+                verify(&task.plan_key, &text, &task.plan_blake3)?;
                 let text = String::from_utf8(text.to_vec())
                     .map_err(|_| TileError::fatal(format!("plan {} is not UTF-8", task.plan_key)))?;
                 // A basis reconstruction's basis: fetched once per
@@ -134,7 +134,7 @@ impl Executor {
                 let basis = match &settings.basis {
                     Some(b) if !b.key.is_empty() => {
                         let bytes = store.get(&b.key).await?;
-                        verify(&b.key, &bytes, &b.sha256)?;
+                        verify(&b.key, &bytes, &b.blake3)?;
                         Some(bytes)
                     }
                     _ => None,
@@ -160,7 +160,7 @@ impl Executor {
 
         let t = Instant::now();
         let bytes = store.get(&task.input_key).await?;
-        verify(&task.input_key, &bytes, &task.input_sha256)?;
+        verify(&task.input_key, &bytes, &task.input_blake3)?;
         let n_samples = compiled.n_samples;
         let input_key = task.input_key.clone();
         let samples = self
@@ -189,7 +189,7 @@ impl Executor {
         timings.encode_s = t.elapsed().as_secs_f64();
 
         let t = Instant::now();
-        let output_sha256 = sha256_hex(&exr);
+        let output_blake3 = blake3_hex(&exr);
         let output_bytes = exr.len() as u64;
         // One atomic PUT to the tile's own key: a retried tile replaces its
         // object whole; no reader ever sees a torn one.
@@ -200,7 +200,7 @@ impl Executor {
         }
         Ok(pb::TileDone {
             output_key: task.output_key.clone(),
-            output_sha256,
+            output_blake3,
             output_bytes,
             timings: Some(timings),
             clamped_values: clamped as u64,
@@ -217,7 +217,7 @@ impl Executor {
 }
 
 fn verify(key: &str, bytes: &[u8], expected: &str) -> Result<(), TileError> {
-    let found = sha256_hex(bytes);
+    let found = blake3_hex(bytes);
     if found != expected {
         return Err(StoreError::Checksum {
             key: key.into(),
