@@ -88,6 +88,7 @@ async fn simulated_worker(
             threads: 1,
             max_leases: 1,
             version: env!("CARGO_PKG_VERSION").into(),
+            protocol: proto::PROTOCOL_VERSION,
         })
         .await?
         .into_inner();

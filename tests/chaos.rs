@@ -249,6 +249,7 @@ impl FakeWorker {
                 threads: 1,
                 max_leases,
                 version: "test".into(),
+                protocol: proto::PROTOCOL_VERSION,
             })
             .await
             .unwrap()

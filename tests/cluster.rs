@@ -619,12 +619,32 @@ async fn a_cancelled_job_stays_cancelled_after_a_restart() {
         .map(|j| j.job_id)
         .collect();
     assert_eq!(listed, ids);
+    // A worker of another cluster protocol (one from before BLAKE3
+    // digests sends none) is refused by name, not leased tiles it would
+    // fail on a checksum.
+    let e = c
+        .register_worker(pb::RegisterWorkerRequest {
+            name: "old-worker".into(),
+            threads: 1,
+            max_leases: 1,
+            version: "0.0.9".into(),
+            protocol: 0,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), tonic::Code::FailedPrecondition, "{e:?}");
+    assert!(
+        e.message().contains("old-worker") && e.message().contains("protocol 0"),
+        "{}",
+        e.message()
+    );
     let w = c
         .register_worker(pb::RegisterWorkerRequest {
             name: "w".into(),
             threads: 1,
             max_leases: 1,
             version: String::new(),
+            protocol: proto::PROTOCOL_VERSION,
         })
         .await
         .unwrap()

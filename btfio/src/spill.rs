@@ -1,6 +1,7 @@
 //! BTFs larger than memory, held in an anonymous file on disk: the output
-//! of a reconstruction or an export streams through one ([`SpilledBtf`],
-//! written tile by tile, read pair by pair), and its planned images
+//! of a reconstruction streams through one ([`SpilledBtf`], written tile
+//! by tile, read pair by pair; an export's goes through
+//! [`crate::HalfViewSpill`]), and its planned images
 //! through another ([`SpilledSamples`], written image by image, read tile
 //! by tile). Each tile is one block of the file, laid out item-major
 //! (`[item][y][x][rgb]`, an item being a pair or a sample), so one item of
@@ -143,8 +144,8 @@ impl TileBlocks {
 }
 
 /// A whole BTF on disk: what [`crate::FullBtf`] holds in memory, for
-/// outputs larger than memory. Written tile by tile (in either of the two
-/// tile layouts the reconstruction and the cluster produce), read image by
+/// outputs larger than memory. Written tile by tile (pixel-major, the
+/// reconstruction's operator output), read image by
 /// image through [`PairImages`], e.g. by [`crate::write_btf_with`].
 pub struct SpilledBtf {
     /// The direction layout; n² pairs.
@@ -217,18 +218,6 @@ impl SpilledBtf {
         })
     }
 
-    /// Writes a tile stored pair-major (`[pair][y][x][rgb]`, the cluster's
-    /// tile EXR order; what [`crate::FullBtf::scatter_pair_major_tile`] takes).
-    pub fn write_pair_major_tile(&self, rect: Rect, values: &[f32]) -> Result<()> {
-        let t = self.blocks.index_of(rect)?;
-        assert_eq!(values.len(), rect.pixels() * self.n_pairs() * 3, "tile output size");
-        let band = ((8 << 20) / (rect.pixels() * 12).max(1)).max(1) * rect.pixels() * 3;
-        for (i, chunk) in values.chunks(band).enumerate() {
-            self.blocks.write_items(t, i * band / (rect.pixels() * 3), chunk)?;
-        }
-        Ok(())
-    }
-
     /// The image of pair (light, view), assembled from its tiles.
     pub fn image(&self, light: usize, view: usize) -> Result<RgbImage> {
         let p = light * self.layout.len() + view;
@@ -270,7 +259,7 @@ impl PairImages for SpilledBtf {
 }
 
 /// A whole BTF in memory, or (larger than the memory budget) on disk:
-/// what a reconstruction or an export writes out.
+/// what a reconstruction writes out.
 pub enum HeldBtf {
     /// In memory.
     Memory(crate::FullBtf),
@@ -371,14 +360,14 @@ mod tests {
         full
     }
 
-    /// Both tile layouts in, every image out, equal to the BTF in memory.
+    /// Tiles in (in two parts each), every image out, equal to the BTF in memory.
     #[test]
     fn spilled_btf_equals_the_one_in_memory() {
         let full = small();
         let dir = tempfile::tempdir().unwrap();
         let rects = Rect::grid(full.width, full.height, 3);
         let np = full.n_pairs();
-        for pair_major in [false, true] {
+        {
             let spill =
                 SpilledBtf::create_in(dir.path(), full.layout.clone(), full.width, full.height, rects.clone()).unwrap();
             for &r in &rects {
@@ -386,21 +375,10 @@ mod tests {
                     .map(|p| (p / full.layout.len(), p % full.layout.len()))
                     .collect();
                 let pixel_major = full.tile_samples(&all, r).data;
-                if pair_major {
-                    let mut pm = vec![0f32; pixel_major.len()];
-                    for i in 0..r.pixels() {
-                        for p in 0..np {
-                            let (s, d) = ((i * np + p) * 3, (p * r.pixels() + i) * 3);
-                            pm[d..d + 3].copy_from_slice(&pixel_major[s..s + 3]);
-                        }
-                    }
-                    spill.write_pair_major_tile(r, &pm).unwrap();
-                } else {
-                    // In two parts, as a streamed reconstruction writes a tile.
-                    let cut = r.pixels() / 2 * np * 3;
-                    spill.write_pixel_major(r, 0, &pixel_major[..cut]).unwrap();
-                    spill.write_pixel_major(r, r.pixels() / 2, &pixel_major[cut..]).unwrap();
-                }
+                // In two parts, as a streamed reconstruction writes a tile.
+                let cut = r.pixels() / 2 * np * 3;
+                spill.write_pixel_major(r, 0, &pixel_major[..cut]).unwrap();
+                spill.write_pixel_major(r, r.pixels() / 2, &pixel_major[cut..]).unwrap();
             }
             for (l, v) in [(0, 0), (3, 17), (14, 14)] {
                 assert_eq!(

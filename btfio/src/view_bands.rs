@@ -125,11 +125,13 @@ impl HalfViewSpill {
             .map_err(|e| spill_err(&self.dir, format!("tile {rect}: {e}")))
     }
 
-    /// How many views a band holds under `budget` bytes (at least one): a
-    /// band and the tiles' reads of it, both halves.
+    /// How many views a band holds under `budget` bytes: a band and the
+    /// tiles' reads of it, both halves. 0 when one view does not fit (over
+    /// ~525² px for 81 directions at a quarter of 1 GiB): then no band is
+    /// loaded and every image is read from the file, one read per tile.
     pub fn views_per_band(&self, budget: u64) -> usize {
         let per_view = (self.layout.len() * self.width * self.height * 6 * 2) as u64;
-        ((budget / per_view.max(1)) as usize).clamp(1, self.layout.len().max(1))
+        ((budget / per_view.max(1)) as usize).min(self.layout.len())
     }
 
     /// Reads views `v0..v1` of every tile (one read per tile, in parallel)
@@ -293,7 +295,7 @@ mod tests {
                 );
             }
         }
-        assert!(spill.views_per_band(0) == 1 && spill.views_per_band(u64::MAX) == n);
+        assert!(spill.views_per_band(0) == 0 && spill.views_per_band(u64::MAX) == n);
         let e = HalfViewSpill::create_in(dir.path(), full.layout.clone(), w, h, rects[1..].to_vec())
             .err()
             .unwrap()

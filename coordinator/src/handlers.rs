@@ -29,6 +29,18 @@ impl pb::coordinator_server::Coordinator for CoordinatorService {
         worker_only(&req)?;
         let r = req.into_inner();
         let name: String = r.name.chars().filter(|c| !c.is_control()).take(100).collect();
+        if r.protocol != proto::PROTOCOL_VERSION {
+            // A worker of another protocol would fail every tile on a
+            // digest it computes differently; refuse it by name instead.
+            tracing::warn!(name = %name, protocol = r.protocol, "worker of another cluster protocol refused");
+            return Err(Status::failed_precondition(format!(
+                "worker {name:?} (version {:?}) speaks cluster protocol {}, this coordinator protocol {} \
+                 (object digests are BLAKE3 since protocol 2): run workers and coordinator of one release",
+                r.version,
+                r.protocol,
+                proto::PROTOCOL_VERSION
+            )));
+        }
         let mut inner = self.0.lock();
         let id = inner.id("w");
         tracing::info!(worker = %id, name = %name, threads = r.threads, "worker registered");

@@ -5,6 +5,11 @@
 
 #![warn(missing_docs)]
 
+/// The cluster protocol of this build: what a worker and a coordinator
+/// must agree on beyond the message shapes. 2 (2026-12-17): object digests
+/// are BLAKE3 (`*_blake3` fields); 1 (unsent, read as 0): SHA-256.
+pub const PROTOCOL_VERSION: u32 = 2;
+
 pub mod auth;
 pub mod transport;
 

@@ -173,7 +173,7 @@ pub async fn export_job(
                     form,
                     compression,
                     |v| {
-                        if !loaded.contains(&v) {
+                        if per_band > 0 && !loaded.contains(&v) {
                             loaded = v..(v + per_band).min(n);
                             s.load_views(loaded.start, loaded.end)?;
                         }

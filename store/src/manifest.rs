@@ -163,7 +163,8 @@ pub struct ManifestTile {
 pub struct JobManifest {
     /// Always [`FORMAT`].
     pub format: String,
-    /// Always [`FORMAT_VERSION`].
+    /// [`FORMAT_VERSION`] when written by this crate; read from
+    /// [`OLDEST_FORMAT_VERSION`] on.
     pub format_version: u32,
     /// Version of the coordinator that created the manifest.
     pub software_version: String,

@@ -97,9 +97,17 @@ pub fn decode_halves(bytes: &[u8], key: &str, width: usize, height: usize, n_pai
         )));
     }
     if let Some((_, _, halves)) = btfio::exr_read::decode_own_halves(bytes) {
+        if halves.len() != width * height * n_pairs * 3 {
+            return Err(corrupt(format!(
+                "{} values decoded for {width}×{height} × {n_pairs} pairs",
+                halves.len()
+            )));
+        }
         return Ok(halves);
     }
-    let values = decode_exr(bytes).map_err(corrupt)?.data;
+    // Not as this project writes tiles: the exr crate reads it (the own
+    // reader has just said no).
+    let values = btfio::codec::decode_exr_by_the_crate(bytes).map_err(corrupt)?.data;
     let mut halves = vec![f16::ZERO; values.len()];
     halves.convert_from_f32_slice(&values);
     Ok(halves)
@@ -111,30 +119,27 @@ mod tests {
 
     #[test]
     fn round_trip_through_half() {
-        let (w, h, np) = (3, 2, 4);
-        let values: Vec<f32> = (0..w * h * np * 3).map(|i| (i as f32) * 0.25).collect();
+        // 37 pairs: two whole blocks of the encoder's transposition and a
+        // partial one; a tile that is not square.
+        let (w, h, np) = (5, 3, 37);
+        // Multiples of 0.25 below 512: exact in half floats.
+        let values: Vec<f32> = (0..w * h * np * 3).map(|i| ((i * 7) % 2000) as f32 * 0.25).collect();
+        let mut bytes = Vec::new();
         for c in TileCompression::NAMES {
-            let (bytes, _) = encode(&values, w, h, np, c.parse::<TileCompression>().unwrap()).unwrap();
-            assert_eq!(
-                decode(&bytes, "k", w, h, np).unwrap(),
-                decode(&bytes, "k", w, h, np).unwrap()
-            );
-        }
-        let (bytes, clamped) = encode(&values, w, h, np, TileCompression::Zip).unwrap();
-        assert_eq!(clamped, 0);
-        let back = decode(&bytes, "tiles/r0_c0.exr", w, h, np).unwrap();
-        for p in 0..w * h {
-            for t in 0..np {
-                for c in 0..3 {
-                    assert_eq!(back[(t * w * h + p) * 3 + c], values[(p * np + t) * 3 + c]);
+            let clamped;
+            (bytes, clamped) = encode(&values, w, h, np, c.parse::<TileCompression>().unwrap()).unwrap();
+            assert_eq!(clamped, 0);
+            let back = decode(&bytes, "tiles/r0_c0.exr", w, h, np).unwrap();
+            let halves = decode_halves(&bytes, "tiles/r0_c0.exr", w, h, np).unwrap();
+            for p in 0..w * h {
+                for t in 0..np {
+                    for c in 0..3 {
+                        let (at, from) = ((t * w * h + p) * 3 + c, (p * np + t) * 3 + c);
+                        assert_eq!(back[at], values[from], "pixel {p} pair {t} channel {c}");
+                        assert_eq!(halves[at].to_f32(), values[from], "pixel {p} pair {t} channel {c}");
+                    }
                 }
             }
-        }
-        for c in TileCompression::NAMES {
-            let (bytes, _) = encode(&values, w, h, np, c.parse::<TileCompression>().unwrap()).unwrap();
-            let halves = decode_halves(&bytes, "k", w, h, np).unwrap();
-            let f32s = decode(&bytes, "k", w, h, np).unwrap();
-            assert!(halves.iter().zip(&f32s).all(|(a, b)| a.to_f32() == *b), "{c}");
         }
         let e = decode_halves(&bytes, "tiles/r0_c0.exr", w, h, np + 1)
             .unwrap_err()

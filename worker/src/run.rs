@@ -79,10 +79,18 @@ pub async fn run(cfg: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 
                 threads: cfg.threads as u32,
                 max_leases: 1,
                 version: env!("CARGO_PKG_VERSION").into(),
+                protocol: proto::PROTOCOL_VERSION,
             })
             .await
         {
             Ok(r) => r.into_inner(),
+            Err(s) if s.code() == Code::FailedPrecondition => {
+                bail!(
+                    "the coordinator at {} refused this worker: {}",
+                    cfg.coordinator,
+                    s.message()
+                )
+            }
             Err(s) if s.code() == Code::Unauthenticated => {
                 bail!(
                     "the coordinator at {} refused this worker's token: {}",
