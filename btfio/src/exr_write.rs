@@ -202,6 +202,23 @@ pub fn encode_lines(
     for c in 0..chunks {
         let y0 = c * lines;
         let y1 = (y0 + lines).min(height);
+        if compression == ExrCompression::None {
+            // Stored as is: the lines go straight into the file's buffer,
+            // not through the block (one copy of every byte fewer).
+            let offset = out.len() as u64;
+            out[table + c * 8..table + c * 8 + 8].copy_from_slice(&offset.to_le_bytes());
+            out.extend_from_slice(&(y0 as i32).to_le_bytes());
+            out.extend_from_slice(&(((y1 - y0) * width * 6) as i32).to_le_bytes());
+            for y in y0..y1 {
+                fill(y, &mut line);
+                let start = out.len();
+                out.resize(start + line.len() * 2, 0);
+                for (dst, h) in out[start..].chunks_exact_mut(2).zip(&line) {
+                    dst.copy_from_slice(&h.to_bits().to_le_bytes());
+                }
+            }
+            continue;
+        }
         block.clear();
         for y in y0..y1 {
             fill(y, &mut line);
@@ -217,7 +234,7 @@ pub fn encode_lines(
         out[table + c * 8..table + c * 8 + 8].copy_from_slice(&offset.to_le_bytes());
         out.extend_from_slice(&(y0 as i32).to_le_bytes());
         let data: &[u8] = match compression {
-            ExrCompression::None => &block,
+            ExrCompression::None => unreachable!("uncompressed chunks are stored above"),
             ExrCompression::Rle | ExrCompression::Zip => {
                 // Kept for a block that does not shrink (stored raw).
                 raw.clear();
