@@ -211,24 +211,14 @@ pub fn encode_lines(
             out.extend_from_slice(&(((y1 - y0) * width * 6) as i32).to_le_bytes());
             for y in y0..y1 {
                 fill(y, &mut line);
-                let start = out.len();
-                out.resize(start + line.len() * 2, 0);
-                for (dst, h) in out[start..].chunks_exact_mut(2).zip(&line) {
-                    dst.copy_from_slice(&h.to_bits().to_le_bytes());
-                }
+                push_line_bytes(&mut out, &line);
             }
             continue;
         }
         block.clear();
         for y in y0..y1 {
             fill(y, &mut line);
-            // Bytes by fixed-size chunks, which compiles to a copy (a
-            // flat_map extend was 10-16 % of a cluster run's profile).
-            let start = block.len();
-            block.resize(start + line.len() * 2, 0);
-            for (dst, h) in block[start..].chunks_exact_mut(2).zip(&line) {
-                dst.copy_from_slice(&h.to_bits().to_le_bytes());
-            }
+            push_line_bytes(&mut block, &line);
         }
         let offset = out.len() as u64;
         out[table + c * 8..table + c * 8 + 8].copy_from_slice(&offset.to_le_bytes());
@@ -256,6 +246,17 @@ pub fn encode_lines(
         out.extend_from_slice(data);
     }
     Ok(out)
+}
+
+/// Appends a line's halves as little-endian bytes, by fixed-size chunks,
+/// which compiles to a copy (a `flat_map` extend was 10–16 % of a cluster
+/// run's profile).
+fn push_line_bytes(buf: &mut Vec<u8>, line: &[f16]) {
+    let start = buf.len();
+    buf.resize(start + line.len() * 2, 0);
+    for (dst, h) in buf[start..].chunks_exact_mut(2).zip(line) {
+        dst.copy_from_slice(&h.to_bits().to_le_bytes());
+    }
 }
 
 /// A value as the writer stores it (NaN → 0, beyond ±65504 → ±65504) and

@@ -64,6 +64,19 @@ pub fn encode(
     Ok((bytes, clamped))
 }
 
+/// The tile EXR's size against the manifest's tile (`width × height ×
+/// n_pairs` lines).
+fn check_size(bytes: &[u8], width: usize, height: usize, n_pairs: usize) -> std::result::Result<(), String> {
+    let (w, h) = btfio::codec::exr_size(bytes)?;
+    if (w, h) != (width, height * n_pairs) {
+        return Err(format!(
+            "EXR of {w}×{h} px, expected {width}×{} ({n_pairs} pairs of {width}×{height})",
+            height * n_pairs
+        ));
+    }
+    Ok(())
+}
+
 /// Decodes a tile EXR to pair-major values (`[pair][y][x][rgb]`), checking
 /// its size against the manifest's tile.
 pub fn decode(bytes: &[u8], key: &str, width: usize, height: usize, n_pairs: usize) -> Result<Vec<f32>> {
@@ -71,13 +84,7 @@ pub fn decode(bytes: &[u8], key: &str, width: usize, height: usize, n_pairs: usi
         key: key.into(),
         message,
     };
-    let (w, h) = btfio::codec::exr_size(bytes).map_err(corrupt)?;
-    if (w, h) != (width, height * n_pairs) {
-        return Err(corrupt(format!(
-            "EXR of {w}×{h} px, expected {width}×{} ({n_pairs} pairs of {width}×{height})",
-            height * n_pairs
-        )));
-    }
+    check_size(bytes, width, height, n_pairs).map_err(corrupt)?;
     Ok(decode_exr(bytes).map_err(corrupt)?.data)
 }
 
@@ -89,13 +96,7 @@ pub fn decode_halves(bytes: &[u8], key: &str, width: usize, height: usize, n_pai
         key: key.into(),
         message,
     };
-    let (w, h) = btfio::codec::exr_size(bytes).map_err(corrupt)?;
-    if (w, h) != (width, height * n_pairs) {
-        return Err(corrupt(format!(
-            "EXR of {w}×{h} px, expected {width}×{} ({n_pairs} pairs of {width}×{height})",
-            height * n_pairs
-        )));
-    }
+    check_size(bytes, width, height, n_pairs).map_err(corrupt)?;
     if let Some((_, _, halves)) = btfio::exr_read::decode_own_halves(bytes) {
         if halves.len() != width * height * n_pairs * 3 {
             return Err(corrupt(format!(
