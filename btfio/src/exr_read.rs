@@ -118,95 +118,20 @@ fn unrle(data: &[u8], out: &mut [u8]) -> Option<()> {
 }
 
 /// The image of a file [`crate::exr_write`] wrote, or `None` for any other
-/// file or any chunk that is not as it writes them.
+/// file or any chunk that is not as it writes them: the file's halves
+/// ([`decode_own_halves`]) converted to `f32` in one bulk pass.
 pub fn decode_own(bytes: &[u8]) -> Option<RgbImage> {
-    struct F32s {
-        width: usize,
-        line: Vec<f32>,
-        data: Vec<f32>,
-    }
-    impl LineSink for F32s {
-        fn allocate(&mut self, width: usize, height: usize) -> Option<()> {
-            let values = width.checked_mul(height)?.checked_mul(3)?;
-            self.data.try_reserve_exact(values).ok()?;
-            self.data.resize(values, 0f32);
-            self.line.resize(width * 3, 0f32);
-            self.width = width;
-            Some(())
-        }
-        fn line(&mut self, y: usize, halves: &[f16]) {
-            let width = self.width;
-            halves.convert_to_f32_slice(&mut self.line);
-            let (bl, gr) = self.line.split_at(width);
-            let (gl, rl) = gr.split_at(width);
-            for (x, px) in self.data[y * width * 3..(y + 1) * width * 3]
-                .chunks_exact_mut(3)
-                .enumerate()
-            {
-                px.copy_from_slice(&[rl[x], gl[x], bl[x]]);
-            }
-        }
-    }
-    let mut sink = F32s {
-        width: 0,
-        line: Vec::new(),
-        data: Vec::new(),
-    };
-    let (width, height) = decode_own_lines(bytes, &mut sink)?;
-    Some(RgbImage {
-        width,
-        height,
-        data: sink.data,
-    })
+    let (width, height, halves) = decode_own_halves(bytes)?;
+    let mut data = Vec::new();
+    data.try_reserve_exact(halves.len()).ok()?;
+    data.resize(halves.len(), 0f32);
+    halves.convert_to_f32_slice(&mut data);
+    Some(RgbImage { width, height, data })
 }
 
 /// [`decode_own`] as half floats, `[y][x][rgb]` (what the file holds, with
 /// no conversion to `f32`): width, height and the values.
 pub fn decode_own_halves(bytes: &[u8]) -> Option<(usize, usize, Vec<f16>)> {
-    struct Halves {
-        width: usize,
-        data: Vec<f16>,
-    }
-    impl LineSink for Halves {
-        fn allocate(&mut self, width: usize, height: usize) -> Option<()> {
-            let values = width.checked_mul(height)?.checked_mul(3)?;
-            self.data.try_reserve_exact(values).ok()?;
-            self.data.resize(values, f16::ZERO);
-            self.width = width;
-            Some(())
-        }
-        fn line(&mut self, y: usize, halves: &[f16]) {
-            let width = self.width;
-            let (bl, gr) = halves.split_at(width);
-            let (gl, rl) = gr.split_at(width);
-            for (x, px) in self.data[y * width * 3..(y + 1) * width * 3]
-                .chunks_exact_mut(3)
-                .enumerate()
-            {
-                px.copy_from_slice(&[rl[x], gl[x], bl[x]]);
-            }
-        }
-    }
-    let mut sink = Halves {
-        width: 0,
-        data: Vec::new(),
-    };
-    let (width, height) = decode_own_lines(bytes, &mut sink)?;
-    Some((width, height, sink.data))
-}
-
-/// Where [`decode_own_lines`] puts an image.
-trait LineSink {
-    /// Called once, after every chunk has been checked (nothing image-sized
-    /// is allocated before); `None` refuses the size.
-    fn allocate(&mut self, width: usize, height: usize) -> Option<()>;
-    /// Line `y` as the file holds it: B, G, R runs of `width` halves.
-    fn line(&mut self, y: usize, halves: &[f16]);
-}
-
-/// The checks and chunk decoding of [`decode_own`], every line into `sink`;
-/// `None` for any file not as the writer makes it.
-fn decode_own_lines(bytes: &[u8], sink: &mut impl LineSink) -> Option<(usize, usize)> {
     let (width, height, compression) = size_and_compression(bytes)?;
     crate::codec::check_claim("EXR", width, height, bytes.len()).ok()?;
     let lines = compression.lines_per_block();
@@ -240,7 +165,11 @@ fn decode_own_lines(bytes: &[u8], sink: &mut impl LineSink) -> Option<(usize, us
     for c in 0..chunks {
         chunk_at(c)?;
     }
-    sink.allocate(width, height)?;
+    // Only now, every chunk checked, the image-sized allocation.
+    let values = width.checked_mul(height)?.checked_mul(3)?;
+    let mut data = Vec::new();
+    data.try_reserve_exact(values).ok()?;
+    data.resize(values, f16::ZERO);
     // Only for compressed chunks.
     let (mut raw, mut packed) = (Vec::new(), Vec::new());
     let mut halves = vec![f16::ZERO; width * 3];
@@ -274,10 +203,16 @@ fn decode_own_lines(bytes: &[u8], sink: &mut impl LineSink) -> Option<(usize, us
             for (h, b) in halves.iter_mut().zip(row.chunks_exact(2)) {
                 *h = f16::from_bits(u16::from_le_bytes([b[0], b[1]]));
             }
-            sink.line(y0 + k, &halves);
+            // B, G, R runs into interleaved R, G, B.
+            let (bl, gr) = halves.split_at(width);
+            let (gl, rl) = gr.split_at(width);
+            let y = y0 + k;
+            for (x, px) in data[y * width * 3..(y + 1) * width * 3].chunks_exact_mut(3).enumerate() {
+                px.copy_from_slice(&[rl[x], gl[x], bl[x]]);
+            }
         }
     }
-    Some((width, height))
+    Some((width, height, data))
 }
 
 #[cfg(test)]

@@ -171,6 +171,20 @@ impl HalfViewSpill {
         Ok(())
     }
 
+    /// Makes sure the band held holds `view`: if not, loads views `view ..
+    /// view + per_band` (fewer at the end). With `per_band` 0 (a view does
+    /// not fit, [`Self::views_per_band`]) nothing is loaded.
+    pub fn ensure_view(&self, view: usize, per_band: usize) -> Result<()> {
+        let held = {
+            let band = self.band.read().unwrap_or_else(|e| e.into_inner());
+            band.as_ref().is_some_and(|b| (b.v0..b.v1).contains(&view))
+        };
+        if per_band == 0 || held {
+            return Ok(());
+        }
+        self.load_views(view, (view + per_band).min(self.layout.len()))
+    }
+
     /// The image of pair (light, view): from the band held when it holds the
     /// view, else read from every tile (one small read each).
     pub fn image(&self, light: usize, view: usize) -> Result<RgbImage> {
@@ -296,6 +310,17 @@ mod tests {
             }
         }
         assert!(spill.views_per_band(0) == 0 && spill.views_per_band(u64::MAX) == n);
+        // As the writer asks, view by view: every image from a band.
+        for v in 0..n {
+            spill.ensure_view(v, 4).unwrap();
+            for l in 0..n {
+                assert_eq!(
+                    spill.image(l, v).unwrap().data,
+                    full.pair_slice(l, v),
+                    "ensured ({l}, {v})"
+                );
+            }
+        }
         let e = HalfViewSpill::create_in(dir.path(), full.layout.clone(), w, h, rects[1..].to_vec())
             .err()
             .unwrap()

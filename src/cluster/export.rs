@@ -11,13 +11,7 @@ use btfstore::{keys, tile_output, JobManifest, StoreLocation};
 use futures::StreamExt;
 
 use btfio::{FullBtf, HalfViewSpill};
-
-/// A decoded tile, pair-major: `f32` for the BTF in memory, the file's
-/// halves for the one on disk.
-enum TileValues {
-    F32(Vec<f32>),
-    Halves(Vec<half::f16>),
-}
+use half::slice::HalfFloatSliceExt;
 
 /// Where the tiles are assembled: in memory, or (over half the memory
 /// budget) as halves on disk, read back a band of views at a time.
@@ -96,7 +90,6 @@ pub async fn export_job(
     let in_flight = (memory_limit / 4 / largest_tile.max(1)).clamp(1, 4) as usize;
     let mut bytes_read = 0u64;
     let manifest_ref = &manifest;
-    let on_disk = matches!(full, Assembly::OnDisk(_));
     let mut reads = futures::stream::iter(manifest.tiles.iter().map(|t| async move {
         let sha = t
             .output_blake3
@@ -114,14 +107,7 @@ pub async fn export_job(
         }
         let (key, w, h) = (t.output_key.clone(), t.width, t.height);
         let len = bytes.len() as u64;
-        let values = tokio::task::spawn_blocking(move || -> Result<TileValues> {
-            Ok(if on_disk {
-                TileValues::Halves(tile_output::decode_halves(&bytes, &key, w, h, np)?)
-            } else {
-                TileValues::F32(tile_output::decode(&bytes, &key, w, h, np)?)
-            })
-        })
-        .await??;
+        let values = tokio::task::spawn_blocking(move || tile_output::decode_halves(&bytes, &key, w, h, np)).await??;
         Ok::<_, anyhow::Error>((t, values, len))
     }))
     .buffer_unordered(in_flight);
@@ -137,10 +123,13 @@ pub async fn export_job(
             width: t.width,
             height: t.height,
         };
-        match (&mut full, values) {
-            (Assembly::Memory(m), TileValues::F32(v)) => m.scatter_pair_major_tile(rect, &v),
-            (Assembly::OnDisk(s), TileValues::Halves(v)) => s.write_pair_major_tile(rect, &v)?,
-            _ => unreachable!("tiles are decoded for where they are assembled"),
+        match &mut full {
+            Assembly::Memory(m) => {
+                let mut f32s = vec![0f32; values.len()];
+                values.convert_to_f32_slice(&mut f32s);
+                m.scatter_pair_major_tile(rect, &f32s)
+            }
+            Assembly::OnDisk(s) => s.write_pair_major_tile(rect, &values)?,
         }
         tiles += 1;
         bar.inc(1);
@@ -165,20 +154,12 @@ pub async fn export_job(
                 // from every tile at once just before the writer needs it.
                 let form = form.resolve_streamed(s)?;
                 let per_band = s.views_per_band(memory_limit / 4);
-                let n = s.layout.len();
-                let mut loaded = 0..0;
                 btfio::write_btf_views(
                     &out,
                     &s.layout,
                     form,
                     compression,
-                    |v| {
-                        if per_band > 0 && !loaded.contains(&v) {
-                            loaded = v..(v + per_band).min(n);
-                            s.load_views(loaded.start, loaded.end)?;
-                        }
-                        Ok(())
-                    },
+                    |v| s.ensure_view(v, per_band),
                     |l, v| {
                         bar.inc(1);
                         s.image(l, v)
