@@ -85,6 +85,20 @@ fn support_range2(op: &InterpolationOperator, t: usize, values: &[f32], pixels: 
     acc / (pixels * 3).max(1) as f64
 }
 
+/// The largest distance (HU index units: x = view, y = light) from target
+/// `t` of an `n`-wide HU image to a sample of its support in `op`, whose
+/// samples are `pairs`.
+fn support_spread(op: &InterpolationOperator, t: usize, n: usize, pairs: &[[usize; 2]]) -> f64 {
+    let (tl, tv) = ((t / n) as f64, (t % n) as f64);
+    op.support(t)
+        .iter()
+        .map(|&k| {
+            let [l, v] = pairs[k as usize];
+            ((l as f64 - tl).powi(2) + (v as f64 - tv).powi(2)).sqrt()
+        })
+        .fold(0.0, f64::max)
+}
+
 /// Estimates the per-pixel RMSE over the unmeasured pairs of a plan from
 /// its measured samples. `samples` is pixels × plan pairs × 3, pixel-major
 /// (the layout the reconstruction reads), `pixels` pixels.
@@ -114,6 +128,74 @@ pub fn estimate_error_with_basis(
     cfg: EstimateConfig,
     fit: Option<&crate::basis::BasisFit>,
 ) -> Result<ErrorEstimate, PlanError> {
+    let cv = cross_validate(layout, plan, samples, pixels, interpolation, clamp, cfg, fit)?;
+    Ok(ErrorEstimate {
+        interpolation: interpolation.to_string(),
+        estimated_rmse: cv.calibrated_rmse(),
+        plain_rmse: cv.plain_rmse(),
+        folds: cfg.folds,
+        held_out: cv.held_error.len(),
+        pixels: cv.pixels.len(),
+    })
+}
+
+/// What one cross-validation measured, pair by pair: the raw material of
+/// the estimate (and of studies of other calibrations).
+#[derive(Debug, Clone)]
+pub struct CrossValidation {
+    /// The pixels predicted (indices into the samples' pixels).
+    pub pixels: Vec<usize>,
+    /// Each held-out pair's target index (light · n + view).
+    pub held_target: Vec<usize>,
+    /// Each held-out pair's mean squared error over pixels and channels.
+    pub held_error: Vec<f64>,
+    /// Each held-out pair's calibration weight under its fold's operator
+    /// (`R²` for an interpolation, `1 + ‖w‖²` for a basis).
+    pub held_weight: Vec<f64>,
+    /// The unmeasured targets, ascending.
+    pub unmeasured: Vec<usize>,
+    /// Each unmeasured target's calibration weight under the full plan.
+    pub unmeasured_weight: Vec<f64>,
+    /// Each held-out pair's support spread under its fold: the largest
+    /// distance (HU index units) from the target to a support sample.
+    pub held_spread: Vec<f64>,
+    /// Each unmeasured target's support spread under the full plan.
+    pub unmeasured_spread: Vec<f64>,
+}
+
+impl CrossValidation {
+    /// Plain cross-validation RMSE over the held-out pairs.
+    pub fn plain_rmse(&self) -> f64 {
+        (self.held_error.iter().sum::<f64>() / self.held_error.len().max(1) as f64).sqrt()
+    }
+
+    /// The range-calibrated estimate of the unmeasured pairs' RMSE (the
+    /// module's method).
+    pub fn calibrated_rmse(&self) -> f64 {
+        let held_w: f64 = self.held_weight.iter().sum();
+        let unmeasured_w = self.unmeasured_weight.iter().sum::<f64>() / self.unmeasured_weight.len().max(1) as f64;
+        if held_w > 0.0 {
+            (self.held_error.iter().sum::<f64>() / held_w * unmeasured_w).sqrt()
+        } else {
+            self.plain_rmse() // every held-out support is flat: no scale to carry over
+        }
+    }
+}
+
+/// Holds out `cfg.folds` interleaved folds of the measured pairs (the
+/// border stays) and records, pair by pair, the held-out error and every
+/// calibration weight.
+#[allow(clippy::too_many_arguments)]
+pub fn cross_validate(
+    layout: &Layout,
+    plan: &SamplingPlan,
+    samples: &[f32],
+    pixels: usize,
+    interpolation: Interpolation,
+    clamp: ValueClamp,
+    cfg: EstimateConfig,
+    fit: Option<&crate::basis::BasisFit>,
+) -> Result<CrossValidation, PlanError> {
     let n = layout.len();
     let ns = plan.pairs.len();
     if samples.len() != pixels * ns * 3 {
@@ -160,7 +242,9 @@ pub fn estimate_error_with_basis(
         }
     };
     let mut held = Vec::new(); // e_j: mean squared error of each held-out pair
+    let mut held_target = Vec::new();
     let mut weights = Vec::new(); // its calibration weight (R_j² for an interpolation)
+    let mut held_spread = Vec::new();
     for f in 0..cfg.folds {
         let out: Vec<usize> = candidates.iter().copied().skip(f).step_by(cfg.folds).collect();
         let is_out: std::collections::HashSet<usize> = out.iter().copied().collect();
@@ -189,11 +273,12 @@ pub fn estimate_error_with_basis(
                 }
             }
             held.push(se / (picked.len() * 3) as f64);
+            held_target.push(t);
             weights.push(weight(&op, t, &train));
+            held_spread.push(support_spread(&op, t, n, &sub.pairs));
         }
     }
 
-    let plain = (held.iter().sum::<f64>() / held.len() as f64).sqrt();
     // The full plan's weight at every unmeasured pair. For an interpolation
     // the support is the triangulation's, the same for every scheme: the
     // linear operator is the cheapest that carries it. A basis needs its own
@@ -208,21 +293,20 @@ pub fn estimate_error_with_basis(
         chosen[pi * ns * 3..(pi + 1) * ns * 3].copy_from_slice(&samples[p * ns * 3..(p + 1) * ns * 3]);
     }
     let unmeasured: Vec<usize> = (0..n * n).filter(|&t| !measured.contains(&[t / n, t % n])).collect();
-    let unmeasured_w =
-        unmeasured.iter().map(|&t| weight(&full, t, &chosen)).sum::<f64>() / unmeasured.len().max(1) as f64;
-    let held_w: f64 = weights.iter().sum();
-    let estimated = if held_w > 0.0 {
-        (held.iter().sum::<f64>() / held_w * unmeasured_w).sqrt()
-    } else {
-        plain // every held-out support is flat: no scale to carry over
-    };
-    Ok(ErrorEstimate {
-        interpolation: interpolation.to_string(),
-        estimated_rmse: estimated,
-        plain_rmse: plain,
-        folds: cfg.folds,
-        held_out: held.len(),
-        pixels: picked.len(),
+    let unmeasured_weight = unmeasured.iter().map(|&t| weight(&full, t, &chosen)).collect();
+    let unmeasured_spread = unmeasured
+        .iter()
+        .map(|&t| support_spread(&full, t, n, &plan.pairs))
+        .collect();
+    Ok(CrossValidation {
+        pixels: picked,
+        held_target,
+        held_error: held,
+        held_weight: weights,
+        unmeasured,
+        unmeasured_weight,
+        held_spread,
+        unmeasured_spread,
     })
 }
 

@@ -1,0 +1,140 @@
+//! Raw material for studying the error estimate's calibration: for the
+//! materials and plans of `estimate_table`, one JSON line per (plan,
+//! interpolation) with every held-out pair's error, range weight and
+//! support spread, and every unmeasured pair's range weight, spread and
+//! true squared error (same pixels).
+//!
+//!     cargo run --release --example estimate_study -- [--data ../shared/data] [--quick] > study.jsonl
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use btfeval::simulate::adaptive_from_truth;
+use btfeval::{MaterialSpec, SynthPreset};
+use btfio::slices::cut_slices;
+use btfio::{BtfArchive, Rect};
+use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use planner::estimate::{cross_validate, EstimateConfig};
+use planner::{plan_from_slices, Interpolation, OutsideHull, PlannerConfig, SamplingPlan, ValueClamp};
+
+fn main() -> Result<()> {
+    let mut args = std::env::args().skip(1);
+    let mut data = PathBuf::from("../shared/data");
+    let mut quick = false;
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--data" => data = PathBuf::from(args.next().context("--data needs a value")?),
+            "--quick" => quick = true,
+            o => anyhow::bail!("unknown argument {o:?}"),
+        }
+    }
+    let mut materials: Vec<(String, FullBtf)> = Vec::new();
+    for f in [
+        "glazed-tile-32.ubo2003.zip",
+        "glazed-tile-32.exr.zip",
+        "leather-dark-32.ubo2003.zip",
+        "weave-gold-32.ubo2003.zip",
+        "weave-gold-16.exr.zip",
+    ] {
+        let a = BtfArchive::open(data.join(f), None)?;
+        materials.push((f.into(), FullBtf::load(&a, DEFAULT_MEMORY_LIMIT)?));
+    }
+    for (label, preset, seed) in [
+        ("synth default s1", SynthPreset::Default, 1),
+        ("synth sharp s2", SynthPreset::Sharp, 2),
+        ("synth broad s3", SynthPreset::Broad, 3),
+        ("synth anisotropic s4", SynthPreset::Anisotropic, 4),
+        ("synth diffuse s5", SynthPreset::Diffuse, 5),
+    ] {
+        let s = (MaterialSpec {
+            size: 24,
+            seed,
+            material: preset,
+            ..MaterialSpec::default()
+        })
+        .synthesise()?;
+        materials.push((label.into(), FullBtf::from_synth(&s)?));
+    }
+    let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    for (name, truth) in &materials {
+        let n = truth.layout.len();
+        let slices = cut_slices(truth)?;
+        let all: Vec<(usize, usize)> = (0..n * n).map(|t| (t / n, t % n)).collect();
+        let rect = Rect {
+            x: 0,
+            y: 0,
+            width: truth.width,
+            height: truth.height,
+        };
+        let full = truth.tile_samples(&all, rect);
+        let fractions: &[f64] = if quick { &[0.12] } else { &[0.12, 0.2, 0.3] };
+        for &frac in fractions {
+            let count = (frac * (n * n) as f64).round() as usize;
+            let cfg = PlannerConfig {
+                target_samples: Some(count),
+                ..PlannerConfig::default()
+            };
+            let plans: Vec<(&str, SamplingPlan)> = vec![
+                ("hybrid", plan_from_slices(&slices, &truth.layout, &cfg)?.0),
+                ("adaptive", adaptive_from_truth(&slices, truth, &cfg)?.plan),
+                ("uniform", SamplingPlan::uniform(&truth.layout, count)),
+                ("random", SamplingPlan::random(&truth.layout, count, 7)),
+            ];
+            for (label, plan) in plans {
+                let pairs = plan.pair_tuples();
+                let samples = truth.tile_samples(&pairs, rect);
+                for &interp in &interps {
+                    let cv = cross_validate(
+                        &truth.layout,
+                        &plan,
+                        &samples.data,
+                        rect.pixels(),
+                        interp,
+                        ValueClamp::Local,
+                        EstimateConfig::default(),
+                        None,
+                    )?;
+                    // The truth at the unmeasured pairs, on the same pixels.
+                    let op = plan.compile_operator(&truth.layout, interp, OutsideHull::Nearest, ValueClamp::Local)?;
+                    let ns = plan.pairs.len();
+                    let mut input = Vec::with_capacity(cv.pixels.len() * ns * 3);
+                    for &p in &cv.pixels {
+                        input.extend_from_slice(&samples.data[p * ns * 3..(p + 1) * ns * 3]);
+                    }
+                    let mut pred = vec![0f32; cv.pixels.len() * n * n * 3];
+                    op.apply_tile(&input, 3, &mut pred)?;
+                    let true_se: Vec<f64> = cv
+                        .unmeasured
+                        .iter()
+                        .map(|&t| {
+                            let mut se = 0.0;
+                            for (pi, &p) in cv.pixels.iter().enumerate() {
+                                for c in 0..3 {
+                                    let d = pred[(pi * n * n + t) * 3 + c] as f64
+                                        - full.data[(p * n * n + t) * 3 + c] as f64;
+                                    se += d * d;
+                                }
+                            }
+                            se / (cv.pixels.len() * 3) as f64
+                        })
+                        .collect();
+                    let line = serde_json::json!({
+                        "material": name, "plan": label, "pairs": ns, "fraction": frac,
+                        "interpolation": interp.to_string(), "n": n,
+                        "held_target": cv.held_target, "held_error": cv.held_error,
+                        "held_weight": cv.held_weight, "held_spread": cv.held_spread,
+                        "unmeasured": cv.unmeasured, "unmeasured_weight": cv.unmeasured_weight,
+                        "unmeasured_spread": cv.unmeasured_spread, "true_se": true_se,
+                        "estimate": cv.calibrated_rmse(),
+                    });
+                    writeln!(out, "{line}")?;
+                    eprintln!("{name} {label} {frac} {interp}: est {:.4}", cv.calibrated_rmse());
+                }
+            }
+        }
+    }
+    Ok(())
+}
