@@ -330,6 +330,12 @@ pub struct SynthArgs {
     /// Exposure for JPEG output; default: 0.92 / (99.5th percentile), as the shared data.
     #[arg(long)]
     pub exposure: Option<f32>,
+    /// Write only the pairs of this plan (JSON, as `btf plan` writes): the
+    /// archive a rig leaves after measuring it, which `reconstruct`,
+    /// `estimate`, `render` and `submit` read. Makes archive-scale inputs
+    /// without rendering every pair.
+    #[arg(long, value_name = "PLAN")]
+    pub only_plan: Option<PathBuf>,
 }
 
 #[derive(Args, Debug, Clone)]

@@ -135,6 +135,81 @@ fn only_planned_images_are_needed_and_a_missing_one_is_named() {
     assert!(e.contains("expected entry \"tv"), "{e}");
 }
 
+/// `synth --only-plan` writes the archive a rig leaves: exactly the plan's
+/// images, each the full render's, so the reconstruction from it is the
+/// full archive's byte for byte; a plan of another layout is refused.
+#[test]
+fn synth_only_plan_writes_what_a_rig_measures() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full.zip");
+    ok(&["synth", "--size", "8", "-o", p(&full)]);
+    let plan = dir.path().join("plan.json");
+    ok(&["plan", "--input", p(&full), "-o", p(&plan)]);
+    let part = dir.path().join("part");
+    ok(&[
+        "synth",
+        "--size",
+        "8",
+        "--only-plan",
+        p(&plan),
+        "--form",
+        "exr-folder",
+        "-o",
+        p(&part),
+    ]);
+    let planned = SamplingPlan::from_json(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    let a = BtfArchive::open(&part, None).unwrap();
+    assert_eq!(a.image_count(), planned.pairs.len());
+    let (from_full, from_part) = (dir.path().join("a"), dir.path().join("b"));
+    for (input, out) in [(&full, &from_full), (&part, &from_part)] {
+        ok(&[
+            "reconstruct",
+            "-i",
+            p(input),
+            "-p",
+            p(&plan),
+            "-o",
+            p(out),
+            "--no-estimate",
+        ]);
+    }
+    // Every file of the two output folders, recursively.
+    fn files(root: &Path, dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let e = e.unwrap().path();
+            if e.is_dir() {
+                files(root, &e, out);
+            } else {
+                out.push(e.strip_prefix(root).unwrap().to_path_buf());
+            }
+        }
+    }
+    let mut written = Vec::new();
+    files(&from_full, &from_full, &mut written);
+    assert!(written.len() >= 6561, "{} files", written.len());
+    for f in &written {
+        assert_eq!(
+            std::fs::read(from_full.join(f)).unwrap(),
+            std::fs::read(from_part.join(f)).unwrap(),
+            "{f:?}"
+        );
+    }
+    let other = dir.path().join("other.zip");
+    let e = fails(&[
+        "synth",
+        "--size",
+        "8",
+        "--rings",
+        "0:1,30:6,75:6",
+        "--only-plan",
+        p(&plan),
+        "-o",
+        p(&other),
+    ]);
+    assert!(e.contains("plan.json"), "{e}");
+    assert!(!other.exists());
+}
+
 #[test]
 fn plans_without_border_samples_need_an_explicit_extrapolation() {
     let dir = tempfile::tempdir().unwrap();

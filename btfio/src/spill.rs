@@ -64,13 +64,76 @@ pub(crate) fn check_cover(dir: &Path, width: usize, height: usize, rects: &[Rect
     Ok(())
 }
 
-/// An anonymous file of tile blocks, each `items × rect.pixels() × 3` f32.
+/// How a spill file stores values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpillPrecision {
+    /// As computed (4 bytes a value).
+    F32,
+    /// As a half-float EXR writer will store them (2 bytes a value; half
+    /// the file and its disk traffic). Read back, every value gives the
+    /// writer the same half bits and the same clamp count as the f32 would
+    /// (beyond ±65504 is kept as ±∞, NaN as NaN: the writer clamps and
+    /// counts both), so the EXR output is byte-identical. Only for outputs
+    /// that are written as half EXRs and nothing else.
+    HalfForExr,
+}
+
+impl SpillPrecision {
+    fn bytes(self) -> usize {
+        match self {
+            Self::F32 => 4,
+            Self::HalfForExr => 2,
+        }
+    }
+
+    /// `values` as stored, little-endian, into `bytes` (of the matching length).
+    fn encode(self, values: &[f32], bytes: &mut [u8]) {
+        match self {
+            Self::F32 => {
+                for (d, v) in bytes.chunks_exact_mut(4).zip(values) {
+                    d.copy_from_slice(&v.to_le_bytes());
+                }
+            }
+            Self::HalfForExr => {
+                for (d, &v) in bytes.chunks_exact_mut(2).zip(values) {
+                    // f16::from_f32 would round 65505..65519 down to 65504,
+                    // which the writer would then not count as clamped.
+                    let kept = if v.abs() > crate::codec::HALF_MAX {
+                        f32::INFINITY.copysign(v)
+                    } else {
+                        v
+                    };
+                    d.copy_from_slice(&half::f16::from_f32(kept).to_bits().to_le_bytes());
+                }
+            }
+        }
+    }
+
+    /// Stored bytes back to f32.
+    fn decode(self, bytes: &[u8], out: &mut [f32]) {
+        match self {
+            Self::F32 => {
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+                    *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            }
+            Self::HalfForExr => {
+                for (v, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+                    *v = half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])).to_f32();
+                }
+            }
+        }
+    }
+}
+
+/// An anonymous file of tile blocks, each `items × rect.pixels() × 3` values.
 struct TileBlocks {
     file: File,
     dir: PathBuf,
     rects: Vec<Rect>,
     offsets: Vec<u64>,
     items: usize,
+    precision: SpillPrecision,
 }
 
 fn spill_err(dir: &Path, reason: impl std::fmt::Display) -> BtfError {
@@ -81,7 +144,7 @@ fn spill_err(dir: &Path, reason: impl std::fmt::Display) -> BtfError {
 }
 
 impl TileBlocks {
-    fn create(dir: &Path, rects: Vec<Rect>, items: usize) -> Result<Self> {
+    fn create(dir: &Path, rects: Vec<Rect>, items: usize, precision: SpillPrecision) -> Result<Self> {
         let dir = if dir.as_os_str().is_empty() {
             Path::new(".")
         } else {
@@ -93,7 +156,7 @@ impl TileBlocks {
         let mut end = 0u64;
         for r in &rects {
             offsets.push(end);
-            end += (r.pixels() * items * 12) as u64;
+            end += (r.pixels() * items * 3 * precision.bytes()) as u64;
         }
         // Sized up front (sparse): blocks never written read as zeros, as a
         // BTF in memory starts. A full disk shows as a write error naming
@@ -105,6 +168,7 @@ impl TileBlocks {
             rects,
             offsets,
             items,
+            precision,
         })
     }
 
@@ -119,26 +183,24 @@ impl TileBlocks {
     fn write_items(&self, t: usize, first: usize, values: &[f32]) -> Result<()> {
         let crop = self.rects[t].pixels() * 3;
         debug_assert!(values.len().is_multiple_of(crop.max(1)) && first + values.len() / crop.max(1) <= self.items);
-        let mut bytes = vec![0u8; values.len() * 4];
-        for (d, v) in bytes.chunks_exact_mut(4).zip(values) {
-            d.copy_from_slice(&v.to_le_bytes());
-        }
+        let b = self.precision.bytes();
+        let mut bytes = vec![0u8; values.len() * b];
+        self.precision.encode(values, &mut bytes);
         self.file
-            .write_all_at(&bytes, self.offsets[t] + (first * crop * 4) as u64)
+            .write_all_at(&bytes, self.offsets[t] + (first * crop * b) as u64)
             .map_err(|e| spill_err(&self.dir, e))
     }
 
     /// Reads the crops of items `first..first + count` of tile `t`.
     fn read_items(&self, t: usize, first: usize, count: usize) -> Result<Vec<f32>> {
         let crop = self.rects[t].pixels() * 3;
-        let mut bytes = vec![0u8; count * crop * 4];
+        let b = self.precision.bytes();
+        let mut bytes = vec![0u8; count * crop * b];
         self.file
-            .read_exact_at(&mut bytes, self.offsets[t] + (first * crop * 4) as u64)
+            .read_exact_at(&mut bytes, self.offsets[t] + (first * crop * b) as u64)
             .map_err(|e| spill_err(&self.dir, e))?;
         let mut out = vec![0f32; count * crop];
-        for (v, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
-            *v = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-        }
+        self.precision.decode(&bytes, &mut out);
         Ok(out)
     }
 }
@@ -161,10 +223,22 @@ impl SpilledBtf {
     /// An all-zero BTF of `width × height` px in an anonymous file in
     /// `dir`, written by the tiles `rects` (which must cover the image).
     pub fn create_in(dir: &Path, layout: Layout, width: usize, height: usize, rects: Vec<Rect>) -> Result<Self> {
+        Self::create_with(dir, layout, width, height, rects, SpillPrecision::F32)
+    }
+
+    /// [`Self::create_in`], storing values at `precision`.
+    pub fn create_with(
+        dir: &Path,
+        layout: Layout,
+        width: usize,
+        height: usize,
+        rects: Vec<Rect>,
+        precision: SpillPrecision,
+    ) -> Result<Self> {
         let n = layout.len();
         check_cover(dir, width, height, &rects)?;
         Ok(Self {
-            blocks: TileBlocks::create(dir, rects, n * n)?,
+            blocks: TileBlocks::create(dir, rects, n * n, precision)?,
             layout,
             width,
             height,
@@ -203,12 +277,12 @@ impl SpilledBtf {
                     band[(k * px + i) * 3..(k * px + i) * 3 + 3].copy_from_slice(&src[k * 3..k * 3 + 3]);
                 }
             }
-            let mut bytes = vec![0u8; px * 12];
+            let precision = self.blocks.precision;
+            let value_bytes = precision.bytes();
+            let mut bytes = vec![0u8; px * 3 * value_bytes];
             for k in 0..n {
-                for (d, v) in bytes.chunks_exact_mut(4).zip(&band[k * px * 3..(k + 1) * px * 3]) {
-                    d.copy_from_slice(&v.to_le_bytes());
-                }
-                let at = self.blocks.offsets[t] + (((p0 + k) * tile_px + first) * 12) as u64;
+                precision.encode(&band[k * px * 3..(k + 1) * px * 3], &mut bytes);
+                let at = self.blocks.offsets[t] + (((p0 + k) * tile_px + first) * 3 * value_bytes) as u64;
                 self.blocks
                     .file
                     .write_all_at(&bytes, at)
@@ -318,7 +392,7 @@ impl SpilledSamples {
         for r in &rects {
             r.check_within(w, h)?;
         }
-        let blocks = TileBlocks::create(dir, rects, pairs.len())?;
+        let blocks = TileBlocks::create(dir, rects, pairs.len(), SpillPrecision::F32)?;
         pairs
             .par_iter()
             .enumerate()
@@ -400,6 +474,69 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(e.contains("overlaps"), "{e}");
+    }
+
+    /// A half spill gives the EXR writer what the f32 one does: the same
+    /// bytes and the same clamp count, extremes included (beyond the half
+    /// range by a little and by a lot, ±∞, NaN, subnormals, rounding ties).
+    #[test]
+    fn a_half_spill_writes_the_same_exrs_as_an_f32_one() {
+        let mut full = small();
+        let extremes = [
+            65504.0,
+            65505.0,
+            65519.0,
+            65520.0,
+            -70000.0,
+            1e30,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            1e-8,
+            -3e-6,
+            1.0 + 1.0 / 4096.0,
+            0.1,
+            -0.0,
+        ];
+        for (v, e) in full.data.iter_mut().step_by(7).zip(extremes.iter().cycle()) {
+            *v = *e;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let rects = Rect::grid(full.width, full.height, 4);
+        let np = full.n_pairs();
+        let all: Vec<(usize, usize)> = (0..np)
+            .map(|p| (p / full.layout.len(), p % full.layout.len()))
+            .collect();
+        let spill = |precision| {
+            let s = SpilledBtf::create_with(
+                dir.path(),
+                full.layout.clone(),
+                full.width,
+                full.height,
+                rects.clone(),
+                precision,
+            )
+            .unwrap();
+            for &r in &rects {
+                s.write_pixel_major(r, 0, &full.tile_samples(&all, r).data).unwrap();
+            }
+            s
+        };
+        let (f32s, halves) = (spill(SpillPrecision::F32), spill(SpillPrecision::HalfForExr));
+        let (mut clamped, mut images) = (0, 0);
+        for l in 0..full.layout.len() {
+            for v in 0..full.layout.len() {
+                let (a, b) = (f32s.image(l, v).unwrap(), halves.image(l, v).unwrap());
+                let (ea, ca) = crate::codec::encode_exr_half_with(&a, crate::codec::ExrCompression::None).unwrap();
+                let (eb, cb) = crate::codec::encode_exr_half_with(&b, crate::codec::ExrCompression::None).unwrap();
+                assert!(ea == eb, "pair ({l}, {v}): EXR bytes differ");
+                assert_eq!(ca, cb, "pair ({l}, {v}): clamp counts differ");
+                clamped += ca;
+                images += 1;
+            }
+        }
+        assert_eq!(images, np);
+        assert!(clamped > 100, "the extremes were exercised: {clamped} clamped values");
     }
 
     #[test]

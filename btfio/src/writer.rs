@@ -39,6 +39,14 @@ pub enum ArchiveForm {
     },
 }
 
+impl ArchiveForm {
+    /// Whether the images are half-float EXRs (the values are stored as
+    /// [`crate::codec::as_written_half`] gives them, nothing else).
+    pub fn is_half_exr(&self) -> bool {
+        matches!(self, Self::ExrFolder | Self::ExrZip)
+    }
+}
+
 fn write_err(path: &Path, reason: impl std::fmt::Display) -> BtfError {
     BtfError::Write {
         path: path.to_path_buf(),
@@ -96,7 +104,22 @@ pub fn write_btf_with(
     compression: codec::ExrCompression,
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
-    write_impl(out, layout, form, compression, None, image)
+    write_impl(out, layout, form, compression, None, &|_, _| true, image)
+}
+
+/// [`write_btf_with`] for a subset of the pairs: only those where
+/// `keep(light, view)` holds are asked for and written (a simulated
+/// measurement of a plan: the archive a rig leaves, which every command
+/// that reads planned images accepts).
+pub fn write_btf_pairs(
+    out: &Path,
+    layout: &Layout,
+    form: ArchiveForm,
+    compression: codec::ExrCompression,
+    keep: &(dyn Fn(usize, usize) -> bool + Sync),
+    image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
+) -> Result<WriteStats> {
+    write_impl(out, layout, form, compression, None, keep, image)
 }
 
 /// [`write_btf_with`], view by view: `prepare(view)` is called on the
@@ -110,7 +133,7 @@ pub fn write_btf_views(
     mut prepare: impl FnMut(usize) -> Result<()>,
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
-    write_impl(out, layout, form, compression, Some(&mut prepare), image)
+    write_impl(out, layout, form, compression, Some(&mut prepare), &|_, _| true, image)
 }
 
 type Prepare<'a> = Option<&'a mut dyn FnMut(usize) -> Result<()>>;
@@ -121,6 +144,7 @@ fn write_impl(
     form: ArchiveForm,
     compression: codec::ExrCompression,
     mut prepare: Prepare<'_>,
+    keep: &(dyn Fn(usize, usize) -> bool + Sync),
     image: impl Fn(usize, usize) -> Result<RgbImage> + Sync,
 ) -> Result<WriteStats> {
     let n = layout.len();
@@ -152,18 +176,26 @@ fn write_impl(
             let sum = |r: Result<Vec<usize>>| r.map(|v| v.into_iter().sum::<usize>());
             let clamped = match prepare.as_mut() {
                 // Every pair in parallel.
-                None => sum((0..n * n).into_par_iter().map(|i| write_pair(i % n, i / n)).collect())?,
+                None => sum((0..n * n)
+                    .into_par_iter()
+                    .filter(|i| keep(i % n, i / n))
+                    .map(|i| write_pair(i % n, i / n))
+                    .collect())?,
                 // View by view, each view prepared first.
                 Some(prepare) => {
                     let mut clamped = 0usize;
                     for v in 0..n {
                         prepare(v)?;
-                        clamped += sum((0..n).into_par_iter().map(|l| write_pair(l, v)).collect())?;
+                        clamped += sum((0..n)
+                            .into_par_iter()
+                            .filter(|&l| keep(l, v))
+                            .map(|l| write_pair(l, v))
+                            .collect())?;
                     }
                     clamped
                 }
             };
-            stats.images = n * n;
+            stats.images = (0..n * n).filter(|i| keep(i % n, i / n)).count();
             stats.clamped_values = clamped;
         }
         ArchiveForm::ExrZip | ArchiveForm::JpegZip { .. } => {
@@ -206,7 +238,12 @@ fn write_impl(
                         produced = Err(e);
                         break;
                     }
-                    match (0..n).into_par_iter().map(|l| encode(l, v)).collect::<Result<Batch>>() {
+                    match (0..n)
+                        .into_par_iter()
+                        .filter(|&l| keep(l, v))
+                        .map(|l| encode(l, v))
+                        .collect::<Result<Batch>>()
+                    {
                         Ok(batch) => {
                             if send.send(batch).is_err() {
                                 break; // the writer failed: its error is returned below

@@ -135,13 +135,16 @@ pub fn streamed_chunk(n_pairs: usize, budget: u64) -> usize {
 /// tile's output goes to a [`btfio::SpilledBtf`] there, a
 /// [`streamed_chunk`] of pixels at a time, and memory is a tile's samples,
 /// a chunk's output and one image per thread. The tiles are those of
-/// [`reconstruct_with`], and so are the values.
+/// [`reconstruct_with`], and so are the values (stored at `precision`:
+/// [`btfio::SpillPrecision::HalfForExr`] when the output is only written
+/// as half EXRs, half the file and its disk traffic).
 pub fn reconstruct_spilled(
     source: &impl btfio::PairImages,
     plan: &SamplingPlan,
     opts: &ReconstructOptions,
     dir: &std::path::Path,
     budget: u64,
+    precision: btfio::SpillPrecision,
     progress: &ProgressBar,
 ) -> Result<(btfio::SpilledBtf, ReconstructTimings)> {
     let layout = source.layout();
@@ -151,7 +154,7 @@ pub fn reconstruct_spilled(
     let np = layout.len() * layout.len();
     let rects = Rect::grid(size.0, size.1, opts.tile);
     let chunk = streamed_chunk(np, budget);
-    let out = btfio::SpilledBtf::create_in(dir, layout.clone(), size.0, size.1, rects.clone())?;
+    let out = btfio::SpilledBtf::create_with(dir, layout.clone(), size.0, size.1, rects.clone(), precision)?;
     let mut timings = ReconstructTimings::default();
     let t0 = Instant::now();
     let op = compile(plan, layout, opts)?;

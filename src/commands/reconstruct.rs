@@ -200,6 +200,14 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
             opts.memory_limit as f64 / (1u64 << 30) as f64,
             dir.display()
         ));
+        // Half EXRs are all that is made of the values unless a reference
+        // compares them or a JPEG form takes its exposure and pixels from
+        // them: then they are kept as computed.
+        let precision = match (&archive_form, &args.reference) {
+            (btfeval::output::OutputArchive::Fixed(f), None) if f.is_half_exr() => btfio::SpillPrecision::HalfForExr,
+            _ => btfio::SpillPrecision::F32,
+        };
+        tracing::info!("spill precision {precision:?}");
         let t = Instant::now();
         let (out, timings) = btfeval::reconstruct::reconstruct_spilled(
             &archive,
@@ -207,6 +215,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
             &opts,
             &dir,
             opts.memory_limit,
+            precision,
             &super::progress_bar(),
         )?;
         (HeldBtf::Spilled(out), timings, t.elapsed().as_secs_f64())

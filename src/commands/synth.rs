@@ -1,7 +1,8 @@
 //! `btf synth`: write the procedural BTF.
 
 use anyhow::{Context, Result};
-use btfio::{write_btf, ArchiveForm, FullBtf};
+use btfio::codec::ExrCompression;
+use btfio::{write_btf_pairs, ArchiveForm, FullBtf};
 
 use crate::cli::{OutputForm, SynthArgs};
 
@@ -26,8 +27,23 @@ pub fn run(args: SynthArgs) -> Result<()> {
         }
     };
     let n = synth.layout.len();
-    let bar = crate::progress::images_bar(n * n, "writing");
-    let stats = write_btf(&args.output, &synth.layout, form, |l, v| {
+    // With --only-plan, the plan's pairs only (checked against the layout).
+    let only = match &args.only_plan {
+        None => None,
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading the plan {}", p.display()))?;
+            let plan =
+                planner::SamplingPlan::from_json(&text).with_context(|| format!("parsing the plan {}", p.display()))?;
+            let pairs = plan
+                .pairs_for(&synth.layout)
+                .with_context(|| format!("the plan {} against the material's layout", p.display()))?;
+            Some(pairs.into_iter().collect::<std::collections::HashSet<(usize, usize)>>())
+        }
+    };
+    let count = only.as_ref().map_or(n * n, |s| s.len());
+    let keep = |l: usize, v: usize| only.as_ref().is_none_or(|s| s.contains(&(l, v)));
+    let bar = crate::progress::images_bar(count, "writing");
+    let stats = write_btf_pairs(&args.output, &synth.layout, form, ExrCompression::Zip, &keep, |l, v| {
         bar.inc(1);
         Ok(synth.image(l, v))
     })
