@@ -7,6 +7,9 @@
 //!
 //!     cargo run --release --example estimate_table -- [--data ../shared/data] [--quick]
 
+#[path = "common/estimate_materials.rs"]
+mod estimate_materials;
+
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -14,10 +17,8 @@ use anyhow::{Context, Result};
 use btfeval::evaluate::plan_error;
 use btfeval::reconstruct::ReconstructOptions;
 use btfeval::simulate::adaptive_from_truth;
-use btfeval::{MaterialSpec, SynthPreset};
 use btfio::slices::cut_slices;
-use btfio::{BtfArchive, Rect};
-use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
+use btfio::Rect;
 use planner::estimate::{estimate_error, EstimateConfig};
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
 
@@ -32,33 +33,7 @@ fn main() -> Result<()> {
             o => anyhow::bail!("unknown argument {o:?}"),
         }
     }
-    let mut materials: Vec<(String, FullBtf)> = Vec::new();
-    for f in [
-        "glazed-tile-32.ubo2003.zip",
-        "glazed-tile-32.exr.zip",
-        "leather-dark-32.ubo2003.zip",
-        "weave-gold-32.ubo2003.zip",
-        "weave-gold-16.exr.zip",
-    ] {
-        let a = BtfArchive::open(data.join(f), None)?;
-        materials.push((f.into(), FullBtf::load(&a, DEFAULT_MEMORY_LIMIT)?));
-    }
-    for (label, preset, seed) in [
-        ("synth default s1", SynthPreset::Default, 1),
-        ("synth sharp s2", SynthPreset::Sharp, 2),
-        ("synth broad s3", SynthPreset::Broad, 3),
-        ("synth anisotropic s4", SynthPreset::Anisotropic, 4),
-        ("synth diffuse s5", SynthPreset::Diffuse, 5),
-    ] {
-        let s = (MaterialSpec {
-            size: 24,
-            seed,
-            material: preset,
-            ..MaterialSpec::default()
-        })
-        .synthesise()?;
-        materials.push((label.into(), FullBtf::from_synth(&s)?));
-    }
+    let materials = estimate_materials::load(&data, &estimate_materials::SYNTH)?;
     let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
     println!("| material | plan | pairs | linear est / true | natural est / true | cubic-local est / true | pick (true best) | pick loss dB | estimate s (3 interpolations) |");
     println!("|---|---|---|---|---|---|---|---|---|");

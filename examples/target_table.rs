@@ -9,16 +9,18 @@
 //!
 //!     cargo run --release --example target_table -- [--data ../shared/data]
 
+#[path = "common/estimate_materials.rs"]
+mod estimate_materials;
+
 use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use btfeval::evaluate::plan_error;
 use btfeval::reconstruct::ReconstructOptions;
-use btfeval::{MaterialSpec, SynthPreset};
+use btfeval::SynthPreset;
 use btfio::measured::{plan_adaptive_to_target, QualityTarget};
 use btfio::slices::cut_slices;
-use btfio::{BtfArchive, FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::{Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
 
 fn main() -> Result<()> {
@@ -30,32 +32,12 @@ fn main() -> Result<()> {
             o => anyhow::bail!("unknown argument {o:?}"),
         }
     }
-    let mut materials: Vec<(String, FullBtf)> = Vec::new();
-    for f in [
-        "glazed-tile-32.ubo2003.zip",
-        "glazed-tile-32.exr.zip",
-        "leather-dark-32.ubo2003.zip",
-        "weave-gold-32.ubo2003.zip",
-        "weave-gold-16.exr.zip",
-    ] {
-        let a = BtfArchive::open(data.join(f), None)?;
-        materials.push((f.into(), FullBtf::load(&a, DEFAULT_MEMORY_LIMIT)?));
-    }
-    for (label, preset, seed) in [
-        ("synth default s1", SynthPreset::Default, 1),
-        ("synth sharp s2", SynthPreset::Sharp, 2),
-        ("synth anisotropic s4", SynthPreset::Anisotropic, 4),
-        ("synth diffuse s5", SynthPreset::Diffuse, 5),
-    ] {
-        let s = (MaterialSpec {
-            size: 24,
-            seed,
-            material: preset,
-            ..MaterialSpec::default()
-        })
-        .synthesise()?;
-        materials.push((label.into(), FullBtf::from_synth(&s)?));
-    }
+    // The estimate table's procedural materials but the broad one.
+    let synth: Vec<_> = estimate_materials::SYNTH
+        .into_iter()
+        .filter(|m| m.1 != SynthPreset::Broad)
+        .collect();
+    let materials = estimate_materials::load(&data, &synth)?;
     let opts = ReconstructOptions::default();
     println!("| material | target RMSE | pairs measured | true RMSE / target | plan s | lattice RMSE, same size | lattice pairs for the plan's true RMSE | plan pairs / lattice pairs |");
     println!("|---|---|---|---|---|---|---|---|");

@@ -184,8 +184,12 @@ fn synth_only_plan_writes_what_a_rig_measures() {
             }
         }
     }
-    let mut written = Vec::new();
+    let (mut written, mut from_subset) = (Vec::new(), Vec::new());
     files(&from_full, &from_full, &mut written);
+    files(&from_part, &from_part, &mut from_subset);
+    written.sort();
+    from_subset.sort();
+    assert_eq!(written, from_subset, "the same files");
     assert!(written.len() >= 6561, "{} files", written.len());
     for f in &written {
         assert_eq!(
@@ -194,6 +198,18 @@ fn synth_only_plan_writes_what_a_rig_measures() {
             "{f:?}"
         );
     }
+    let e = fails(&[
+        "synth",
+        "--size",
+        "8",
+        "--only-plan",
+        p(&plan),
+        "--form",
+        "jpeg-zip",
+        "-o",
+        p(&dir.path().join("j.zip")),
+    ]);
+    assert!(e.contains("--exposure"), "{e}");
     let other = dir.path().join("other.zip");
     let e = fails(&[
         "synth",
@@ -1014,6 +1030,8 @@ fn outputs_over_the_memory_budget_stream_through_disk_identically() {
     let streamed = run("streamed", &small);
     assert_eq!(memory["streamed"], false);
     assert_eq!(streamed["streamed"], true);
+    // --reference reads the values: the spill keeps them as computed.
+    assert_eq!(streamed["spill_precision"], "f32");
     assert_eq!(memory["error"], streamed["error"], "the same error figures");
     fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
         for e in std::fs::read_dir(dir).unwrap() {
@@ -1055,6 +1073,10 @@ fn outputs_over_the_memory_budget_stream_through_disk_identically() {
             if via == "file" { "file" } else { "bands" },
             "{via}"
         );
+        if via == "file" {
+            // Nothing but the EXR writer reads the values: halves.
+            assert_eq!(json["spill_precision"], "half");
+        }
         assert!(
             files(&format!("via-{via}")) == a,
             "--stream-via {via}: EXRs differ from the in-memory ones"

@@ -8,25 +8,6 @@ use crate::cli::{OutputForm, SynthArgs};
 
 pub fn run(args: SynthArgs) -> Result<()> {
     let synth = args.material.spec().synthesise()?;
-    let form = match args.form {
-        OutputForm::ExrZip => ArchiveForm::ExrZip,
-        OutputForm::ExrFolder => ArchiveForm::ExrFolder,
-        OutputForm::JpegZip => {
-            let exposure = match args.exposure {
-                Some(e) => {
-                    anyhow::ensure!(e.is_finite() && e > 0.0, "--exposure must be a positive number");
-                    e
-                }
-                None => {
-                    let full = FullBtf::from_synth(&synth)?;
-                    let values: Vec<f64> = full.data.iter().map(|&v| v as f64).collect();
-                    btfeval::render::exposure_of_values(values) as f32
-                }
-            };
-            ArchiveForm::JpegZip { exposure, quality: 92 }
-        }
-    };
-    let n = synth.layout.len();
     // With --only-plan, the plan's pairs only (checked against the layout).
     let only = match &args.only_plan {
         None => None,
@@ -40,6 +21,31 @@ pub fn run(args: SynthArgs) -> Result<()> {
             Some(pairs.into_iter().collect::<std::collections::HashSet<(usize, usize)>>())
         }
     };
+    let form = match args.form {
+        OutputForm::ExrZip => ArchiveForm::ExrZip,
+        OutputForm::ExrFolder => ArchiveForm::ExrFolder,
+        OutputForm::JpegZip => {
+            let exposure = match args.exposure {
+                Some(e) => {
+                    anyhow::ensure!(e.is_finite() && e > 0.0, "--exposure must be a positive number");
+                    e
+                }
+                // The display rule's exposure needs every pair's image: with
+                // --only-plan that is the hour-long render it avoids.
+                None if args.only_plan.is_some() => anyhow::bail!(
+                    "--only-plan with --form jpeg-zip needs --exposure (the default exposure is taken from \
+                     every pair's image, which --only-plan does not render)"
+                ),
+                None => {
+                    let full = FullBtf::from_synth(&synth)?;
+                    let values: Vec<f64> = full.data.iter().map(|&v| v as f64).collect();
+                    btfeval::render::exposure_of_values(values) as f32
+                }
+            };
+            ArchiveForm::JpegZip { exposure, quality: 92 }
+        }
+    };
+    let n = synth.layout.len();
     let count = only.as_ref().map_or(n * n, |s| s.len());
     let keep = |l: usize, v: usize| only.as_ref().is_none_or(|s| s.contains(&(l, v)));
     let bar = crate::progress::images_bar(count, "writing");

@@ -10,7 +10,10 @@
 # the same material (plan --input decodes only its slices), then only the
 # planned pairs are rendered at SIZE² (`synth --only-plan`). Outputs are
 # compared by digest and deleted as soon as they are measured (one 400²
-# output is 22 GB; the peak on disk is the store plus one output, ~45 GB).
+# output is 22 GB). The single process needs about twice the output on
+# disk (its half spill and the output); the --workers step about 3.3× (the
+# store's samples and tiles, the export's spill and the output: 73 GB at
+# 400²), and it is skipped, saying so, when the disk has less free.
 #
 #     cargo build --release && tests/bench/ubo2014_scale.sh [SIZE] [WORK]
 set -Eeuo pipefail
@@ -57,6 +60,13 @@ ratio() { python3 -c "print(f'{$1 / $dd_s:.2f}')"; }
 gb=$(python3 -c "print(f'{$bytes/1e9:.2f}')")
 row "reconstruct, one process" "$single_s" "$gb" "$single_rss" "$(ratio "$single_s")"
 
+need=$((bytes * 33 / 10))
+free=$(($(df -B1 --output=avail . | tail -1)))
+if [ "$free" -lt "$need" ]; then
+    row "reconstruct --workers 2: skipped, needs $((need / 1000000000)) GB of disk, $((free / 1000000000)) GB free" "-" "-" "-" "-"
+    row "dd of the same bytes (fdatasync)" "$dd_s" "$gb" "-" "1.00"
+    exit 0
+fi
 timed workers "$btf" reconstruct -i in -p plan.json -o out.zip --no-estimate --compression none \
     --workers 2 --store store --tile-compression none
 row "reconstruct --workers 2 (tiles, store, export)" "$secs" "$gb" "$rss" "$(ratio "$secs")"
