@@ -10,29 +10,18 @@
 #[path = "common/estimate_materials.rs"]
 mod estimate_materials;
 
-use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use btfeval::evaluate::plan_error;
 use btfeval::reconstruct::ReconstructOptions;
-use btfeval::simulate::adaptive_from_truth;
 use btfio::slices::cut_slices;
 use btfio::Rect;
 use planner::estimate::{estimate_error, EstimateConfig};
-use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
+use planner::{Interpolation, ValueClamp};
 
 fn main() -> Result<()> {
-    let mut args = std::env::args().skip(1);
-    let mut data = PathBuf::from("../shared/data");
-    let mut quick = false;
-    while let Some(a) = args.next() {
-        match a.as_str() {
-            "--data" => data = PathBuf::from(args.next().context("--data needs a value")?),
-            "--quick" => quick = true,
-            o => anyhow::bail!("unknown argument {o:?}"),
-        }
-    }
+    let (data, quick) = estimate_materials::table_args()?;
     let materials = estimate_materials::load(&data, &estimate_materials::SYNTH)?;
     let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
     println!("| material | plan | pairs | linear est / true | natural est / true | cubic-local est / true | pick (true best) | pick loss dB | estimate s (3 interpolations) |");
@@ -44,16 +33,7 @@ fn main() -> Result<()> {
         let fractions: &[f64] = if quick { &[0.12] } else { &[0.12, 0.2, 0.3] };
         for &frac in fractions {
             let count = (frac * (n * n) as f64).round() as usize;
-            let cfg = PlannerConfig {
-                target_samples: Some(count),
-                ..PlannerConfig::default()
-            };
-            let plans: Vec<(&str, SamplingPlan)> = vec![
-                ("hybrid", plan_from_slices(&slices, &truth.layout, &cfg)?.0),
-                ("adaptive", adaptive_from_truth(&slices, truth, &cfg)?.plan),
-                ("uniform", SamplingPlan::uniform(&truth.layout, count)),
-                ("random", SamplingPlan::random(&truth.layout, count, 7)),
-            ];
+            let plans = estimate_materials::table_plans(&slices, truth, count)?;
             for (label, plan) in plans {
                 let pairs = plan.pair_tuples();
                 let rect = Rect {

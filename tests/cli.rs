@@ -48,6 +48,26 @@ fn p(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
+/// Every file under `root`, recursively: its path relative to `root` and
+/// its bytes, sorted by path.
+fn files_under(root: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                walk(root, &path, out);
+            } else {
+                let name = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                out.push((name, std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(root, root, &mut v);
+    v.sort();
+    v
+}
+
 #[test]
 fn demo_runs_end_to_end_and_reports_json() {
     let dir = tempfile::tempdir().unwrap();
@@ -173,30 +193,12 @@ fn synth_only_plan_writes_what_a_rig_measures() {
             "--no-estimate",
         ]);
     }
-    // Every file of the two output folders, recursively.
-    fn files(root: &Path, dir: &Path, out: &mut Vec<std::path::PathBuf>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let e = e.unwrap().path();
-            if e.is_dir() {
-                files(root, &e, out);
-            } else {
-                out.push(e.strip_prefix(root).unwrap().to_path_buf());
-            }
-        }
-    }
-    let (mut written, mut from_subset) = (Vec::new(), Vec::new());
-    files(&from_full, &from_full, &mut written);
-    files(&from_part, &from_part, &mut from_subset);
-    written.sort();
-    from_subset.sort();
-    assert_eq!(written, from_subset, "the same files");
+    let (written, from_subset) = (files_under(&from_full), files_under(&from_part));
+    let names = |v: &[(String, Vec<u8>)]| v.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&written), names(&from_subset), "the same files");
     assert!(written.len() >= 6561, "{} files", written.len());
-    for f in &written {
-        assert_eq!(
-            std::fs::read(from_full.join(f)).unwrap(),
-            std::fs::read(from_part.join(f)).unwrap(),
-            "{f:?}"
-        );
+    for ((f, a), (_, b)) in written.iter().zip(&from_subset) {
+        assert_eq!(a, b, "{f:?}");
     }
     let e = fails(&[
         "synth",
@@ -1033,24 +1035,7 @@ fn outputs_over_the_memory_budget_stream_through_disk_identically() {
     // --reference reads the values: the spill keeps them as computed.
     assert_eq!(streamed["spill_precision"], "f32");
     assert_eq!(memory["error"], streamed["error"], "the same error figures");
-    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let path = e.unwrap().path();
-            if path.is_dir() {
-                walk(root, &path, out);
-            } else {
-                let name = path.strip_prefix(root).unwrap().to_string_lossy().into_owned();
-                out.push((name, std::fs::read(&path).unwrap()));
-            }
-        }
-    }
-    let files = |name: &str| {
-        let root = dir.path().join(name);
-        let mut v = Vec::new();
-        walk(&root, &root, &mut v);
-        v.sort();
-        v
-    };
+    let files = |name: &str| files_under(&dir.path().join(name));
     let (a, b) = (files("memory"), files("streamed"));
     assert_eq!(a.len(), 6562, "6561 images and layout.json");
     assert!(a == b, "streamed EXRs differ from the in-memory ones");

@@ -79,6 +79,14 @@ pub enum SpillPrecision {
 }
 
 impl SpillPrecision {
+    /// The name reports use: `f32` or `half`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::HalfForExr => "half",
+        }
+    }
+
     fn bytes(self) -> usize {
         match self {
             Self::F32 => 4,

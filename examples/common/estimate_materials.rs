@@ -2,11 +2,13 @@
 //! `estimate_table`, `estimate_study` and `target_table`): the shared
 //! archives, loaded whole, and procedural materials at 24 px.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
+use btfeval::simulate::adaptive_from_truth;
 use btfeval::{MaterialSpec, SynthPreset};
 use btfio::{BtfArchive, FullBtf, DEFAULT_MEMORY_LIMIT};
+use planner::{plan_from_slices, PlannerConfig, SamplingPlan, SliceSet};
 
 /// The shared archives every table reads.
 pub const SHARED: [&str; 5] = [
@@ -44,4 +46,38 @@ pub fn load(data: &Path, synth: &[(&str, SynthPreset, u64)]) -> Result<Vec<(Stri
         materials.push((label.to_string(), FullBtf::from_synth(&s)?));
     }
     Ok(materials)
+}
+
+/// The estimate tables' arguments: `[--data DIR] [--quick]` (the data
+/// folder, default `../shared/data`; whether to measure at 12 % only).
+#[allow(dead_code)] // target_table takes --data alone
+pub fn table_args() -> Result<(PathBuf, bool)> {
+    let mut args = std::env::args().skip(1);
+    let mut data = PathBuf::from("../shared/data");
+    let mut quick = false;
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--data" => data = PathBuf::from(args.next().context("--data needs a value")?),
+            "--quick" => quick = true,
+            o => anyhow::bail!("unknown argument {o:?}"),
+        }
+    }
+    Ok((data, quick))
+}
+
+/// The plans an estimate table measures at `count` pairs: the hybrid and
+/// adaptive plans from the material's slices, a lattice and a random plan
+/// (seed 7).
+#[allow(dead_code)] // target_table plans to a target instead
+pub fn table_plans(slices: &SliceSet, truth: &FullBtf, count: usize) -> Result<Vec<(&'static str, SamplingPlan)>> {
+    let cfg = PlannerConfig {
+        target_samples: Some(count),
+        ..PlannerConfig::default()
+    };
+    Ok(vec![
+        ("hybrid", plan_from_slices(slices, &truth.layout, &cfg)?.0),
+        ("adaptive", adaptive_from_truth(slices, truth, &cfg)?.plan),
+        ("uniform", SamplingPlan::uniform(&truth.layout, count)),
+        ("random", SamplingPlan::random(&truth.layout, count, 7)),
+    ])
 }

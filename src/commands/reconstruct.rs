@@ -208,13 +208,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
             _ => btfio::SpillPrecision::F32,
         };
         tracing::info!("spill precision {precision:?}");
-        report.set(
-            "spill_precision",
-            match precision {
-                btfio::SpillPrecision::F32 => "f32",
-                btfio::SpillPrecision::HalfForExr => "half",
-            },
-        )?;
+        report.set("spill_precision", precision.name())?;
         let t = Instant::now();
         let (out, timings) = btfeval::reconstruct::reconstruct_spilled(
             &archive,

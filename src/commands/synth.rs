@@ -7,19 +7,22 @@ use btfio::{write_btf_pairs, ArchiveForm, FullBtf};
 use crate::cli::{OutputForm, SynthArgs};
 
 pub fn run(args: SynthArgs) -> Result<()> {
+    // The plan first (a bad path fails before the synthesis, which takes a
+    // minute at 400²); its pairs are checked against the layout.
+    let plan = args
+        .only_plan
+        .as_deref()
+        .map(super::reconstruct::read_plan)
+        .transpose()?;
     let synth = args.material.spec().synthesise()?;
-    // With --only-plan, the plan's pairs only (checked against the layout).
-    let only = match &args.only_plan {
-        None => None,
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading the plan {}", p.display()))?;
-            let plan =
-                planner::SamplingPlan::from_json(&text).with_context(|| format!("parsing the plan {}", p.display()))?;
-            let pairs = plan
-                .pairs_for(&synth.layout)
-                .with_context(|| format!("the plan {} against the material's layout", p.display()))?;
-            Some(pairs.into_iter().collect::<std::collections::HashSet<(usize, usize)>>())
-        }
+    let only = match (&plan, &args.only_plan) {
+        (Some(plan), Some(p)) => Some(
+            plan.pairs_for(&synth.layout)
+                .with_context(|| format!("the plan {} against the material's layout", p.display()))?
+                .into_iter()
+                .collect::<std::collections::HashSet<(usize, usize)>>(),
+        ),
+        _ => None,
     };
     let form = match args.form {
         OutputForm::ExrZip => ArchiveForm::ExrZip,
