@@ -18,7 +18,8 @@ use planner::estimate::{cross_validate, EstimateConfig};
 use planner::{Interpolation, OutsideHull, ValueClamp};
 
 fn main() -> Result<()> {
-    let (data, quick) = estimate_materials::table_args()?;
+    let args = estimate_materials::table_args()?;
+    let (data, quick) = (args.data.clone(), args.quick);
     let materials = estimate_materials::load(&data, &estimate_materials::SYNTH)?;
     let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
     let stdout = std::io::stdout();
@@ -37,7 +38,12 @@ fn main() -> Result<()> {
         let fractions: &[f64] = if quick { &[0.12] } else { &[0.12, 0.2, 0.3] };
         for &frac in fractions {
             let count = (frac * (n * n) as f64).round() as usize;
-            let plans = estimate_materials::table_plans(&slices, truth, count)?;
+            let plans = estimate_materials::table_plans(
+                &slices,
+                truth,
+                count,
+                (args.validation, args.validation_seed, args.validation_within),
+            )?;
             for (label, plan) in plans {
                 let pairs = plan.pair_tuples();
                 let samples = truth.tile_samples(&pairs, rect);

@@ -5,7 +5,14 @@
 //! beside the true one, for linear, natural and cubic-local interpolation,
 //! and which interpolation the estimate picks against the truly best one.
 //!
-//!     cargo run --release --example estimate_table -- [--data ../shared/data] [--quick]
+//!     cargo run --release --example estimate_table -- [--data ../shared/data] [--quick] [--validation K [--validation-seed S] [--validation-within]]
+//!
+//! `--validation K`: every plan also draws K validation pairs
+//! (`SamplingPlan::with_validation`, as `btf plan --validation-pairs K`;
+//! with `--validation-within` it places K pairs fewer first, so it measures
+//! the same count); the estimate is then the
+//! geometric mean of cross-validation and the validation pairs' stratified
+//! RMSE, and each cell also gives both parts over the truth.
 
 #[path = "common/estimate_materials.rs"]
 mod estimate_materials;
@@ -21,19 +28,29 @@ use planner::estimate::{estimate_error, EstimateConfig};
 use planner::{Interpolation, ValueClamp};
 
 fn main() -> Result<()> {
-    let (data, quick) = estimate_materials::table_args()?;
+    let args = estimate_materials::table_args()?;
+    let (data, quick) = (args.data.clone(), args.quick);
     let materials = estimate_materials::load(&data, &estimate_materials::SYNTH)?;
     let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
     println!("| material | plan | pairs | linear est / true | natural est / true | cubic-local est / true | pick (true best) | pick loss dB | estimate s (3 interpolations) |");
     println!("|---|---|---|---|---|---|---|---|---|");
     let (mut worst_lo, mut worst_hi, mut worst_pick) = (f64::MAX, 0.0f64, 0.0f64);
+    let (mut cells_in, mut cells_all, mut picks_in, mut picks_all) = (0usize, 0usize, 0usize, 0usize);
+    // With validation pairs: cells within the bounds for each part alone.
+    let (mut cv_in, mut val_in) = (0usize, 0usize);
+    let inside = |r: f64| (0.67..=1.5).contains(&r);
     for (name, truth) in &materials {
         let n = truth.layout.len();
         let slices = cut_slices(truth)?;
         let fractions: &[f64] = if quick { &[0.12] } else { &[0.12, 0.2, 0.3] };
         for &frac in fractions {
             let count = (frac * (n * n) as f64).round() as usize;
-            let plans = estimate_materials::table_plans(&slices, truth, count)?;
+            let plans = estimate_materials::table_plans(
+                &slices,
+                truth,
+                count,
+                (args.validation, args.validation_seed, args.validation_within),
+            )?;
             for (label, plan) in plans {
                 let pairs = plan.pair_tuples();
                 let rect = Rect {
@@ -67,12 +84,25 @@ fn main() -> Result<()> {
                     let r = est.estimated_rmse / tr;
                     worst_lo = worst_lo.min(r);
                     worst_hi = worst_hi.max(r);
-                    cells.push(format!(
-                        "{:.4} / {:.4} ({r:.2}×; plain {:.2}×)",
-                        est.estimated_rmse,
-                        tr,
-                        est.plain_rmse / tr
-                    ));
+                    cells_all += 1;
+                    cells_in += usize::from(inside(r));
+                    cv_in += usize::from(inside(est.cv_rmse / tr));
+                    val_in += usize::from(est.validation_rmse.is_some_and(|v| inside(v / tr)));
+                    cells.push(match est.validation_rmse {
+                        Some(v) => format!(
+                            "{:.4} / {:.4} ({r:.2}×; cv {:.2}×, validation {:.2}×)",
+                            est.estimated_rmse,
+                            tr,
+                            est.cv_rmse / tr,
+                            v / tr
+                        ),
+                        None => format!(
+                            "{:.4} / {:.4} ({r:.2}×; plain {:.2}×)",
+                            est.estimated_rmse,
+                            tr,
+                            est.plain_rmse / tr
+                        ),
+                    });
                     if tr < best_true.0 {
                         best_true = (tr, i);
                     }
@@ -83,6 +113,8 @@ fn main() -> Result<()> {
                 }
                 let loss = 20.0 * (trues[best_est.1] / best_true.0).log10();
                 worst_pick = worst_pick.max(loss);
+                picks_all += 1;
+                picks_in += usize::from(loss <= 0.3);
                 println!(
                     "| {name} | {label} | {} | {} | {} ({}) | {loss:.2} | {:.2} |",
                     plan.pairs.len(),
@@ -95,7 +127,14 @@ fn main() -> Result<()> {
         }
     }
     println!(
-        "\nestimate / true between {worst_lo:.2} and {worst_hi:.2}; the pick loses at most {worst_pick:.2} dB to the best"
+        "\nestimate / true between {worst_lo:.2} and {worst_hi:.2} ({cells_in} of {cells_all} cells within 0.67-1.5); \
+         the pick loses at most {worst_pick:.2} dB to the best ({picks_in} of {picks_all} within 0.3 dB)"
     );
+    if args.validation > 0 {
+        println!(
+            "the parts alone within 0.67-1.5: cross-validation {cv_in}, the {} validation pairs {val_in} (of {cells_all})",
+            args.validation
+        );
+    }
     Ok(())
 }

@@ -485,6 +485,18 @@ pub struct PlanArgs {
     /// Adaptive: --target-rmse as a PSNR in dB with peak 1 (RMSE = 10^(−PSNR/20)).
     #[arg(long)]
     pub target_psnr: Option<f64>,
+    /// Also measure this many validation pairs, drawn at random (stratified over the layout)
+    /// from the pairs the plan leaves unmeasured. `btf estimate` (and every estimate
+    /// `reconstruct`, `simulate` and the cluster print) then predicts them from the other
+    /// pairs, which measures the error of the unmeasured pairs without the bias of holding
+    /// out planned ones; the reconstruction uses them as measured pairs. They come on top of
+    /// the plan's count: give --target-samples N−K to keep N in all. Not with --slices for
+    /// --strategy adaptive (draw them for the final round's plan instead).
+    #[arg(long, default_value_t = 0)]
+    pub validation_pairs: usize,
+    /// Seed of the validation pairs' draw.
+    #[arg(long, default_value_t = 1)]
+    pub validation_seed: u64,
     /// Adaptive: write the directions of the round still to measure as CSV
     /// (theta_i,phi_i,theta_v,phi_v, degrees).
     #[arg(long)]

@@ -287,3 +287,180 @@ fn an_adaptive_plan_stops_at_a_quality_target() {
     assert!(!e.status.success());
     assert!(String::from_utf8_lossy(&e.stderr).contains("--target-psnr"));
 }
+
+/// Issue 14's bound on the shared materials, with validation pairs: every
+/// plan of the table at 12 % (hybrid, adaptive, lattice, random) and 64
+/// validation pairs on top (seed 1), cubic and natural: the estimate (the
+/// geometric mean of cross-validation and the validation pairs) is within
+/// 0.67–1.5× of the true unmeasured-pair RMSE
+/// (docs/results/2026-12-17-validation-pairs.md, `estimate_table
+/// --validation 64`).
+#[test]
+fn with_validation_pairs_the_estimate_is_within_1_5_on_every_shared_material() {
+    let mut worst = (f64::MAX, 0.0f64);
+    for f in [
+        "glazed-tile-32.ubo2003.zip",
+        "glazed-tile-32.exr.zip",
+        "leather-dark-32.ubo2003.zip",
+        "weave-gold-32.ubo2003.zip",
+        "weave-gold-16.exr.zip",
+    ] {
+        let truth = FullBtf::load(
+            &BtfArchive::open(common::shared_file(f), None).unwrap(),
+            DEFAULT_MEMORY_LIMIT,
+        )
+        .unwrap();
+        let slices = cut_slices(&truth).unwrap();
+        let n = truth.layout.len();
+        let count = (0.12 * (n * n) as f64).round() as usize;
+        let cfg = PlannerConfig {
+            target_samples: Some(count),
+            ..PlannerConfig::default()
+        };
+        let plans = [
+            ("hybrid", plan_from_slices(&slices, &truth.layout, &cfg).unwrap().0),
+            (
+                "adaptive",
+                btfeval::simulate::adaptive_from_truth(&slices, &truth, &cfg)
+                    .unwrap()
+                    .plan,
+            ),
+            ("uniform", SamplingPlan::uniform(&truth.layout, count)),
+            ("random", SamplingPlan::random(&truth.layout, count, 7)),
+        ];
+        let rect = Rect {
+            x: 0,
+            y: 0,
+            width: truth.width,
+            height: truth.height,
+        };
+        for (name, plan) in plans {
+            let placed = plan.pairs.len();
+            let plan = plan.with_validation(&truth.layout, 64, 1).unwrap();
+            assert_eq!(plan.pairs.len(), placed + 64);
+            let samples = truth.tile_samples(&plan.pair_tuples(), rect);
+            for interp in [Interpolation::CUBIC, Interpolation::Natural] {
+                let est = estimate_error(
+                    &truth.layout,
+                    &plan,
+                    &samples.data,
+                    rect.pixels(),
+                    interp,
+                    ValueClamp::Local,
+                    EstimateConfig::default(),
+                )
+                .unwrap();
+                assert_eq!(est.validation_pairs, 64);
+                let opts = ReconstructOptions {
+                    interpolation: interp,
+                    ..ReconstructOptions::default()
+                };
+                let true_rmse = plan_error(&truth, &plan, &opts).unwrap().rmse_unmeasured;
+                let ratio = est.estimated_rmse / true_rmse;
+                println!(
+                    "{f} {name} {interp}: {ratio:.2} (cv {:.2}, validation {:.2})",
+                    est.cv_rmse / true_rmse,
+                    est.validation_rmse.unwrap() / true_rmse
+                );
+                assert!(
+                    (0.67..=1.5).contains(&ratio),
+                    "{f} {name} {interp}: estimate / truth {ratio:.2}"
+                );
+                worst = (worst.0.min(ratio), worst.1.max(ratio));
+            }
+        }
+    }
+    println!("estimate / truth between {:.2} and {:.2}", worst.0, worst.1);
+}
+
+/// `btf plan --validation-pairs K` draws K pairs outside the plan (the
+/// count grows by K), `btf estimate` says it used them, and a validation
+/// pair cannot be asked for where the rounds are still to be measured.
+#[test]
+fn the_cli_draws_validation_pairs_and_the_estimate_uses_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = common::shared_file("glazed-tile-32.ubo2003.zip");
+    let (plain, with) = (dir.path().join("plain.json"), dir.path().join("with.json"));
+    let pairs = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    for (path, extra) in [(&plain, None), (&with, Some("48"))] {
+        let mut args = vec!["plan", "--input", input.to_str().unwrap(), "-o", path.to_str().unwrap()];
+        if let Some(k) = extra {
+            args.extend(["--validation-pairs", k]);
+        }
+        let o = btf_cmd(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            text.contains(&format!("{} for validation", extra.unwrap_or("0"))),
+            "{text}"
+        );
+    }
+    let (a, b) = (pairs(&plain), pairs(&with));
+    assert_eq!(
+        b["pairs"].as_array().unwrap().len(),
+        a["pairs"].as_array().unwrap().len() + 48
+    );
+    assert_eq!(b["validation"].as_array().unwrap().len(), 48);
+    assert!(a.get("validation").is_none());
+    let o = btf_cmd(&[
+        "estimate",
+        "-i",
+        input.to_str().unwrap(),
+        "-p",
+        with.to_str().unwrap(),
+        "--interpolation",
+        "natural",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = String::from_utf8(o.stdout).unwrap();
+    let v: serde_json::Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
+    assert_eq!(v["method"], "cross-validation-and-validation", "{v}");
+    assert_eq!(v["validation_pairs"], 48);
+    let (cv, val) = (
+        v["cv_rmse"]["natural"].as_f64().unwrap(),
+        v["validation_rmse"]["natural"].as_f64().unwrap(),
+    );
+    assert!(
+        (v["estimated_rmse"].as_f64().unwrap() - (cv * val).sqrt()).abs() < 1e-12,
+        "{v}"
+    );
+    // The plain plan: cross-validation alone.
+    let o = btf_cmd(&[
+        "estimate",
+        "-i",
+        input.to_str().unwrap(),
+        "-p",
+        plain.to_str().unwrap(),
+        "--interpolation",
+        "natural",
+        "--json",
+    ]);
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8(o.stdout).unwrap().lines().last().unwrap()).unwrap();
+    assert_eq!(
+        (v["method"].as_str(), v["validation_pairs"].as_u64()),
+        (Some("cross-validation"), Some(0)),
+        "{v}"
+    );
+    // More validation pairs than the plan leaves unmeasured are refused.
+    let o = btf_cmd(&[
+        "plan",
+        "--strategy",
+        "all",
+        "--layout",
+        "ubo2003",
+        "-o",
+        dir.path().join("x.json").to_str().unwrap(),
+        "--validation-pairs",
+        "5",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("leaves only 0 pairs unmeasured"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}

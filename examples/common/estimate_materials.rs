@@ -48,36 +48,76 @@ pub fn load(data: &Path, synth: &[(&str, SynthPreset, u64)]) -> Result<Vec<(Stri
     Ok(materials)
 }
 
-/// The estimate tables' arguments: `[--data DIR] [--quick]` (the data
-/// folder, default `../shared/data`; whether to measure at 12 % only).
+/// The estimate tables' arguments: `[--data DIR] [--quick] [--validation K [--validation-seed S] [--validation-within]]`.
 #[allow(dead_code)] // target_table takes --data alone
-pub fn table_args() -> Result<(PathBuf, bool)> {
+pub struct TableArgs {
+    /// The data folder (default `../shared/data`).
+    pub data: PathBuf,
+    /// Measure at 12 % only.
+    pub quick: bool,
+    /// Validation pairs per plan, taken from its count (0: cross-validation).
+    pub validation: usize,
+    /// Seed of the validation pairs' draw.
+    pub validation_seed: u64,
+    /// Take the validation pairs from the plans' count instead of adding
+    /// them on top (as `btf plan --validation-pairs` does).
+    pub validation_within: bool,
+}
+
+/// Parses [`TableArgs`] from the command line.
+#[allow(dead_code)] // target_table takes --data alone
+pub fn table_args() -> Result<TableArgs> {
     let mut args = std::env::args().skip(1);
-    let mut data = PathBuf::from("../shared/data");
-    let mut quick = false;
+    let mut out = TableArgs {
+        data: PathBuf::from("../shared/data"),
+        quick: false,
+        validation: 0,
+        validation_seed: 1,
+        validation_within: false,
+    };
     while let Some(a) = args.next() {
         match a.as_str() {
-            "--data" => data = PathBuf::from(args.next().context("--data needs a value")?),
-            "--quick" => quick = true,
+            "--data" => out.data = PathBuf::from(args.next().context("--data needs a value")?),
+            "--quick" => out.quick = true,
+            "--validation" => out.validation = args.next().context("--validation needs a value")?.parse()?,
+            "--validation-within" => out.validation_within = true,
+            "--validation-seed" => {
+                out.validation_seed = args.next().context("--validation-seed needs a value")?.parse()?
+            }
             o => anyhow::bail!("unknown argument {o:?}"),
         }
     }
-    Ok((data, quick))
+    Ok(out)
 }
 
 /// The plans an estimate table measures at `count` pairs: the hybrid and
 /// adaptive plans from the material's slices, a lattice and a random plan
-/// (seed 7).
+/// (seed 7). With `validation` > 0, each also draws `validation`
+/// validation pairs (seeded) on top of its `count`, or, `within`, places
+/// `count − validation` pairs first so that it still measures `count`.
 #[allow(dead_code)] // target_table plans to a target instead
-pub fn table_plans(slices: &SliceSet, truth: &FullBtf, count: usize) -> Result<Vec<(&'static str, SamplingPlan)>> {
+pub fn table_plans(
+    slices: &SliceSet,
+    truth: &FullBtf,
+    count: usize,
+    (validation, seed, within): (usize, u64, bool),
+) -> Result<Vec<(&'static str, SamplingPlan)>> {
+    let placed = if within { count - validation } else { count };
     let cfg = PlannerConfig {
-        target_samples: Some(count),
+        target_samples: Some(placed),
         ..PlannerConfig::default()
     };
-    Ok(vec![
+    let plans = vec![
         ("hybrid", plan_from_slices(slices, &truth.layout, &cfg)?.0),
         ("adaptive", adaptive_from_truth(slices, truth, &cfg)?.plan),
-        ("uniform", SamplingPlan::uniform(&truth.layout, count)),
-        ("random", SamplingPlan::random(&truth.layout, count, 7)),
-    ])
+        ("uniform", SamplingPlan::uniform(&truth.layout, placed)),
+        ("random", SamplingPlan::random(&truth.layout, placed, 7)),
+    ];
+    if validation == 0 {
+        return Ok(plans);
+    }
+    plans
+        .into_iter()
+        .map(|(l, p)| Ok((l, p.with_validation(&truth.layout, validation, seed)?)))
+        .collect()
 }

@@ -24,6 +24,21 @@
 //! `estimate² = q · mean_u R_u²`. A held-out flank sample has a large
 //! range and a large error; an unmeasured pair beside the cluster has a
 //! small range; the ratio carries over.
+//!
+//! **With validation pairs** ([`crate::validation`]; `btf plan
+//! --validation-pairs K`): the plan's other pairs predict them, and their
+//! stratified mean error is a second, independent estimate. The two fail
+//! in opposite ways. Cross-validation reads high where held-out planned
+//! pairs are harder than unmeasured ones (lattices and plans on broad and
+//! leathery materials, up to 1.9×) and low where the plan's later rounds
+//! cluster on a ridge (0.5×); a few dozen validation pairs read low where
+//! 1 % of the pairs hold most of the error (a random plan on a sharp HDR
+//! material, 0.3×), because they rarely hit those pairs. The reported
+//! estimate is their geometric mean, which measured within 0.67–1.5× far
+//! more often than either (docs/results/2026-12-17-validation-pairs.md).
+//! The validation pairs are measured pairs of the reconstruction, so
+//! cross-validation folds them in like any other pair, while their own
+//! estimate is of the plan without them and leans slightly high.
 
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
@@ -52,11 +67,38 @@ impl Default for EstimateConfig {
     }
 }
 
+/// What an estimate is made of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EstimateMethod {
+    /// Range-calibrated cross-validation over the planned pairs.
+    CrossValidation,
+    /// The geometric mean of that and the validation pairs' stratified mean.
+    CrossValidationAndValidation,
+}
+
+impl std::fmt::Display for EstimateMethod {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::CrossValidation => "cross-validation",
+            Self::CrossValidationAndValidation => "cross-validation-and-validation",
+        })
+    }
+}
+
 /// An error estimate for one interpolation.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ErrorEstimate {
     /// Name of the interpolation estimated.
     pub interpolation: String,
+    /// What the estimate is made of.
+    pub method: EstimateMethod,
+    /// The range-calibrated cross-validation estimate alone.
+    pub cv_rmse: f64,
+    /// The validation pairs' stratified RMSE (None without validation pairs).
+    pub validation_rmse: Option<f64>,
+    /// Validation pairs predicted.
+    pub validation_pairs: usize,
     /// Estimated per-pixel RMSE over the unmeasured pairs (linear units).
     pub estimated_rmse: f64,
     /// Plain cross-validation RMSE over the held-out pairs (no correction).
@@ -129,9 +171,22 @@ pub fn estimate_error_with_basis(
     fit: Option<&crate::basis::BasisFit>,
 ) -> Result<ErrorEstimate, PlanError> {
     let cv = cross_validate(layout, plan, samples, pixels, interpolation, clamp, cfg, fit)?;
+    let holdout = validation_holdout(layout, plan, samples, pixels, interpolation, clamp, cfg, fit)?;
+    let cv_rmse = cv.calibrated_rmse();
+    let validation_rmse = holdout.as_ref().map(ValidationHoldout::stratified_rmse);
     Ok(ErrorEstimate {
         interpolation: interpolation.to_string(),
-        estimated_rmse: cv.calibrated_rmse(),
+        method: match validation_rmse {
+            Some(_) => EstimateMethod::CrossValidationAndValidation,
+            None => EstimateMethod::CrossValidation,
+        },
+        cv_rmse,
+        validation_rmse,
+        validation_pairs: holdout.as_ref().map_or(0, |h| h.held.len()),
+        estimated_rmse: match validation_rmse {
+            Some(v) => (cv_rmse * v).sqrt(),
+            None => cv_rmse,
+        },
         plain_rmse: cv.plain_rmse(),
         folds: cfg.folds,
         held_out: cv.held_error.len(),
@@ -250,6 +305,7 @@ pub fn cross_validate(
         let is_out: std::collections::HashSet<usize> = out.iter().copied().collect();
         let keep: Vec<usize> = (0..ns).filter(|i| !is_out.contains(i)).collect();
         let mut sub = plan.clone();
+        sub.validation.clear(); // cross-validation treats them as planned pairs
         sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
         sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
         let op = sub.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
@@ -308,6 +364,101 @@ pub fn cross_validate(
         held_spread,
         unmeasured_spread,
     })
+}
+
+/// What predicting a plan's validation pairs from its other pairs measured.
+#[derive(Debug, Clone)]
+pub struct ValidationHoldout {
+    /// (stratum, mean squared error over pixels and channels) of each
+    /// validation pair.
+    pub held: Vec<(usize, f64)>,
+    /// How many pairs each stratum holds that the plan without its
+    /// validation pairs leaves unmeasured.
+    pub stratum_sizes: [usize; crate::validation::STRATA],
+}
+
+impl ValidationHoldout {
+    /// The stratified RMSE of the validation pairs.
+    pub fn stratified_rmse(&self) -> f64 {
+        crate::validation::stratified_mean(self.stratum_sizes, &self.held).sqrt()
+    }
+}
+
+/// Predicts the plan's validation pairs from its other pairs (None when
+/// the plan has none), on the same pixels as [`cross_validate`].
+#[allow(clippy::too_many_arguments)]
+pub fn validation_holdout(
+    layout: &Layout,
+    plan: &SamplingPlan,
+    samples: &[f32],
+    pixels: usize,
+    interpolation: Interpolation,
+    clamp: ValueClamp,
+    cfg: EstimateConfig,
+    fit: Option<&crate::basis::BasisFit>,
+) -> Result<Option<ValidationHoldout>, PlanError> {
+    if plan.validation.is_empty() {
+        return Ok(None);
+    }
+    let (n, ns) = (layout.len(), plan.pairs.len());
+    if samples.len() != pixels * ns * 3 {
+        return Err(PlanError::SizeMismatch(format!(
+            "{} sample values for {pixels} pixels × {ns} planned pairs × 3 channels",
+            samples.len()
+        )));
+    }
+    let is_validation = |p: &[usize; 2]| plan.validation.binary_search(p).is_ok();
+    let keep: Vec<usize> = (0..ns).filter(|&i| !is_validation(&plan.pairs[i])).collect();
+    let held: Vec<usize> = (0..ns).filter(|&i| is_validation(&plan.pairs[i])).collect();
+    if held.len() != plan.validation.len() {
+        return Err(PlanError::InvalidPlan(
+            "a validation pair is not among the plan's pairs".into(),
+        ));
+    }
+    let mut sub = plan.clone();
+    sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
+    sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
+    sub.validation.clear();
+    let op = sub.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
+    let step = pixels.div_ceil(cfg.max_pixels.max(1)).max(1);
+    let picked: Vec<usize> = (0..pixels).step_by(step).collect();
+    let nk = keep.len();
+    let mut train = vec![0f32; picked.len() * nk * 3];
+    for (pi, &p) in picked.iter().enumerate() {
+        for (ki, &k) in keep.iter().enumerate() {
+            let src = (p * ns + k) * 3;
+            train[(pi * nk + ki) * 3..(pi * nk + ki) * 3 + 3].copy_from_slice(&samples[src..src + 3]);
+        }
+    }
+    let mut pred = vec![0f32; picked.len() * n * n * 3];
+    op.apply_tile(&train, 3, &mut pred)?;
+    let errors = held
+        .iter()
+        .map(|&j| {
+            let [l, v] = plan.pairs[j];
+            let t = l * n + v;
+            let mut se = 0.0;
+            for (pi, &p) in picked.iter().enumerate() {
+                for c in 0..3 {
+                    let d = pred[(pi * n * n + t) * 3 + c] as f64 - samples[(p * ns + j) * 3 + c] as f64;
+                    se += d * d;
+                }
+            }
+            (crate::validation::stratum(layout, l, v), se / (picked.len() * 3) as f64)
+        })
+        .collect();
+    let measured: std::collections::HashSet<[usize; 2]> = sub.pairs.iter().copied().collect();
+    let mut stratum_sizes = [0usize; crate::validation::STRATA];
+    for t in 0..n * n {
+        let p = [t / n, t % n];
+        if !measured.contains(&p) {
+            stratum_sizes[crate::validation::stratum(layout, p[0], p[1])] += 1;
+        }
+    }
+    Ok(Some(ValidationHoldout {
+        held: errors,
+        stratum_sizes,
+    }))
 }
 
 /// The reconstructions `auto` chooses between.
@@ -434,6 +585,112 @@ mod tests {
         // … and closer than plain cross-validation, which ignores that the
         // unmeasured pairs' triangles are smaller than the held-out ones'.
         assert!(est.estimated_rmse < est.plain_rmse, "{est:?}");
+    }
+
+    /// The smooth field of the test above, with a sharp ridge on l = v.
+    fn ridged(p: usize, t: usize, n: usize) -> f32 {
+        let (l, v) = ((t / n) as f64, (t % n) as f64);
+        let h = 1.0 + p as f64 * 0.1;
+        let smooth = h * (-((l - 40.0).powi(2) + (v - 30.0).powi(2)) / 300.0).exp() + 0.1 * (l / 9.0).sin();
+        (smooth + 4.0 * (-(l - v).powi(2) / 2.0).exp()) as f32
+    }
+
+    fn ridged_samples(plan: &SamplingPlan, pixels: usize, n: usize) -> Vec<f32> {
+        let ns = plan.pairs.len();
+        let mut samples = vec![0f32; pixels * ns * 3];
+        for p in 0..pixels {
+            for (k, q) in plan.pairs.iter().enumerate() {
+                samples[(p * ns + k) * 3..(p * ns + k) * 3 + 3].fill(ridged(p, q[0] * n + q[1], n));
+            }
+        }
+        samples
+    }
+
+    fn ridged_true_rmse(layout: &Layout, plan: &SamplingPlan, samples: &[f32], pixels: usize) -> f64 {
+        let n = layout.len();
+        let op = plan
+            .compile_operator(layout, Interpolation::Linear, OutsideHull::Error, ValueClamp::Local)
+            .unwrap();
+        let mut out = vec![0f32; pixels * n * n * 3];
+        op.apply_tile(samples, 3, &mut out).unwrap();
+        let measured: std::collections::HashSet<usize> = plan.pairs.iter().map(|q| q[0] * n + q[1]).collect();
+        let (mut se, mut count) = (0.0, 0usize);
+        for p in 0..pixels {
+            for t in (0..n * n).filter(|t| !measured.contains(t)) {
+                let d = out[(p * n * n + t) * 3] as f64 - ridged(p, t, n) as f64;
+                se += d * d;
+                count += 1;
+            }
+        }
+        (se / count as f64).sqrt()
+    }
+
+    /// A lattice plus a cluster on a ridge, with validation pairs: they are
+    /// predicted from the other pairs only (a validation pair left in the
+    /// operator would predict itself, error 0), their stratified RMSE and
+    /// the combined estimate land within the bounds of the truth.
+    #[test]
+    fn validation_pairs_give_a_second_estimate_that_is_combined() {
+        let layout = Layout::ubo2003();
+        let n = layout.len();
+        let mut plan = SamplingPlan::uniform(&layout, 500);
+        let mut pairs: std::collections::BTreeSet<[usize; 2]> = plan.pairs.iter().copied().collect();
+        for i in 0..n {
+            for d in [-1i64, 0, 1] {
+                let v = i as i64 + d;
+                if (0..n as i64).contains(&v) {
+                    pairs.insert([i, v as usize]);
+                }
+            }
+        }
+        plan.pairs = pairs.into_iter().collect();
+        let pixels = 8;
+        let cfg = EstimateConfig::default();
+        let with = plan.clone().with_validation(&layout, 120, 3).unwrap();
+        let s = ridged_samples(&with, pixels, n);
+        let est = estimate_error(
+            &layout,
+            &with,
+            &s,
+            pixels,
+            Interpolation::Linear,
+            ValueClamp::Local,
+            cfg,
+        )
+        .unwrap();
+        assert_eq!(est.method, EstimateMethod::CrossValidationAndValidation);
+        assert_eq!(est.validation_pairs, 120);
+        let v = est.validation_rmse.unwrap();
+        assert!(v > 1e-3, "the validation pairs were predicted from themselves: {est:?}");
+        assert!((est.estimated_rmse - (v * est.cv_rmse).sqrt()).abs() < 1e-12);
+        let truth = ridged_true_rmse(&layout, &with, &s, pixels);
+        for (what, x) in [
+            ("validation", v),
+            ("combined", est.estimated_rmse),
+            ("cross-validation", est.cv_rmse),
+        ] {
+            assert!(
+                (0.67..=1.5).contains(&(x / truth)),
+                "{what} {x} against the truth {truth}"
+            );
+        }
+        // The plan without validation pairs: cross-validation alone.
+        let s = ridged_samples(&plan, pixels, n);
+        let est = estimate_error(
+            &layout,
+            &plan,
+            &s,
+            pixels,
+            Interpolation::Linear,
+            ValueClamp::Local,
+            cfg,
+        )
+        .unwrap();
+        assert_eq!(
+            (est.method, est.validation_rmse),
+            (EstimateMethod::CrossValidation, None)
+        );
+        assert_eq!(est.estimated_rmse, est.cv_rmse);
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! * [`plan`]: the sampling plan as data;
 //! * [`basis`]: reconstruction from a learned basis (a low-rank operator);
 //! * [`estimate`]: the reconstruction error estimated from the measured samples alone;
+//! * [`validation`]: validation pairs, drawn to know the error of the unmeasured pairs;
 //! * [`color`]: the sRGB transfer curve and the display exposure rule;
 //! * [`vec3`]: small 3-D vector helpers for direction geometry.
 //!
@@ -26,6 +27,7 @@ pub mod layout;
 pub mod plan;
 pub mod quantile;
 pub mod sampling;
+pub mod validation;
 pub mod vec3;
 
 pub use abrdf::{AbrdfImage, AuGrid};

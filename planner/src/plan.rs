@@ -68,6 +68,13 @@ pub struct SamplingPlan {
     /// when empty and `specular_preinterpolation` is set).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub specular_rings: Vec<usize>,
+    /// The subset of `pairs` measured to know the error (issue 14): drawn
+    /// at random from the pairs the strategy left unmeasured, so they stand
+    /// for the unmeasured pairs as no planned pair can. The error estimate
+    /// predicts them from the other pairs ([`crate::estimate`]); every
+    /// reconstruction uses them as measured samples like any other pair.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub validation: Vec<[usize; 2]>,
     /// How the plan was made (strategy name, thresholds, …).
     #[serde(default)]
     pub parameters: serde_json::Value,
@@ -206,6 +213,35 @@ impl SamplingPlan {
                 )));
             }
         }
+        let mut validation = BTreeSet::new();
+        for p in &self.validation {
+            if !seen.contains(p) {
+                return Err(PlanError::InvalidPlan(format!(
+                    "validation pair [{}, {}] is not among the plan's pairs (a validation pair is measured too)",
+                    p[0], p[1]
+                )));
+            }
+            if self.mandatory.contains(p) {
+                return Err(PlanError::InvalidPlan(format!(
+                    "validation pair [{}, {}] is a mandatory border pair: the border is never held out",
+                    p[0], p[1]
+                )));
+            }
+            if !validation.insert(*p) {
+                return Err(PlanError::InvalidPlan(format!(
+                    "validation pair [{}, {}] is listed twice",
+                    p[0], p[1]
+                )));
+            }
+        }
+        if !self.validation.is_empty() && self.validation.len() >= self.pairs.len() - self.mandatory.len() {
+            return Err(PlanError::InvalidPlan(format!(
+                "{} validation pairs leave no planned pair outside the border ({} pairs, {} of them border)",
+                self.validation.len(),
+                self.pairs.len(),
+                self.mandatory.len()
+            )));
+        }
         Ok(layout)
     }
 
@@ -278,6 +314,29 @@ impl SamplingPlan {
         )
     }
 
+    /// This plan with `count` validation pairs added (issue 14): pairs the
+    /// plan does not measure, drawn at random, stratified by the
+    /// half-vector angle and over the layout ([`crate::validation`]), so
+    /// that their errors stand for the unmeasured pairs'. Validation pairs
+    /// already in the plan stay; `count` is the number added. To keep a
+    /// measurement budget, plan `count` fewer pairs first.
+    pub fn with_validation(mut self, layout: &Layout, count: usize, seed: u64) -> Result<Self, PlanError> {
+        let measured: BTreeSet<[usize; 2]> = self.pairs.iter().copied().collect();
+        let drawn = crate::validation::draw(layout, &measured, count, seed)?;
+        self.pairs.extend_from_slice(&drawn);
+        self.pairs.sort_unstable();
+        self.validation.extend_from_slice(&drawn);
+        self.validation.sort_unstable();
+        if let serde_json::Value::Object(m) = &mut self.parameters {
+            m.insert(
+                "validation".into(),
+                serde_json::json!({"pairs": self.validation.len(), "seed": seed, "draw": "stratified by half-vector angle"}),
+            );
+        }
+        self.validate()?;
+        Ok(self)
+    }
+
     /// The virtual samples of the specular pre-interpolation this plan asks
     /// for (empty when it asks for none), as (pair, weights on `pairs`).
     pub fn virtual_samples(&self, layout: &Layout) -> Vec<crate::interp::VirtualPair> {
@@ -325,6 +384,7 @@ impl SamplingPlan {
             mandatory,
             specular_preinterpolation: false,
             specular_rings: Vec::new(),
+            validation: Vec::new(),
             parameters,
             planner_version: PLANNER_VERSION.to_string(),
         }
@@ -428,6 +488,48 @@ pub fn border_samples(n_light: usize, n_view: usize, count: usize) -> Vec<[usize
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn validation_pairs_are_drawn_from_the_unmeasured_pairs_over_the_whole_layout() {
+        let layout = Layout::ubo2003();
+        let n = layout.len();
+        let plan = SamplingPlan::uniform(&layout, 788);
+        let with = plan.clone().with_validation(&layout, 64, 1).unwrap();
+        assert_eq!(with.validation.len(), 64);
+        assert_eq!(with.pairs.len(), 788 + 64);
+        assert!(with.validation.iter().all(|v| plan.pairs.binary_search(v).is_err()));
+        assert!(with.validation.iter().all(|v| with.pairs.binary_search(v).is_ok()));
+        // Stratified over the layout: every quarter of the light directions holds some.
+        for k in 0..4 {
+            assert!(
+                with.validation.iter().any(|v| v[0] * 4 / n == k),
+                "no validation pair in light band {k}"
+            );
+        }
+        // Seeded and round-tripped through JSON.
+        assert_eq!(plan.clone().with_validation(&layout, 64, 1).unwrap(), with);
+        assert_ne!(
+            plan.clone().with_validation(&layout, 64, 2).unwrap().validation,
+            with.validation
+        );
+        assert_eq!(SamplingPlan::from_json(&with.to_json()).unwrap(), with);
+        // A plan without validation pairs writes no field (older plans stay byte-identical).
+        assert!(!plan.to_json().contains("validation"));
+        // Too many, and inconsistent files, are refused with the pair named.
+        let e = plan.clone().with_validation(&layout, n * n, 1).unwrap_err();
+        assert!(e.to_string().contains("leaves only"), "{e}");
+        let mut bad = with.clone();
+        bad.validation.push([0, 0]);
+        bad.validation.sort_unstable();
+        let e = SamplingPlan::from_json(&bad.to_json()).unwrap_err();
+        assert!(e.to_string().contains("[0, 0]"), "{e}");
+        let mut bad = plan.clone();
+        bad.validation = vec![[n - 1, n - 1]];
+        if bad.pairs.binary_search(&[n - 1, n - 1]).is_err() {
+            let e = bad.validate().unwrap_err();
+            assert!(e.to_string().contains("not among the plan's pairs"), "{e}");
+        }
+    }
+
     use super::*;
 
     #[test]

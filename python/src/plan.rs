@@ -106,6 +106,7 @@ impl Plan {
             mandatory: Vec::new(),
             specular_preinterpolation: false,
             specular_rings: Vec::new(),
+            validation: Vec::new(),
             parameters: serde_json::json!({"strategy": "python"}),
             planner_version: String::new(),
         };

@@ -56,7 +56,11 @@ pub fn run(args: EstimateArgs) -> Result<()> {
                 "estimated_rmse": best.estimated_rmse,
                 "per_interpolation": per,
                 "plain_cv_rmse": estimates.iter().map(|e| (e.interpolation.clone(), e.plain_rmse.into())).collect::<serde_json::Map<String, serde_json::Value>>(),
-                "folds": args.folds,
+                "folds": best.folds,
+                "method": best.method.to_string(),
+                "cv_rmse": estimates.iter().map(|e| (e.interpolation.clone(), e.cv_rmse.into())).collect::<serde_json::Map<String, serde_json::Value>>(),
+                "validation_rmse": estimates.iter().map(|e| (e.interpolation.clone(), e.validation_rmse.into())).collect::<serde_json::Map<String, serde_json::Value>>(),
+                "validation_pairs": best.validation_pairs,
                 "held_out": best.held_out,
                 "pixels": best.pixels,
                 "clamp": clamp.to_string(),
@@ -72,12 +76,17 @@ pub fn run(args: EstimateArgs) -> Result<()> {
         );
     }
     println!(
-        "{}: {} with an estimated RMSE of {:.5}; {} folds, {} held-out pairs, {} of {} px, {:.2} s",
+        "{}: {} with an estimated RMSE of {:.5}; {}, {} of {} px, {:.2} s",
         if candidates.len() > 1 { "best" } else { "estimate" },
         best.interpolation,
         best.estimated_rmse,
-        args.folds,
-        best.held_out,
+        match best.validation_rmse {
+            Some(v) => format!(
+                "the geometric mean of cross-validation ({} folds, {} held-out pairs: {:.5}) and {} validation pairs ({:.5})",
+                best.folds, best.held_out, best.cv_rmse, best.validation_pairs, v
+            ),
+            None => format!("{} folds, {} held-out pairs", best.folds, best.held_out),
+        },
         best.pixels,
         w * h,
         seconds

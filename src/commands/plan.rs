@@ -207,6 +207,19 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
             (plan, Some(report))
         }
     };
+    let plan = if args.validation_pairs > 0 {
+        if args.strategy == Strategy::Adaptive && args.slices.is_some() {
+            bail!(
+                "--validation-pairs with --strategy adaptive --slices: the rounds still to measure would draw \
+                 new validation pairs each time; draw them once for the final plan (btf plan --strategy adaptive \
+                 --input <the measured archive> --validation-pairs K), or measure them with the last round"
+            );
+        }
+        plan.with_validation(&layout, args.validation_pairs, args.validation_seed)
+            .with_context(|| format!("drawing {} validation pairs", args.validation_pairs))?
+    } else {
+        plan
+    };
     let plan_s = t_plan.elapsed().as_secs_f64();
     let text = match args.format {
         ListFormat::Json => btfeval::plan_files::plan_json_with_directions(&plan, &layout)?,
@@ -215,12 +228,13 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
     std::fs::write(&args.output, text).with_context(|| format!("writing {}", args.output.display()))?;
     let n = layout.len() * layout.len();
     println!(
-        "plan ({:?}): {} of {} pairs ({:.1} %), {} mandatory, specular pre-interpolation {}, in {:.3} s; written to {}",
+        "plan ({:?}): {} of {} pairs ({:.1} %), {} mandatory, {} for validation, specular pre-interpolation {}, in {:.3} s; written to {}",
         args.strategy,
         plan.pairs.len(),
         n,
         100.0 * plan.pairs.len() as f64 / n as f64,
         plan.mandatory.len(),
+        plan.validation.len(),
         if plan.specular_preinterpolation {
             format!("on (rings {:?})", plan.specular_rings)
         } else {

@@ -230,6 +230,7 @@ pub(crate) fn plan_steps(
         mandatory,
         specular_preinterpolation: !narrow.is_empty(),
         specular_rings: narrow,
+        validation: Vec::new(),
         parameters: serde_json::json!({
             "strategy": cfg.method.to_string(),
             "tau1_deg": cfg.tau1_deg,
