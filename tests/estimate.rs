@@ -14,6 +14,37 @@ use btfio::{FullBtf, DEFAULT_MEMORY_LIMIT};
 use planner::estimate::{estimate_error, EstimateConfig};
 use planner::{plan_from_slices, Interpolation, PlannerConfig, SamplingPlan, ValueClamp};
 
+/// The estimate of a plan's `interp` reconstruction from the truth's
+/// planned images, and the true unmeasured-pair RMSE.
+fn estimate_and_truth(
+    truth: &FullBtf,
+    plan: &SamplingPlan,
+    interp: Interpolation,
+) -> (planner::estimate::ErrorEstimate, f64) {
+    let rect = Rect {
+        x: 0,
+        y: 0,
+        width: truth.width,
+        height: truth.height,
+    };
+    let samples = truth.tile_samples(&plan.pair_tuples(), rect);
+    let est = estimate_error(
+        &truth.layout,
+        plan,
+        &samples.data,
+        rect.pixels(),
+        interp,
+        ValueClamp::Local,
+        EstimateConfig::default(),
+    )
+    .unwrap();
+    let opts = ReconstructOptions {
+        interpolation: interp,
+        ..ReconstructOptions::default()
+    };
+    (est, plan_error(truth, plan, &opts).unwrap().rmse_unmeasured)
+}
+
 #[test]
 fn estimates_are_within_a_factor_1_5_of_the_truth_on_the_glazed_tile() {
     // Measured: 1.02–1.08× for the hybrid plan, 1.23–1.37× for a lattice;
@@ -28,30 +59,9 @@ fn estimates_are_within_a_factor_1_5_of_the_truth_on_the_glazed_tile() {
         .unwrap()
         .0;
     let lattice = SamplingPlan::uniform(&truth.layout, hybrid.pairs.len());
-    let rect = Rect {
-        x: 0,
-        y: 0,
-        width: truth.width,
-        height: truth.height,
-    };
     for (name, plan) in [("hybrid", &hybrid), ("lattice", &lattice)] {
-        let samples = truth.tile_samples(&plan.pair_tuples(), rect);
         for interp in [Interpolation::CUBIC, Interpolation::Natural] {
-            let est = estimate_error(
-                &truth.layout,
-                plan,
-                &samples.data,
-                rect.pixels(),
-                interp,
-                ValueClamp::Local,
-                EstimateConfig::default(),
-            )
-            .unwrap();
-            let opts = ReconstructOptions {
-                interpolation: interp,
-                ..ReconstructOptions::default()
-            };
-            let true_rmse = plan_error(&truth, plan, &opts).unwrap().rmse_unmeasured;
+            let (est, true_rmse) = estimate_and_truth(&truth, plan, interp);
             let ratio = est.estimated_rmse / true_rmse;
             println!("{name} {interp}: {est:?}, true {true_rmse:.5}, ratio {ratio:.2}");
             assert!((0.67..=1.5).contains(&ratio), "{name} {interp}: {ratio:.2}");
@@ -328,34 +338,13 @@ fn with_validation_pairs_the_estimate_is_within_1_5_on_every_shared_material() {
             ("uniform", SamplingPlan::uniform(&truth.layout, count)),
             ("random", SamplingPlan::random(&truth.layout, count, 7)),
         ];
-        let rect = Rect {
-            x: 0,
-            y: 0,
-            width: truth.width,
-            height: truth.height,
-        };
         for (name, plan) in plans {
             let placed = plan.pairs.len();
             let plan = plan.with_validation(&truth.layout, 64, 1).unwrap();
             assert_eq!(plan.pairs.len(), placed + 64);
-            let samples = truth.tile_samples(&plan.pair_tuples(), rect);
             for interp in [Interpolation::CUBIC, Interpolation::Natural] {
-                let est = estimate_error(
-                    &truth.layout,
-                    &plan,
-                    &samples.data,
-                    rect.pixels(),
-                    interp,
-                    ValueClamp::Local,
-                    EstimateConfig::default(),
-                )
-                .unwrap();
+                let (est, true_rmse) = estimate_and_truth(&truth, &plan, interp);
                 assert_eq!(est.validation_pairs, 64);
-                let opts = ReconstructOptions {
-                    interpolation: interp,
-                    ..ReconstructOptions::default()
-                };
-                let true_rmse = plan_error(&truth, &plan, &opts).unwrap().rmse_unmeasured;
                 let ratio = est.estimated_rmse / true_rmse;
                 println!(
                     "{f} {name} {interp}: {ratio:.2} (cv {:.2}, validation {:.2})",

@@ -141,6 +141,42 @@ fn support_spread(op: &InterpolationOperator, t: usize, n: usize, pairs: &[[usiz
         .fold(0.0, f64::max)
 }
 
+/// The `keep` pairs of the `picked` pixels (pixels × kept pairs × 3), and
+/// `op`'s prediction of every pair from them (pixels × n² × 3).
+fn predict_from(
+    op: &InterpolationOperator,
+    samples: &[f32],
+    ns: usize,
+    picked: &[usize],
+    keep: &[usize],
+    n: usize,
+) -> Result<(Vec<f32>, Vec<f32>), PlanError> {
+    let nk = keep.len();
+    let mut train = vec![0f32; picked.len() * nk * 3];
+    for (pi, &p) in picked.iter().enumerate() {
+        for (ki, &k) in keep.iter().enumerate() {
+            let src = (p * ns + k) * 3;
+            train[(pi * nk + ki) * 3..(pi * nk + ki) * 3 + 3].copy_from_slice(&samples[src..src + 3]);
+        }
+    }
+    let mut pred = vec![0f32; picked.len() * n * n * 3];
+    op.apply_tile(&train, 3, &mut pred)?;
+    Ok((train, pred))
+}
+
+/// Mean squared error over the `picked` pixels and channels of the
+/// prediction `pred` at target `t` against measured pair `j`.
+fn held_out_mse(pred: &[f32], samples: &[f32], ns: usize, picked: &[usize], j: usize, t: usize, n: usize) -> f64 {
+    let mut se = 0.0;
+    for (pi, &p) in picked.iter().enumerate() {
+        for c in 0..3 {
+            let d = pred[(pi * n * n + t) * 3 + c] as f64 - samples[(p * ns + j) * 3 + c] as f64;
+            se += d * d;
+        }
+    }
+    se / (picked.len() * 3) as f64
+}
+
 /// Estimates the per-pixel RMSE over the unmeasured pairs of a plan from
 /// its measured samples. `samples` is pixels × plan pairs × 3, pixel-major
 /// (the layout the reconstruction reads), `pixels` pixels.
@@ -309,26 +345,10 @@ pub fn cross_validate(
         sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
         sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
         let op = sub.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
-        let nk = keep.len();
-        let mut train = vec![0f32; picked.len() * nk * 3];
-        for (pi, &p) in picked.iter().enumerate() {
-            for (ki, &k) in keep.iter().enumerate() {
-                let src = (p * ns + k) * 3;
-                train[(pi * nk + ki) * 3..(pi * nk + ki) * 3 + 3].copy_from_slice(&samples[src..src + 3]);
-            }
-        }
-        let mut pred = vec![0f32; picked.len() * n * n * 3];
-        op.apply_tile(&train, 3, &mut pred)?;
+        let (train, pred) = predict_from(&op, samples, ns, &picked, &keep, n)?;
         for &j in &out {
             let t = plan.pairs[j][0] * n + plan.pairs[j][1];
-            let mut se = 0.0;
-            for (pi, &p) in picked.iter().enumerate() {
-                for c in 0..3 {
-                    let d = pred[(pi * n * n + t) * 3 + c] as f64 - samples[(p * ns + j) * 3 + c] as f64;
-                    se += d * d;
-                }
-            }
-            held.push(se / (picked.len() * 3) as f64);
+            held.push(held_out_mse(&pred, samples, ns, &picked, j, t, n));
             held_target.push(t);
             weights.push(weight(&op, t, &train));
             held_spread.push(support_spread(&op, t, n, &sub.pairs));
@@ -422,29 +442,15 @@ pub fn validation_holdout(
     let op = sub.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
     let step = pixels.div_ceil(cfg.max_pixels.max(1)).max(1);
     let picked: Vec<usize> = (0..pixels).step_by(step).collect();
-    let nk = keep.len();
-    let mut train = vec![0f32; picked.len() * nk * 3];
-    for (pi, &p) in picked.iter().enumerate() {
-        for (ki, &k) in keep.iter().enumerate() {
-            let src = (p * ns + k) * 3;
-            train[(pi * nk + ki) * 3..(pi * nk + ki) * 3 + 3].copy_from_slice(&samples[src..src + 3]);
-        }
-    }
-    let mut pred = vec![0f32; picked.len() * n * n * 3];
-    op.apply_tile(&train, 3, &mut pred)?;
+    let (_, pred) = predict_from(&op, samples, ns, &picked, &keep, n)?;
     let errors = held
         .iter()
         .map(|&j| {
             let [l, v] = plan.pairs[j];
-            let t = l * n + v;
-            let mut se = 0.0;
-            for (pi, &p) in picked.iter().enumerate() {
-                for c in 0..3 {
-                    let d = pred[(pi * n * n + t) * 3 + c] as f64 - samples[(p * ns + j) * 3 + c] as f64;
-                    se += d * d;
-                }
-            }
-            (crate::validation::stratum(layout, l, v), se / (picked.len() * 3) as f64)
+            (
+                crate::validation::stratum(layout, l, v),
+                held_out_mse(&pred, samples, ns, &picked, j, l * n + v, n),
+            )
         })
         .collect();
     let measured: std::collections::HashSet<[usize; 2]> = sub.pairs.iter().copied().collect();
@@ -545,15 +551,7 @@ mod tests {
             let h = 1.0 + p as f64 * 0.1;
             (h * (-((l - 40.0).powi(2) + (v - 30.0).powi(2)) / 300.0).exp() + 0.1 * (l / 9.0).sin()) as f32
         };
-        let ns = plan.pairs.len();
-        let mut samples = vec![0f32; pixels * ns * 3];
-        for p in 0..pixels {
-            for (k, q) in plan.pairs.iter().enumerate() {
-                for c in 0..3 {
-                    samples[(p * ns + k) * 3 + c] = value(p, q[0] * n + q[1]);
-                }
-            }
-        }
+        let samples = field_samples(&plan, pixels, n, value);
         let est = estimate_error(
             &layout,
             &plan,
@@ -565,21 +563,7 @@ mod tests {
         )
         .unwrap();
         // The truth: reconstruct and compare at the unmeasured pairs.
-        let op = plan
-            .compile_operator(&layout, Interpolation::Linear, OutsideHull::Error, ValueClamp::Local)
-            .unwrap();
-        let mut out = vec![0f32; pixels * n * n * 3];
-        op.apply_tile(&samples, 3, &mut out).unwrap();
-        let measured: std::collections::HashSet<usize> = plan.pairs.iter().map(|q| q[0] * n + q[1]).collect();
-        let (mut se, mut count) = (0.0, 0usize);
-        for p in 0..pixels {
-            for t in (0..n * n).filter(|t| !measured.contains(t)) {
-                let d = out[(p * n * n + t) * 3] as f64 - value(p, t) as f64;
-                se += 3.0 * d * d;
-                count += 3;
-            }
-        }
-        let truth = (se / count as f64).sqrt();
+        let truth = field_true_rmse(&layout, &plan, &samples, pixels, value);
         let ratio = est.estimated_rmse / truth;
         assert!((1.0..=2.0).contains(&ratio), "estimate {est:?} vs true {truth}");
         // … and closer than plain cross-validation, which ignores that the
@@ -595,18 +579,27 @@ mod tests {
         (smooth + 4.0 * (-(l - v).powi(2) / 2.0).exp()) as f32
     }
 
-    fn ridged_samples(plan: &SamplingPlan, pixels: usize, n: usize) -> Vec<f32> {
+    /// `field(pixel, target)` at the plan's pairs, pixel-major.
+    fn field_samples(plan: &SamplingPlan, pixels: usize, n: usize, field: impl Fn(usize, usize) -> f32) -> Vec<f32> {
         let ns = plan.pairs.len();
         let mut samples = vec![0f32; pixels * ns * 3];
         for p in 0..pixels {
             for (k, q) in plan.pairs.iter().enumerate() {
-                samples[(p * ns + k) * 3..(p * ns + k) * 3 + 3].fill(ridged(p, q[0] * n + q[1], n));
+                samples[(p * ns + k) * 3..(p * ns + k) * 3 + 3].fill(field(p, q[0] * n + q[1]));
             }
         }
         samples
     }
 
-    fn ridged_true_rmse(layout: &Layout, plan: &SamplingPlan, samples: &[f32], pixels: usize) -> f64 {
+    /// The true per-pixel RMSE of the plan's linear reconstruction of a
+    /// grey `field` over its unmeasured pairs.
+    fn field_true_rmse(
+        layout: &Layout,
+        plan: &SamplingPlan,
+        samples: &[f32],
+        pixels: usize,
+        field: impl Fn(usize, usize) -> f32,
+    ) -> f64 {
         let n = layout.len();
         let op = plan
             .compile_operator(layout, Interpolation::Linear, OutsideHull::Error, ValueClamp::Local)
@@ -617,7 +610,7 @@ mod tests {
         let (mut se, mut count) = (0.0, 0usize);
         for p in 0..pixels {
             for t in (0..n * n).filter(|t| !measured.contains(t)) {
-                let d = out[(p * n * n + t) * 3] as f64 - ridged(p, t, n) as f64;
+                let d = out[(p * n * n + t) * 3] as f64 - field(p, t) as f64;
                 se += d * d;
                 count += 1;
             }
@@ -647,7 +640,7 @@ mod tests {
         let pixels = 8;
         let cfg = EstimateConfig::default();
         let with = plan.clone().with_validation(&layout, 120, 3).unwrap();
-        let s = ridged_samples(&with, pixels, n);
+        let s = field_samples(&with, pixels, n, |p, t| ridged(p, t, n));
         let est = estimate_error(
             &layout,
             &with,
@@ -663,7 +656,7 @@ mod tests {
         let v = est.validation_rmse.unwrap();
         assert!(v > 1e-3, "the validation pairs were predicted from themselves: {est:?}");
         assert!((est.estimated_rmse - (v * est.cv_rmse).sqrt()).abs() < 1e-12);
-        let truth = ridged_true_rmse(&layout, &with, &s, pixels);
+        let truth = field_true_rmse(&layout, &with, &s, pixels, |p, t| ridged(p, t, n));
         for (what, x) in [
             ("validation", v),
             ("combined", est.estimated_rmse),
@@ -675,7 +668,7 @@ mod tests {
             );
         }
         // The plan without validation pairs: cross-validation alone.
-        let s = ridged_samples(&plan, pixels, n);
+        let s = field_samples(&plan, pixels, n, |p, t| ridged(p, t, n));
         let est = estimate_error(
             &layout,
             &plan,
