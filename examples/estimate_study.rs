@@ -5,6 +5,10 @@
 //! true squared error (same pixels).
 //!
 //!     cargo run --release --example estimate_study -- [--data ../shared/data] [--quick] > study.jsonl
+//!
+//! `--validation K` adds validation pairs to the plans (as the tables do);
+//! the study's held-out data stays that of the cross-validation, which
+//! folds them in like any other measured pair.
 
 #[path = "common/estimate_materials.rs"]
 mod estimate_materials;

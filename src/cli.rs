@@ -490,12 +490,12 @@ pub struct PlanArgs {
     /// `reconstruct`, `simulate` and the cluster print) then predicts them from the other
     /// pairs, which measures the error of the unmeasured pairs without the bias of holding
     /// out planned ones; the reconstruction uses them as measured pairs. They come on top of
-    /// the plan's count: give --target-samples N−K to keep N in all. Not with --slices for
-    /// --strategy adaptive (draw them for the final round's plan instead).
+    /// the plan's count: give --target-samples N−K to keep N in all. With --strategy adaptive
+    /// --slices only once every round is measured.
     #[arg(long, default_value_t = 0)]
     pub validation_pairs: usize,
     /// Seed of the validation pairs' draw.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, requires = "validation_pairs")]
     pub validation_seed: u64,
     /// Adaptive: write the directions of the round still to measure as CSV
     /// (theta_i,phi_i,theta_v,phi_v, degrees).

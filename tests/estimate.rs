@@ -363,8 +363,8 @@ fn with_validation_pairs_the_estimate_is_within_1_5_on_every_shared_material() {
 }
 
 /// `btf plan --validation-pairs K` draws K pairs outside the plan (the
-/// count grows by K), `btf estimate` says it used them, and a validation
-/// pair cannot be asked for where the rounds are still to be measured.
+/// count grows by K), `btf estimate` says it used them, and more than the
+/// plan leaves unmeasured are refused.
 #[test]
 fn the_cli_draws_validation_pairs_and_the_estimate_uses_them() {
     let dir = tempfile::tempdir().unwrap();

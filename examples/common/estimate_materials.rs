@@ -55,7 +55,7 @@ pub struct TableArgs {
     pub data: PathBuf,
     /// Measure at 12 % only.
     pub quick: bool,
-    /// Validation pairs per plan, taken from its count (0: cross-validation).
+    /// Validation pairs per plan, on top of its count (0: cross-validation alone).
     pub validation: usize,
     /// Seed of the validation pairs' draw.
     pub validation_seed: u64,
@@ -102,7 +102,13 @@ pub fn table_plans(
     count: usize,
     (validation, seed, within): (usize, u64, bool),
 ) -> Result<Vec<(&'static str, SamplingPlan)>> {
-    let placed = if within { count - validation } else { count };
+    let placed = if within {
+        count
+            .checked_sub(validation)
+            .with_context(|| format!("--validation {validation} is more than the plan's {count} pairs"))?
+    } else {
+        count
+    };
     let cfg = PlannerConfig {
         target_samples: Some(placed),
         ..PlannerConfig::default()

@@ -141,6 +141,17 @@ fn support_spread(op: &InterpolationOperator, t: usize, n: usize, pairs: &[[usiz
         .fold(0.0, f64::max)
 }
 
+/// The estimate from both parts: their geometric mean, or the non-zero one
+/// when a part is 0 (a flat support, a black material), which would
+/// otherwise zero the estimate whatever the other part says.
+pub fn combined_rmse(cv_rmse: f64, validation_rmse: f64) -> f64 {
+    if cv_rmse > 0.0 && validation_rmse > 0.0 {
+        (cv_rmse * validation_rmse).sqrt()
+    } else {
+        cv_rmse.max(validation_rmse)
+    }
+}
+
 /// The `keep` pairs of the `picked` pixels (pixels × kept pairs × 3), and
 /// `op`'s prediction of every pair from them (pixels × n² × 3).
 fn predict_from(
@@ -220,7 +231,7 @@ pub fn estimate_error_with_basis(
         validation_rmse,
         validation_pairs: holdout.as_ref().map_or(0, |h| h.held.len()),
         estimated_rmse: match validation_rmse {
-            Some(v) => (cv_rmse * v).sqrt(),
+            Some(v) => combined_rmse(cv_rmse, v),
             None => cv_rmse,
         },
         plain_rmse: cv.plain_rmse(),
@@ -427,10 +438,12 @@ pub fn validation_holdout(
             samples.len()
         )));
     }
-    let is_validation = |p: &[usize; 2]| plan.validation.binary_search(p).is_ok();
+    // A set: a hand-written plan need not list its validation pairs sorted.
+    let validation: std::collections::BTreeSet<[usize; 2]> = plan.validation.iter().copied().collect();
+    let is_validation = |p: &[usize; 2]| validation.contains(p);
     let keep: Vec<usize> = (0..ns).filter(|&i| !is_validation(&plan.pairs[i])).collect();
     let held: Vec<usize> = (0..ns).filter(|&i| is_validation(&plan.pairs[i])).collect();
-    if held.len() != plan.validation.len() {
+    if held.len() != validation.len() {
         return Err(PlanError::InvalidPlan(
             "a validation pair is not among the plan's pairs".into(),
         ));
@@ -656,6 +669,8 @@ mod tests {
         let v = est.validation_rmse.unwrap();
         assert!(v > 1e-3, "the validation pairs were predicted from themselves: {est:?}");
         assert!((est.estimated_rmse - (v * est.cv_rmse).sqrt()).abs() < 1e-12);
+        assert_eq!(combined_rmse(0.0, 0.2), 0.2);
+        assert_eq!(combined_rmse(0.3, 0.0), 0.3);
         let truth = field_true_rmse(&layout, &with, &s, pixels, |p, t| ridged(p, t, n));
         for (what, x) in [
             ("validation", v),

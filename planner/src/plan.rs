@@ -234,12 +234,13 @@ impl SamplingPlan {
                 )));
             }
         }
-        if !self.validation.is_empty() && self.validation.len() >= self.pairs.len() - self.mandatory.len() {
+        let border: BTreeSet<&[usize; 2]> = self.mandatory.iter().collect();
+        if !self.validation.is_empty() && self.validation.len() >= self.pairs.len().saturating_sub(border.len()) {
             return Err(PlanError::InvalidPlan(format!(
                 "{} validation pairs leave no planned pair outside the border ({} pairs, {} of them border)",
                 self.validation.len(),
                 self.pairs.len(),
-                self.mandatory.len()
+                border.len()
             )));
         }
         Ok(layout)

@@ -36,9 +36,9 @@ use crate::PlanError;
 pub const STRATUM_EDGES_DEG: [f64; 2] = [8.0, 20.0];
 
 /// The share of the validation pairs each stratum gets (near-mirror, flank,
-/// rest). Of the UBO2003 pairs 5.5 % lie below 8°, 26 % between 8° and 20°
-/// and 69 % above, so the near-mirror stratum is sampled about 6× as
-/// densely as the rest, the flank about 1.4×.
+/// rest). Of the UBO2003 pairs 2.4 % lie below 8°, 12.1 % between 8° and
+/// 20° and 85.5 % above, so the near-mirror stratum is sampled about 18×
+/// as densely as the rest, the flank about 3.5×.
 pub const STRATUM_SHARES: [f64; 3] = [0.25, 0.25, 0.5];
 
 /// Number of strata.

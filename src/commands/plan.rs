@@ -208,11 +208,11 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
         }
     };
     let plan = if args.validation_pairs > 0 {
-        if args.strategy == Strategy::Adaptive && args.slices.is_some() {
+        if pending.as_ref().is_some_and(|a| !a.complete()) {
             bail!(
-                "--validation-pairs with --strategy adaptive --slices: the rounds still to measure would draw \
-                 new validation pairs each time; draw them once for the final plan (btf plan --strategy adaptive \
-                 --input <the measured archive> --validation-pairs K), or measure them with the last round"
+                "--validation-pairs with --strategy adaptive: rounds are still to be measured, and each run would \
+                 draw new validation pairs; measure the rounds first, then run once more with --validation-pairs K \
+                 (the plan is then final and the pairs are drawn once)"
             );
         }
         plan.with_validation(&layout, args.validation_pairs, args.validation_seed)
