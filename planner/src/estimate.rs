@@ -141,6 +141,34 @@ fn support_spread(op: &InterpolationOperator, t: usize, n: usize, pairs: &[[usiz
         .fold(0.0, f64::max)
 }
 
+/// Fails unless `samples` holds `pixels` × `ns` pairs × 3 channels.
+fn check_samples(samples: &[f32], pixels: usize, ns: usize) -> Result<(), PlanError> {
+    if samples.len() != pixels * ns * 3 {
+        return Err(PlanError::SizeMismatch(format!(
+            "{} sample values for {pixels} pixels × {ns} planned pairs × 3 channels",
+            samples.len()
+        )));
+    }
+    Ok(())
+}
+
+/// The pixels an estimate predicts: every one, or an even subsample of at
+/// most `cfg.max_pixels`.
+fn predicted_pixels(pixels: usize, cfg: EstimateConfig) -> Vec<usize> {
+    let step = pixels.div_ceil(cfg.max_pixels.max(1)).max(1);
+    (0..pixels).step_by(step).collect()
+}
+
+/// The plan restricted to its pairs at indices `keep` (ascending): the
+/// border pairs among them, no validation pairs.
+fn kept_plan(plan: &SamplingPlan, keep: &[usize]) -> SamplingPlan {
+    let mut sub = plan.clone();
+    sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
+    sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
+    sub.validation.clear();
+    sub
+}
+
 /// The estimate from both parts: their geometric mean, or the non-zero one
 /// when a part is 0 (a flat support, a black material), which would
 /// otherwise zero the estimate whatever the other part says.
@@ -300,12 +328,7 @@ pub fn cross_validate(
 ) -> Result<CrossValidation, PlanError> {
     let n = layout.len();
     let ns = plan.pairs.len();
-    if samples.len() != pixels * ns * 3 {
-        return Err(PlanError::SizeMismatch(format!(
-            "{} sample values for {pixels} pixels × {ns} planned pairs × 3 channels",
-            samples.len()
-        )));
-    }
+    check_samples(samples, pixels, ns)?;
     if cfg.folds < 2 {
         return Err(PlanError::InvalidArgument(
             "cross-validation needs at least 2 folds".into(),
@@ -323,9 +346,7 @@ pub fn cross_validate(
             cfg.folds
         )));
     }
-    // The pixels predicted: every one, or an even subsample.
-    let step = pixels.div_ceil(cfg.max_pixels.max(1)).max(1);
-    let picked: Vec<usize> = (0..pixels).step_by(step).collect();
+    let picked = predicted_pixels(pixels, cfg);
 
     let measured: std::collections::HashSet<[usize; 2]> = plan.pairs.iter().copied().collect();
 
@@ -351,10 +372,7 @@ pub fn cross_validate(
         let out: Vec<usize> = candidates.iter().copied().skip(f).step_by(cfg.folds).collect();
         let is_out: std::collections::HashSet<usize> = out.iter().copied().collect();
         let keep: Vec<usize> = (0..ns).filter(|i| !is_out.contains(i)).collect();
-        let mut sub = plan.clone();
-        sub.validation.clear(); // cross-validation treats them as planned pairs
-        sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
-        sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
+        let sub = kept_plan(plan, &keep); // validation pairs count as planned pairs here
         let op = sub.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
         let (train, pred) = predict_from(&op, samples, ns, &picked, &keep, n)?;
         for &j in &out {
@@ -432,12 +450,7 @@ pub fn validation_holdout(
         return Ok(None);
     }
     let (n, ns) = (layout.len(), plan.pairs.len());
-    if samples.len() != pixels * ns * 3 {
-        return Err(PlanError::SizeMismatch(format!(
-            "{} sample values for {pixels} pixels × {ns} planned pairs × 3 channels",
-            samples.len()
-        )));
-    }
+    check_samples(samples, pixels, ns)?;
     // A set: a hand-written plan need not list its validation pairs sorted.
     let validation: std::collections::BTreeSet<[usize; 2]> = plan.validation.iter().copied().collect();
     let is_validation = |p: &[usize; 2]| validation.contains(p);
@@ -448,13 +461,9 @@ pub fn validation_holdout(
             "a validation pair is not among the plan's pairs".into(),
         ));
     }
-    let mut sub = plan.clone();
-    sub.pairs = keep.iter().map(|&i| plan.pairs[i]).collect();
-    sub.mandatory.retain(|m| sub.pairs.binary_search(m).is_ok());
-    sub.validation.clear();
+    let sub = kept_plan(plan, &keep);
     let op = sub.compile_operator_with_basis(layout, interpolation, OutsideHull::Nearest, clamp, fit)?;
-    let step = pixels.div_ceil(cfg.max_pixels.max(1)).max(1);
-    let picked: Vec<usize> = (0..pixels).step_by(step).collect();
+    let picked = predicted_pixels(pixels, cfg);
     let (_, pred) = predict_from(&op, samples, ns, &picked, &keep, n)?;
     let errors = held
         .iter()
@@ -466,14 +475,8 @@ pub fn validation_holdout(
             )
         })
         .collect();
-    let measured: std::collections::HashSet<[usize; 2]> = sub.pairs.iter().copied().collect();
-    let mut stratum_sizes = [0usize; crate::validation::STRATA];
-    for t in 0..n * n {
-        let p = [t / n, t % n];
-        if !measured.contains(&p) {
-            stratum_sizes[crate::validation::stratum(layout, p[0], p[1])] += 1;
-        }
-    }
+    let measured: std::collections::BTreeSet<[usize; 2]> = sub.pairs.iter().copied().collect();
+    let stratum_sizes = crate::validation::unmeasured_per_stratum(layout, &measured);
     Ok(Some(ValidationHoldout {
         held: errors,
         stratum_sizes,
@@ -653,17 +656,11 @@ mod tests {
         let pixels = 8;
         let cfg = EstimateConfig::default();
         let with = plan.clone().with_validation(&layout, 120, 3).unwrap();
+        let linear = |plan: &SamplingPlan, s: &[f32]| {
+            estimate_error(&layout, plan, s, pixels, Interpolation::Linear, ValueClamp::Local, cfg).unwrap()
+        };
         let s = field_samples(&with, pixels, n, |p, t| ridged(p, t, n));
-        let est = estimate_error(
-            &layout,
-            &with,
-            &s,
-            pixels,
-            Interpolation::Linear,
-            ValueClamp::Local,
-            cfg,
-        )
-        .unwrap();
+        let est = linear(&with, &s);
         assert_eq!(est.method, EstimateMethod::CrossValidationAndValidation);
         assert_eq!(est.validation_pairs, 120);
         let v = est.validation_rmse.unwrap();
@@ -684,16 +681,7 @@ mod tests {
         }
         // The plan without validation pairs: cross-validation alone.
         let s = field_samples(&plan, pixels, n, |p, t| ridged(p, t, n));
-        let est = estimate_error(
-            &layout,
-            &plan,
-            &s,
-            pixels,
-            Interpolation::Linear,
-            ValueClamp::Local,
-            cfg,
-        )
-        .unwrap();
+        let est = linear(&plan, &s);
         assert_eq!(
             (est.method, est.validation_rmse),
             (EstimateMethod::CrossValidation, None)

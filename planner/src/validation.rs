@@ -110,6 +110,28 @@ pub fn allocate(count: usize, sizes: [usize; STRATA]) -> [usize; STRATA] {
     k
 }
 
+/// The pairs of `layout` not in `measured`, in HU order, each with its stratum.
+fn unmeasured_by_stratum<'a>(
+    layout: &'a Layout,
+    measured: &'a BTreeSet<[usize; 2]>,
+) -> impl Iterator<Item = (usize, [usize; 2])> + 'a {
+    let n = layout.len();
+    (0..n * n)
+        .map(move |t| [t / n, t % n])
+        .filter(|p| !measured.contains(p))
+        .map(|p| (stratum(layout, p[0], p[1]), p))
+}
+
+/// How many pairs of `layout` outside `measured` each stratum holds (the
+/// weights of [`stratified_mean`]).
+pub fn unmeasured_per_stratum(layout: &Layout, measured: &BTreeSet<[usize; 2]>) -> [usize; STRATA] {
+    let mut sizes = [0usize; STRATA];
+    for (s, _) in unmeasured_by_stratum(layout, measured) {
+        sizes[s] += 1;
+    }
+    sizes
+}
+
 /// `count` validation pairs among the pairs of `layout` not in `measured`,
 /// stratified by θh, seeded. Fails when the plan leaves `count` pairs or
 /// fewer unmeasured (at least one must stay unmeasured).
@@ -119,13 +141,9 @@ pub fn draw(
     count: usize,
     seed: u64,
 ) -> Result<Vec<[usize; 2]>, PlanError> {
-    let n = layout.len();
     let mut pools: [Vec<[usize; 2]>; STRATA] = Default::default();
-    for t in 0..n * n {
-        let p = [t / n, t % n];
-        if !measured.contains(&p) {
-            pools[stratum(layout, p[0], p[1])].push(p);
-        }
+    for (s, p) in unmeasured_by_stratum(layout, measured) {
+        pools[s].push(p);
     }
     let free: usize = pools.iter().map(Vec::len).sum();
     if count >= free {
