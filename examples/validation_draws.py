@@ -3,6 +3,7 @@ simulated on estimate_study's output (docs/results/2026-12-17-validation-pairs.m
 
     cargo run --release --example estimate_study -- --quick > study.jsonl
     .venv/bin/python examples/validation_draws.py study.jsonl [K]
+    .venv/bin/python examples/validation_draws.py study.jsonl --concentration
 
 For every (material, plan, interpolation) line, K pairs are drawn 100 times
 from the plan's unmeasured pairs and their true squared errors (the study's
@@ -11,7 +12,10 @@ from the plan's unmeasured pairs and their true squared errors (the study's
 each), and strata of the half-vector angle θh with a share of K each
 (planner::validation's is `θh 8/20 .25/.25/.5`); the stratified mean weights
 each stratum by its share of the unmeasured pairs. `geo-mean` combines the
-draw with the line's range-calibrated cross-validation estimate. Prints, per
+draw with the line's range-calibrated cross-validation estimate.
+`--concentration` prints instead the layout's share of pairs per stratum and,
+per cubic-local line, the share of the squared error held by the top 1 % of
+the unmeasured pairs and by the exact mirror pairs (θh < 1°). Prints, per
 scheme, how many of the lines are expected within 0.67-1.5x of the truth
 (the mean over draws) and the lines most often outside.
 """
@@ -35,10 +39,25 @@ def half_angles():
     return np.degrees(np.arccos(np.clip(h[:, 2], -1, 1)))
 
 
+def concentration(rows, theta_h):
+    edges = [8, 20]
+    shares = np.bincount(np.searchsorted(edges, theta_h, side="right"), minlength=3) / len(theta_h)
+    print("pairs per stratum (<8°, 8-20°, >=20°):", np.round(100 * shares, 1), "%")
+    for r in rows:
+        if r["interpolation"] != "cubic-local":
+            continue
+        u, se = np.array(r["unmeasured"]), np.array(r["true_se"])
+        top = np.sort(se)[::-1]
+        print(f"{r['material']:28s} {r['plan']:8s} top 1 % of pairs: {top[: max(1, len(top) // 100)].sum() / se.sum():.2f}"
+              f"  mirror pairs (θh < 1°): {se[theta_h[u] < 1].sum() / se.sum():.2f}")
+
+
 def main():
     rows = [json.loads(l) for l in open(sys.argv[1])]
-    k = int(sys.argv[2]) if len(sys.argv) > 2 else 64
     theta_h = half_angles()
+    if "--concentration" in sys.argv:
+        return concentration(rows, theta_h)
+    k = int(sys.argv[2]) if len(sys.argv) > 2 else 64
     rng = np.random.default_rng(0)
     schemes = {
         "θh 5/15 1/3 each": ([5, 15], [1 / 3, 1 / 3, 1 / 3]),
