@@ -10,9 +10,12 @@
 //!
 //!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]
 //!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic] [--only NAME]
+//!         [--counts 600,700,788]
 //!
 //! `--quick`: the planner's own count only; `--only NAME`: the materials
-//! whose name contains NAME. Prints a Markdown table and,
+//! whose name contains NAME; `--counts`: these pair counts instead of the
+//! planner's own, 20 % and 30 % (a budget sweep, to see how the plan's
+//! quality moves with the count). Prints a Markdown table and,
 //! last, a summary line with the worst cells. Shares of a ceiling under
 //! 1 dB are left out (—): there only the loss to the lattice counts.
 //! `SLICE_STATS=1` also prints each material's slice contrasts on stderr.
@@ -139,6 +142,7 @@ fn main() -> Result<()> {
     let mut clamp: Option<planner::ValueClamp> = None;
     let mut compare = false;
     let mut only: Option<String> = None;
+    let mut counts_given: Option<Vec<usize>> = None;
     while let Some(a) = args.next() {
         let mut value = || args.next().with_context(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -150,6 +154,15 @@ fn main() -> Result<()> {
             "--clamp" => clamp = Some(value()?.parse()?),
             "--compare-interpolations" => compare = true,
             "--only" => only = Some(value()?),
+            "--greedy-model" => cfg.greedy_model = value()?.parse()?,
+            "--counts" => {
+                counts_given = Some(
+                    value()?
+                        .split(',')
+                        .map(|c| c.trim().parse::<usize>().with_context(|| format!("--counts: {c:?}")))
+                        .collect::<Result<_>>()?,
+                )
+            }
             o => anyhow::bail!("unknown argument {o:?}"),
         }
     }
@@ -195,8 +208,13 @@ fn main() -> Result<()> {
         let t = Instant::now();
         let (own, _) = plan_from_slices(&slices, &m.truth.layout, &cfg)?;
         let own_s = t.elapsed().as_secs_f64();
+        if std::env::var_os("LOBE_STATS").is_some() {
+            eprintln!("{}: lobe fit {}", m.name, own.parameters["lobe_fit"]);
+        }
         let mut counts = vec![(own.pairs.len(), Some((own, own_s)))];
-        if !quick {
+        if let Some(given) = &counts_given {
+            counts = given.iter().map(|&c| (c, None)).collect();
+        } else if !quick {
             counts.push(((0.2 * (n * n) as f64).round() as usize, None));
             counts.push(((0.3 * (n * n) as f64).round() as usize, None));
         }

@@ -327,6 +327,39 @@ fn plans_from_a_measured_slice_archive() {
     let plan = SamplingPlan::from_json(&std::fs::read_to_string(&plan_path).unwrap()).unwrap();
     let share = plan.pairs.len() as f64 / 6561.0;
     assert!((0.12..=0.30).contains(&share), "{share}");
+    // The default synthetic material is one glossy lobe: the default greedy
+    // places on the fitted lobe beside the product model, which
+    // `--greedy-model slices` keeps to alone (a different plan of the same size).
+    assert_eq!(plan.parameters["greedy_model"], "auto");
+    assert_eq!(
+        plan.parameters["greedy_on"], "slices+lobe",
+        "{}",
+        plan.parameters["lobe_fit"]
+    );
+    let before_path = dir.path().join("before.json");
+    ok(&[
+        "plan",
+        "--slices",
+        p(&slices),
+        "--greedy-model",
+        "slices",
+        "-o",
+        p(&before_path),
+    ]);
+    let before = SamplingPlan::from_json(&std::fs::read_to_string(&before_path).unwrap()).unwrap();
+    assert_eq!(before.parameters["greedy_on"], serde_json::Value::Null);
+    assert_eq!(before.pairs.len(), plan.pairs.len());
+    assert_ne!(before.pairs, plan.pairs);
+    let e = fails(&[
+        "plan",
+        "--slices",
+        p(&slices),
+        "--greedy-model",
+        "best",
+        "-o",
+        p(&before_path),
+    ]);
+    assert!(e.contains("greedy-model"), "{e}");
     // A missing slice image is named.
     let broken = dir.path().join("broken.zip");
     write_slice_archive(&broken, &params, Some("tl075 pl045 tv030 pv225"));

@@ -35,7 +35,9 @@ pub use interp::{GradientEstimator, Interpolation, InterpolationOperator, Outsid
 pub use layout::{Direction, Layout};
 pub use plan::{LayoutSpec, SamplingPlan};
 pub use sampling::adaptive::{plan_adaptive, plan_adaptive_until, AdaptivePlan};
-pub use sampling::{plan_for_scene, plan_from_slices, Method, PlanReport, PlannerConfig, SceneWeights, SliceSet};
+pub use sampling::{
+    plan_for_scene, plan_from_slices, GreedyModel, Method, PlanReport, PlannerConfig, SceneWeights, SliceSet,
+};
 
 /// Errors of the numeric core; each message names the offending item.
 #[derive(Debug, thiserror::Error)]

@@ -39,6 +39,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         interpolation: args.interpolation.parse()?,
         lattice_fraction: args.lattice_fraction,
         prior_share: args.prior_share,
+        greedy_model: args.greedy_model.parse()?,
         border: 40,
         max_block_density: args.max_block_density,
         scene_lattice_fraction: args.scene_lattice_fraction,

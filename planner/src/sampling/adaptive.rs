@@ -14,11 +14,14 @@
 //! 0. the hybrid seed: border, the physical priors sized from the slices
 //!    (mirror / retro neighbourhoods, [`super::priors`]), and a lattice over
 //!    `lattice_fraction` of the rest;
-//! 1. trust `w = max(0, ρ)²`, ρ the correlation between the slice model and
-//!    the measured mean luminance on round 0; a share `w` of the remaining
-//!    budget is placed by the hybrid greedy on the slice model (a material
-//!    the model explains, like the leather at ρ = 0.97, is planned almost
-//!    as the hybrid does);
+//! 1. trust `w = max(0, ρ)²`, ρ the correlation between a model and the
+//!    measured mean luminance on round 0 (the slices' product model or,
+//!    where it explains the slices, the fitted lobe of [`super::lobe`],
+//!    whichever correlates better); a share `w` of the remaining budget is
+//!    placed by the hybrid greedy on the one-shot plan's model (with
+//!    `auto`: the product model, and the lobe beside it where the lobe
+//!    explains the slices), so a material the model explains, like the
+//!    leather at ρ = 0.97, is planned almost as the hybrid does;
 //! 2. … `adaptive_rounds` more rounds share the rest: each goes where the
 //!    cubic, linear and natural-neighbour interpolations of everything
 //!    measured so far disagree most (the variance of this committee is a
@@ -33,7 +36,8 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use super::approx::approximate;
 use super::greedy::{block_neighbourhood, greedy_fill_capped, Reference};
-use super::{block_caps, hybrid_budget, plan_steps, Method, PlanReport, PlannerConfig, SliceSet};
+use super::lobe::fit_lobe;
+use super::{block_caps, hybrid_budget, plan_steps, GreedyModel, Method, PlanReport, PlannerConfig, SliceSet};
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
 use crate::plan::{border_samples, SamplingPlan};
@@ -211,6 +215,27 @@ pub fn plan_adaptive_until(
     // Rounds 0 and 1 fill this much; the rest goes in `adaptive_rounds` batches.
     let first_budget = hybrid_budget(&seed_cfg, paper_count, n, border.len()).min(budget);
     let approx = approximate(slices, layout)?;
+    // Round 1's model. `auto`: the product model and, where it explains the
+    // slices ([`super::lobe`]), the fitted lobe beside it, as the one-shot plan
+    // places (trust from whichever correlates better with what round 0
+    // measured; measured against the better one alone: 79.8 % of the ceiling
+    // on average against 78.9 %, docs/results/2026-12-17-lobe-model.md);
+    // `lobe` and `slices` force one.
+    let lobe = match cfg.greedy_model {
+        GreedyModel::Slices => None,
+        GreedyModel::Lobe => fit_lobe(slices),
+        GreedyModel::Auto => fit_lobe(slices).filter(|f| f.explains()),
+    };
+    let mut models: Vec<(&str, Vec<f64>)> = Vec::new();
+    if cfg.greedy_model != GreedyModel::Lobe || lobe.is_none() {
+        models.push(("slices", approx.hu.values.clone()));
+    }
+    if let Some(f) = &lobe {
+        models.push(("lobe", f.hu_image(layout)));
+    }
+    let both_values = (cfg.greedy_model == GreedyModel::Auto && models.len() == 2)
+        .then(|| super::lobe::with_product(&models[1].1, &models[0].1));
+    let mut chosen_model = 0usize;
     let seed = seed_plan.pairs.clone();
 
     let mut known: BTreeMap<[usize; 2], f64> = BTreeMap::new();
@@ -263,9 +288,17 @@ pub fn plan_adaptive_until(
             break;
         }
         if index == 0 {
-            let model: Vec<f64> = seed.iter().map(|p| approx.hu.values[p[0] * n + p[1]]).collect();
             let measured: Vec<f64> = seed.iter().map(|p| known[p]).collect();
-            trust = Some(correlation(&model, &measured).max(0.0).powi(2));
+            let rho: Vec<f64> = models
+                .iter()
+                .map(|(_, v)| {
+                    let model: Vec<f64> = seed.iter().map(|p| v[p[0] * n + p[1]]).collect();
+                    correlation(&model, &measured)
+                })
+                .collect();
+            // Ties: the first (the product model).
+            chosen_model = (0..rho.len()).fold(0, |b, i| if rho[i] > rho[b] { i } else { b });
+            trust = Some(rho[chosen_model].max(0.0).powi(2));
         }
         // Asked at the cap too, so the last round is judged as well.
         if stop(&plan_of(&known, &[]))? {
@@ -278,11 +311,19 @@ pub fn plan_adaptive_until(
         round = if index == 0 {
             let w = trust.unwrap_or(0.0);
             let target = seed.len() + (first_budget.saturating_sub(seed.len()) as f64 * w) as usize;
-            let reference = Reference {
-                n,
-                ch: 1,
-                values: &approx.hu.values,
-                weights: None,
+            let reference = match &both_values {
+                Some(b) => Reference {
+                    n,
+                    ch: 2,
+                    values: b,
+                    weights: None,
+                },
+                None => Reference {
+                    n,
+                    ch: 1,
+                    values: &models[chosen_model].1,
+                    weights: None,
+                },
             };
             let caps = block_caps(layout, budget, cfg.max_block_density);
             let trusted = greedy_fill_capped(&seed, target, &reference, cfg.interpolation, caps.as_ref())?;
@@ -308,9 +349,17 @@ pub fn plan_adaptive_until(
     p["stopped_early"] = stopped_early.into();
     p["stopped_after_round"] = serde_json::json!(stopped_early.then_some(index));
     p["strategy"] = "adaptive".into();
-    p["greedy_objective"] = "round 1: linear squared error on the slice model × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements".into();
+    p["greedy_objective"] = "round 1: linear squared error on the model (fitted lobe or slice product) × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements".into();
     p["adaptive_rounds"] = cfg.adaptive_rounds.into();
     p["trust"] = serde_json::json!(trust);
+    p["round1_model"] = serde_json::json!(trust.map(|_| {
+        if both_values.is_some() {
+            "slices+lobe"
+        } else {
+            models[chosen_model].0
+        }
+    }));
+    p["lobe_fit"] = serde_json::json!(lobe.map(|f| f.summary()));
     p["rounds"] = serde_json::json!(rounds);
     p["complete"] = next_round.is_empty().into();
     p["next_round"] = serde_json::json!(next_round);

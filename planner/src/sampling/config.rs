@@ -46,6 +46,44 @@ impl fmt::Display for Method {
     }
 }
 
+/// The model of the ABRDF the hybrid greedy places its share on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum GreedyModel {
+    /// The slices' product model (SPEC §5), as before the lobe fit.
+    Slices,
+    /// The microfacet lobe fitted to the slices ([`crate::sampling::lobe`]).
+    Lobe,
+    /// The lobe where it explains the slices ([`crate::sampling::lobe::LobeFit::explains`]),
+    /// else the product model.
+    #[default]
+    Auto,
+}
+
+impl FromStr for GreedyModel {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, PlanError> {
+        match s {
+            "slices" => Ok(GreedyModel::Slices),
+            "lobe" => Ok(GreedyModel::Lobe),
+            "auto" => Ok(GreedyModel::Auto),
+            o => Err(PlanError::InvalidArgument(format!(
+                "unknown greedy model {o:?}: choose slices, lobe or auto"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for GreedyModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            GreedyModel::Slices => "slices",
+            GreedyModel::Lobe => "lobe",
+            GreedyModel::Auto => "auto",
+        })
+    }
+}
+
 /// Planner parameters (all recorded in the plan).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlannerConfig {
@@ -95,6 +133,9 @@ pub struct PlannerConfig {
     /// most of the cap at once.
     #[serde(default)]
     pub seed_at_own_budget: bool,
+    /// Hybrid (no scene): the model the greedy places on.
+    #[serde(default)]
+    pub greedy_model: GreedyModel,
 }
 
 fn default_prior_share() -> f64 {
@@ -127,6 +168,7 @@ impl Default for PlannerConfig {
             adaptive_rounds: default_adaptive_rounds(),
             prior_share: default_prior_share(),
             seed_at_own_budget: false,
+            greedy_model: GreedyModel::default(),
         }
     }
 }

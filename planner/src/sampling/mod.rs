@@ -22,6 +22,7 @@ mod budget;
 pub mod candidates;
 mod config;
 pub mod greedy;
+pub mod lobe;
 mod paper;
 pub mod priors;
 pub mod refine;
@@ -38,7 +39,7 @@ use crate::PlanError;
 use approx::approximate;
 pub use budget::lattice;
 pub(crate) use budget::{block_caps, hybrid_budget, hybrid_seed};
-pub use config::{Method, PlanReport, PlannerConfig};
+pub use config::{GreedyModel, Method, PlanReport, PlannerConfig};
 use paper::{all_candidates, filter, snap_union};
 pub use paper::{contrast_modulation, display_scale};
 pub use scene::SceneWeights;
@@ -157,6 +158,8 @@ pub(crate) fn plan_steps(
     lap(&mut report, "specular detection");
 
     let mut seed_priors: Option<priors::SeedPriors> = None;
+    // The lobe fitted to the slices, and whether the greedy placed on it.
+    let mut lobe_record: Option<(lobe::LobeFit, bool)> = None;
     let model_contrast = priors::model_contrast(slices);
     let model_weight = priors::model_weight(model_contrast);
     let pairs = match cfg.method {
@@ -184,19 +187,38 @@ pub(crate) fn plan_steps(
         }
         Method::Hybrid => {
             let budget = hybrid_budget(cfg, union.len(), n, border.len());
+            // The greedy's model: with `auto`, the lobe fitted to the slices where it
+            // explains them (it extrapolates by geometry where the product model
+            // smears) together with the product model, else the product model.
+            let fit = match (cfg.greedy_model, scene) {
+                (GreedyModel::Slices, _) | (_, Some(_)) => None,
+                _ => lobe::fit_lobe(slices),
+            };
+            let on_lobe = fit.is_some_and(|f| cfg.greedy_model == GreedyModel::Lobe || f.explains());
+            lobe_record = fit.map(|f| (f, on_lobe));
+            let lobe_values = fit.filter(|_| on_lobe).map(|f| f.hu_image(layout));
             // One shot: the lattice takes the greedy's share as far as the slices
-            // say their model carries nothing a lattice lacks.
+            // say their model carries nothing a lattice lacks. (With the lobe's
+            // model at a weight of 1 instead, nothing changed: every material the
+            // lobe explains has a contrast above 0.7.)
             let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction) * model_weight;
             let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
             seed_priors = taken;
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
-            // The greedy target: the approximate ABRDF from the mean slices. (Tried and
-            // dropped: adding the slices' per-pixel spread as a second channel, and one
-            // channel per group of similar pixels; both placed worse on the weave.)
+            // The greedy target: the approximate ABRDF from the mean slices, and with
+            // `auto` beside it the fitted lobe where that explains the slices. (Tried
+            // and dropped: adding the slices' per-pixel spread as a second channel,
+            // and one channel per group of similar pixels; both placed worse on the
+            // weave.)
+            let placed_on = match &lobe_values {
+                Some(l) if cfg.greedy_model == GreedyModel::Auto => lobe::with_product(l, &approx.hu.values),
+                Some(l) => l.clone(),
+                None => approx.hu.values.clone(),
+            };
             let generic = greedy::Reference {
                 n,
-                ch: 1,
-                values: &approx.hu.values,
+                ch: placed_on.len() / (n * n),
+                values: &placed_on,
                 weights: None,
             };
             let caps = block_caps(layout, budget, cfg.max_block_density);
@@ -260,6 +282,13 @@ pub(crate) fn plan_steps(
             "model_weight": (cfg.method == Method::Hybrid && scene.is_none()).then_some(model_weight),
             "mirror_prior": seed_priors.as_ref().map(|p| p.mirror.summary()),
             "retro_prior": seed_priors.as_ref().map(|p| p.retro.summary()),
+            "greedy_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.greedy_model.to_string()),
+            "lobe_fit": lobe_record.map(|(f, _)| f.summary()),
+            "greedy_on": lobe_record.map(|(_, on)| match (on, cfg.greedy_model) {
+                (false, _) => "slices",
+                (true, GreedyModel::Lobe) => "lobe",
+                (true, _) => "slices+lobe",
+            }),
         }),
         planner_version: PLANNER_VERSION.to_string(),
     };
