@@ -10,12 +10,13 @@
 //!
 //!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]
 //!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic] [--only NAME]
-//!         [--counts 600,700,788]
+//!         [--counts 600,700,788] [--archive PATH]...
 //!
 //! `--quick`: the planner's own count only; `--only NAME`: the materials
 //! whose name contains NAME; `--counts`: these pair counts instead of the
 //! planner's own, 20 % and 30 % (a budget sweep, to see how the plan's
-//! quality moves with the count). Prints a Markdown table and,
+//! quality moves with the count); `--archive`: these archives instead of
+//! the built-in list (e.g. a material rendered with ../shared/tools). Prints a Markdown table and,
 //! last, a summary line with the worst cells. Shares of a ceiling under
 //! 1 dB are left out (—): there only the loss to the lattice counts.
 //! `SLICE_STATS=1` also prints each material's slice contrasts on stderr.
@@ -38,9 +39,21 @@ struct Material {
     truth: FullBtf,
 }
 
-fn materials(data: &Path, only: Option<&str>) -> Result<Vec<Material>> {
+fn materials(data: &Path, only: Option<&str>, extra: &[PathBuf]) -> Result<Vec<Material>> {
     let wanted = |name: &str| only.is_none_or(|o| name.contains(o));
     let mut out = Vec::new();
+    for path in extra {
+        let archive = BtfArchive::open(path, None).with_context(|| format!("opening {}", path.display()))?;
+        out.push(Material {
+            name: path
+                .file_name()
+                .map_or_else(|| path.display().to_string(), |f| f.to_string_lossy().into_owned()),
+            truth: FullBtf::load(&archive, DEFAULT_MEMORY_LIMIT)?,
+        });
+    }
+    if !extra.is_empty() && only.is_none() {
+        return Ok(out); // the given archives alone
+    }
     for f in [
         "glazed-tile-32.ubo2003.zip",
         "glazed-tile-32.exr.zip",
@@ -117,7 +130,7 @@ fn compare_interpolations(data: &Path, only: Option<&str>, cfg: &PlannerConfig) 
     let names: Vec<String> = variants.iter().map(|(i, c)| format!("{i} / {c}")).collect();
     println!("| material | pairs | {} |", names.join(" | "));
     println!("|---|---|{}", "---|".repeat(variants.len()));
-    for m in materials(data, only)? {
+    for m in materials(data, only, &[])? {
         let slices = cut_slices(&m.truth)?;
         let (plan, _) = plan_from_slices(&slices, &m.truth.layout, cfg)?;
         let mut cells = Vec::new();
@@ -143,6 +156,7 @@ fn main() -> Result<()> {
     let mut compare = false;
     let mut only: Option<String> = None;
     let mut counts_given: Option<Vec<usize>> = None;
+    let mut extra: Vec<PathBuf> = Vec::new();
     while let Some(a) = args.next() {
         let mut value = || args.next().with_context(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -155,6 +169,7 @@ fn main() -> Result<()> {
             "--compare-interpolations" => compare = true,
             "--only" => only = Some(value()?),
             "--greedy-model" => cfg.greedy_model = value()?.parse()?,
+            "--archive" => extra.push(PathBuf::from(value()?)),
             "--counts" => {
                 counts_given = Some(
                     value()?
@@ -188,7 +203,7 @@ fn main() -> Result<()> {
         (f64::MAX, String::new()),
         (f64::MAX, String::new()),
     );
-    for m in materials(&data, only.as_deref())? {
+    for m in materials(&data, only.as_deref(), &extra)? {
         let n = m.truth.layout.len();
         let slices = cut_slices(&m.truth)?;
         if std::env::var_os("SLICE_STATS").is_some() {

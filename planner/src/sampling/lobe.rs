@@ -186,6 +186,12 @@ pub fn fit_lobe(slices: &SliceSet) -> Option<LobeFit> {
         wv.push(unit(&Direction::new(d.theta_v, d.phi_v)));
         y.push(value);
     }
+    fit_lobe_to(&wi, &wv, &y)
+}
+
+/// Fits the lobe to values `y` measured at light directions `wi` and view
+/// directions `wv` (unit vectors); `None` without variation to fit.
+pub fn fit_lobe_to(wi: &[[f64; 3]], wv: &[[f64; 3]], y: &[f64]) -> Option<LobeFit> {
     let m = y.len() as f64;
     let mean = y.iter().sum::<f64>() / m;
     let variance: f64 = y.iter().map(|v| (v - mean) * (v - mean)).sum();
@@ -206,7 +212,7 @@ pub fn fit_lobe(slices: &SliceSet) -> Option<LobeFit> {
                 for (j, out) in spec.iter_mut().enumerate() {
                     *out = specular(wi[j], wv[j], ax, ay, c, s);
                 }
-                let (kd, ks) = nnls2(&diffuse, &spec, &y);
+                let (kd, ks) = nnls2(&diffuse, &spec, y);
                 let sse: f64 = (0..y.len())
                     .map(|j| (y[j] - kd * diffuse[j] - ks * spec[j]).powi(2))
                     .sum();
