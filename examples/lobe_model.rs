@@ -47,7 +47,7 @@ fn main() -> Result<()> {
                 let q = hx * hx / (ax * ax) + hy * hy / (ay * ay) + hz * hz;
                 let d = 1.0 / (std::f64::consts::PI * ax * ay * q * q);
                 let spec = d / (4.0 * b[2].max(0.05));
-                kd * a[2] + spec * a[2] * 0.2
+                kd * a[2] + 0.2 * spec
             })
             .collect()
     };

@@ -51,7 +51,8 @@ fn materials(data: &Path, only: Option<&str>, extra: &[PathBuf]) -> Result<Vec<M
             truth: FullBtf::load(&archive, DEFAULT_MEMORY_LIMIT)?,
         });
     }
-    if !extra.is_empty() && only.is_none() {
+    if !extra.is_empty() {
+        out.retain(|m| wanted(&m.name));
         return Ok(out); // the given archives alone
     }
     for f in [

@@ -455,9 +455,10 @@ pub struct PlanArgs {
     /// (mirror / retro-reflection neighbourhoods sized from the slices' peak widths); 0 = none.
     #[arg(long, default_value_t = 0.6)]
     pub prior_share: f64,
-    /// Hybrid and adaptive: the model of the ABRDF the greedy places on: `auto` (the
-    /// microfacet lobe fitted to the slices where it explains them, else the slices'
-    /// product model), `lobe`, or `slices` (the product model alone, as before the fit).
+    /// Hybrid and adaptive (not `--scene`): the model of the ABRDF the greedy places on:
+    /// `auto` (the slices' product model together with the microfacet lobe fitted to the
+    /// slices where the lobe explains them, else the product model alone), `lobe` (the
+    /// fitted lobe alone), or `slices` (the product model alone, as before the fit).
     #[arg(long, default_value = "auto", value_parser = ["auto", "lobe", "slices"])]
     pub greedy_model: String,
     /// Hybrid: cap on any elevation-pair block's sample density, in multiples of a uniform

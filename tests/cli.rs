@@ -347,9 +347,21 @@ fn plans_from_a_measured_slice_archive() {
         p(&before_path),
     ]);
     let before = SamplingPlan::from_json(&std::fs::read_to_string(&before_path).unwrap()).unwrap();
-    assert_eq!(before.parameters["greedy_on"], serde_json::Value::Null);
+    assert_eq!(before.parameters["greedy_on"], "slices");
+    assert_eq!(before.parameters["lobe_fit"], serde_json::Value::Null);
     assert_eq!(before.pairs.len(), plan.pairs.len());
     assert_ne!(before.pairs, plan.pairs);
+    ok(&[
+        "plan",
+        "--slices",
+        p(&slices),
+        "--greedy-model",
+        "lobe",
+        "-o",
+        p(&before_path),
+    ]);
+    let forced = SamplingPlan::from_json(&std::fs::read_to_string(&before_path).unwrap()).unwrap();
+    assert_eq!(forced.parameters["greedy_on"], "lobe");
     let e = fails(&[
         "plan",
         "--slices",

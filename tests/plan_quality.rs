@@ -139,12 +139,15 @@ fn one_shot_plans_never_lose_to_the_lattice_on_synthetic_kinds() {
             assert!(q.share_of_ceiling >= 0.5, "{preset:?}: {q:?}");
         }
         if preset == btfeval::SynthPreset::Anisotropic {
-            // The slices' product model smears a brushed highlight (44–49 % of
-            // the ceiling before the lobe fit); the fitted lobe sees its
-            // anisotropy and the greedy places on it.
+            // The slices' product model smears a brushed highlight (this
+            // material: 46 % of the ceiling with `--greedy-model slices`, 85 %
+            // with the default); the fitted lobe sees its anisotropy and the
+            // greedy places on it.
             let fit = &p.parameters["lobe_fit"];
             let (ax, ay) = (fit["alpha_x"].as_f64().unwrap(), fit["alpha_y"].as_f64().unwrap());
-            assert!(ax.max(ay) / ax.min(ay) > 2.0, "{fit}");
+            // Narrow along x, as the material is brushed (swapped axes place
+            // worse than no lobe at all).
+            assert!(ay / ax > 2.0 && fit["orientation_deg"] == 0.0, "{fit}");
             assert_eq!(p.parameters["greedy_on"], "slices+lobe", "{fit}");
             assert!(q.share_of_ceiling >= 0.5, "{preset:?}: {q:?}");
         }

@@ -221,11 +221,11 @@ pub fn plan_adaptive_until(
     // measured; measured against the better one alone: 79.8 % of the ceiling
     // on average against 78.9 %, docs/results/2026-12-17-lobe-model.md);
     // `lobe` and `slices` force one.
-    let lobe = match cfg.greedy_model {
+    let fit = match cfg.greedy_model {
         GreedyModel::Slices => None,
-        GreedyModel::Lobe => fit_lobe(slices),
-        GreedyModel::Auto => fit_lobe(slices).filter(|f| f.explains()),
+        GreedyModel::Lobe | GreedyModel::Auto => fit_lobe(slices),
     };
+    let lobe = fit.filter(|f| cfg.greedy_model == GreedyModel::Lobe || f.explains());
     let mut models: Vec<(&str, Vec<f64>)> = Vec::new();
     if cfg.greedy_model != GreedyModel::Lobe || lobe.is_none() {
         models.push(("slices", approx.hu.values.clone()));
@@ -352,14 +352,16 @@ pub fn plan_adaptive_until(
     p["greedy_objective"] = "round 1: linear squared error on the model (fitted lobe or slice product) × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements".into();
     p["adaptive_rounds"] = cfg.adaptive_rounds.into();
     p["trust"] = serde_json::json!(trust);
-    p["round1_model"] = serde_json::json!(trust.map(|_| {
+    // Round 1 placed on the model only once round 0 was measured and trusted it at all.
+    p["round1_model"] = serde_json::json!(trust.filter(|&w| w > 0.0 && rounds.len() > 1).map(|_| {
         if both_values.is_some() {
             "slices+lobe"
         } else {
             models[chosen_model].0
         }
     }));
-    p["lobe_fit"] = serde_json::json!(lobe.map(|f| f.summary()));
+    p["greedy_model"] = cfg.greedy_model.to_string().into();
+    p["lobe_fit"] = serde_json::json!(fit.map(|f| f.summary()));
     p["rounds"] = serde_json::json!(rounds);
     p["complete"] = next_round.is_empty().into();
     p["next_round"] = serde_json::json!(next_round);
@@ -421,6 +423,28 @@ mod tests {
         let total: usize = a.rounds.iter().map(Vec::len).sum();
         assert_eq!(total, 900);
         assert_eq!(a.plan.parameters["strategy"], "adaptive");
+        // What round 1 placed on is recorded, with the mode and the fit.
+        assert_eq!(a.plan.parameters["greedy_model"], "auto");
+        let on = a.plan.parameters["round1_model"].as_str().unwrap();
+        assert!(["slices", "slices+lobe"].contains(&on), "{on}");
+        assert_eq!(
+            on == "slices+lobe",
+            a.plan.parameters["lobe_fit"]["trusted"] == true,
+            "{}",
+            a.plan.parameters["lobe_fit"]
+        );
+        let forced = plan_adaptive(
+            &s,
+            &layout,
+            &PlannerConfig {
+                greedy_model: GreedyModel::Slices,
+                ..cfg.clone()
+            },
+            &mut from(&truth, 81),
+        )
+        .unwrap();
+        assert_eq!(forced.plan.parameters["round1_model"], "slices");
+        assert!(forced.plan.parameters["lobe_fit"].is_null());
         // Deterministic.
         let b = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, 81)).unwrap();
         assert_eq!(a.plan.to_json(), b.plan.to_json());
@@ -496,6 +520,7 @@ mod tests {
         let b = plan_adaptive(&s, &layout, &cfg, &mut none).unwrap();
         assert_eq!(b.next_round, full.rounds[0]);
         assert!(b.trust.is_none());
+        assert!(b.plan.parameters["round1_model"].is_null());
     }
 
     #[test]

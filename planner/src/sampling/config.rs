@@ -54,8 +54,8 @@ pub enum GreedyModel {
     Slices,
     /// The microfacet lobe fitted to the slices ([`crate::sampling::lobe`]).
     Lobe,
-    /// The lobe where it explains the slices ([`crate::sampling::lobe::LobeFit::explains`]),
-    /// else the product model.
+    /// Both the product model and the lobe where the lobe explains the slices
+    /// ([`crate::sampling::lobe::LobeFit::explains`]), else the product model alone.
     #[default]
     Auto,
 }

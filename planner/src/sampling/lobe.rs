@@ -7,7 +7,7 @@
 //! along the wide one (the synthetic brushed metals: greedy placement on it
 //! reached 37–74 % of the attainable gain). A physical model extrapolates
 //! by geometry instead. Greedy placement on an analytic anisotropic GGX lobe
-//! with the true parameters reached 78–96 % there
+//! with the true parameters reached 78–97 % there
 //! (docs/results/2026-12-17-lobe-model.md). Where the lobe fitted here
 //! explains the slices, the default (`auto`) places on both models at once
 //! ([`with_product`]) and reaches 61–85 % on those metals: the lobe alone
@@ -63,7 +63,8 @@ pub struct LobeFit {
 pub const MAX_UNEXPLAINED: f64 = 0.1;
 
 /// Weight of the product model beside the lobe when `auto` places on
-/// both (each at unit RMS). The greedy then keeps the interpolation error
+/// both (each at unit RMS; the greedy's squared error then weighs the
+/// product model 1/16 of the lobe). The greedy then keeps the interpolation error
 /// of both models low, so a plan stays good for whichever of the two is
 /// wrong. Measured over 39 cells (13 materials × 3 counts) (docs/results/2026-12-17-lobe-model.md):
 /// the lobe alone gains most on the brushed metals but loses up to 2.0 dB
@@ -100,10 +101,16 @@ fn specular(wi: [f64; 3], wv: [f64; 3], ax: f64, ay: f64, c: f64, s: f64) -> f64
     }
     let h = [wi[0] + wv[0], wi[1] + wv[1], wi[2] + wv[2]];
     let l = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
-    let (hx, hy, hz) = (h[0] / l, h[1] / l, h[2] / l);
-    let (u, v) = (hx * c + hy * s, -hx * s + hy * c);
-    let q = u * u / (ax * ax) + v * v / (ay * ay) + hz * hz;
-    1.0 / (std::f64::consts::PI * ax * ay * q * q) / (4.0 * wv[2].max(0.05))
+    ggx_d([h[0] / l, h[1] / l, h[2] / l], ax, ay, c, s) / (4.0 * wv[2].max(0.05))
+}
+
+/// The anisotropic GGX distribution D(h) for a unit half vector `h`, with
+/// roughness `ax` along the axis at angle ψ from x (`c`, `s` = cos ψ,
+/// sin ψ) and `ay` across it.
+fn ggx_d(h: [f64; 3], ax: f64, ay: f64, c: f64, s: f64) -> f64 {
+    let (u, v) = (h[0] * c + h[1] * s, -h[0] * s + h[1] * c);
+    let q = u * u / (ax * ax) + v * v / (ay * ay) + h[2] * h[2];
+    1.0 / (std::f64::consts::PI * ax * ay * q * q)
 }
 
 impl LobeFit {
@@ -190,8 +197,12 @@ pub fn fit_lobe(slices: &SliceSet) -> Option<LobeFit> {
 }
 
 /// Fits the lobe to values `y` measured at light directions `wi` and view
-/// directions `wv` (unit vectors); `None` without variation to fit.
-pub fn fit_lobe_to(wi: &[[f64; 3]], wv: &[[f64; 3]], y: &[f64]) -> Option<LobeFit> {
+/// directions `wv` (unit vectors); `None` without variation to fit (or
+/// with lists of different lengths).
+fn fit_lobe_to(wi: &[[f64; 3]], wv: &[[f64; 3]], y: &[f64]) -> Option<LobeFit> {
+    if wi.len() != y.len() || wv.len() != y.len() || y.is_empty() {
+        return None;
+    }
     let m = y.len() as f64;
     let mean = y.iter().sum::<f64>() / m;
     let variance: f64 = y.iter().map(|v| (v - mean) * (v - mean)).sum();
@@ -279,6 +290,78 @@ mod tests {
             let top = y.iter().copied().fold(0.0, f64::max);
             assert!(err < 1e-6 * top, "{fit:?} for {truth:?}: {err}");
         }
+    }
+
+    #[test]
+    fn the_distribution_is_normalised_and_narrow_along_its_first_axis() {
+        // ∫ D(h) cos θh dω = 1 over the hemisphere (the defining identity of a
+        // microfacet distribution), checked by midpoint quadrature in
+        // (θ, φ) for a rotated anisotropic lobe and an isotropic one.
+        for (ax, ay, psi) in [(0.3, 0.3, 0.0), (0.2, 0.5, 30.0), (0.6, 0.25, 70.0)] {
+            let (s, c) = f64::to_radians(psi).sin_cos();
+            let (nt, np) = (2000, 360);
+            let (dt, dp) = (
+                std::f64::consts::FRAC_PI_2 / nt as f64,
+                std::f64::consts::TAU / np as f64,
+            );
+            let mut total = 0.0;
+            for i in 0..nt {
+                let t = (i as f64 + 0.5) * dt;
+                for j in 0..np {
+                    let p = (j as f64 + 0.5) * dp;
+                    let h = [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()];
+                    total += ggx_d(h, ax, ay, c, s) * t.cos() * t.sin() * dt * dp;
+                }
+            }
+            assert!((total - 1.0).abs() < 1e-3, "({ax}, {ay}, {psi}°): {total}");
+        }
+        // The first axis is the one at ψ: a half vector tilted along it by
+        // 10° falls off faster (αx small) than one tilted across it.
+        let (s, c) = 30f64.to_radians().sin_cos();
+        let tilt = |phi: f64| {
+            let (t, p) = (10f64.to_radians(), phi.to_radians());
+            [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()]
+        };
+        assert!(ggx_d(tilt(30.0), 0.05, 0.3, c, s) < 0.1 * ggx_d(tilt(120.0), 0.05, 0.3, c, s));
+    }
+
+    #[test]
+    fn both_models_go_to_the_greedy_interleaved_at_unit_rms() {
+        let lobe = [2.0, 0.0, 2.0, 0.0];
+        let product = [1.0, 1.0, 1.0, 1.0];
+        let both = with_product(&lobe, &product);
+        // Per position: [product × weight, lobe], each scaled to unit RMS.
+        let rms_lobe = 2f64.sqrt();
+        let want = [
+            PRODUCT_WEIGHT,
+            2.0 / rms_lobe,
+            PRODUCT_WEIGHT,
+            0.0,
+            PRODUCT_WEIGHT,
+            2.0 / rms_lobe,
+            PRODUCT_WEIGHT,
+            0.0,
+        ];
+        for (a, b) in both.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{both:?}");
+        }
+    }
+
+    #[test]
+    fn non_negative_least_squares_clamps_a_negative_coefficient() {
+        // y = 2p − q has a negative q coefficient; the best non-negative fit
+        // drops q and fits p alone.
+        let p = [1.0, 2.0, 3.0, 4.0];
+        let q = [1.0, 0.0, 1.0, 0.0];
+        let y: Vec<f64> = p.iter().zip(&q).map(|(a, b)| 2.0 * a - b).collect();
+        let (a, b) = nnls2(&p, &q, &y);
+        assert_eq!(b, 0.0);
+        let dot = |u: &[f64], v: &[f64]| u.iter().zip(v).map(|(x, y)| x * y).sum::<f64>();
+        assert!((a - dot(&p, &y) / dot(&p, &p)).abs() < 1e-12, "{a}");
+        // An exact non-negative combination is found exactly.
+        let y: Vec<f64> = p.iter().zip(&q).map(|(a, b)| 0.5 * a + 3.0 * b).collect();
+        let (a, b) = nnls2(&p, &q, &y);
+        assert!((a - 0.5).abs() < 1e-12 && (b - 3.0).abs() < 1e-12, "{a} {b}");
     }
 
     #[test]

@@ -284,10 +284,12 @@ pub(crate) fn plan_steps(
             "retro_prior": seed_priors.as_ref().map(|p| p.retro.summary()),
             "greedy_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.greedy_model.to_string()),
             "lobe_fit": lobe_record.map(|(f, _)| f.summary()),
-            "greedy_on": lobe_record.map(|(_, on)| match (on, cfg.greedy_model) {
-                (false, _) => "slices",
-                (true, GreedyModel::Lobe) => "lobe",
-                (true, _) => "slices+lobe",
+            "greedy_on": (cfg.method == Method::Hybrid && scene.is_none()).then(|| {
+                match (lobe_record.is_some_and(|(_, on)| on), cfg.greedy_model) {
+                    (false, _) => "slices",
+                    (true, GreedyModel::Lobe) => "lobe",
+                    (true, _) => "slices+lobe",
+                }
             }),
         }),
         planner_version: PLANNER_VERSION.to_string(),
