@@ -351,7 +351,8 @@ fn plans_from_a_measured_slice_archive() {
     assert_eq!(before.parameters["lobe_fit"], serde_json::Value::Null);
     assert_eq!(before.pairs.len(), plan.pairs.len());
     assert_ne!(before.pairs, plan.pairs);
-    ok(&[
+    let out = ok(&[
+        "-v",
         "plan",
         "--slices",
         p(&slices),
@@ -360,6 +361,10 @@ fn plans_from_a_measured_slice_archive() {
         "-o",
         p(&before_path),
     ]);
+    assert!(
+        out.contains("lobe fitted to the slices: αx") && out.contains("greedy placed on: lobe"),
+        "{out}"
+    );
     let forced = SamplingPlan::from_json(&std::fs::read_to_string(&before_path).unwrap()).unwrap();
     assert_eq!(forced.parameters["greedy_on"], "lobe");
     let e = fails(&[

@@ -340,6 +340,29 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     100.0 * w
                 );
             }
+            let fit = &params["lobe_fit"];
+            if !fit.is_null() {
+                println!(
+                    "  lobe fitted to the slices: αx {:.3}, αy {:.3}, axis at {}°, kd {:.4}, ks {:.4}; {:.1} % of the slices' variance unexplained ({})",
+                    fit["alpha_x"].as_f64().unwrap_or(f64::NAN),
+                    fit["alpha_y"].as_f64().unwrap_or(f64::NAN),
+                    fit["orientation_deg"],
+                    fit["kd"].as_f64().unwrap_or(f64::NAN),
+                    fit["ks"].as_f64().unwrap_or(f64::NAN),
+                    100.0 * fit["unexplained"].as_f64().unwrap_or(f64::NAN),
+                    if fit["trusted"] == true { "trusted" } else { "not trusted" }
+                );
+            }
+            for key in ["greedy_on", "round1_model"] {
+                if let Some(on) = params.get(key).and_then(|v| v.as_str()) {
+                    let what = if key == "greedy_on" {
+                        "greedy placed on"
+                    } else {
+                        "round 1 placed on"
+                    };
+                    println!("  {what}: {on}");
+                }
+            }
             if let Some((before, after, moved)) = r.refinement {
                 println!("  refinement: error {before:.4e} → {after:.4e}, {moved} samples moved");
             }
