@@ -353,13 +353,8 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     if fit["trusted"] == true { "trusted" } else { "not trusted" }
                 );
             }
-            for key in ["greedy_on", "round1_model"] {
+            for (key, what) in [("greedy_on", "greedy placed on"), ("round1_model", "round 1 placed on")] {
                 if let Some(on) = params.get(key).and_then(|v| v.as_str()) {
-                    let what = if key == "greedy_on" {
-                        "greedy placed on"
-                    } else {
-                        "round 1 placed on"
-                    };
                     println!("  {what}: {on}");
                 }
             }

@@ -36,8 +36,8 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use super::approx::approximate;
 use super::greedy::{block_neighbourhood, greedy_fill_capped, Reference};
-use super::lobe::fit_lobe;
-use super::{block_caps, hybrid_budget, plan_steps, GreedyModel, Method, PlanReport, PlannerConfig, SliceSet};
+use super::lobe::GreedyModels;
+use super::{block_caps, hybrid_budget, plan_steps, Method, PlanReport, PlannerConfig, SliceSet};
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
 use crate::plan::{border_samples, SamplingPlan};
@@ -221,21 +221,8 @@ pub fn plan_adaptive_until(
     // measured; measured against the better one alone: 79.8 % of the ceiling
     // on average against 78.9 %, docs/results/2026-12-17-lobe-model.md);
     // `lobe` and `slices` force one.
-    let fit = match cfg.greedy_model {
-        GreedyModel::Slices => None,
-        GreedyModel::Lobe | GreedyModel::Auto => fit_lobe(slices),
-    };
-    let lobe = fit.filter(|f| cfg.greedy_model == GreedyModel::Lobe || f.explains());
-    let mut models: Vec<(&str, Vec<f64>)> = Vec::new();
-    if cfg.greedy_model != GreedyModel::Lobe || lobe.is_none() {
-        models.push(("slices", approx.hu.values.clone()));
-    }
-    if let Some(f) = &lobe {
-        models.push(("lobe", f.hu_image(layout)));
-    }
-    let both_values = (cfg.greedy_model == GreedyModel::Auto && models.len() == 2)
-        .then(|| super::lobe::with_product(&models[1].1, &models[0].1));
-    let mut chosen_model = 0usize;
+    let models = GreedyModels::choose(cfg.greedy_model, slices, layout);
+    let reference_values = models.reference_values(&approx.hu.values);
     let seed = seed_plan.pairs.clone();
 
     let mut known: BTreeMap<[usize; 2], f64> = BTreeMap::new();
@@ -289,16 +276,15 @@ pub fn plan_adaptive_until(
         }
         if index == 0 {
             let measured: Vec<f64> = seed.iter().map(|p| known[p]).collect();
-            let rho: Vec<f64> = models
+            let rho = models
+                .candidates(&approx.hu.values)
                 .iter()
-                .map(|(_, v)| {
+                .map(|v| {
                     let model: Vec<f64> = seed.iter().map(|p| v[p[0] * n + p[1]]).collect();
                     correlation(&model, &measured)
                 })
-                .collect();
-            // Ties: the first (the product model).
-            chosen_model = (0..rho.len()).fold(0, |b, i| if rho[i] > rho[b] { i } else { b });
-            trust = Some(rho[chosen_model].max(0.0).powi(2));
+                .fold(f64::NEG_INFINITY, f64::max);
+            trust = Some(rho.max(0.0).powi(2));
         }
         // Asked at the cap too, so the last round is judged as well.
         if stop(&plan_of(&known, &[]))? {
@@ -311,19 +297,11 @@ pub fn plan_adaptive_until(
         round = if index == 0 {
             let w = trust.unwrap_or(0.0);
             let target = seed.len() + (first_budget.saturating_sub(seed.len()) as f64 * w) as usize;
-            let reference = match &both_values {
-                Some(b) => Reference {
-                    n,
-                    ch: 2,
-                    values: b,
-                    weights: None,
-                },
-                None => Reference {
-                    n,
-                    ch: 1,
-                    values: &models[chosen_model].1,
-                    weights: None,
-                },
+            let reference = Reference {
+                n,
+                ch: models.channels(),
+                values: &reference_values,
+                weights: None,
             };
             let caps = block_caps(layout, budget, cfg.max_block_density);
             let trusted = greedy_fill_capped(&seed, target, &reference, cfg.interpolation, caps.as_ref())?;
@@ -353,15 +331,9 @@ pub fn plan_adaptive_until(
     p["adaptive_rounds"] = cfg.adaptive_rounds.into();
     p["trust"] = serde_json::json!(trust);
     // Round 1 placed on the model only once round 0 was measured and trusted it at all.
-    p["round1_model"] = serde_json::json!(trust.filter(|&w| w > 0.0 && rounds.len() > 1).map(|_| {
-        if both_values.is_some() {
-            "slices+lobe"
-        } else {
-            models[chosen_model].0
-        }
-    }));
+    p["round1_model"] = serde_json::json!(trust.filter(|&w| w > 0.0 && rounds.len() > 1).map(|_| models.label()));
     p["greedy_model"] = cfg.greedy_model.to_string().into();
-    p["lobe_fit"] = serde_json::json!(fit.map(|f| f.summary()));
+    p["lobe_fit"] = serde_json::json!(models.fit.map(|f| f.summary()));
     p["rounds"] = serde_json::json!(rounds);
     p["complete"] = next_round.is_empty().into();
     p["next_round"] = serde_json::json!(next_round);
@@ -437,7 +409,7 @@ mod tests {
             &s,
             &layout,
             &PlannerConfig {
-                greedy_model: GreedyModel::Slices,
+                greedy_model: crate::sampling::GreedyModel::Slices,
                 ..cfg.clone()
             },
             &mut from(&truth, 81),

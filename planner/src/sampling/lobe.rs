@@ -27,8 +27,10 @@
 //! variance it leaves unexplained; [`LobeFit::explains`] decides whether the
 //! planner may use it.
 
+use super::config::GreedyModel;
 use super::slices::{slice_directions, SliceKind, SliceSet};
 use crate::layout::{Direction, Layout};
+use crate::vec3::add;
 
 /// Roughness grid of the fit: 16 values log-spaced over [0.02, 1].
 const ALPHAS: usize = 16;
@@ -90,16 +92,13 @@ pub fn with_product(lobe: &[f64], product: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-fn unit(d: &Direction) -> [f64; 3] {
-    d.unit_vector()
-}
-
 /// D(h) / (4 cos θv) for the lobe (αx, αy, ψ given as cos/sin).
 fn specular(wi: [f64; 3], wv: [f64; 3], ax: f64, ay: f64, c: f64, s: f64) -> f64 {
     if wi[2] <= 0.0 || wv[2] <= 0.0 {
         return 0.0;
     }
-    let h = [wi[0] + wv[0], wi[1] + wv[1], wi[2] + wv[2]];
+    // h / |h| by division (the measured plans were made with these exact values).
+    let h = add(wi, wv);
     let l = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
     ggx_d([h[0] / l, h[1] / l, h[2] / l], ax, ay, c, s) / (4.0 * wv[2].max(0.05))
 }
@@ -125,7 +124,7 @@ impl LobeFit {
 
     /// The model over the layout's HU image (light-major, `n × n`).
     pub fn hu_image(&self, layout: &Layout) -> Vec<f64> {
-        let dirs: Vec<[f64; 3]> = layout.directions.iter().map(unit).collect();
+        let dirs: Vec<[f64; 3]> = layout.directions.iter().map(Direction::unit_vector).collect();
         let n = dirs.len();
         (0..n * n).map(|t| self.value(dirs[t / n], dirs[t % n])).collect()
     }
@@ -147,6 +146,85 @@ impl LobeFit {
             "unexplained": self.unexplained,
             "trusted": self.explains(),
         })
+    }
+}
+
+/// What the greedy places on, for a [`GreedyModel`] and the slices: the
+/// one rule the one-shot plan and the adaptive planner's round 1 share.
+#[derive(Debug, Clone)]
+pub struct GreedyModels {
+    /// The mode asked for.
+    pub mode: GreedyModel,
+    /// The lobe fitted to the slices (None with `slices`, or nothing to fit),
+    /// recorded whether it is used or not.
+    pub fit: Option<LobeFit>,
+    /// The lobe over the HU image, where it is used: forced by `lobe`, or
+    /// trusted ([`LobeFit::explains`]) with `auto`.
+    pub lobe: Option<Vec<f64>>,
+}
+
+impl GreedyModels {
+    /// Fits the lobe (unless `mode` is `slices`) and decides whether it is used.
+    pub fn choose(mode: GreedyModel, slices: &SliceSet, layout: &Layout) -> Self {
+        let fit = match mode {
+            GreedyModel::Slices => None,
+            GreedyModel::Lobe | GreedyModel::Auto => fit_lobe(slices),
+        };
+        let lobe = fit
+            .filter(|f| mode == GreedyModel::Lobe || f.explains())
+            .map(|f| f.hu_image(layout));
+        Self { mode, fit, lobe }
+    }
+
+    /// The product model alone, no fit (plans for a scene).
+    pub fn product_only() -> Self {
+        Self {
+            mode: GreedyModel::Slices,
+            fit: None,
+            lobe: None,
+        }
+    }
+
+    /// What the greedy places on: `slices`, `lobe` or `slices+lobe`.
+    pub fn label(&self) -> &'static str {
+        match (&self.lobe, self.mode) {
+            (None, _) => "slices",
+            (Some(_), GreedyModel::Lobe) => "lobe",
+            (Some(_), _) => "slices+lobe",
+        }
+    }
+
+    /// The greedy's reference values over the HU image, interleaved per pair
+    /// ([`Self::channels`] of them): the product model, the lobe, or both
+    /// ([`with_product`]).
+    pub fn reference_values<'a>(&self, product: &'a [f64]) -> std::borrow::Cow<'a, [f64]> {
+        match (&self.lobe, self.mode) {
+            (None, _) => std::borrow::Cow::Borrowed(product),
+            (Some(l), GreedyModel::Lobe) => std::borrow::Cow::Owned(l.clone()),
+            (Some(l), _) => std::borrow::Cow::Owned(with_product(l, product)),
+        }
+    }
+
+    /// Channels per pair of [`Self::reference_values`].
+    pub fn channels(&self) -> usize {
+        if self.label() == "slices+lobe" {
+            2
+        } else {
+            1
+        }
+    }
+
+    /// The single models the reference is made of (the product model
+    /// unless `lobe` forces the lobe alone, then the lobe where used): the
+    /// candidates whose correlation with measurements sets the adaptive
+    /// planner's trust.
+    pub fn candidates<'a>(&'a self, product: &'a [f64]) -> Vec<&'a [f64]> {
+        let mut out: Vec<&[f64]> = Vec::new();
+        if self.label() != "lobe" {
+            out.push(product);
+        }
+        out.extend(self.lobe.as_deref());
+        out
     }
 }
 
@@ -189,8 +267,8 @@ pub fn fit_lobe(slices: &SliceSet) -> Option<LobeFit> {
             SliceKind::Axial => slices.axial[d.elevation][d.k],
             SliceKind::Diagonal => slices.diagonal[d.elevation][d.k],
         };
-        wi.push(unit(&Direction::new(d.theta_i, d.phi_i)));
-        wv.push(unit(&Direction::new(d.theta_v, d.phi_v)));
+        wi.push(Direction::unit_vector(&Direction::new(d.theta_i, d.phi_i)));
+        wv.push(Direction::unit_vector(&Direction::new(d.theta_v, d.phi_v)));
         y.push(value);
     }
     fit_lobe_to(&wi, &wv, &y)
@@ -257,8 +335,8 @@ mod tests {
             .iter()
             .map(|d| {
                 truth.value(
-                    unit(&Direction::new(d.theta_i, d.phi_i)),
-                    unit(&Direction::new(d.theta_v, d.phi_v)),
+                    Direction::unit_vector(&Direction::new(d.theta_i, d.phi_i)),
+                    Direction::unit_vector(&Direction::new(d.theta_v, d.phi_v)),
                 )
             })
             .collect();

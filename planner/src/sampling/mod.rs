@@ -158,8 +158,8 @@ pub(crate) fn plan_steps(
     lap(&mut report, "specular detection");
 
     let mut seed_priors: Option<priors::SeedPriors> = None;
-    // The lobe fitted to the slices, and whether the greedy placed on it.
-    let mut lobe_record: Option<(lobe::LobeFit, bool)> = None;
+    // What the hybrid greedy placed on (the lobe fitted to the slices, used or not).
+    let mut models: Option<lobe::GreedyModels> = None;
     let model_contrast = priors::model_contrast(slices);
     let model_weight = priors::model_weight(model_contrast);
     let pairs = match cfg.method {
@@ -190,13 +190,10 @@ pub(crate) fn plan_steps(
             // The greedy's model: with `auto`, the lobe fitted to the slices where it
             // explains them (it extrapolates by geometry where the product model
             // smears) together with the product model, else the product model.
-            let fit = match (cfg.greedy_model, scene) {
-                (GreedyModel::Slices, _) | (_, Some(_)) => None,
-                _ => lobe::fit_lobe(slices),
+            let chosen = match scene {
+                None => lobe::GreedyModels::choose(cfg.greedy_model, slices, layout),
+                Some(_) => lobe::GreedyModels::product_only(),
             };
-            let on_lobe = fit.is_some_and(|f| cfg.greedy_model == GreedyModel::Lobe || f.explains());
-            lobe_record = fit.map(|f| (f, on_lobe));
-            let lobe_values = fit.filter(|_| on_lobe).map(|f| f.hu_image(layout));
             // One shot: the lattice takes the greedy's share as far as the slices
             // say their model carries nothing a lattice lacks. (With the lobe's
             // model at a weight of 1 instead, nothing changed: every material the
@@ -210,14 +207,10 @@ pub(crate) fn plan_steps(
             // and dropped: adding the slices' per-pixel spread as a second channel,
             // and one channel per group of similar pixels; both placed worse on the
             // weave.)
-            let placed_on = match &lobe_values {
-                Some(l) if cfg.greedy_model == GreedyModel::Auto => lobe::with_product(l, &approx.hu.values),
-                Some(l) => l.clone(),
-                None => approx.hu.values.clone(),
-            };
+            let placed_on = chosen.reference_values(&approx.hu.values);
             let generic = greedy::Reference {
                 n,
-                ch: placed_on.len() / (n * n),
+                ch: chosen.channels(),
                 values: &placed_on,
                 weights: None,
             };
@@ -241,6 +234,7 @@ pub(crate) fn plan_steps(
                 }
             };
             lap(&mut report, "greedy placement on the approximate ABRDF");
+            models = Some(chosen);
             pairs
         }
     };
@@ -283,14 +277,8 @@ pub(crate) fn plan_steps(
             "mirror_prior": seed_priors.as_ref().map(|p| p.mirror.summary()),
             "retro_prior": seed_priors.as_ref().map(|p| p.retro.summary()),
             "greedy_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.greedy_model.to_string()),
-            "lobe_fit": lobe_record.map(|(f, _)| f.summary()),
-            "greedy_on": (cfg.method == Method::Hybrid && scene.is_none()).then(|| {
-                match (lobe_record.is_some_and(|(_, on)| on), cfg.greedy_model) {
-                    (false, _) => "slices",
-                    (true, GreedyModel::Lobe) => "lobe",
-                    (true, _) => "slices+lobe",
-                }
-            }),
+            "lobe_fit": models.as_ref().and_then(|m| m.fit).map(|f| f.summary()),
+            "greedy_on": models.as_ref().filter(|_| scene.is_none()).map(|m| m.label()),
         }),
         planner_version: PLANNER_VERSION.to_string(),
     };
