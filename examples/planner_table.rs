@@ -10,7 +10,8 @@
 //!
 //!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]
 //!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic] [--only NAME]
-//!         [--counts 600,700,788] [--archive PATH]...
+//!         [--counts 600,700,788] [--archive PATH]... [--greedy-model auto|lobe|slices]
+//!         [--adaptive-model basis|committee]
 //!
 //! `--quick`: the planner's own count only; `--only NAME`: the materials
 //! whose name contains NAME; `--counts`: these pair counts instead of the
@@ -170,6 +171,8 @@ fn main() -> Result<()> {
             "--compare-interpolations" => compare = true,
             "--only" => only = Some(value()?),
             "--greedy-model" => cfg.greedy_model = value()?.parse()?,
+            "--adaptive-model" => cfg.adaptive_model = value()?.parse()?,
+            "--adaptive-rounds" => cfg.adaptive_rounds = value()?.parse()?,
             "--archive" => extra.push(PathBuf::from(value()?)),
             "--counts" => {
                 counts_given = Some(
@@ -286,9 +289,20 @@ fn main() -> Result<()> {
             );
         }
     }
+    // No cell with a ceiling of 1 dB or more (e.g. --only a diffuse material): say so.
+    let worst = |w: &(f64, String)| {
+        if w.1.is_empty() {
+            "none".to_string()
+        } else {
+            format!("{:.0} % ({})", w.0, w.1)
+        }
+    };
     println!(
-        "\nwhere the ceiling gains ≥ 1 dB: worst hybrid share {:.0} % ({}), worst adaptive share {:.0} % ({}); everywhere: worst hybrid gain {:+.2} dB ({})",
-        worst_hybrid.0, worst_hybrid.1, worst_adaptive.0, worst_adaptive.1, worst_loss.0, worst_loss.1
+        "\nwhere the ceiling gains ≥ 1 dB: worst hybrid share {}, worst adaptive share {}; everywhere: worst hybrid gain {:+.2} dB ({})",
+        worst(&worst_hybrid),
+        worst(&worst_adaptive),
+        worst_loss.0,
+        worst_loss.1
     );
     Ok(())
 }

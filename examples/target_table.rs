@@ -62,6 +62,7 @@ fn main() -> Result<()> {
                 method: planner::Method::Adaptive,
                 target_samples: Some((cap * all as f64) as usize),
                 seed_at_own_budget: true,
+                adaptive_rounds: 10, // as `btf plan --target-rmse`
                 ..PlannerConfig::default()
             };
             let t = Instant::now();

@@ -479,9 +479,10 @@ pub struct PlanArgs {
     /// so far; the plan then continues with the next round. Without it the plan is round 0.
     #[arg(long)]
     pub measured: Option<PathBuf>,
-    /// Adaptive: rounds after the seed and the trusted share.
-    #[arg(long, default_value_t = 10)]
-    pub adaptive_rounds: usize,
+    /// Adaptive: rounds after round 1 (default 4; 10 with --target-rmse/--target-psnr, so
+    /// that measuring stops closer to the target).
+    #[arg(long)]
+    pub adaptive_rounds: Option<usize>,
     /// Adaptive: stop measuring once the per-pixel RMSE of the unmeasured pairs estimated from
     /// the measured images (as `btf estimate` reports it, linear units, --interpolation) is at
     /// most 0.8 × this (the estimate's safety margin); --target-samples (default 30 % of the
@@ -510,9 +511,17 @@ pub struct PlanArgs {
     /// Interpolation the plan is placed for (hybrid) and judged with first (--verbose).
     #[arg(long, default_value = "cubic", value_parser = interpolation_parser(false))]
     pub interpolation: String,
-    /// Basis file for --strategy basis (default: the built-in basis).
+    /// Basis file for --strategy basis and for the adaptive rounds of --adaptive-model basis
+    /// (default: the built-in basis).
     #[arg(long)]
     pub basis: Option<PathBuf>,
+    /// Adaptive: what the rounds after round 0 place on: `basis` (a learned basis refitted
+    /// to everything measured so far each round, beside the slices' models, each weighted by
+    /// its error on the measured pairs) or `committee` (the slices' models × trust, then the
+    /// disagreement of cubic, linear and natural-neighbour interpolations; as before the
+    /// basis rounds).
+    #[arg(long, default_value = "basis", value_parser = ["basis", "committee"])]
+    pub adaptive_model: String,
     /// --strategy basis: pivoted-QR pairs (the rest of the budget is a lattice fill).
     #[arg(long, default_value_t = 64)]
     pub basis_pivots: usize,

@@ -96,6 +96,32 @@ fn adaptive_plans_reach_half_the_ceiling_on_both_materials() {
 }
 
 #[test]
+fn basis_rounds_find_the_weave_highlights_the_committee_misses() {
+    // The weave's highlights run off both slice lines: the slices' models
+    // miss them, and the committee's disagreement cannot see a peak no
+    // sample touched. The learned basis refitted to the measured rounds
+    // predicts them (docs/results/2026-12-17-basis-rounds.md: 90 % of the
+    // ceiling at 1312 pairs, cubic, against 47 % with the committee).
+    let full = load("weave-gold-32.ubo2003.zip");
+    let slices = cut_slices(&full).unwrap();
+    let cfg = PlannerConfig {
+        target_samples: Some(1312),
+        ..PlannerConfig::default()
+    };
+    let a = btfeval::simulate::adaptive_from_truth(&slices, &full, &cfg).unwrap();
+    assert!(a.complete());
+    assert_eq!(a.plan.pairs.len(), 1312);
+    assert_eq!(a.plan.parameters["adaptive_model"], "basis");
+    assert!(a.plan.parameters["adaptive_basis"]["name"]
+        .as_str()
+        .unwrap()
+        .starts_with("builtin"));
+    let q = plan_quality(&full, &a.plan, Interpolation::CUBIC).unwrap();
+    println!("basis rounds: {q:?}");
+    assert!(q.share_of_ceiling >= 0.7, "{q:?}");
+}
+
+#[test]
 fn glazed_tile_priors_reach_half_the_ceiling_one_shot() {
     // A sharp isotropic highlight: the mirror prior sized from the slices
     // carries the plan (measured 78 % / 71 %, cubic / linear; before the

@@ -11,6 +11,36 @@ use crate::error::Result;
 use crate::slices::mean_luminance;
 use crate::source::PairImages;
 
+/// Most pairs a layout may have for the adaptive planner to learn the
+/// built-in basis on its own (6561, UBO2003: ~240 MB of library rows, ~9 s
+/// once, then cached); larger layouts need `--basis FILE` or fall back to
+/// the committee rounds.
+pub const BUILTIN_ADAPTIVE_MAX_PAIRS: usize = 6561;
+
+/// `cfg` as the adaptive planner runs it: with the basis model
+/// ([`planner::AdaptiveModel::Basis`]) and no basis set, the built-in basis
+/// for `layout` (cached on first use); where the layout is too large for it
+/// ([`BUILTIN_ADAPTIVE_MAX_PAIRS`]), the committee rounds, with a warning
+/// (the plan records `adaptive_model`).
+pub fn adaptive_config(cfg: &PlannerConfig, layout: &Layout) -> Result<PlannerConfig> {
+    let mut cfg = cfg.clone();
+    if cfg.adaptive_model == planner::AdaptiveModel::Basis && cfg.adaptive_basis.is_none() {
+        let pairs = layout.len() * layout.len();
+        if pairs <= BUILTIN_ADAPTIVE_MAX_PAIRS {
+            cfg.adaptive_basis = Some(planner::SharedBasis(crate::basis::builtin(layout)?));
+        } else {
+            tracing::warn!(
+                "layout {:?} has {pairs} pairs, more than the built-in basis is learned for \
+                 ({BUILTIN_ADAPTIVE_MAX_PAIRS}): the adaptive rounds use the committee \
+                 (give --basis FILE to plan them on a basis)",
+                layout.name
+            );
+            cfg.adaptive_model = planner::AdaptiveModel::Committee;
+        }
+    }
+    Ok(cfg)
+}
+
 /// An adaptive plan measured by `measured` (None: nothing measured yet, so
 /// the plan is round 0): an archive of the images a rig has measured so
 /// far, or the truth in memory for a simulated measurement. Planning stops
@@ -38,7 +68,8 @@ pub fn plan_adaptive_measured<S: PairImages>(
             })
             .collect())
     };
-    let planned = plan_adaptive(slices, layout, cfg, &mut measure);
+    let cfg = adaptive_config(cfg, layout)?;
+    let planned = plan_adaptive(slices, layout, &cfg, &mut measure);
     // A read failure stops planning at its round; it, not the plan, is the answer.
     if let Some(e) = failure {
         return Err(e);
@@ -156,7 +187,8 @@ pub fn plan_adaptive_to_target<S: PairImages>(
         estimates.push((plan.pairs.len(), e.estimated_rmse));
         Ok(e.estimated_rmse <= TARGET_MARGIN * target.rmse)
     };
-    let planned = planner::plan_adaptive_until(slices, layout, cfg, &mut measure, &mut stop);
+    let cfg = adaptive_config(cfg, layout)?;
+    let planned = planner::plan_adaptive_until(slices, layout, &cfg, &mut measure, &mut stop);
     if let Some(e) = failure {
         return Err(e);
     }

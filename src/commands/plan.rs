@@ -43,10 +43,22 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         border: 40,
         max_block_density: args.max_block_density,
         scene_lattice_fraction: args.scene_lattice_fraction,
-        adaptive_rounds: args.adaptive_rounds,
+        adaptive_rounds: args
+            .adaptive_rounds
+            .unwrap_or(if args.target_rmse.is_some() || args.target_psnr.is_some() {
+                TARGET_ADAPTIVE_ROUNDS
+            } else {
+                planner::sampling::DEFAULT_ADAPTIVE_ROUNDS
+            }),
+        adaptive_model: args.adaptive_model.parse()?,
         ..PlannerConfig::default()
     })
 }
+
+/// Adaptive rounds after round 1 with a quality target: smaller rounds stop
+/// measuring closer to it (the target table, docs/results/2026-12-16-target-rmse.md,
+/// was measured with 10).
+const TARGET_ADAPTIVE_ROUNDS: usize = 10;
 
 /// `--target-rmse` / `--target-psnr`: the adaptive planner's stopping rule
 /// (a one-shot plan sees only the slices' mean luminance, which cannot
@@ -124,6 +136,9 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 cfg.target_samples = Some((cfg.max_fraction * (layout.len() * layout.len()) as f64) as usize);
             }
             cfg.seed_at_own_budget = target.is_some();
+            if let (Some(path), planner::AdaptiveModel::Basis) = (&args.basis, cfg.adaptive_model) {
+                cfg.adaptive_basis = Some(planner::SharedBasis(btfeval::basis::load(Some(path), &layout)?));
+            }
             // Each round measured from `source` (None: nothing yet), to the target if one is set.
             let mut adaptive = |slices: &planner::SliceSet, source: Option<&BtfArchive>| -> Result<AdaptivePlan> {
                 Ok(match target {
@@ -356,6 +371,36 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
             for (key, what) in [("greedy_on", "greedy placed on"), ("round1_model", "round 1 placed on")] {
                 if let Some(on) = params.get(key).and_then(|v| v.as_str()) {
                     println!("  {what}: {on}");
+                }
+            }
+            if let Some(fits) = params.get("round_fits").and_then(|v| v.as_array()) {
+                // The adaptive basis rounds: each round's fit and the weight of each model.
+                for (i, f) in fits.iter().enumerate() {
+                    if let Some(why) = f.get("fallback").and_then(|v| v.as_str()) {
+                        println!("  round {}: {why}", i + 1);
+                        continue;
+                    }
+                    let channels: Vec<String> = f["channels"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .map(|c| {
+                            format!(
+                                "{} (error {:.3e}, weight {:.2})",
+                                c["model"].as_str().unwrap_or("?"),
+                                c["error"].as_f64().unwrap_or(f64::NAN),
+                                c["weight"].as_f64().unwrap_or(f64::NAN)
+                            )
+                        })
+                        .collect();
+                    println!(
+                        "  round {}: basis fitted to {} pairs (rank {}, ridge {:.0e}); {}",
+                        i + 1,
+                        f["pairs"],
+                        f["basis_rank"],
+                        f["basis_ridge"].as_f64().unwrap_or(f64::NAN),
+                        channels.join(", ")
+                    );
                 }
             }
             if let Some((before, after, moved)) = r.refinement {

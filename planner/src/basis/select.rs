@@ -79,9 +79,12 @@ pub fn choose_fit(
             let mut rhs = vec![0f64; rmax * q];
             for &s in &train {
                 let row = &basis.row(index[s])[..rmax];
+                // The lower triangle only (mirrored below): the same products
+                // in the same order, so the same bits at half the work.
                 for i in 0..rmax {
-                    for j in 0..rmax {
-                        g[i * rmax + j] += row[i] as f64 * row[j] as f64;
+                    let ri = row[i] as f64;
+                    for j in 0..=i {
+                        g[i * rmax + j] += ri * row[j] as f64;
                     }
                 }
                 for qi in 0..q {
@@ -89,6 +92,11 @@ pub fn choose_fit(
                     for i in 0..rmax {
                         rhs[i * q + qi] += row[i] as f64 * v;
                     }
+                }
+            }
+            for i in 0..rmax {
+                for j in 0..i {
+                    g[j * rmax + i] = g[i * rmax + j];
                 }
             }
             let mut out = Vec::with_capacity(ranks.len() * RIDGES.len());

@@ -28,6 +28,17 @@
 //!    model-free estimate of interpolation error), at most one new pair per
 //!    3×3 index neighbourhood per round.
 //!
+//! That is [`AdaptiveModel::Committee`]. The default,
+//! [`AdaptiveModel::Basis`], measures better (79.8 → 86.2 % of the
+//! ceiling's gain on average, docs/results/2026-12-17-basis-rounds.md):
+//! round 1 places half of the budget left after round 0
+//! ([`BASIS_ROUND1_SHARE`]) and each later round its share of the rest, all
+//! placed by the greedy on [`super::measured_model`]'s reference — a
+//! learned basis refitted to everything measured so far, beside the
+//! slices' models, each weighted by its error on the measured pairs. A round
+//! whose basis fit fails (too few measured pairs to cross-validate) falls
+//! back to the committee's disagreement, and the plan records it.
+//!
 //! Every choice depends only on the slices and measured values, so a rig
 //! that re-runs the planner with more of its measurements reproduces the
 //! earlier rounds exactly and gets the next one.
@@ -37,7 +48,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use super::approx::approximate;
 use super::greedy::{block_neighbourhood, greedy_fill_capped, Reference};
 use super::lobe::GreedyModels;
-use super::{block_caps, hybrid_budget, plan_steps, Method, PlanReport, PlannerConfig, SliceSet};
+use super::measured_model::measured_reference;
+use super::{
+    basis_name, block_caps, hybrid_budget, plan_steps, AdaptiveModel, Method, PlanReport, PlannerConfig, SliceSet,
+};
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
 use crate::plan::{border_samples, SamplingPlan};
@@ -151,6 +165,15 @@ pub fn disagreement_round(
     Ok(chosen.into_iter().collect())
 }
 
+/// With the basis model, round 1 places this share of the one-shot budget
+/// left after round 0, and `adaptive_rounds` more rounds the rest, each on
+/// a refit: more refits see more of the material (measured over the 39
+/// cells of docs/results/2026-12-17-basis-rounds.md, mean share of the
+/// ceiling: all of it in round 1 84.7 %, half 87.0 % with 10 rounds and
+/// 86.2 % with 4, a quarter 87.5 % with 10; 10 rounds took up to 2.9 s at
+/// 32 px, 4 rounds up to 1.0 s).
+pub const BASIS_ROUND1_SHARE: f64 = 0.5;
+
 /// Plans adaptively (see the module documentation). `measure` is asked
 /// for each round in turn; planning stops at the first round with a pair
 /// not measured yet and returns the plan up to it.
@@ -224,6 +247,22 @@ pub fn plan_adaptive_until(
     let models = GreedyModels::choose(cfg.greedy_model, slices, layout);
     let reference_values = models.reference_values(&approx.hu.values);
     let seed = seed_plan.pairs.clone();
+    let basis = match (cfg.adaptive_model, &cfg.adaptive_basis) {
+        (AdaptiveModel::Committee, _) => None,
+        (AdaptiveModel::Basis, Some(b)) => {
+            b.0.check_layout(layout)?;
+            Some(b.0.clone())
+        }
+        (AdaptiveModel::Basis, None) => {
+            return Err(PlanError::InvalidArgument(
+                "adaptive planning on a learned basis needs the basis (set adaptive_basis, or \
+                 adaptive_model committee)"
+                    .into(),
+            ))
+        }
+    };
+    // What each basis round fitted (or why it fell back to the committee).
+    let mut round_fits: Vec<serde_json::Value> = Vec::new();
 
     let mut known: BTreeMap<[usize; 2], f64> = BTreeMap::new();
     let mut rounds: Vec<Vec<[usize; 2]>> = Vec::new();
@@ -294,7 +333,49 @@ pub fn plan_adaptive_until(
         if known.len() >= budget {
             break;
         }
-        round = if index == 0 {
+        let caps = block_caps(layout, budget, cfg.max_block_density);
+        let basis_round = match &basis {
+            Some(b) => match measured_reference(b, layout, &known, &border, &models, &approx.hu.values) {
+                Ok(r) => {
+                    round_fits.push(r.record.clone());
+                    Some(r)
+                }
+                Err(e) => {
+                    round_fits.push(serde_json::json!({"pairs": known.len(), "fallback": format!("committee: {e}")}));
+                    None
+                }
+            },
+            None => None,
+        };
+        round = if let Some(r) = basis_round {
+            // Round 1 fills the one-shot budget, every later round its share of the rest.
+            let first_target =
+                known.len() + (first_budget.saturating_sub(known.len()) as f64 * BASIS_ROUND1_SHARE).ceil() as usize;
+            if index == 0 {
+                let first = first_target.max(known.len()).min(budget);
+                batch = (budget - first).div_ceil(cfg.adaptive_rounds);
+            }
+            let target = if index == 0 && first_target > known.len() {
+                first_target
+            } else {
+                known.len() + batch.max(1)
+            }
+            .min(budget);
+            let reference = Reference {
+                n,
+                ch: r.channels,
+                values: &r.values,
+                weights: None,
+            };
+            let have: Vec<[usize; 2]> = known.keys().copied().collect();
+            let grown = greedy_fill_capped(&have, target, &reference, cfg.interpolation, caps.as_ref())?;
+            let fresh: Vec<[usize; 2]> = grown.into_iter().filter(|p| !known.contains_key(p)).collect();
+            if fresh.is_empty() {
+                disagreement_round(n, &known, batch.max(1).min(budget - known.len()), &COMMITTEE)?
+            } else {
+                fresh
+            }
+        } else if index == 0 {
             let w = trust.unwrap_or(0.0);
             let target = seed.len() + (first_budget.saturating_sub(seed.len()) as f64 * w) as usize;
             let reference = Reference {
@@ -303,7 +384,6 @@ pub fn plan_adaptive_until(
                 values: &reference_values,
                 weights: None,
             };
-            let caps = block_caps(layout, budget, cfg.max_block_density);
             let trusted = greedy_fill_capped(&seed, target, &reference, cfg.interpolation, caps.as_ref())?;
             let fresh: Vec<[usize; 2]> = trusted.into_iter().filter(|p| !known.contains_key(p)).collect();
             batch = (budget - known.len() - fresh.len()).div_ceil(cfg.adaptive_rounds);
@@ -327,11 +407,25 @@ pub fn plan_adaptive_until(
     p["stopped_early"] = stopped_early.into();
     p["stopped_after_round"] = serde_json::json!(stopped_early.then_some(index));
     p["strategy"] = "adaptive".into();
-    p["greedy_objective"] = "round 1: linear squared error on the model (fitted lobe or slice product) × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements".into();
+    p["greedy_objective"] = match basis {
+        Some(_) => "each round: squared interpolation error of the learned basis refitted to the measurements, beside the slices' models (fitted lobe, slice product), each weighted by 1 / its error on the measured pairs",
+        None => "round 1: linear squared error on the model (fitted lobe or slice product) × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements",
+    }
+    .into();
+    p["adaptive_model"] = cfg.adaptive_model.to_string().into();
+    p["adaptive_basis"] = serde_json::json!(basis
+        .as_ref()
+        .map(|b| serde_json::json!({"name": basis_name(b), "k": b.k})));
+    if basis.is_some() {
+        p["round_fits"] = serde_json::json!(round_fits);
+    }
     p["adaptive_rounds"] = cfg.adaptive_rounds.into();
     p["trust"] = serde_json::json!(trust);
     // Round 1 placed on the model only once round 0 was measured and trusted it at all.
-    p["round1_model"] = serde_json::json!(trust.filter(|&w| w > 0.0 && rounds.len() > 1).map(|_| models.label()));
+    p["round1_model"] = match &basis {
+        Some(_) => serde_json::json!((rounds.len() > 1).then(|| format!("basis+{}", models.label()))),
+        None => serde_json::json!(trust.filter(|&w| w > 0.0 && rounds.len() > 1).map(|_| models.label())),
+    };
     p["greedy_model"] = cfg.greedy_model.to_string().into();
     p["lobe_fit"] = serde_json::json!(models.fit.map(|f| f.summary()));
     p["rounds"] = serde_json::json!(rounds);
@@ -384,6 +478,7 @@ mod tests {
         let (s, truth) = glossy();
         let cfg = PlannerConfig {
             target_samples: Some(900),
+            adaptive_model: AdaptiveModel::Committee,
             ..PlannerConfig::default()
         };
         let a = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, 81)).unwrap();
@@ -441,6 +536,7 @@ mod tests {
         let cfg = PlannerConfig {
             target_samples: Some(900),
             adaptive_rounds: 5,
+            adaptive_model: AdaptiveModel::Committee,
             ..PlannerConfig::default()
         };
         let a = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, n)).unwrap();
@@ -470,6 +566,7 @@ mod tests {
         let (s, truth) = glossy();
         let cfg = PlannerConfig {
             target_samples: Some(900),
+            adaptive_model: AdaptiveModel::Committee,
             ..PlannerConfig::default()
         };
         let full = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, 81)).unwrap();
@@ -496,11 +593,87 @@ mod tests {
     }
 
     #[test]
+    fn basis_rounds_find_the_peaks_no_sample_touched() {
+        let layout = Layout::ubo2003();
+        let n = 81;
+        let (s, _) = glossy();
+        let (basis, flat, peak) = crate::sampling::measured_model::tests::two_vector_basis(&layout);
+        // Isolated peaks, every 97th pair: no interpolation of their
+        // neighbours sees them, a basis that holds them predicts them.
+        let truth: Vec<f64> = flat.iter().zip(&peak).map(|(f, p)| 3.0 * f + 2.0 * p).collect();
+        let peaks: BTreeSet<[usize; 2]> = (0..n * n).filter(|&t| peak[t] > 0.0).map(|t| [t / n, t % n]).collect();
+        let base = PlannerConfig {
+            target_samples: Some(900),
+            ..PlannerConfig::default()
+        };
+        let hits = |a: &AdaptivePlan| a.plan.pairs.iter().filter(|p| peaks.contains(*p)).count();
+        let cfg = PlannerConfig {
+            adaptive_basis: Some(crate::SharedBasis(basis)),
+            ..base.clone()
+        };
+        let a = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, n)).unwrap();
+        let c = plan_adaptive(
+            &s,
+            &layout,
+            &PlannerConfig {
+                adaptive_model: AdaptiveModel::Committee,
+                ..base.clone()
+            },
+            &mut from(&truth, n),
+        )
+        .unwrap();
+        assert_eq!(a.plan.pairs.len(), 900);
+        // (63 of 68 measured: the block-density caps hold a few back.)
+        assert!(
+            hits(&a) * 10 >= peaks.len() * 9,
+            "basis rounds: {} of {} peaks",
+            hits(&a),
+            peaks.len()
+        );
+        assert!(
+            hits(&c) < peaks.len() / 2,
+            "committee: {} of {} peaks",
+            hits(&c),
+            peaks.len()
+        );
+        eprintln!(
+            "peaks measured: basis rounds {}, committee {}, of {}",
+            hits(&a),
+            hits(&c),
+            peaks.len()
+        );
+        // What each round fitted is recorded, one entry per placed round.
+        let p = &a.plan.parameters;
+        assert_eq!(p["adaptive_model"], "basis");
+        assert_eq!(p["adaptive_basis"]["name"], "test");
+        assert_eq!(
+            p["round_fits"].as_array().unwrap().len(),
+            a.rounds.len() - 1,
+            "{}",
+            p["round_fits"]
+        );
+        assert_eq!(p["round_fits"][0]["channels"][0]["model"], "basis");
+        assert!(p["round1_model"].as_str().unwrap().starts_with("basis+"));
+        assert_eq!(c.plan.parameters["adaptive_model"], "committee");
+        assert!(c.plan.parameters["adaptive_basis"].is_null());
+        // Deterministic.
+        let b = plan_adaptive(&s, &layout, &cfg, &mut from(&truth, n)).unwrap();
+        assert_eq!(a.plan.to_json(), b.plan.to_json());
+        // The basis model without a basis is refused, not silently replaced.
+        let e = plan_adaptive(&s, &layout, &base, &mut from(&truth, n)).unwrap_err();
+        assert!(e.to_string().contains("needs the basis"), "{e}");
+    }
+
+    #[test]
     fn non_finite_measurements_are_refused_with_the_pair() {
         let layout = Layout::ubo2003();
         let (s, _) = glossy();
         let mut bad = |pairs: &[[usize; 2]]| Ok(pairs.iter().map(|_| Some(f64::NAN)).collect());
-        let e = plan_adaptive(&s, &layout, &PlannerConfig::default(), &mut bad).unwrap_err();
+        let cfg = PlannerConfig {
+            adaptive_model: AdaptiveModel::Committee,
+            ..PlannerConfig::default()
+        };
+        let e = plan_adaptive(&s, &layout, &cfg, &mut bad).unwrap_err();
         assert!(e.to_string().contains("pair (light 0, view"), "{e}");
     }
 }

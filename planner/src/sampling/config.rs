@@ -84,6 +84,63 @@ impl fmt::Display for GreedyModel {
     }
 }
 
+/// What the adaptive planner's rounds after round 0 place on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AdaptiveModel {
+    /// Each round refits a learned basis to the mean luminances measured so
+    /// far and places greedily on that reconstruction, beside the slices'
+    /// models, each weighted by its error on the measured pairs
+    /// ([`crate::sampling::measured_model`]).
+    #[default]
+    Basis,
+    /// Round 1 on the slices' models × trust, then the disagreement of an
+    /// interpolation committee (as before the basis rounds).
+    Committee,
+}
+
+impl FromStr for AdaptiveModel {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, PlanError> {
+        match s {
+            "basis" => Ok(AdaptiveModel::Basis),
+            "committee" => Ok(AdaptiveModel::Committee),
+            o => Err(PlanError::InvalidArgument(format!(
+                "unknown adaptive model {o:?}: choose basis or committee"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for AdaptiveModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            AdaptiveModel::Basis => "basis",
+            AdaptiveModel::Committee => "committee",
+        })
+    }
+}
+
+/// A learned basis handed to the planner (not serialised: the plan records
+/// its name and size). Its `Debug` names it instead of printing its vectors.
+#[derive(Clone, PartialEq)]
+pub struct SharedBasis(pub std::sync::Arc<crate::basis::Basis>);
+
+impl fmt::Debug for SharedBasis {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "SharedBasis({}, k = {})", basis_name(&self.0), self.0.k)
+    }
+}
+
+/// The name a basis's provenance gives it, or `from file`.
+pub fn basis_name(b: &crate::basis::Basis) -> String {
+    b.provenance
+        .get("name")
+        .and_then(|v| v.as_str())
+        .unwrap_or("from file")
+        .to_string()
+}
+
 /// Planner parameters (all recorded in the plan).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlannerConfig {
@@ -136,14 +193,26 @@ pub struct PlannerConfig {
     /// Hybrid (no scene): the model the greedy places on.
     #[serde(default)]
     pub greedy_model: GreedyModel,
+    /// Adaptive: what the rounds after round 0 place on.
+    #[serde(default)]
+    pub adaptive_model: AdaptiveModel,
+    /// Adaptive with [`AdaptiveModel::Basis`]: the basis to refit each round
+    /// (`btfio::measured` gives the built-in one when none is set).
+    #[serde(skip)]
+    pub adaptive_basis: Option<SharedBasis>,
 }
 
 fn default_prior_share() -> f64 {
     0.6
 }
 
+/// Adaptive rounds after round 1 by default: 4 (with the basis model, 10
+/// rounds measured 87.0 % of the ceiling's gain against 86.2 % with 4, in
+/// up to 2.9 s of planning against 1.0 s; docs/results/2026-12-17-basis-rounds.md).
+pub const DEFAULT_ADAPTIVE_ROUNDS: usize = 4;
+
 fn default_adaptive_rounds() -> usize {
-    10
+    DEFAULT_ADAPTIVE_ROUNDS
 }
 
 fn default_scene_lattice_fraction() -> f64 {
@@ -169,6 +238,8 @@ impl Default for PlannerConfig {
             prior_share: default_prior_share(),
             seed_at_own_budget: false,
             greedy_model: GreedyModel::default(),
+            adaptive_model: AdaptiveModel::default(),
+            adaptive_basis: None,
         }
     }
 }

@@ -228,6 +228,20 @@ impl GreedyModels {
     }
 }
 
+impl GreedyModels {
+    /// The labels of [`Self::candidates`], in order: `slices`, `lobe`.
+    pub fn candidate_labels(&self) -> Vec<&'static str> {
+        let mut out = Vec::new();
+        if self.label() != "lobe" {
+            out.push("slices");
+        }
+        if self.lobe.is_some() {
+            out.push("lobe");
+        }
+        out
+    }
+}
+
 /// Non-negative least squares of `y ≈ a·p + b·q` (two columns).
 fn nnls2(p: &[f64], q: &[f64], y: &[f64]) -> (f64, f64) {
     let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();

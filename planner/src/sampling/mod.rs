@@ -23,6 +23,7 @@ pub mod candidates;
 mod config;
 pub mod greedy;
 pub mod lobe;
+pub mod measured_model;
 mod paper;
 pub mod priors;
 pub mod refine;
@@ -39,7 +40,9 @@ use crate::PlanError;
 use approx::approximate;
 pub use budget::lattice;
 pub(crate) use budget::{block_caps, hybrid_budget, hybrid_seed};
-pub use config::{GreedyModel, Method, PlanReport, PlannerConfig};
+pub use config::{
+    basis_name, AdaptiveModel, GreedyModel, Method, PlanReport, PlannerConfig, SharedBasis, DEFAULT_ADAPTIVE_ROUNDS,
+};
 use paper::{all_candidates, filter, snap_union};
 pub use paper::{contrast_modulation, display_scale};
 pub use scene::SceneWeights;
