@@ -377,6 +377,20 @@ fn plans_from_a_measured_slice_archive() {
         p(&before_path),
     ]);
     assert!(e.contains("greedy-model"), "{e}");
+    // The adaptive model: a bad name, and a basis for the committee (which uses none), are refused.
+    let adaptive = [
+        "plan",
+        "--strategy",
+        "adaptive",
+        "--slices",
+        p(&slices),
+        "-o",
+        p(&before_path),
+    ];
+    let e = fails(&[&adaptive[..], &["--adaptive-model", "oracle"]].concat());
+    assert!(e.contains("adaptive-model"), "{e}");
+    let e = fails(&[&adaptive[..], &["--adaptive-model", "committee", "--basis", p(&slices)]].concat());
+    assert!(e.contains("--basis goes with --adaptive-model basis"), "{e}");
     // A missing slice image is named.
     let broken = dir.path().join("broken.zip");
     write_slice_archive(&broken, &params, Some("tl075 pl045 tv030 pv225"));
@@ -484,7 +498,7 @@ fn an_adaptive_plan_is_measured_round_by_round_from_the_cli() {
         rounds_seen = rounds.clone();
         if todo.is_empty() {
             assert_eq!(plan.parameters["complete"], true);
-            assert_eq!(rounds.len(), 4, "seed, trusted share, two rounds: {out}");
+            assert_eq!(rounds.len(), 4, "seed, round 1, two rounds: {out}");
             assert!(have.iter().all(|q| plan.pairs.binary_search(q).is_ok()));
             assert_eq!(plan.pairs.len(), have.len());
             let share = plan.pairs.len() as f64 / 6561.0;

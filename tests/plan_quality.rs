@@ -100,7 +100,7 @@ fn basis_rounds_find_the_weave_highlights_the_committee_misses() {
     // The weave's highlights run off both slice lines: the slices' models
     // miss them, and the committee's disagreement cannot see a peak no
     // sample touched. The learned basis refitted to the measured rounds
-    // predicts them (docs/results/2026-12-17-basis-rounds.md: 90 % of the
+    // predicts them (docs/results/2026-12-17-basis-rounds.md: 96 % of the
     // ceiling at 1312 pairs, cubic, against 47 % with the committee).
     let full = load("weave-gold-32.ubo2003.zip");
     let slices = cut_slices(&full).unwrap();

@@ -136,7 +136,10 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 cfg.target_samples = Some((cfg.max_fraction * (layout.len() * layout.len()) as f64) as usize);
             }
             cfg.seed_at_own_budget = target.is_some();
-            if let (Some(path), planner::AdaptiveModel::Basis) = (&args.basis, cfg.adaptive_model) {
+            if let Some(path) = &args.basis {
+                if cfg.adaptive_model != planner::AdaptiveModel::Basis {
+                    bail!("--basis goes with --adaptive-model basis: the committee rounds use no basis");
+                }
                 cfg.adaptive_basis = Some(planner::SharedBasis(btfeval::basis::load(Some(path), &layout)?));
             }
             // Each round measured from `source` (None: nothing yet), to the target if one is set.

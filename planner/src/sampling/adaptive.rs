@@ -36,12 +36,16 @@
 //! placed by the greedy on [`super::measured_model`]'s reference — a
 //! learned basis refitted to everything measured so far, beside the
 //! slices' models, each weighted by its error on the measured pairs. A round
-//! whose basis fit fails (too few measured pairs to cross-validate) falls
-//! back to the committee's disagreement, and the plan records it.
+//! whose basis fit fails (too few measured pairs to cross-validate) is
+//! placed as the committee places it (round 1 on the models × trust, later
+//! rounds by disagreement), and a round the greedy leaves short (no error
+//! left on the reference) is topped up by disagreement; the plan records
+//! both.
 //!
-//! Every choice depends only on the slices and measured values, so a rig
-//! that re-runs the planner with more of its measurements reproduces the
-//! earlier rounds exactly and gets the next one.
+//! Every choice depends only on the slices, the measured values and (with
+//! the basis model) the basis, whose fingerprint the plan records, so a
+//! rig that re-runs the planner with more of its measurements and the same
+//! basis reproduces the earlier rounds exactly and gets the next one.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -50,7 +54,8 @@ use super::greedy::{block_neighbourhood, greedy_fill_capped, Reference};
 use super::lobe::GreedyModels;
 use super::measured_model::measured_reference;
 use super::{
-    basis_name, block_caps, hybrid_budget, plan_steps, AdaptiveModel, Method, PlanReport, PlannerConfig, SliceSet,
+    basis_fingerprint, basis_name, block_caps, hybrid_budget, plan_steps, AdaptiveModel, Method, PlanReport,
+    PlannerConfig, SliceSet,
 };
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
@@ -348,7 +353,7 @@ pub fn plan_adaptive_until(
             None => None,
         };
         round = if let Some(r) = basis_round {
-            // Round 1 fills the one-shot budget, every later round its share of the rest.
+            // Round 1 places half of the one-shot budget left, every later round its share of the rest.
             let first_target =
                 known.len() + (first_budget.saturating_sub(known.len()) as f64 * BASIS_ROUND1_SHARE).ceil() as usize;
             if index == 0 {
@@ -369,12 +374,22 @@ pub fn plan_adaptive_until(
             };
             let have: Vec<[usize; 2]> = known.keys().copied().collect();
             let grown = greedy_fill_capped(&have, target, &reference, cfg.interpolation, caps.as_ref())?;
-            let fresh: Vec<[usize; 2]> = grown.into_iter().filter(|p| !known.contains_key(p)).collect();
-            if fresh.is_empty() {
-                disagreement_round(n, &known, batch.max(1).min(budget - known.len()), &COMMITTEE)?
-            } else {
-                fresh
+            let mut fresh: Vec<[usize; 2]> = grown.into_iter().filter(|p| !known.contains_key(p)).collect();
+            let want = target - known.len();
+            if fresh.len() < want {
+                // The greedy stops where the reference leaves no error: the
+                // rest of the round goes where the committee disagrees, so
+                // rounds keep their size and their number stays bounded.
+                let short = want - fresh.len();
+                let chosen: BTreeSet<[usize; 2]> = fresh.iter().copied().collect();
+                let extra = disagreement_round(n, &known, want, &COMMITTEE)?;
+                fresh.extend(extra.into_iter().filter(|p| !chosen.contains(p)).take(short));
+                fresh.sort_unstable();
+                if let Some(f) = round_fits.last_mut() {
+                    f["topped_up_by_disagreement"] = short.into();
+                }
             }
+            fresh
         } else if index == 0 {
             let w = trust.unwrap_or(0.0);
             let target = seed.len() + (first_budget.saturating_sub(seed.len()) as f64 * w) as usize;
@@ -407,15 +422,18 @@ pub fn plan_adaptive_until(
     p["stopped_early"] = stopped_early.into();
     p["stopped_after_round"] = serde_json::json!(stopped_early.then_some(index));
     p["strategy"] = "adaptive".into();
+    // Whether any round was placed on the basis (a failed fit falls back).
+    let basis_placed = round_fits.iter().any(|f| f.get("fallback").is_none());
+    let round1_on_basis = round_fits.first().is_some_and(|f| f.get("fallback").is_none());
     p["greedy_objective"] = match basis {
-        Some(_) => "each round: squared interpolation error of the learned basis refitted to the measurements, beside the slices' models (fitted lobe, slice product), each weighted by 1 / its error on the measured pairs",
-        None => "round 1: linear squared error on the model (fitted lobe or slice product) × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements",
+        Some(_) if basis_placed => "each round: squared interpolation error of the learned basis refitted to the measurements, beside the slices' models (fitted lobe, slice product), each weighted by 1 / its error on the measured pairs",
+        _ => "round 1: linear squared error on the model (fitted lobe or slice product) × trust; then disagreement of cubic, linear and natural-neighbour interpolations of the measurements",
     }
     .into();
     p["adaptive_model"] = cfg.adaptive_model.to_string().into();
     p["adaptive_basis"] = serde_json::json!(basis
         .as_ref()
-        .map(|b| serde_json::json!({"name": basis_name(b), "k": b.k})));
+        .map(|b| serde_json::json!({"name": basis_name(b), "k": b.k, "fnv1a64": basis_fingerprint(b)})));
     if basis.is_some() {
         p["round_fits"] = serde_json::json!(round_fits);
     }
@@ -423,8 +441,10 @@ pub fn plan_adaptive_until(
     p["trust"] = serde_json::json!(trust);
     // Round 1 placed on the model only once round 0 was measured and trusted it at all.
     p["round1_model"] = match &basis {
-        Some(_) => serde_json::json!((rounds.len() > 1).then(|| format!("basis+{}", models.label()))),
-        None => serde_json::json!(trust.filter(|&w| w > 0.0 && rounds.len() > 1).map(|_| models.label())),
+        Some(_) if round1_on_basis => {
+            serde_json::json!((rounds.len() > 1).then(|| format!("basis+{}", models.label())))
+        }
+        _ => serde_json::json!(trust.filter(|&w| w > 0.0 && rounds.len() > 1).map(|_| models.label())),
     };
     p["greedy_model"] = cfg.greedy_model.to_string().into();
     p["lobe_fit"] = serde_json::json!(models.fit.map(|f| f.summary()));
@@ -646,6 +666,7 @@ mod tests {
         let p = &a.plan.parameters;
         assert_eq!(p["adaptive_model"], "basis");
         assert_eq!(p["adaptive_basis"]["name"], "test");
+        assert_eq!(p["adaptive_basis"]["fnv1a64"].as_str().unwrap().len(), 16);
         assert_eq!(
             p["round_fits"].as_array().unwrap().len(),
             a.rounds.len() - 1,

@@ -141,6 +141,20 @@ pub fn basis_name(b: &crate::basis::Basis) -> String {
         .to_string()
 }
 
+/// A fingerprint of a basis's vectors (FNV-1a, 64 bits, over their f32
+/// bits, in hex): the adaptive plan records it, so that a rig resuming a
+/// plan can tell whether it plans with the same basis.
+pub fn basis_fingerprint(b: &crate::basis::Basis) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for v in &b.vectors {
+        for byte in v.to_bits().to_le_bytes() {
+            h ^= byte as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    format!("{h:016x}")
+}
+
 /// Planner parameters (all recorded in the plan).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlannerConfig {
