@@ -63,11 +63,7 @@ pub fn choose_with(
 pub fn describe(fit: &BasisFit) -> String {
     format!(
         "basis {} (rank {} of {}, ridge {:.0e})",
-        fit.basis
-            .provenance
-            .get("name")
-            .and_then(|v| v.as_str())
-            .unwrap_or("from file"),
+        fit.basis.name(),
         fit.rank,
         fit.basis.k,
         fit.ridge

@@ -52,6 +52,29 @@ pub struct Basis {
 }
 
 impl Basis {
+    /// The name its provenance gives it, or `from file`.
+    pub fn name(&self) -> &str {
+        self.provenance
+            .get("name")
+            .and_then(|v| v.as_str())
+            .unwrap_or("from file")
+    }
+
+    /// A fingerprint of the vectors (FNV-1a, 64 bits, over their f32 bits,
+    /// in hex; the numeric core has no cryptographic hash): the adaptive plan
+    /// records it, so that a rig resuming a plan can tell whether it plans
+    /// with the same basis.
+    pub fn fingerprint(&self) -> String {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for v in &self.vectors {
+            for byte in v.to_bits().to_le_bytes() {
+                h ^= byte as u64;
+                h = h.wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+        format!("{h:016x}")
+    }
+
     /// The basis vectors of pair `p` (k values).
     pub fn row(&self, p: usize) -> &[f32] {
         &self.vectors[p * self.k..(p + 1) * self.k]

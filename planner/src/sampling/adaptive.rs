@@ -53,10 +53,7 @@ use super::approx::approximate;
 use super::greedy::{block_neighbourhood, greedy_fill_capped, Reference};
 use super::lobe::GreedyModels;
 use super::measured_model::measured_reference;
-use super::{
-    basis_fingerprint, basis_name, block_caps, hybrid_budget, plan_steps, AdaptiveModel, Method, PlanReport,
-    PlannerConfig, SliceSet,
-};
+use super::{block_caps, hybrid_budget, plan_steps, AdaptiveModel, Method, PlanReport, PlannerConfig, SliceSet};
 use crate::interp::{Interpolation, InterpolationOperator, OutsideHull, ValueClamp};
 use crate::layout::Layout;
 use crate::plan::{border_samples, SamplingPlan};
@@ -266,6 +263,8 @@ pub fn plan_adaptive_until(
             ))
         }
     };
+    // The block-density caps are the budget's, the same for every round.
+    let caps = block_caps(layout, budget, cfg.max_block_density);
     // What each basis round fitted (or why it fell back to the committee).
     let mut round_fits: Vec<serde_json::Value> = Vec::new();
 
@@ -323,7 +322,7 @@ pub fn plan_adaptive_until(
             let rho = models
                 .candidates(&approx.hu.values)
                 .iter()
-                .map(|v| {
+                .map(|(_, v)| {
                     let model: Vec<f64> = seed.iter().map(|p| v[p[0] * n + p[1]]).collect();
                     correlation(&model, &measured)
                 })
@@ -338,7 +337,6 @@ pub fn plan_adaptive_until(
         if known.len() >= budget {
             break;
         }
-        let caps = block_caps(layout, budget, cfg.max_block_density);
         let basis_round = match &basis {
             Some(b) => match measured_reference(b, layout, &known, &border, &models, &approx.hu.values) {
                 Ok(r) => {
@@ -433,7 +431,7 @@ pub fn plan_adaptive_until(
     p["adaptive_model"] = cfg.adaptive_model.to_string().into();
     p["adaptive_basis"] = serde_json::json!(basis
         .as_ref()
-        .map(|b| serde_json::json!({"name": basis_name(b), "k": b.k, "fnv1a64": basis_fingerprint(b)})));
+        .map(|b| serde_json::json!({"name": b.name(), "k": b.k, "fnv1a64": b.fingerprint()})));
     if basis.is_some() {
         p["round_fits"] = serde_json::json!(round_fits);
     }

@@ -128,31 +128,8 @@ pub struct SharedBasis(pub std::sync::Arc<crate::basis::Basis>);
 
 impl fmt::Debug for SharedBasis {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "SharedBasis({}, k = {})", basis_name(&self.0), self.0.k)
+        write!(f, "SharedBasis({}, k = {})", self.0.name(), self.0.k)
     }
-}
-
-/// The name a basis's provenance gives it, or `from file`.
-pub fn basis_name(b: &crate::basis::Basis) -> String {
-    b.provenance
-        .get("name")
-        .and_then(|v| v.as_str())
-        .unwrap_or("from file")
-        .to_string()
-}
-
-/// A fingerprint of a basis's vectors (FNV-1a, 64 bits, over their f32
-/// bits, in hex): the adaptive plan records it, so that a rig resuming a
-/// plan can tell whether it plans with the same basis.
-pub fn basis_fingerprint(b: &crate::basis::Basis) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for v in &b.vectors {
-        for byte in v.to_bits().to_le_bytes() {
-            h ^= byte as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    format!("{h:016x}")
 }
 
 /// Planner parameters (all recorded in the plan).

@@ -218,26 +218,13 @@ impl GreedyModels {
     /// unless `lobe` forces the lobe alone, then the lobe where used): the
     /// candidates whose correlation with measurements sets the adaptive
     /// planner's trust.
-    pub fn candidates<'a>(&'a self, product: &'a [f64]) -> Vec<&'a [f64]> {
-        let mut out: Vec<&[f64]> = Vec::new();
+    /// Each with its label, `slices` or `lobe`.
+    pub fn candidates<'a>(&'a self, product: &'a [f64]) -> Vec<(&'static str, &'a [f64])> {
+        let mut out: Vec<(&'static str, &[f64])> = Vec::new();
         if self.label() != "lobe" {
-            out.push(product);
+            out.push(("slices", product));
         }
-        out.extend(self.lobe.as_deref());
-        out
-    }
-}
-
-impl GreedyModels {
-    /// The labels of [`Self::candidates`], in order: `slices`, `lobe`.
-    pub fn candidate_labels(&self) -> Vec<&'static str> {
-        let mut out = Vec::new();
-        if self.label() != "lobe" {
-            out.push("slices");
-        }
-        if self.lobe.is_some() {
-            out.push("lobe");
-        }
+        out.extend(self.lobe.as_deref().map(|l| ("lobe", l)));
         out
     }
 }

@@ -119,8 +119,7 @@ pub fn measured_reference(
     let measured: Vec<f64> = known.values().copied().collect();
     // (label, values, error on the measured pairs)
     let mut channels: Vec<(&str, Vec<f64>, f64)> = vec![("basis", prediction, cv)];
-    let labels = models.candidate_labels();
-    for (label, m) in labels.into_iter().zip(models.candidates(product)) {
+    for (label, m) in models.candidates(product) {
         let x: Vec<f64> = known.keys().map(|p| m[p[0] * n + p[1]]).collect();
         if let Some((a, b, e)) = affine_map(&x, &measured) {
             channels.push((label, m.iter().map(|v| a * v + b).collect(), e));

@@ -40,10 +40,7 @@ use crate::PlanError;
 use approx::approximate;
 pub use budget::lattice;
 pub(crate) use budget::{block_caps, hybrid_budget, hybrid_seed};
-pub use config::{
-    basis_fingerprint, basis_name, AdaptiveModel, GreedyModel, Method, PlanReport, PlannerConfig, SharedBasis,
-    DEFAULT_ADAPTIVE_ROUNDS,
-};
+pub use config::{AdaptiveModel, GreedyModel, Method, PlanReport, PlannerConfig, SharedBasis, DEFAULT_ADAPTIVE_ROUNDS};
 use paper::{all_candidates, filter, snap_union};
 pub use paper::{contrast_modulation, display_scale};
 pub use scene::SceneWeights;
