@@ -11,7 +11,7 @@
 //!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]
 //!         [--prior-share 0.6] [--lattice-fraction 0.5] [--interpolation cubic] [--only NAME]
 //!         [--counts 600,700,788] [--archive PATH]... [--greedy-model auto|lobe|slices]
-//!         [--adaptive-model basis|committee]
+//!         [--adaptive-model basis|committee] [--low-contrast-model basis|lattice]
 //!
 //! `--quick`: the planner's own count only; `--only NAME`: the materials
 //! whose name contains NAME; `--counts`: these pair counts instead of the
@@ -20,7 +20,9 @@
 //! the built-in list (e.g. a material rendered with ../shared/tools). Prints a Markdown table and,
 //! last, a summary line with the worst cells. Shares of a ceiling under
 //! 1 dB are left out (—): there only the loss to the lattice counts.
-//! `SLICE_STATS=1` also prints each material's slice contrasts on stderr.
+//! `SLICE_STATS=1` also prints each material's slice contrasts on stderr;
+//! `MODEL_STATS=1` each material's slice models against the truth and what
+//! the one-shot plan chose (`model_contrast`, `greedy_on`, `slice_basis`).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -118,6 +120,50 @@ fn materials(data: &Path, only: Option<&str>, extra: &[PathBuf]) -> Result<Vec<M
     Ok(out)
 }
 
+/// `MODEL_STATS=1`: how well the slices' models predict the true mean
+/// luminance ABRDF (relative RMSE at the best scale), and how much of each a
+/// lattice of 788 pairs misses (relative RMSE of its cubic interpolation):
+/// the product model, the built-in basis fitted to the slices, the truth.
+fn model_stats(m: &Material, slices: &planner::SliceSet) -> Result<()> {
+    let layout = &m.truth.layout;
+    let n = layout.len();
+    let lum: Vec<f64> = m
+        .truth
+        .mean_abrdf()
+        .chunks(3)
+        .map(|c| (c[0] + c[1] + c[2]) / 3.0)
+        .collect();
+    let product = planner::sampling::approx::approximate(slices, layout)?.hu.values;
+    let basis = btfio::basis::builtin(layout)?;
+    let fit = planner::sampling::slice_basis::fit_slices(&basis, layout, slices)?;
+    let vs_truth = |x: &[f64]| {
+        let a = x.iter().zip(&lum).map(|(p, q)| p * q).sum::<f64>() / x.iter().map(|p| p * p).sum::<f64>().max(1e-300);
+        let e: f64 = x.iter().zip(&lum).map(|(p, q)| (a * p - q).powi(2)).sum();
+        (e / lum.iter().map(|q| q * q).sum::<f64>()).sqrt()
+    };
+    let lattice = planner::sampling::lattice(n, 788);
+    let lattice_miss = |x: &[f64]| -> Result<f64> {
+        let r = planner::sampling::greedy::Reference {
+            n,
+            ch: 1,
+            values: x,
+            weights: None,
+        };
+        Ok((r.error(&lattice, Interpolation::CUBIC)? / x.iter().map(|v| v * v).sum::<f64>()).sqrt())
+    };
+    eprintln!(
+        "{}: error against the truth: product {:.3}, slice basis {:.3} ({}); a 788-pair lattice misses: truth {:.3}, product {:.3}, slice basis {:.3}",
+        m.name,
+        vs_truth(&product),
+        vs_truth(&fit.prediction),
+        fit.summary(),
+        lattice_miss(&lum)?,
+        lattice_miss(&product)?,
+        lattice_miss(&fit.prediction)?
+    );
+    Ok(())
+}
+
 /// The one-shot plan of every material at its own count, reconstructed
 /// with each interpolation and clamp: per-pixel RMSE over all pairs.
 fn compare_interpolations(data: &Path, only: Option<&str>, cfg: &PlannerConfig) -> Result<()> {
@@ -172,6 +218,7 @@ fn main() -> Result<()> {
             "--only" => only = Some(value()?),
             "--greedy-model" => cfg.greedy_model = value()?.parse()?,
             "--adaptive-model" => cfg.adaptive_model = value()?.parse()?,
+            "--low-contrast-model" => cfg.low_contrast_model = value()?.parse()?,
             "--adaptive-rounds" => cfg.adaptive_rounds = value()?.parse()?,
             "--archive" => extra.push(PathBuf::from(value()?)),
             "--counts" => {
@@ -210,6 +257,7 @@ fn main() -> Result<()> {
     for m in materials(&data, only.as_deref(), &extra)? {
         let n = m.truth.layout.len();
         let slices = cut_slices(&m.truth)?;
+        let cfg = btfio::measured::planner_config(&cfg, &m.truth.layout, &slices)?;
         if std::env::var_os("SLICE_STATS").is_some() {
             let stat = |p: &[f64; 24]| {
                 let (lo, hi) = p.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
@@ -224,9 +272,20 @@ fn main() -> Result<()> {
                 .collect();
             eprintln!("{}: {}", m.name, e.join("; "));
         }
+        if std::env::var_os("MODEL_STATS").is_some() {
+            model_stats(&m, &slices)?;
+        }
         let t = Instant::now();
         let (own, _) = plan_from_slices(&slices, &m.truth.layout, &cfg)?;
         let own_s = t.elapsed().as_secs_f64();
+        if std::env::var_os("MODEL_STATS").is_some() {
+            eprintln!(
+                "  model_contrast {:.3}, greedy_on {}, slice_basis {}",
+                own.parameters["model_contrast"].as_f64().unwrap_or(f64::NAN),
+                own.parameters["greedy_on"],
+                own.parameters["slice_basis"]
+            );
+        }
         if std::env::var_os("LOBE_STATS").is_some() {
             eprintln!("{}: lobe fit {}", m.name, own.parameters["lobe_fit"]);
         }

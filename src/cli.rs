@@ -461,6 +461,12 @@ pub struct PlanArgs {
     /// fitted lobe alone), or `slices` (the product model alone, as before the fit).
     #[arg(long, default_value = "auto", value_parser = ["auto", "lobe", "slices"])]
     pub greedy_model: String,
+    /// Hybrid (not `--scene`): what takes the greedy's share where the slices' contrast does
+    /// not trust their product model (e.g. a highlight off both slice lines): `basis` (the
+    /// built-in learned basis fitted to the slices, as far as the product model shows
+    /// structure a lattice misses; learned and cached on first use) or `lattice` (as before).
+    #[arg(long, default_value = "basis", value_parser = ["basis", "lattice"])]
+    pub low_contrast_model: String,
     /// Hybrid: cap on any elevation-pair block's sample density, in multiples of a uniform
     /// plan's (0 = no cap).
     #[arg(long, default_value_t = 1.5)]

@@ -328,7 +328,16 @@ fn with_validation_pairs_the_estimate_is_within_1_5_on_every_shared_material() {
             ..PlannerConfig::default()
         };
         let plans = [
-            ("hybrid", plan_from_slices(&slices, &truth.layout, &cfg).unwrap().0),
+            (
+                "hybrid",
+                plan_from_slices(
+                    &slices,
+                    &truth.layout,
+                    &btfio::measured::planner_config(&cfg, &truth.layout, &slices).unwrap(),
+                )
+                .unwrap()
+                .0,
+            ),
             (
                 "adaptive",
                 btfeval::simulate::adaptive_from_truth(&slices, &truth, &cfg)

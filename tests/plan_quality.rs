@@ -25,6 +25,8 @@ fn plan(full: &FullBtf, method: Method) -> planner::SamplingPlan {
         method,
         ..PlannerConfig::default()
     };
+    // As the CLI plans: the built-in basis where the one-shot plan uses it.
+    let cfg = btfio::measured::planner_config(&cfg, &full.layout, &slices).unwrap();
     plan_from_slices(&slices, &full.layout, &cfg).unwrap().0
 }
 
@@ -54,10 +56,8 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
     let lin = plan_quality(&full, &p, Interpolation::Linear).unwrap();
     println!("{lin:?}");
     assert!(lin.plan_gain_db > 0.0, "{lin:?}");
-    // Measured +0.13 dB for cubic against a +0.84 dB ceiling: the plan
-    // ties the lattice but does not reach half of the ceiling on this
-    // material (the slices do not see its highlight; open in issue 13, see
-    // docs/results/2026-12-15-planner-priors.md).
+    // Measured +0.58 dB for cubic against a +0.85 dB ceiling (+0.14 dB
+    // before the slice basis, docs/results/2026-12-18-slice-basis.md).
     let cub = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
     println!("{cub:?}");
     assert!(cub.plan_gain_db > -0.2, "{cub:?}");
@@ -67,6 +67,39 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
         paper.plan_rmse > cub.plan_rmse,
         "hybrid improves on the paper: {paper:?} vs {cub:?}"
     );
+}
+
+#[test]
+fn one_shot_plan_places_the_weave_on_the_basis_fitted_to_its_slices() {
+    // The weave's slices show too little contrast to trust their product
+    // model, yet that model shows structure a lattice misses: a learned basis
+    // fitted to the slices takes the greedy's share (docs/results/
+    // 2026-12-18-slice-basis.md: 68 % of the ceiling at 1312 pairs, cubic,
+    // against 13 % with the lattice taking the share).
+    let full = load("weave-gold-32.ubo2003.zip");
+    let slices = cut_slices(&full).unwrap();
+    let at = |low_contrast_model| {
+        let cfg = PlannerConfig {
+            target_samples: Some(1312),
+            low_contrast_model,
+            ..PlannerConfig::default()
+        };
+        let cfg = btfio::measured::planner_config(&cfg, &full.layout, &slices).unwrap();
+        plan_from_slices(&slices, &full.layout, &cfg).unwrap().0
+    };
+    let p = at(planner::LowContrastModel::Basis);
+    assert_eq!(p.pairs.len(), 1312);
+    assert_eq!(p.parameters["greedy_on"], "slices+basis", "{}", p.parameters);
+    assert_eq!(p.parameters["slice_basis"]["used"], true);
+    let q = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
+    println!("slice basis: {q:?}");
+    assert!(q.share_of_ceiling >= 0.5, "{q:?}");
+    // The variant as before: the lattice takes the share, and places worse.
+    let old = at(planner::LowContrastModel::Lattice);
+    assert_eq!(old.parameters["greedy_on"], "slices");
+    assert!(old.parameters["slice_basis"].is_null());
+    let q_old = plan_quality(&full, &old, Interpolation::CUBIC).unwrap();
+    assert!(q_old.plan_rmse > q.plan_rmse, "{q_old:?} vs {q:?}");
 }
 
 /// The adaptive plan (the hybrid seed measured first, then rounds) at the

@@ -41,6 +41,41 @@ pub fn adaptive_config(cfg: &PlannerConfig, layout: &Layout) -> Result<PlannerCo
     Ok(cfg)
 }
 
+/// `cfg` as the one-shot (hybrid) planner runs it on `slices`: with
+/// [`planner::LowContrastModel::Basis`], no basis set and slices whose
+/// contrast does not trust the product model (the only case the plan uses a
+/// basis, [`planner::sampling::slice_basis`]), the built-in basis for
+/// `layout` (cached on first use). A layout too large for it
+/// ([`BUILTIN_ADAPTIVE_MAX_PAIRS`]) plans as before, with a warning (the
+/// plan records `slice_basis.fallback`). Other methods: `cfg` unchanged,
+/// except that the adaptive planner gets [`adaptive_config`].
+pub fn planner_config(cfg: &PlannerConfig, layout: &Layout, slices: &SliceSet) -> Result<PlannerConfig> {
+    use planner::sampling::priors::{model_contrast, model_weight};
+    match cfg.method {
+        planner::Method::Adaptive => adaptive_config(cfg, layout),
+        planner::Method::Hybrid
+            if cfg.low_contrast_model == planner::LowContrastModel::Basis
+                && cfg.adaptive_basis.is_none()
+                && model_weight(model_contrast(slices)) < 1.0 =>
+        {
+            let mut cfg = cfg.clone();
+            let pairs = layout.len() * layout.len();
+            if pairs <= BUILTIN_ADAPTIVE_MAX_PAIRS {
+                cfg.adaptive_basis = Some(planner::SharedBasis(crate::basis::builtin(layout)?));
+            } else {
+                tracing::warn!(
+                    "layout {:?} has {pairs} pairs, more than the built-in basis is learned for \
+                     ({BUILTIN_ADAPTIVE_MAX_PAIRS}): the one-shot plan gives the lattice the greedy's share \
+                     on this low-contrast material",
+                    layout.name
+                );
+            }
+            Ok(cfg)
+        }
+        _ => Ok(cfg.clone()),
+    }
+}
+
 /// An adaptive plan measured by `measured` (None: nothing measured yet, so
 /// the plan is round 0): an archive of the images a rig has measured so
 /// far, or the truth in memory for a simulated measurement. Planning stops

@@ -98,7 +98,12 @@ pub fn make_plan(spec: &JobSpec, archive: &BtfArchive) -> Result<SamplingPlan> {
                 }
                 a.plan
             } else {
-                plan_from_slices(&slices, layout, &cfg)?.0
+                plan_from_slices(
+                    &slices,
+                    layout,
+                    &btfio::measured::planner_config(&cfg, layout, &slices)?,
+                )?
+                .0
             }
         }
     })

@@ -309,6 +309,10 @@ pub fn plan_from_truth(
         }
         return Ok(adaptive_from_truth(&slices, truth, &cfg)?.plan);
     }
+    let cfg = match scene {
+        None => btfio::measured::planner_config(&cfg, truth.layout(), &slices)?,
+        Some(_) => cfg,
+    };
     Ok(plan_for_scene(&slices, truth.layout(), &cfg, scene)?.0)
 }
 

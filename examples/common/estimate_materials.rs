@@ -114,7 +114,15 @@ pub fn table_plans(
         ..PlannerConfig::default()
     };
     let plans = vec![
-        ("hybrid", plan_from_slices(slices, &truth.layout, &cfg)?.0),
+        (
+            "hybrid",
+            plan_from_slices(
+                slices,
+                &truth.layout,
+                &btfio::measured::planner_config(&cfg, &truth.layout, slices)?,
+            )?
+            .0,
+        ),
         ("adaptive", adaptive_from_truth(slices, truth, &cfg)?.plan),
         ("uniform", SamplingPlan::uniform(&truth.layout, placed)),
         ("random", SamplingPlan::random(&truth.layout, placed, 7)),

@@ -36,8 +36,8 @@ pub use layout::{Direction, Layout};
 pub use plan::{LayoutSpec, SamplingPlan};
 pub use sampling::adaptive::{plan_adaptive, plan_adaptive_until, AdaptivePlan};
 pub use sampling::{
-    plan_for_scene, plan_from_slices, AdaptiveModel, GreedyModel, Method, PlanReport, PlannerConfig, SceneWeights,
-    SharedBasis, SliceSet,
+    plan_for_scene, plan_from_slices, AdaptiveModel, GreedyModel, LowContrastModel, Method, PlanReport, PlannerConfig,
+    SceneWeights, SharedBasis, SliceSet,
 };
 
 /// Errors of the numeric core; each message names the offending item.

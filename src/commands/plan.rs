@@ -40,6 +40,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         lattice_fraction: args.lattice_fraction,
         prior_share: args.prior_share,
         greedy_model: args.greedy_model.parse()?,
+        low_contrast_model: args.low_contrast_model.parse()?,
         border: 40,
         max_block_density: args.max_block_density,
         scene_lattice_fraction: args.scene_lattice_fraction,
@@ -221,7 +222,10 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     args.strategy
                 ),
             };
-            let cfg = config(&args)?;
+            let mut cfg = config(&args)?;
+            if scene.is_none() {
+                cfg = btfio::measured::planner_config(&cfg, &layout, &slices)?;
+            }
             let (plan, report) = plan_for_scene(&slices, &layout, &cfg, scene.as_ref())?;
             (plan, Some(report))
         }
@@ -370,6 +374,21 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     100.0 * fit["unexplained"].as_f64().unwrap_or(f64::NAN),
                     if fit["trusted"] == true { "trusted" } else { "not trusted" }
                 );
+            }
+            if let Some(sb) = params.get("slice_basis").filter(|v| !v.is_null()) {
+                // A low-contrast material: whether the basis fitted to the slices took the greedy's share.
+                match sb.get("fallback").and_then(|v| v.as_str()) {
+                    Some(why) => println!("  low slice contrast, no slice basis: {why}"),
+                    None => println!(
+                        "  low slice contrast: basis fitted to the slices (rank {}, ridge {:.0e}, cross-validated error {:.1} % of the slices' RMS); a lattice misses {:.1} % of the product model, so the basis gets {:.0} % of the greedy's share{}",
+                        sb["rank"],
+                        sb["ridge"].as_f64().unwrap_or(f64::NAN),
+                        100.0 * sb["relative_cv_rmse"].as_f64().unwrap_or(f64::NAN),
+                        100.0 * sb["product_lattice_error"].as_f64().unwrap_or(f64::NAN),
+                        100.0 * sb["structure_weight"].as_f64().unwrap_or(f64::NAN),
+                        if sb["used"] == true { "" } else { " (not used: the lattice keeps it)" }
+                    ),
+                }
             }
             for (key, what) in [("greedy_on", "greedy placed on"), ("round1_model", "round 1 placed on")] {
                 if let Some(on) = params.get(key).and_then(|v| v.as_str()) {

@@ -23,7 +23,7 @@ mod select;
 
 pub use format::{BASIS_FORMAT_VERSION, BASIS_MAGIC};
 pub use learn::{learn, LearnConfig, LearnStats};
-pub use select::{choose_fit, choose_fit_with, FitChoice};
+pub use select::{choose_fit, choose_fit_with, FitChoice, RANKS, RIDGES};
 
 use serde::{Deserialize, Serialize};
 

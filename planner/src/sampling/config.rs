@@ -84,6 +84,43 @@ impl fmt::Display for GreedyModel {
     }
 }
 
+/// What the one-shot (hybrid) plan does where the slices' contrast does not
+/// trust the product model ([`crate::sampling::priors::model_weight`] < 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum LowContrastModel {
+    /// A learned basis fitted to the slices ([`crate::sampling::slice_basis`])
+    /// takes the greedy's share, as far as the product model predicts
+    /// structure a lattice misses ([`crate::sampling::priors::structure_weight`]);
+    /// without a basis in the configuration, as `lattice`.
+    #[default]
+    Basis,
+    /// The lattice takes the greedy's share (as before the slice basis).
+    Lattice,
+}
+
+impl FromStr for LowContrastModel {
+    type Err = PlanError;
+    fn from_str(s: &str) -> Result<Self, PlanError> {
+        match s {
+            "basis" => Ok(LowContrastModel::Basis),
+            "lattice" => Ok(LowContrastModel::Lattice),
+            o => Err(PlanError::InvalidArgument(format!(
+                "unknown low-contrast model {o:?}: choose basis or lattice"
+            ))),
+        }
+    }
+}
+
+impl fmt::Display for LowContrastModel {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            LowContrastModel::Basis => "basis",
+            LowContrastModel::Lattice => "lattice",
+        })
+    }
+}
+
 /// What the adaptive planner's rounds after round 0 place on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -187,8 +224,14 @@ pub struct PlannerConfig {
     /// Adaptive: what the rounds after round 0 place on.
     #[serde(default)]
     pub adaptive_model: AdaptiveModel,
-    /// Adaptive with [`AdaptiveModel::Basis`]: the basis to refit each round
-    /// (`btfio::measured` gives the built-in one when none is set).
+    /// Hybrid (no scene): what takes the greedy's share where the slices'
+    /// contrast does not trust the product model.
+    #[serde(default)]
+    pub low_contrast_model: LowContrastModel,
+    /// The learned basis of the planner's models: refitted each round with
+    /// [`AdaptiveModel::Basis`], and fitted to the slices by the one-shot plan
+    /// with [`LowContrastModel::Basis`] (`btfio::measured::planner_config`
+    /// gives the built-in one where a plan needs it).
     #[serde(skip)]
     pub adaptive_basis: Option<SharedBasis>,
 }
@@ -230,6 +273,7 @@ impl Default for PlannerConfig {
             seed_at_own_budget: false,
             greedy_model: GreedyModel::default(),
             adaptive_model: AdaptiveModel::default(),
+            low_contrast_model: LowContrastModel::default(),
             adaptive_basis: None,
         }
     }

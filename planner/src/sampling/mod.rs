@@ -28,6 +28,7 @@ mod paper;
 pub mod priors;
 pub mod refine;
 pub mod scene;
+pub mod slice_basis;
 pub mod slices;
 pub mod specular;
 
@@ -40,7 +41,10 @@ use crate::PlanError;
 use approx::approximate;
 pub use budget::lattice;
 pub(crate) use budget::{block_caps, hybrid_budget, hybrid_seed};
-pub use config::{AdaptiveModel, GreedyModel, Method, PlanReport, PlannerConfig, SharedBasis, DEFAULT_ADAPTIVE_ROUNDS};
+pub use config::{
+    AdaptiveModel, GreedyModel, LowContrastModel, Method, PlanReport, PlannerConfig, SharedBasis,
+    DEFAULT_ADAPTIVE_ROUNDS,
+};
 use paper::{all_candidates, filter, snap_union};
 pub use paper::{contrast_modulation, display_scale};
 pub use scene::SceneWeights;
@@ -161,6 +165,8 @@ pub(crate) fn plan_steps(
     let mut seed_priors: Option<priors::SeedPriors> = None;
     // What the hybrid greedy placed on (the lobe fitted to the slices, used or not).
     let mut models: Option<lobe::GreedyModels> = None;
+    // The slice basis of a low-contrast material, or why there is none.
+    let mut low_contrast: Option<Result<slice_basis::SliceBasisFit, String>> = None;
     let model_contrast = priors::model_contrast(slices);
     let model_weight = priors::model_weight(model_contrast);
     let pairs = match cfg.method {
@@ -199,7 +205,29 @@ pub(crate) fn plan_steps(
             // say their model carries nothing a lattice lacks. (With the lobe's
             // model at a weight of 1 instead, nothing changed: every material the
             // lobe explains has a contrast above 0.7.)
-            let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction) * model_weight;
+            // Where the contrast does not trust the product model, a basis fitted to
+            // the slices may take the greedy's share instead (`LowContrastModel`).
+            low_contrast = match (cfg.low_contrast_model, scene, &cfg.adaptive_basis) {
+                (LowContrastModel::Basis, None, Some(b)) if model_weight < 1.0 => Some(
+                    slice_basis::low_contrast_fit(&b.0, layout, slices, &approx.hu.values, budget, cfg.interpolation)
+                        .map_err(|e| e.to_string()),
+                ),
+                (LowContrastModel::Basis, None, None) if model_weight < 1.0 => {
+                    Some(Err("no basis in the configuration".to_string()))
+                }
+                _ => None,
+            };
+            let basis_channel = match &low_contrast {
+                Some(Ok(fit)) if fit.structure_weight > model_weight => {
+                    Some((fit.prediction.as_slice(), fit.structure_weight))
+                }
+                _ => None,
+            };
+            if low_contrast.is_some() {
+                lap(&mut report, "basis fitted to the slices (low contrast)");
+            }
+            let greedy_weight = basis_channel.map_or(model_weight, |(_, w)| w);
+            let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction) * greedy_weight;
             let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
             seed_priors = taken;
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
@@ -208,10 +236,15 @@ pub(crate) fn plan_steps(
             // and dropped: adding the slices' per-pixel spread as a second channel,
             // and one channel per group of similar pixels; both placed worse on the
             // weave.)
-            let placed_on = chosen.reference_values(&approx.hu.values);
+            let mut placed_on = chosen.reference_values(&approx.hu.values);
+            let mut ch = chosen.channels();
+            if let Some((prediction, _)) = basis_channel {
+                placed_on = std::borrow::Cow::Owned(slice_basis::beside(&placed_on, ch, prediction));
+                ch += 1;
+            }
             let generic = greedy::Reference {
                 n,
-                ch: chosen.channels(),
+                ch,
                 values: &placed_on,
                 weights: None,
             };
@@ -279,7 +312,19 @@ pub(crate) fn plan_steps(
             "retro_prior": seed_priors.as_ref().map(|p| p.retro.summary()),
             "greedy_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.greedy_model.to_string()),
             "lobe_fit": models.as_ref().and_then(|m| m.fit).map(|f| f.summary()),
-            "greedy_on": models.as_ref().filter(|_| scene.is_none()).map(|m| m.label()),
+            "greedy_on": models.as_ref().filter(|_| scene.is_none()).map(|m| match &low_contrast {
+                Some(Ok(fit)) if fit.structure_weight > model_weight => format!("{}+basis", m.label()),
+                _ => m.label().to_string(),
+            }),
+            "low_contrast_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.low_contrast_model.to_string()),
+            "slice_basis": low_contrast.as_ref().map(|r| match r {
+                Ok(fit) => {
+                    let mut v = fit.summary();
+                    v["used"] = (fit.structure_weight > model_weight).into();
+                    v
+                }
+                Err(e) => serde_json::json!({"used": false, "fallback": format!("lattice: {e}")}),
+            }),
         }),
         planner_version: PLANNER_VERSION.to_string(),
     };

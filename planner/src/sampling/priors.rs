@@ -185,6 +185,25 @@ pub fn model_weight(contrast: f64) -> f64 {
     ((contrast - 0.5) / 0.2).clamp(0.0, 1.0)
 }
 
+/// Where the slices' contrast does not trust the product model: the share
+/// of the greedy placement a learned basis fitted to the slices gets, from
+/// the structure the product model predicts a lattice of the plan's size
+/// misses. `lattice_error` is the RMSE of interpolating the product model
+/// from that lattice over its RMS: 0 below 0.10, 1 above 0.20, linear
+/// between. Why the product model's and not the basis's: a basis fitted to
+/// the slices of a matte material invents structure (its lattice error is
+/// 0.21–0.36 on the synthetic diffuse materials, the truth's 0.06), while
+/// the product model reads it as the truth does (0.06–0.07); on the weaves,
+/// whose highlight runs off both slice lines, the product model still shows
+/// 0.26–0.29 (docs/results/2026-12-18-slice-basis.md).
+pub fn structure_weight(lattice_error: f64) -> f64 {
+    if lattice_error.is_finite() {
+        ((lattice_error - 0.10) / 0.10).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
 /// The retro-reflection pairs (light = view) of each ring.
 pub fn retro_lines(layout: &Layout) -> Vec<Vec<(usize, usize)>> {
     layout

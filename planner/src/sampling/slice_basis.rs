@@ -1,0 +1,389 @@
+//! A learned basis fitted to the slices alone: what the one-shot plan can
+//! know of the ABRDF beyond the slices' own models, before anything else
+//! is measured.
+//!
+//! Why: the slices' models (the product model, the fitted lobe) only
+//! extrapolate what the slices show, so a highlight that runs off both
+//! slice lines (the weaves') is invisible to them, and the one-shot plan
+//! there got 13 % of the ceiling's gain or less. A basis learned from other
+//! materials carries how ABRDFs co-vary between the directions the slices
+//! hold and those they do not. Each slice value is a fixed linear
+//! combination of HU pairs (its cut weights, [`SliceSet::cut_weights`]),
+//! so the fit is a ridge least-squares problem in the basis coefficients:
+//! `min ‖W B_r c − s‖² + λ ‖c‖²`, `W` the cut weights, `s` the slices.
+//! Rank and ridge are chosen by 5-fold cross-validation over the distinct
+//! slice directions, on the same grids as the basis reconstruction.
+
+use std::sync::Arc;
+
+use super::budget::lattice;
+use super::greedy::Reference;
+use super::priors::structure_weight;
+use super::slices::{slice_directions, SliceKind, SliceSet};
+use crate::basis::{Basis, RANKS, RIDGES};
+use crate::interp::Interpolation;
+use crate::layout::Layout;
+use crate::PlanError;
+
+/// The basis fitted to the slices: its prediction of the mean ABRDF at
+/// every HU pair, and what the fit chose.
+#[derive(Debug, Clone)]
+pub struct SliceBasisFit {
+    /// `n × n`, HU order, negatives clamped to 0.
+    pub prediction: Vec<f64>,
+    /// Basis vectors used.
+    pub rank: usize,
+    /// Relative ridge (λ = ridge · tr(AᵀA) / rank).
+    pub ridge: f64,
+    /// Cross-validated RMSE at the slice directions.
+    pub cv_rmse: f64,
+    /// RMS of the slice values, for scale.
+    pub slice_rms: f64,
+    /// [`low_contrast_fit`]: the product model's relative lattice error at
+    /// the plan's size (NaN from [`fit_slices`] alone).
+    pub product_lattice_error: f64,
+    /// [`low_contrast_fit`]: the greedy share it gives the basis
+    /// ([`super::priors::structure_weight`]; 0 from [`fit_slices`] alone).
+    pub structure_weight: f64,
+}
+
+/// The basis channel's RMS beside the slices' models (each of those at unit
+/// RMS or the product model alone): where the contrast does not trust the
+/// product model the basis leads. Measured on the weaves
+/// (docs/results/2026-12-18-slice-basis.md): 1× 59/51 % of the ceiling on
+/// weave-gold-32 at 1312/1968 pairs, 3× 68/55 %, the basis alone (100×) 70/57 %;
+/// 3× keeps the product model's say where the basis has no evidence.
+pub const BASIS_CHANNEL_WEIGHT: f64 = 3.0;
+
+/// `values` (`ch` channels per pair) with the basis `prediction` beside
+/// them as one more channel, scaled to [`BASIS_CHANNEL_WEIGHT`] × their RMS.
+pub fn beside(values: &[f64], ch: usize, prediction: &[f64]) -> Vec<f64> {
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+    let scale = BASIS_CHANNEL_WEIGHT * rms(values) / rms(prediction).max(1e-300);
+    let mut out = Vec::with_capacity(prediction.len() * (ch + 1));
+    for (t, &p) in prediction.iter().enumerate() {
+        out.extend_from_slice(&values[t * ch..(t + 1) * ch]);
+        out.push(p * scale);
+    }
+    out
+}
+
+/// [`fit_slices`], with the greedy share the basis gets on a low-contrast
+/// material: [`super::priors::structure_weight`] of the relative error of
+/// interpolating the slices' `product` model (HU order) from a lattice of
+/// `budget` pairs.
+pub fn low_contrast_fit(
+    basis: &Arc<Basis>,
+    layout: &Layout,
+    slices: &SliceSet,
+    product: &[f64],
+    budget: usize,
+    interpolation: Interpolation,
+) -> Result<SliceBasisFit, PlanError> {
+    let mut fit = fit_slices(basis, layout, slices)?;
+    let n = layout.len();
+    let reference = Reference {
+        n,
+        ch: 1,
+        values: product,
+        weights: None,
+    };
+    let sq = reference.error(&lattice(n, budget), interpolation)?;
+    let total: f64 = product.iter().map(|v| v * v).sum();
+    fit.product_lattice_error = if total > 0.0 { (sq / total).sqrt() } else { 0.0 };
+    fit.structure_weight = structure_weight(fit.product_lattice_error);
+    Ok(fit)
+}
+
+impl SliceBasisFit {
+    /// What the plan records.
+    pub fn summary(&self) -> serde_json::Value {
+        serde_json::json!({
+            "rank": self.rank,
+            "ridge": self.ridge,
+            "cv_rmse": self.cv_rmse,
+            "relative_cv_rmse": self.relative_error(),
+            "product_lattice_error": self.product_lattice_error,
+            "structure_weight": self.structure_weight,
+        })
+    }
+
+    /// The cross-validated error relative to the slices' RMS.
+    pub fn relative_error(&self) -> f64 {
+        if self.slice_rms > 0.0 {
+            self.cv_rmse / self.slice_rms
+        } else {
+            f64::INFINITY
+        }
+    }
+}
+
+/// Solves the symmetric positive definite `a x = b` (`r × r`) by Cholesky;
+/// None when it is not positive definite.
+fn cholesky_solve(a: &[f64], b: &[f64], r: usize) -> Option<Vec<f64>> {
+    let mut l = vec![0.0; r * r];
+    for i in 0..r {
+        for j in 0..=i {
+            let mut s = a[i * r + j];
+            for k in 0..j {
+                s -= l[i * r + k] * l[j * r + k];
+            }
+            if i == j {
+                if s <= 0.0 || !s.is_finite() {
+                    return None;
+                }
+                l[i * r + i] = s.sqrt();
+            } else {
+                l[i * r + j] = s / l[j * r + j];
+            }
+        }
+    }
+    let mut y = b.to_vec();
+    for i in 0..r {
+        for k in 0..i {
+            y[i] -= l[i * r + k] * y[k];
+        }
+        y[i] /= l[i * r + i];
+    }
+    for i in (0..r).rev() {
+        for k in i + 1..r {
+            y[i] -= l[k * r + i] * y[k];
+        }
+        y[i] /= l[i * r + i];
+    }
+    Some(y)
+}
+
+/// The normal equations of the rows `rows` of `a` (`m × k`): `AᵀA` (`k × k`)
+/// and `Aᵀs`. A rank-r fit takes their leading block, so one product serves
+/// every rank and ridge.
+fn normal_equations(a: &[f64], k: usize, s: &[f64], rows: &[usize]) -> (Vec<f64>, Vec<f64>) {
+    let mut g = vec![0.0; k * k];
+    let mut rhs = vec![0.0; k];
+    for &i in rows {
+        let row = &a[i * k..(i + 1) * k];
+        for p in 0..k {
+            rhs[p] += row[p] * s[i];
+            for q in 0..=p {
+                g[p * k + q] += row[p] * row[q];
+            }
+        }
+    }
+    for p in 0..k {
+        for q in 0..p {
+            g[q * k + p] = g[p * k + q];
+        }
+    }
+    (g, rhs)
+}
+
+/// Ridge coefficients of rank `r` from normal equations of size `k`
+/// (λ = `rel` · tr / r over the leading block).
+fn ridge(normal: &(Vec<f64>, Vec<f64>), k: usize, r: usize, rel: f64) -> Option<Vec<f64>> {
+    let (g_full, rhs_full) = normal;
+    let mut g: Vec<f64> = (0..r).flat_map(|p| g_full[p * k..p * k + r].iter().copied()).collect();
+    let trace: f64 = (0..r).map(|p| g[p * r + p]).sum();
+    let lambda = (rel * trace / r as f64).max(1e-300);
+    for p in 0..r {
+        g[p * r + p] += lambda;
+    }
+    cholesky_solve(&g, &rhs_full[..r], r)
+}
+
+/// Fits `basis` to the slices (see the module documentation). Errors when
+/// the basis is for another layout or the slices carry nothing to fit.
+pub fn fit_slices(basis: &Arc<Basis>, layout: &Layout, slices: &SliceSet) -> Result<SliceBasisFit, PlanError> {
+    basis.check_layout(layout)?;
+    let n = layout.len();
+    let k = basis.k;
+    let weights = SliceSet::cut_weights(layout)?;
+    const FOLDS: usize = 5;
+    // Distinct slice directions: the diagonal's k = 0 and 12 repeat the axial's.
+    let mut a = Vec::new();
+    let mut s = Vec::new();
+    let mut fold_of = Vec::new();
+    for (d, w) in slice_directions().iter().zip(&weights) {
+        if d.kind == SliceKind::Diagonal && d.k % 12 == 0 {
+            continue;
+        }
+        let mut row = vec![0.0f64; k];
+        for &((l, v), c) in w {
+            for (x, &b) in row.iter_mut().zip(basis.row(l * n + v)) {
+                *x += c * b as f64;
+            }
+        }
+        a.extend(row);
+        // Folds interleave along the slices, so each holds every elevation
+        // pair. (Holding out a whole elevation pair instead predicted the
+        // truth better on most materials but placed worse on the weaves,
+        // docs/results/2026-12-18-slice-basis.md.)
+        fold_of.push(s.len() % FOLDS);
+        s.push(match d.kind {
+            SliceKind::Axial => slices.axial[d.elevation][d.k],
+            SliceKind::Diagonal => slices.diagonal[d.elevation][d.k],
+        });
+    }
+    let m = s.len();
+    let slice_rms = (s.iter().map(|x| x * x).sum::<f64>() / m as f64).sqrt();
+    if !(slice_rms > 0.0) {
+        return Err(PlanError::InvalidArgument(
+            "the slices are all zero: nothing to fit a basis to".into(),
+        ));
+    }
+    let all: Vec<usize> = (0..m).collect();
+    let folds: Vec<(Vec<usize>, (Vec<f64>, Vec<f64>))> = (0..FOLDS)
+        .map(|f| {
+            let train: Vec<usize> = all.iter().copied().filter(|&i| fold_of[i] != f).collect();
+            let held: Vec<usize> = all.iter().copied().filter(|&i| fold_of[i] == f).collect();
+            (held, normal_equations(&a, k, &s, &train))
+        })
+        .collect();
+    let mut best: Option<(f64, usize, f64)> = None;
+    let mut ranks: Vec<usize> = RANKS.iter().map(|&r| r.min(k)).collect();
+    ranks.dedup();
+    for &r in &ranks {
+        for &rel in RIDGES {
+            let mut sq = 0.0;
+            let mut ok = true;
+            for (held, normal) in &folds {
+                let Some(c) = ridge(normal, k, r, rel) else {
+                    ok = false;
+                    break;
+                };
+                for &i in held {
+                    let p: f64 = a[i * k..i * k + r].iter().zip(&c).map(|(x, y)| x * y).sum();
+                    sq += (p.max(0.0) - s[i]).powi(2);
+                }
+            }
+            let e = (sq / m as f64).sqrt();
+            if ok && best.is_none_or(|b| e < b.0) {
+                best = Some((e, r, rel));
+            }
+        }
+    }
+    let (cv_rmse, rank, rel) =
+        best.ok_or_else(|| PlanError::InvalidArgument("the basis fit to the slices is singular".into()))?;
+    let c = ridge(&normal_equations(&a, k, &s, &all), k, rank, rel)
+        .ok_or_else(|| PlanError::InvalidArgument("the basis fit to the slices is singular".into()))?;
+    let prediction = (0..n * n)
+        .map(|t| {
+            c.iter()
+                .zip(basis.row(t))
+                .map(|(cj, &b)| cj * b as f64)
+                .sum::<f64>()
+                .max(0.0)
+        })
+        .collect();
+    Ok(SliceBasisFit {
+        prediction,
+        rank,
+        ridge: rel,
+        cv_rmse,
+        slice_rms,
+        product_lattice_error: f64::NAN,
+        structure_weight: 0.0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_basis_that_spans_the_material_predicts_it_from_the_slices() {
+        let layout = Layout::ubo2003();
+        let n = layout.len();
+        // A basis of two vectors every slice sees: a constant and a ramp over
+        // the view index (orthogonalised, normalised).
+        let np = n * n;
+        let flat = vec![1.0 / (np as f64).sqrt(); np];
+        let ramp: Vec<f64> = (0..np).map(|t| (t % n) as f64).collect();
+        let mean = ramp.iter().sum::<f64>() / np as f64;
+        let norm = ramp.iter().map(|x| (x - mean).powi(2)).sum::<f64>().sqrt();
+        let ramp: Vec<f64> = ramp.iter().map(|x| (x - mean) / norm).collect();
+        let basis = Arc::new(Basis {
+            layout: crate::plan::LayoutSpec::Named("ubo2003".into()),
+            n_pairs: np,
+            k: 2,
+            vectors: (0..np).flat_map(|t| [flat[t] as f32, ramp[t] as f32]).collect(),
+            singular_values: vec![2.0, 1.0],
+            provenance: serde_json::json!({"name": "test"}),
+        });
+        // A material in the basis's span: the slices determine it.
+        let truth: Vec<f64> = flat.iter().zip(&ramp).map(|(f, r)| 300.0 * f + 0.5 * r).collect();
+        let hu = crate::abrdf::AbrdfImage::new(n, n, truth.clone()).unwrap();
+        let slices = SliceSet::cut_from_hu(&hu, &layout).unwrap();
+        let fit = fit_slices(&basis, &layout, &slices).unwrap();
+        assert_eq!(fit.rank, 2);
+        assert!(fit.relative_error() < 1e-3, "{:?}", fit.summary());
+        let top = truth.iter().fold(0.0f64, |a, &b| a.max(b));
+        let worst = fit
+            .prediction
+            .iter()
+            .zip(&truth)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-3 * top, "{worst} of {top}");
+        // A basis for another layout is refused.
+        let other = Layout::from_ring_spec("rings", &[(0.0, 1), (30.0, 24), (75.0, 24)]).unwrap();
+        assert!(fit_slices(&basis, &other, &slices).is_err());
+    }
+
+    #[test]
+    fn the_basis_goes_beside_the_models_at_three_times_their_rms() {
+        // Two pairs, two channels at RMS 1; the prediction's RMS is √2.
+        let out = beside(&[1.0, 1.0, 1.0, 1.0], 2, &[2.0, 0.0]);
+        let s = BASIS_CHANNEL_WEIGHT / 2f64.sqrt();
+        let want = [1.0, 1.0, 2.0 * s, 1.0, 1.0, 0.0];
+        for (a, b) in out.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{out:?}");
+        }
+        assert_eq!(out.len(), 6);
+    }
+
+    #[test]
+    fn the_basis_share_grows_with_the_structure_a_lattice_misses() {
+        assert_eq!(structure_weight(0.05), 0.0);
+        assert!((structure_weight(0.15) - 0.5).abs() < 1e-12);
+        assert_eq!(structure_weight(0.3), 1.0);
+        assert_eq!(structure_weight(f64::NAN), 0.0);
+    }
+
+    #[test]
+    fn a_low_contrast_plan_without_a_basis_falls_back_and_says_so() {
+        let layout = Layout::ubo2003();
+        let slices = SliceSet::from_values(&vec![0.3; slice_directions().len()]).unwrap();
+        let cfg = crate::PlannerConfig::default();
+        let (plan, _) = crate::plan_from_slices(&slices, &layout, &cfg).unwrap();
+        let sb = &plan.parameters["slice_basis"];
+        assert_eq!(sb["used"], false, "{sb}");
+        assert!(sb["fallback"].as_str().unwrap().contains("no basis"), "{sb}");
+        assert_eq!(plan.parameters["greedy_on"], "slices");
+        // With a basis, a flat material shows no structure: the lattice keeps the share.
+        let (basis, _, _) = crate::sampling::measured_model::tests::two_vector_basis(&layout);
+        let cfg = crate::PlannerConfig {
+            adaptive_basis: Some(crate::SharedBasis(basis)),
+            ..cfg
+        };
+        let (with, _) = crate::plan_from_slices(&slices, &layout, &cfg).unwrap();
+        assert_eq!(with.parameters["slice_basis"]["used"], false, "{}", with.parameters);
+        assert_eq!(with.parameters["slice_basis"]["structure_weight"], 0.0);
+        assert_eq!(with.pairs, plan.pairs);
+        // The lattice variant records no slice basis at all.
+        let cfg = crate::PlannerConfig {
+            low_contrast_model: crate::LowContrastModel::Lattice,
+            ..cfg
+        };
+        let (old, _) = crate::plan_from_slices(&slices, &layout, &cfg).unwrap();
+        assert!(old.parameters["slice_basis"].is_null());
+        assert_eq!(old.pairs, plan.pairs);
+    }
+
+    #[test]
+    fn zero_slices_are_refused() {
+        let layout = Layout::ubo2003();
+        let (basis, _, _) = crate::sampling::measured_model::tests::two_vector_basis(&layout);
+        let slices = SliceSet::from_values(&vec![0.0; slice_directions().len()]).unwrap();
+        assert!(fit_slices(&basis, &layout, &slices).is_err());
+    }
+}
