@@ -274,12 +274,26 @@ pub(crate) fn plan_steps(
     };
     report.pairs = pairs.len();
     let mandatory: Vec<[usize; 2]> = border.into_iter().filter(|b| pairs.binary_search(b).is_ok()).collect();
+    // The one-shot and adaptive plans pre-interpolate only the narrow rings
+    // whose mirror lines their prior measured: along a line the plan barely
+    // samples, the pre-interpolation spreads the few samples it has
+    // (docs/results/2026-12-18-slice-basis.md: 0.36 dB lost on a deep-relief
+    // sharp material whose narrow rings the prior could not afford). The
+    // paper and plans for a scene keep every narrow ring (SPEC §7).
+    let pre_rings: Vec<usize> = match &seed_priors {
+        Some(p) => narrow
+            .iter()
+            .copied()
+            .filter(|r| p.mirror.rings.iter().any(|m| m.0 == *r))
+            .collect(),
+        None => narrow.clone(),
+    };
     let plan = SamplingPlan {
         layout: LayoutSpec::of(layout),
         pairs,
         mandatory,
-        specular_preinterpolation: !narrow.is_empty(),
-        specular_rings: narrow,
+        specular_preinterpolation: !pre_rings.is_empty(),
+        specular_rings: pre_rings,
         validation: Vec::new(),
         parameters: serde_json::json!({
             "strategy": cfg.method.to_string(),
@@ -304,6 +318,7 @@ pub(crate) fn plan_steps(
             "paper_count": union.len(),
             "contrast_modulation": "clamp(sqrt(c_max / c), 1, 4)",
             "narrow_fwhm_deg": specular::NARROW_FWHM_DEG,
+            "narrow_rings": &narrow,
             "ring_peak_fwhm_deg": report.ring_peaks.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),
             "prior_share": cfg.prior_share,
             "model_contrast": model_contrast,
@@ -348,6 +363,53 @@ mod scene_tests {
             }
         }
         SliceSet::from_values(&v).unwrap()
+    }
+
+    #[test]
+    fn only_the_narrow_rings_the_mirror_prior_measured_are_pre_interpolated() {
+        let layout = Layout::ubo2003();
+        let slices = glossy();
+        let cfg = PlannerConfig::default();
+        let (with, _) = plan_from_slices(&slices, &layout, &cfg).unwrap();
+        let narrow: Vec<usize> = serde_json::from_value(with.parameters["narrow_rings"].clone()).unwrap();
+        assert!(!narrow.is_empty(), "{}", with.parameters);
+        let covered: Vec<usize> = with.parameters["mirror_prior"]["rings_half_width"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| r[0].as_u64().unwrap() as usize)
+            .collect();
+        assert!(!covered.is_empty());
+        assert!(with.specular_preinterpolation);
+        assert!(with
+            .specular_rings
+            .iter()
+            .all(|r| covered.contains(r) && narrow.contains(r)));
+        // No prior: the narrow rings are detected but their lines are not
+        // measured, so none is pre-interpolated.
+        let (without, _) = plan_from_slices(
+            &slices,
+            &layout,
+            &PlannerConfig {
+                prior_share: 0.0,
+                ..cfg.clone()
+            },
+        )
+        .unwrap();
+        assert_eq!(without.parameters["narrow_rings"], with.parameters["narrow_rings"]);
+        assert!(!without.specular_preinterpolation);
+        assert!(without.specular_rings.is_empty());
+        // The paper's method keeps every narrow ring (SPEC §7).
+        let (paper, _) = plan_from_slices(
+            &slices,
+            &layout,
+            &PlannerConfig {
+                method: Method::Paper,
+                ..cfg
+            },
+        )
+        .unwrap();
+        assert_eq!(paper.specular_rings, narrow);
     }
 
     #[test]

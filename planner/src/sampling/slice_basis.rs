@@ -154,10 +154,13 @@ fn cholesky_solve(a: &[f64], b: &[f64], r: usize) -> Option<Vec<f64>> {
     Some(y)
 }
 
+/// `AᵀA` (`k × k`, row-major) and `Aᵀs`.
+type NormalEquations = (Vec<f64>, Vec<f64>);
+
 /// The normal equations of the rows `rows` of `a` (`m × k`): `AᵀA` (`k × k`)
 /// and `Aᵀs`. A rank-r fit takes their leading block, so one product serves
 /// every rank and ridge.
-fn normal_equations(a: &[f64], k: usize, s: &[f64], rows: &[usize]) -> (Vec<f64>, Vec<f64>) {
+fn normal_equations(a: &[f64], k: usize, s: &[f64], rows: &[usize]) -> NormalEquations {
     let mut g = vec![0.0; k * k];
     let mut rhs = vec![0.0; k];
     for &i in rows {
@@ -179,7 +182,7 @@ fn normal_equations(a: &[f64], k: usize, s: &[f64], rows: &[usize]) -> (Vec<f64>
 
 /// Ridge coefficients of rank `r` from normal equations of size `k`
 /// (λ = `rel` · tr / r over the leading block).
-fn ridge(normal: &(Vec<f64>, Vec<f64>), k: usize, r: usize, rel: f64) -> Option<Vec<f64>> {
+fn ridge(normal: &NormalEquations, k: usize, r: usize, rel: f64) -> Option<Vec<f64>> {
     let (g_full, rhs_full) = normal;
     let mut g: Vec<f64> = (0..r).flat_map(|p| g_full[p * k..p * k + r].iter().copied()).collect();
     let trace: f64 = (0..r).map(|p| g[p * r + p]).sum();
@@ -225,13 +228,13 @@ pub fn fit_slices(basis: &Arc<Basis>, layout: &Layout, slices: &SliceSet) -> Res
     }
     let m = s.len();
     let slice_rms = (s.iter().map(|x| x * x).sum::<f64>() / m as f64).sqrt();
-    if !(slice_rms > 0.0) {
+    if slice_rms <= 0.0 || !slice_rms.is_finite() {
         return Err(PlanError::InvalidArgument(
             "the slices are all zero: nothing to fit a basis to".into(),
         ));
     }
     let all: Vec<usize> = (0..m).collect();
-    let folds: Vec<(Vec<usize>, (Vec<f64>, Vec<f64>))> = (0..FOLDS)
+    let folds: Vec<(Vec<usize>, NormalEquations)> = (0..FOLDS)
         .map(|f| {
             let train: Vec<usize> = all.iter().copied().filter(|&i| fold_of[i] != f).collect();
             let held: Vec<usize> = all.iter().copied().filter(|&i| fold_of[i] == f).collect();
