@@ -180,7 +180,8 @@ fn compare_interpolations(data: &Path, only: Option<&str>, cfg: &PlannerConfig) 
     println!("|---|---|{}", "---|".repeat(variants.len()));
     for m in materials(data, only, &[])? {
         let slices = cut_slices(&m.truth)?;
-        let (plan, _) = plan_from_slices(&slices, &m.truth.layout, cfg)?;
+        let cfg = btfio::measured::planner_config(cfg, &m.truth.layout, &slices)?;
+        let (plan, _) = plan_from_slices(&slices, &m.truth.layout, &cfg)?;
         let mut cells = Vec::new();
         for (interpolation, clamp) in variants {
             let opts = ReconstructOptions {

@@ -517,8 +517,8 @@ pub struct PlanArgs {
     /// Interpolation the plan is placed for (hybrid) and judged with first (--verbose).
     #[arg(long, default_value = "cubic", value_parser = interpolation_parser(false))]
     pub interpolation: String,
-    /// Basis file for --strategy basis and for the adaptive rounds of --adaptive-model basis
-    /// (default: the built-in basis).
+    /// Basis file for --strategy basis, for the adaptive rounds of --adaptive-model basis and
+    /// for the hybrid plan's fit to low-contrast slices (default: the built-in basis).
     #[arg(long)]
     pub basis: Option<PathBuf>,
     /// Adaptive: what the rounds after round 0 place on: `basis` (a learned basis refitted

@@ -60,7 +60,7 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
     // before the slice basis, docs/results/2026-12-18-slice-basis.md).
     let cub = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
     println!("{cub:?}");
-    assert!(cub.plan_gain_db > -0.2, "{cub:?}");
+    assert!(cub.plan_gain_db > 0.3, "{cub:?}");
     // The faithful paper method falls below the lattice with cubic, as SPEC §11 reports.
     let paper = plan_quality(&full, &plan(&full, Method::Paper), Interpolation::CUBIC).unwrap();
     assert!(

@@ -61,12 +61,20 @@ pub fn planner_config(cfg: &PlannerConfig, layout: &Layout, slices: &SliceSet) -
             let mut cfg = cfg.clone();
             let pairs = layout.len() * layout.len();
             if pairs <= BUILTIN_ADAPTIVE_MAX_PAIRS {
-                cfg.adaptive_basis = Some(planner::SharedBasis(crate::basis::builtin(layout)?));
+                // The basis only sharpens the plan: without it the plan is the
+                // one before the slice basis, and records why.
+                match crate::basis::builtin(layout) {
+                    Ok(b) => cfg.adaptive_basis = Some(planner::SharedBasis(b)),
+                    Err(e) => tracing::warn!(
+                        "the built-in basis is not available ({e}): the one-shot plan gives the lattice \
+                         the greedy's share on this low-contrast material"
+                    ),
+                }
             } else {
                 tracing::warn!(
                     "layout {:?} has {pairs} pairs, more than the built-in basis is learned for \
                      ({BUILTIN_ADAPTIVE_MAX_PAIRS}): the one-shot plan gives the lattice the greedy's share \
-                     on this low-contrast material",
+                     on this low-contrast material (give --basis FILE to fit a basis to its slices)",
                     layout.name
                 );
             }

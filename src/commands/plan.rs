@@ -223,6 +223,10 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 ),
             };
             let mut cfg = config(&args)?;
+            if let (Some(path), Strategy::Hybrid) = (&args.basis, args.strategy) {
+                // The basis the one-shot plan fits to low-contrast slices.
+                cfg.adaptive_basis = Some(planner::SharedBasis(btfeval::basis::load(Some(path), &layout)?));
+            }
             if scene.is_none() {
                 cfg = btfio::measured::planner_config(&cfg, &layout, &slices)?;
             }
@@ -386,7 +390,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                         100.0 * sb["relative_cv_rmse"].as_f64().unwrap_or(f64::NAN),
                         100.0 * sb["product_lattice_error"].as_f64().unwrap_or(f64::NAN),
                         100.0 * sb["structure_weight"].as_f64().unwrap_or(f64::NAN),
-                        if sb["used"] == true { "" } else { " (not used: the lattice keeps it)" }
+                        if sb["used"] == true { "" } else { " (not used: the contrast's share stands)" }
                     ),
                 }
             }

@@ -218,9 +218,7 @@ pub(crate) fn plan_steps(
                 _ => None,
             };
             let basis_channel = match &low_contrast {
-                Some(Ok(fit)) if fit.structure_weight > model_weight => {
-                    Some((fit.prediction.as_slice(), fit.structure_weight))
-                }
+                Some(Ok(fit)) if fit.used(model_weight) => Some((fit.prediction.as_slice(), fit.structure_weight)),
                 _ => None,
             };
             if low_contrast.is_some() {
@@ -328,14 +326,18 @@ pub(crate) fn plan_steps(
             "greedy_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.greedy_model.to_string()),
             "lobe_fit": models.as_ref().and_then(|m| m.fit).map(|f| f.summary()),
             "greedy_on": models.as_ref().filter(|_| scene.is_none()).map(|m| match &low_contrast {
-                Some(Ok(fit)) if fit.structure_weight > model_weight => format!("{}+basis", m.label()),
+                Some(Ok(fit)) if fit.used(model_weight) => format!("{}+basis", m.label()),
                 _ => m.label().to_string(),
             }),
             "low_contrast_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.low_contrast_model.to_string()),
             "slice_basis": low_contrast.as_ref().map(|r| match r {
                 Ok(fit) => {
                     let mut v = fit.summary();
-                    v["used"] = (fit.structure_weight > model_weight).into();
+                    v["used"] = fit.used(model_weight).into();
+                    if let Some(b) = &cfg.adaptive_basis {
+                        // Which basis: a rig re-planning reproduces the plan only with the same one.
+                        v["basis"] = serde_json::json!({"name": b.0.name(), "k": b.0.k, "fnv1a64": b.0.fingerprint()});
+                    }
                     v
                 }
                 Err(e) => serde_json::json!({"used": false, "fallback": format!("lattice: {e}")}),

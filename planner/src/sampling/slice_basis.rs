@@ -108,6 +108,12 @@ impl SliceBasisFit {
         })
     }
 
+    /// Whether the greedy places on it beside a product model of share
+    /// `model_weight`: its share is larger and it predicts anything at all.
+    pub fn used(&self, model_weight: f64) -> bool {
+        self.structure_weight > model_weight && self.prediction.iter().any(|&v| v > 0.0)
+    }
+
     /// The cross-validated error relative to the slices' RMS.
     pub fn relative_error(&self) -> f64 {
         if self.slice_rms > 0.0 {
@@ -227,7 +233,13 @@ pub fn fit_slices(basis: &Arc<Basis>, layout: &Layout, slices: &SliceSet) -> Res
         });
     }
     let m = s.len();
-    let slice_rms = (s.iter().map(|x| x * x).sum::<f64>() / m as f64).sqrt();
+    // Scaled by the largest value first, so tiny (but valid) slices do not underflow.
+    let top = s.iter().fold(0.0f64, |a, &b| a.max(b.abs()));
+    let slice_rms = if top > 0.0 {
+        top * (s.iter().map(|x| (x / top).powi(2)).sum::<f64>() / m as f64).sqrt()
+    } else {
+        0.0
+    };
     if slice_rms <= 0.0 || !slice_rms.is_finite() {
         return Err(PlanError::InvalidArgument(
             "the slices are all zero: nothing to fit a basis to".into(),
@@ -380,6 +392,55 @@ mod tests {
         let (old, _) = crate::plan_from_slices(&slices, &layout, &cfg).unwrap();
         assert!(old.parameters["slice_basis"].is_null());
         assert_eq!(old.pairs, plan.pairs);
+    }
+
+    #[test]
+    fn low_contrast_slices_with_structure_place_on_the_basis() {
+        // Flat diagonal slices (no contrast at θi = θv), axial slices with a
+        // strong azimuthal swing: the product model shows structure a
+        // lattice misses, the contrast does not trust it.
+        let layout = Layout::ubo2003();
+        let v: Vec<f64> = slice_directions()
+            .iter()
+            .map(|d| match d.kind {
+                SliceKind::Diagonal => 1.0,
+                // Zero at k = 0 and 12, where the axial slice crosses the diagonal.
+                SliceKind::Axial => 1.0 + 4.0 * (d.k as f64 * std::f64::consts::PI / 12.0).sin().powi(8),
+            })
+            .collect();
+        let slices = SliceSet::from_values(&v).unwrap();
+        let (basis, _, _) = crate::sampling::measured_model::tests::two_vector_basis(&layout);
+        let cfg = crate::PlannerConfig {
+            adaptive_basis: Some(crate::SharedBasis(basis)),
+            ..crate::PlannerConfig::default()
+        };
+        let (plan, _) = crate::plan_from_slices(&slices, &layout, &cfg).unwrap();
+        let sb = &plan.parameters["slice_basis"];
+        assert!(
+            plan.parameters["model_weight"].as_f64().unwrap() < 1.0,
+            "{}",
+            plan.parameters
+        );
+        // Measured: the product model's lattice error 0.24, share 1, contrast weight 0.
+        assert_eq!(sb["structure_weight"], 1.0, "{sb}");
+        assert_eq!(sb["used"], true, "{sb}");
+        assert!(plan.parameters["greedy_on"].as_str().unwrap().ends_with("+basis"));
+        assert_eq!(sb["basis"]["name"], "test");
+        assert_eq!(sb["basis"]["fnv1a64"].as_str().unwrap().len(), 16);
+        // The lattice variant keeps the contrast's share and records no basis.
+        let old = crate::plan_from_slices(
+            &slices,
+            &layout,
+            &crate::PlannerConfig {
+                low_contrast_model: crate::LowContrastModel::Lattice,
+                ..cfg
+            },
+        )
+        .unwrap()
+        .0;
+        assert!(old.parameters["slice_basis"].is_null());
+        assert_eq!(old.pairs.len(), plan.pairs.len());
+        assert_ne!(old.pairs, plan.pairs, "the basis's share placed other pairs");
     }
 
     #[test]
