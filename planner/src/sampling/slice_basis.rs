@@ -124,42 +124,6 @@ impl SliceBasisFit {
     }
 }
 
-/// Solves the symmetric positive definite `a x = b` (`r × r`) by Cholesky;
-/// None when it is not positive definite.
-fn cholesky_solve(a: &[f64], b: &[f64], r: usize) -> Option<Vec<f64>> {
-    let mut l = vec![0.0; r * r];
-    for i in 0..r {
-        for j in 0..=i {
-            let mut s = a[i * r + j];
-            for k in 0..j {
-                s -= l[i * r + k] * l[j * r + k];
-            }
-            if i == j {
-                if s <= 0.0 || !s.is_finite() {
-                    return None;
-                }
-                l[i * r + i] = s.sqrt();
-            } else {
-                l[i * r + j] = s / l[j * r + j];
-            }
-        }
-    }
-    let mut y = b.to_vec();
-    for i in 0..r {
-        for k in 0..i {
-            y[i] -= l[i * r + k] * y[k];
-        }
-        y[i] /= l[i * r + i];
-    }
-    for i in (0..r).rev() {
-        for k in i + 1..r {
-            y[i] -= l[k * r + i] * y[k];
-        }
-        y[i] /= l[i * r + i];
-    }
-    Some(y)
-}
-
 /// `AᵀA` (`k × k`, row-major) and `Aᵀs`.
 type NormalEquations = (Vec<f64>, Vec<f64>);
 
@@ -196,7 +160,10 @@ fn ridge(normal: &NormalEquations, k: usize, r: usize, rel: f64) -> Option<Vec<f
     for p in 0..r {
         g[p * r + p] += lambda;
     }
-    cholesky_solve(&g, &rhs_full[..r], r)
+    let l = crate::dense::cholesky(&g, r)?;
+    let mut x = rhs_full[..r].to_vec();
+    crate::dense::cholesky_solve(&l, r, &mut x);
+    Some(x)
 }
 
 /// Fits `basis` to the slices (see the module documentation). Errors when
