@@ -75,6 +75,20 @@ impl Basis {
         format!("{h:016x}")
     }
 
+    /// `B c` at every pair (the first `c.len()` vectors), negatives
+    /// clamped to 0: a basis fit's prediction of one ABRDF.
+    pub fn predict_non_negative(&self, c: &[f64]) -> Vec<f64> {
+        (0..self.n_pairs)
+            .map(|t| {
+                c.iter()
+                    .zip(self.row(t))
+                    .map(|(cj, &b)| cj * b as f64)
+                    .sum::<f64>()
+                    .max(0.0)
+            })
+            .collect()
+    }
+
     /// The basis vectors of pair `p` (k values).
     pub fn row(&self, p: usize) -> &[f32] {
         &self.vectors[p * self.k..(p + 1) * self.k]

@@ -71,12 +71,7 @@ pub fn basis_prediction(
     let c: Vec<f64> = (0..r)
         .map(|j| v[j * ns..(j + 1) * ns].iter().zip(&s).map(|(a, b)| a * b).sum())
         .collect();
-    let mut out: Vec<f64> = (0..n * n)
-        .map(|t| {
-            let row = basis.row(t);
-            c.iter().zip(row).map(|(cj, &b)| cj * b as f64).sum::<f64>().max(0.0)
-        })
-        .collect();
+    let mut out = basis.predict_non_negative(&c);
     for (p, &x) in known {
         out[p[0] * n + p[1]] = x;
     }

@@ -247,15 +247,7 @@ pub fn fit_slices(basis: &Arc<Basis>, layout: &Layout, slices: &SliceSet) -> Res
         best.ok_or_else(|| PlanError::InvalidArgument("the basis fit to the slices is singular".into()))?;
     let c = ridge(&normal_equations(&a, k, &s, &all), k, rank, rel)
         .ok_or_else(|| PlanError::InvalidArgument("the basis fit to the slices is singular".into()))?;
-    let prediction = (0..n * n)
-        .map(|t| {
-            c.iter()
-                .zip(basis.row(t))
-                .map(|(cj, &b)| cj * b as f64)
-                .sum::<f64>()
-                .max(0.0)
-        })
-        .collect();
+    let prediction = basis.predict_non_negative(&c);
     Ok(SliceBasisFit {
         prediction,
         rank,
