@@ -8,11 +8,15 @@ set -Eeuo pipefail
 trap 'rc=$?; echo "tests/run.sh: line $LINENO: \"$BASH_COMMAND\" failed with status $rc" >&2' ERR
 cd "$(dirname "$0")/.."
 
+# The venv downloads while s3s-fs compiles (network against CPU): on a
+# fresh machine the two took ~4 min one after the other.
+venv_pid=
 if ! .venv/bin/python -c "import numpy, scipy, skimage" 2>/dev/null; then
     echo "setting up .venv with the Python reference packages (tests/reference/requirements.txt):" \
         "once per checkout, a few minutes" >&2
     [ -x .venv/bin/python ] || python3 -m venv .venv
-    .venv/bin/pip install --quiet --disable-pip-version-check -r tests/reference/requirements.txt
+    .venv/bin/pip install --quiet --disable-pip-version-check -r tests/reference/requirements.txt &
+    venv_pid=$!
 fi
 export BTF_PYTHON="$PWD/.venv/bin/python"
 
@@ -22,6 +26,9 @@ if ! command -v s3s-fs >/dev/null 2>&1; then
     echo "installing s3s-fs 0.14.1 (S3-compatible test server) with cargo install:" \
         "once per machine, several minutes on 2 cores; cargo shows its progress" >&2
     cargo install s3s-fs --version 0.14.1 --features binary --locked
+fi
+if [ -n "$venv_pid" ]; then
+    wait "$venv_pid" || { echo "tests/run.sh: pip install -r tests/reference/requirements.txt failed" >&2; exit 1; }
 fi
 # The release profile: the suite is numeric (whole BTFs reconstructed,
 # planned and compared), and it shares one build with the README's main

@@ -25,6 +25,27 @@ pub struct LowRank {
     pub u: Vec<f32>,
     /// `V`: rank × samples, row-major (the ridge coefficients map).
     pub v: Vec<f32>,
+    /// `U` packed for the tiled kernel ([`super::kernel::pack`]).
+    packed: Vec<f32>,
+}
+
+impl LowRank {
+    /// From `U` (targets × rank) and `V` (rank × samples), row-major.
+    pub fn new(rank: usize, u: Vec<f32>, v: Vec<f32>) -> Self {
+        let packed = super::kernel::pack(&u, u.len() / rank.max(1), rank);
+        Self { rank, u, v, packed }
+    }
+
+    /// Targets (rows of `U`).
+    pub fn n_targets(&self) -> usize {
+        self.u.len() / self.rank.max(1)
+    }
+
+    /// `out = coef · Uᵀ` (with `add`, `out += coef · Uᵀ`) over every target
+    /// ([`super::kernel::product`]).
+    pub fn product(&self, coef: &[f32], ch: usize, out: &mut [f32], add: bool) {
+        super::kernel::product(&self.packed, self.n_targets(), self.rank, coef, ch, out, add);
+    }
 }
 
 /// The ridge coefficients map `V = (BₘᵀBₘ + λI)⁻¹ Bₘᵀ` (rank × samples,
@@ -118,9 +139,5 @@ pub fn compile<'a>(
             *o = a as f32;
         }
     }
-    Ok(LowRank {
-        rank: r,
-        u,
-        v: v.iter().map(|&x| x as f32).collect(),
-    })
+    Ok(LowRank::new(r, u, v.iter().map(|&x| x as f32).collect()))
 }

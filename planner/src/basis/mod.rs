@@ -17,6 +17,7 @@
 
 pub mod design;
 mod format;
+pub mod kernel;
 pub mod learn;
 pub mod lowrank;
 mod select;

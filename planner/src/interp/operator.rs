@@ -366,13 +366,15 @@ impl InterpolationOperator {
                 gradient_weights: g.gradient_weights.select_rows(targets).ok_or_else(out_of_range)?,
             }),
         };
-        let low_rank = self.low_rank.as_ref().map(|lr| crate::basis::lowrank::LowRank {
-            rank: lr.rank,
-            u: targets
-                .iter()
-                .flat_map(|&t| lr.u[t * lr.rank..(t + 1) * lr.rank].iter().copied())
-                .collect(),
-            v: lr.v.clone(),
+        let low_rank = self.low_rank.as_ref().map(|lr| {
+            crate::basis::lowrank::LowRank::new(
+                lr.rank,
+                targets
+                    .iter()
+                    .flat_map(|&t| lr.u[t * lr.rank..(t + 1) * lr.rank].iter().copied())
+                    .collect(),
+                lr.v.clone(),
+            )
         });
         Ok(Self {
             interpolation: self.interpolation,
@@ -603,22 +605,21 @@ impl InterpolationOperator {
         Ok(())
     }
 
-    /// [`Self::apply_tile`] for a basis reconstruction: the sparse part per
-    /// block of 8 pixels, then `U · (V · s)` for 64 pixels at a time as two
-    /// blocked matrix products per channel, then the clamp.
+    /// [`Self::apply_tile`] for a basis reconstruction, 16 pixels at a time:
+    /// the sparse part `W s` and `U · (V · s)` (the coefficients by a
+    /// blocked matrix product per channel, the targets by the
+    /// register-tiled kernel of [`crate::basis::kernel`]), then the clamp.
+    /// With basis+residual W is an interpolation, applied first by the
+    /// blocked sparse kernel; for the basis alone it only puts the measured
+    /// values back, added after the low-rank product has written the block.
     fn apply_tile_low_rank(&self, lr: &crate::basis::lowrank::LowRank, input: &[f32], ch: usize, output: &mut [f32]) {
         // 16 pixels × 6561 pairs × 3 channels of output (1.3 MB) stay in
-        // cache between the sparse and the low-rank pass; 512 targets keep
-        // one chunk's three channel passes in L2.
+        // cache between the sparse and the low-rank pass.
         const LR_BLOCK: usize = 16;
-        const LR_TARGETS: usize = 512;
-        let (ins, outs, ns, nt, r) = (
-            self.n_samples * ch,
-            self.n_targets * ch,
-            self.n_samples,
-            self.n_targets,
-            lr.rank,
-        );
+        let (ins, outs, ns, r) = (self.n_samples * ch, self.n_targets * ch, self.n_samples, lr.rank);
+        // W a selection of the measured pairs (the basis alone), or an
+        // interpolation of the residual (basis+residual).
+        let selection = self.direct.nnz() <= self.n_samples;
         output
             .par_chunks_mut(outs * LR_BLOCK)
             .zip(input.par_chunks(ins * LR_BLOCK))
@@ -626,18 +627,24 @@ impl InterpolationOperator {
                 || (Vec::new(), Vec::new()),
                 |(scratch, coef), (out, inp)| {
                     let nb = inp.len() / ins;
-                    for (o, i) in out.chunks_mut(outs * PIXEL_BLOCK).zip(inp.chunks(ins * PIXEL_BLOCK)) {
-                        if ch == 3 && i.len() == ins * PIXEL_BLOCK && self.clamp != ValueClamp::Local {
-                            self.apply_block_rgb(i, o, scratch);
-                        } else if ch == 3 && self.clamp != ValueClamp::Local {
-                            self.apply_partial_block_rgb(i, i.len() / ins, o, scratch);
-                        } else {
-                            for (o, i) in o.chunks_mut(outs).zip(i.chunks(ins)) {
-                                self.apply_pixel_f32(i, ch, o);
+                    if !selection {
+                        // The residual's interpolation first, by the blocked sparse kernel.
+                        for (o, i) in out.chunks_mut(outs * PIXEL_BLOCK).zip(inp.chunks(ins * PIXEL_BLOCK)) {
+                            if ch == 3 && i.len() == ins * PIXEL_BLOCK && self.clamp != ValueClamp::Local {
+                                self.apply_block_rgb(i, o, scratch);
+                            } else if ch == 3 && self.clamp != ValueClamp::Local {
+                                self.apply_partial_block_rgb(i, i.len() / ins, o, scratch);
+                            } else {
+                                for (o, i) in o.chunks_mut(outs).zip(i.chunks(ins)) {
+                                    self.apply_pixel_f32(i, ch, o);
+                                }
                             }
                         }
                     }
-                    coef.resize(nb * r * ch, 0f32);
+                    // Columns (pixel channels) padded to whole kernel tiles with zeros.
+                    let cols = (nb * ch).div_ceil(crate::basis::kernel::COLS) * crate::basis::kernel::COLS;
+                    coef.resize(cols * r, 0f32);
+                    coef[nb * r * ch..].fill(0.0);
                     for c in 0..ch {
                         // coef_c (nb × r) = samples_c (nb × ns) · Vᵀ (ns × r)
                         crate::dense::gemm(
@@ -648,27 +655,27 @@ impl InterpolationOperator {
                             (ins, ch),
                             &lr.v,
                             (1, ns),
-                            &mut coef[c * nb * r..],
-                            (r, 1),
+                            &mut coef[c * r..],
+                            (ch * r, 1),
                         );
                     }
-                    // out_c (nb × nt) += coef_c · Uᵀ (r × nt), a chunk of targets at a
-                    // time so the three channels' passes over it stay in cache.
-                    for t0 in (0..nt).step_by(LR_TARGETS) {
-                        let tn = LR_TARGETS.min(nt - t0);
-                        for c in 0..ch {
-                            crate::dense::gemm_beta(
-                                nb,
-                                r,
-                                tn,
-                                &coef[c * nb * r..],
-                                (r, 1),
-                                &lr.u[t0 * r..],
-                                (1, r),
-                                1.0,
-                                &mut out[t0 * ch + c..],
-                                (outs, ch),
-                            );
+                    // out (+)= coef · Uᵀ: row p · ch + c of coef is pixel p's channel c.
+                    lr.product(coef, ch, out, !selection);
+                    // The basis alone: W only puts the measured values back, added
+                    // into the block while it is in cache (no pass that writes zeros).
+                    for t in (0..self.n_targets).filter(|_| selection) {
+                        let (cols, weights) = self.direct.row(t);
+                        if cols.is_empty() {
+                            continue;
+                        }
+                        for (o, i) in out.chunks_exact_mut(outs).zip(inp.chunks_exact(ins)) {
+                            let o = &mut o[t * ch..(t + 1) * ch];
+                            for (&s, &w) in cols.iter().zip(weights) {
+                                let x = &i[s as usize * ch..(s as usize + 1) * ch];
+                                for (oc, &xc) in o.iter_mut().zip(x) {
+                                    *oc += w as f32 * xc;
+                                }
+                            }
                         }
                     }
                     match self.clamp {
