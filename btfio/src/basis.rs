@@ -141,14 +141,31 @@ fn layout_tag(layout: &Layout) -> String {
     format!("{name}-{h:016x}")
 }
 
+/// The built-in bases this process has loaded or learned, by cache path.
+static BUILTIN_LOADED: std::sync::Mutex<Vec<(PathBuf, Arc<Basis>)>> = std::sync::Mutex::new(Vec::new());
+
 /// The built-in basis for `layout`, from the cache or learned (and cached;
-/// a cache that cannot be written only costs the learning next time).
+/// a cache that cannot be written only costs the learning next time). A
+/// process loads it once: a planner table, a coordinator planning job after
+/// job, or threads asking at the same time share one copy (a second thread
+/// waits for the first one's learning instead of learning it again).
 pub fn builtin(layout: &Layout) -> Result<Arc<Basis>, planner::PlanError> {
     let path = cache_dir().join(format!(
         "builtin-basis-v{BUILTIN_VERSION}-{}.btfbasis",
         layout_tag(layout)
     ));
-    if let Ok(bytes) = std::fs::read(&path) {
+    // A thread that panicked while holding the lock left the list as it was.
+    let mut loaded = BUILTIN_LOADED.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, b)) = loaded.iter().find(|(p, _)| *p == path) {
+        return Ok(Arc::clone(b));
+    }
+    let basis = load_or_learn_builtin(&path, layout)?;
+    loaded.push((path, Arc::clone(&basis)));
+    Ok(basis)
+}
+
+fn load_or_learn_builtin(path: &Path, layout: &Layout) -> Result<Arc<Basis>, planner::PlanError> {
+    if let Ok(bytes) = std::fs::read(path) {
         match Basis::from_bytes(&bytes).and_then(|b| b.check_layout(layout).map(|_| b)) {
             Ok(b) => return Ok(Arc::new(b)),
             Err(e) => tracing::warn!("ignoring the cached basis {}: {e}", path.display()),
@@ -160,7 +177,7 @@ pub fn builtin(layout: &Layout) -> Result<Arc<Basis>, planner::PlanError> {
         path.display()
     );
     let basis = learn_builtin(layout)?;
-    if let Err(e) = write_atomically(&path, &basis.to_bytes()) {
+    if let Err(e) = write_atomically(path, &basis.to_bytes()) {
         tracing::warn!("could not cache the built-in basis in {}: {e}", path.display());
     }
     Ok(Arc::new(basis))
