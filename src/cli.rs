@@ -447,10 +447,14 @@ pub struct PlanArgs {
     #[arg(long, default_value_t = 10)]
     pub refine_m: usize,
     /// Hybrid: share of the budget left after the border and the priors that is laid out
-    /// as a lattice (raised towards 1 when the slices' model carries little; adaptive: of
-    /// round 0).
+    /// as a lattice where the slices' contrast does not fully trust their model (raised
+    /// towards 1 when the model carries little; adaptive: of round 0).
     #[arg(long, default_value_t = 0.5)]
     pub lattice_fraction: f64,
+    /// Hybrid and adaptive: the same share where the slices' contrast fully trusts their
+    /// product model (0.35 measured better there; 0.5 = the planner before 2026-12-18).
+    #[arg(long, default_value_t = 0.35)]
+    pub trusted_lattice_fraction: f64,
     /// Hybrid and adaptive: at most this share of the budget goes to the physical priors
     /// (mirror / retro-reflection neighbourhoods sized from the slices' peak widths); 0 = none.
     #[arg(long, default_value_t = 0.6)]

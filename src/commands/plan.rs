@@ -23,6 +23,10 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         "--lattice-fraction must lie in [0, 1]"
     );
     anyhow::ensure!(
+        (0.0..=1.0).contains(&args.lattice_fraction) && (0.0..=1.0).contains(&args.trusted_lattice_fraction),
+        "--lattice-fraction and --trusted-lattice-fraction must lie in [0, 1]"
+    );
+    anyhow::ensure!(
         (0.0..=1.0).contains(&args.prior_share),
         "--prior-share must lie in [0, 1]"
     );
@@ -38,6 +42,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         target_samples: args.target_samples,
         interpolation: args.interpolation.parse()?,
         lattice_fraction: args.lattice_fraction,
+        trusted_lattice_fraction: args.trusted_lattice_fraction,
         prior_share: args.prior_share,
         greedy_model: args.greedy_model.parse()?,
         low_contrast_model: args.low_contrast_model.parse()?,

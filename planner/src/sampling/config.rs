@@ -186,8 +186,18 @@ pub struct PlannerConfig {
     pub target_samples: Option<usize>,
     /// Interpolation the plan is placed for (hybrid) and recorded for.
     pub interpolation: Interpolation,
-    /// Share of the hybrid budget laid out as a regular lattice.
+    /// Share of the hybrid budget (after the border and the priors) laid
+    /// out as a lattice where the slices' contrast does not trust their
+    /// product model ([`crate::sampling::priors::model_weight`] 0); the
+    /// adaptive plan's round 0 likewise.
     pub lattice_fraction: f64,
+    /// The same share where the contrast fully trusts the model (model
+    /// weight 1, [`PlannerConfig::lattice_fraction_at`]). 0.35 measured better than
+    /// 0.5 on the materials the contrast trusts, one-shot and adaptive
+    /// (docs/results/2026-12-18-trusted-lattice.md); set it to
+    /// `lattice_fraction` for the planner as before.
+    #[serde(default = "default_trusted_lattice_fraction")]
+    pub trusted_lattice_fraction: f64,
     /// Border samples.
     pub border: usize,
     /// Hybrid: no elevation-pair block takes more than this many times its
@@ -236,6 +246,26 @@ pub struct PlannerConfig {
     pub adaptive_basis: Option<SharedBasis>,
 }
 
+fn default_trusted_lattice_fraction() -> f64 {
+    0.35
+}
+
+impl PlannerConfig {
+    /// The lattice fraction at a [`crate::sampling::priors::model_weight`]:
+    /// `trusted_lattice_fraction` where the contrast fully trusts the
+    /// product model (weight 1), else `lattice_fraction`. Not linear
+    /// between: on a deep-relief material the contrast half-trusts (weight
+    /// 0.63) a smaller lattice share lost 0.02–0.17 dB one-shot and
+    /// 0.12–0.22 dB adaptive (docs/results/2026-12-18-trusted-lattice.md).
+    pub fn lattice_fraction_at(&self, model_weight: f64) -> f64 {
+        if model_weight >= 1.0 {
+            self.trusted_lattice_fraction
+        } else {
+            self.lattice_fraction
+        }
+    }
+}
+
 fn default_prior_share() -> f64 {
     0.6
 }
@@ -263,6 +293,7 @@ impl Default for PlannerConfig {
             target_samples: None,
             interpolation: Interpolation::CUBIC,
             lattice_fraction: 0.5,
+            trusted_lattice_fraction: default_trusted_lattice_fraction(),
             border: 40,
             max_block_density: 1.5,
             min_fraction: 0.12,
@@ -296,4 +327,23 @@ pub struct PlanReport {
     pub refinement: Option<(f64, f64, usize)>,
     /// Pairs in the plan.
     pub pairs: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_trusted_lattice_fraction_applies_only_where_the_contrast_fully_trusts_the_model() {
+        let cfg = PlannerConfig::default();
+        assert_eq!(cfg.lattice_fraction_at(1.0), 0.35);
+        assert_eq!(cfg.lattice_fraction_at(0.999), 0.5);
+        assert_eq!(cfg.lattice_fraction_at(0.0), 0.5);
+        // Set to the untrusted share, the planner is the one before.
+        let before = PlannerConfig {
+            trusted_lattice_fraction: 0.5,
+            ..PlannerConfig::default()
+        };
+        assert_eq!(before.lattice_fraction_at(1.0), 0.5);
+    }
 }

@@ -187,7 +187,7 @@ pub(crate) fn plan_steps(
                 slices,
                 &narrow,
                 scene,
-                cfg.lattice_fraction,
+                cfg.lattice_fraction_at(model_weight),
             );
             seed_priors = taken;
             seed
@@ -225,7 +225,7 @@ pub(crate) fn plan_steps(
                 lap(&mut report, "basis fitted to the slices (low contrast)");
             }
             let greedy_weight = basis_channel.map_or(model_weight, |(_, w)| w);
-            let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction) * greedy_weight;
+            let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction_at(model_weight)) * greedy_weight;
             let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
             seed_priors = taken;
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
@@ -302,6 +302,8 @@ pub(crate) fn plan_steps(
             "target_samples": cfg.target_samples,
             "interpolation": cfg.interpolation.to_string(),
             "lattice_fraction": cfg.lattice_fraction,
+            "trusted_lattice_fraction": cfg.trusted_lattice_fraction,
+            "lattice_fraction_used": (cfg.method != Method::Paper && scene.is_none()).then(|| cfg.lattice_fraction_at(model_weight)),
             "max_block_density": cfg.max_block_density,
             "min_fraction": cfg.min_fraction,
             "max_fraction": cfg.max_fraction,
