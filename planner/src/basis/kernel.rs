@@ -108,7 +108,8 @@ pub fn product(packed: &[f32], n_targets: usize, rank: usize, coef: &[f32], ch: 
 
 /// One tile: `tile[j][t] = Σ_k group[j · rank + k] · chunk[k · CHUNK + t]`.
 fn tile_product(chunk: &[f32], rank: usize, group: &[f32], tile: &mut [[f32; CHUNK]; COLS]) {
-    debug_assert!(chunk.len() == rank * CHUNK && group.len() == COLS * rank);
+    // The vector kernels read exactly these lengths.
+    assert!(chunk.len() == rank * CHUNK && group.len() == COLS * rank);
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {

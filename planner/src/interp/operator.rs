@@ -617,9 +617,11 @@ impl InterpolationOperator {
         // cache between the sparse and the low-rank pass.
         const LR_BLOCK: usize = 16;
         let (ins, outs, ns, r) = (self.n_samples * ch, self.n_targets * ch, self.n_samples, lr.rank);
-        // W a selection of the measured pairs (the basis alone), or an
-        // interpolation of the residual (basis+residual).
-        let selection = self.direct.nnz() <= self.n_samples;
+        // W a selection of the measured pairs (the basis alone: at most one
+        // term per row, so adding it after the low-rank product gives the same
+        // bits as before it, also on a band of targets from
+        // `select_targets`), or an interpolation of the residual.
+        let selection = self.direct.row_ptr.windows(2).all(|w| w[1] - w[0] <= 1);
         output
             .par_chunks_mut(outs * LR_BLOCK)
             .zip(input.par_chunks(ins * LR_BLOCK))
@@ -1264,6 +1266,60 @@ mod tests {
         }
         let op = InterpolationOperator::for_hu_grid(n, n, &pairs, Interpolation::Linear, OutsideHull::Error).unwrap();
         assert!(op.select_targets(&[nt]).is_err());
+    }
+
+    #[test]
+    fn selected_targets_of_a_basis_reconstruction_equal_the_whole_operators_bit_for_bit() {
+        // A band of a basis+residual operator has few terms per row, as few as
+        // the basis alone's selection: it must still add them as the whole does.
+        let (n, pairs, pixels, _, nt, input) = nineteen_pixels();
+        let layout = crate::Layout::from_ring_spec("rings", &[(0.0, 1), (30.0, 6), (60.0, 8)]).unwrap();
+        assert_eq!(layout.len(), n);
+        let k = 5;
+        let basis = crate::basis::Basis {
+            layout: crate::plan::LayoutSpec::of(&layout),
+            n_pairs: nt,
+            k,
+            vectors: (0..nt * k).map(|i| ((i * 7919) % 613) as f32 / 613.0 - 0.3).collect(),
+            singular_values: vec![1.0; k],
+            provenance: serde_json::json!({"test": true}),
+        };
+        let fit = crate::basis::BasisFit {
+            basis: std::sync::Arc::new(basis),
+            rank: k,
+            ridge: 0.01,
+        };
+        let indices: Vec<usize> = pairs.iter().map(|&(l, v)| l * n + v).collect();
+        let band: Vec<usize> = (3..5).flat_map(|v| (0..n).map(move |l| l * n + v)).collect();
+        // Three targets off the samples: at most 9 terms, the number of samples.
+        let pick = vec![17, 100, 201];
+        for m in [Interpolation::Basis, Interpolation::BasisResidual] {
+            for clamp in [ValueClamp::NonNegative, ValueClamp::None] {
+                let op = InterpolationOperator::for_hu_grid(n, n, &pairs, m, OutsideHull::Error)
+                    .unwrap()
+                    .with_clamp(clamp)
+                    .with_basis(&fit, &indices)
+                    .unwrap();
+                let mut whole = vec![0.0f32; pixels * nt * 3];
+                op.apply_tile(&input, 3, &mut whole).unwrap();
+                for targets in [&band, &pick] {
+                    let sub = op.select_targets(targets).unwrap();
+                    let kb = targets.len();
+                    let mut part = vec![0.0f32; pixels * kb * 3];
+                    sub.apply_tile(&input, 3, &mut part).unwrap();
+                    for p in 0..pixels {
+                        for (j, &t) in targets.iter().enumerate() {
+                            let a = &part[(p * kb + j) * 3..(p * kb + j) * 3 + 3];
+                            let b = &whole[(p * nt + t) * 3..(p * nt + t) * 3 + 3];
+                            assert!(
+                                a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                                "{m}, clamp {clamp:?}, pixel {p}, target {t}: {a:?} against {b:?}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
