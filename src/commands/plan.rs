@@ -23,8 +23,8 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         "--lattice-fraction must lie in [0, 1]"
     );
     anyhow::ensure!(
-        (0.0..=1.0).contains(&args.lattice_fraction) && (0.0..=1.0).contains(&args.trusted_lattice_fraction),
-        "--lattice-fraction and --trusted-lattice-fraction must lie in [0, 1]"
+        (0.0..=1.0).contains(&args.trusted_lattice_fraction),
+        "--trusted-lattice-fraction must lie in [0, 1]"
     );
     anyhow::ensure!(
         (0.0..=1.0).contains(&args.prior_share),

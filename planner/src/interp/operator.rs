@@ -622,6 +622,17 @@ impl InterpolationOperator {
         // bits as before it, also on a band of targets from
         // `select_targets`), or an interpolation of the residual.
         let selection = self.direct.row_ptr.windows(2).all(|w| w[1] - w[0] <= 1);
+        // The selection's (target, sample, weight) terms, gathered once for every block.
+        let selected: Vec<(usize, usize, f32)> = if selection {
+            (0..self.n_targets)
+                .flat_map(|t| {
+                    let (cols, weights) = self.direct.row(t);
+                    cols.iter().zip(weights).map(move |(&s, &w)| (t, s as usize, w as f32))
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         output
             .par_chunks_mut(outs * LR_BLOCK)
             .zip(input.par_chunks(ins * LR_BLOCK))
@@ -665,18 +676,11 @@ impl InterpolationOperator {
                     lr.product(coef, ch, out, !selection);
                     // The basis alone: W only puts the measured values back, added
                     // into the block while it is in cache (no pass that writes zeros).
-                    for t in (0..self.n_targets).filter(|_| selection) {
-                        let (cols, weights) = self.direct.row(t);
-                        if cols.is_empty() {
-                            continue;
-                        }
-                        for (o, i) in out.chunks_exact_mut(outs).zip(inp.chunks_exact(ins)) {
-                            let o = &mut o[t * ch..(t + 1) * ch];
-                            for (&s, &w) in cols.iter().zip(weights) {
-                                let x = &i[s as usize * ch..(s as usize + 1) * ch];
-                                for (oc, &xc) in o.iter_mut().zip(x) {
-                                    *oc += w as f32 * xc;
-                                }
+                    for (o, i) in out.chunks_exact_mut(outs).zip(inp.chunks_exact(ins)) {
+                        for &(t, s, w) in &selected {
+                            let x = &i[s * ch..(s + 1) * ch];
+                            for (oc, &xc) in o[t * ch..(t + 1) * ch].iter_mut().zip(x) {
+                                *oc += w * xc;
                             }
                         }
                     }
@@ -1231,6 +1235,22 @@ mod tests {
         }
     }
 
+    /// `part` (pixels × targets.len() × 3, from an operator of `targets`)
+    /// holds bit for bit the values of `whole` (pixels × nt × 3) at `targets`.
+    fn assert_same_bits(part: &[f32], whole: &[f32], targets: &[usize], pixels: usize, nt: usize, what: &str) {
+        let k = targets.len();
+        for p in 0..pixels {
+            for (j, &t) in targets.iter().enumerate() {
+                let a = &part[(p * k + j) * 3..(p * k + j) * 3 + 3];
+                let b = &whole[(p * nt + t) * 3..(p * nt + t) * 3 + 3];
+                assert!(
+                    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{what}, pixel {p}, target {t}: {a:?} against {b:?}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn selected_targets_equal_the_whole_operators_bit_for_bit() {
         let (n, pairs, pixels, _, nt, input) = nineteen_pixels();
@@ -1248,19 +1268,9 @@ mod tests {
                 for targets in [&band, &pick] {
                     let sub = op.select_targets(targets).unwrap();
                     assert_eq!(sub.n_targets(), targets.len());
-                    let k = targets.len();
-                    let mut part = vec![0.0f32; pixels * k * 3];
+                    let mut part = vec![0.0f32; pixels * targets.len() * 3];
                     sub.apply_tile(&input, 3, &mut part).unwrap();
-                    for p in 0..pixels {
-                        for (j, &t) in targets.iter().enumerate() {
-                            let a = &part[(p * k + j) * 3..(p * k + j) * 3 + 3];
-                            let b = &whole[(p * nt + t) * 3..(p * nt + t) * 3 + 3];
-                            assert!(
-                                a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
-                                "{m}, clamp {clamp:?}, pixel {p}, target {t}"
-                            );
-                        }
-                    }
+                    assert_same_bits(&part, &whole, targets, pixels, nt, &format!("{m}, clamp {clamp:?}"));
                 }
             }
         }
@@ -1304,19 +1314,9 @@ mod tests {
                 op.apply_tile(&input, 3, &mut whole).unwrap();
                 for targets in [&band, &pick] {
                     let sub = op.select_targets(targets).unwrap();
-                    let kb = targets.len();
-                    let mut part = vec![0.0f32; pixels * kb * 3];
+                    let mut part = vec![0.0f32; pixels * targets.len() * 3];
                     sub.apply_tile(&input, 3, &mut part).unwrap();
-                    for p in 0..pixels {
-                        for (j, &t) in targets.iter().enumerate() {
-                            let a = &part[(p * kb + j) * 3..(p * kb + j) * 3 + 3];
-                            let b = &whole[(p * nt + t) * 3..(p * nt + t) * 3 + 3];
-                            assert!(
-                                a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
-                                "{m}, clamp {clamp:?}, pixel {p}, target {t}: {a:?} against {b:?}"
-                            );
-                        }
-                    }
+                    assert_same_bits(&part, &whole, targets, pixels, nt, &format!("{m}, clamp {clamp:?}"));
                 }
             }
         }
