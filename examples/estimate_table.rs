@@ -7,6 +7,12 @@
 //!
 //!     cargo run --release --example estimate_table -- [--data ../shared/data] [--quick] [--validation K [--validation-seed S] [--validation-within]]
 //!
+//! `--shares`: for every cell where linear or natural is estimated below
+//! cubic-local, stderr gets a tab-separated line `shares, material, plan,
+//! pairs, interpolation, estimate share, cross-validation share,
+//! validation share, true dB against cubic-local` (the bootstrap shares
+//! `auto` weighs, `planner::estimate::paired_win_shares`).
+//!
 //! `--validation K`: every plan also draws K validation pairs
 //! (`SamplingPlan::with_validation`, as `btf plan --validation-pairs K`;
 //! with `--validation-within` it places K pairs fewer first, so it measures
@@ -32,9 +38,11 @@ fn main() -> Result<()> {
     let (data, quick) = (args.data.clone(), args.quick);
     let materials = estimate_materials::load(&data, &estimate_materials::SYNTH)?;
     let interps = [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC];
-    println!("| material | plan | pairs | linear est / true | natural est / true | cubic-local est / true | pick (true best) | pick loss dB | estimate s (3 interpolations) |");
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("| material | plan | pairs | linear est / true | natural est / true | cubic-local est / true | auto (true best) | auto loss dB | lowest estimate's loss dB | auto against cubic-local dB | estimate s (3 interpolations) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let (mut worst_lo, mut worst_hi, mut worst_pick) = (f64::MAX, 0.0f64, 0.0f64);
+    // The lowest estimate alone (auto before the paired test), and auto against cubic-local.
+    let (mut lowest_in, mut worst_lowest, mut worst_vs_cubic) = (0usize, 0.0f64, 0.0f64);
     let (mut cells_in, mut cells_all, mut picks_in, mut picks_all) = (0usize, 0usize, 0usize, 0usize);
     // With validation pairs: cells within the bounds for each part alone.
     let (mut cv_in, mut val_in) = (0usize, 0usize);
@@ -64,6 +72,7 @@ fn main() -> Result<()> {
                 let mut cells = Vec::new();
                 let (mut best_true, mut best_est) = ((f64::MAX, 0usize), (f64::MAX, 0usize));
                 let mut trues = Vec::new();
+                let mut estimates = Vec::new();
                 for (i, &interp) in interps.iter().enumerate() {
                     let t = Instant::now();
                     let est = estimate_error(
@@ -110,16 +119,53 @@ fn main() -> Result<()> {
                         best_est = (est.estimated_rmse, i);
                     }
                     trues.push(tr);
+                    estimates.push(est);
                 }
-                let loss = 20.0 * (trues[best_est.1] / best_true.0).log10();
+                if args.shares {
+                    // What auto weighs, and each part alone: the share of the
+                    // resamples in which linear / natural is below cubic-local.
+                    for i in 0..2 {
+                        if estimates[i].estimated_rmse < estimates[2].estimated_rmse {
+                            if let Some(sh) = planner::estimate::paired_win_shares(
+                                &estimates[i],
+                                &estimates[2],
+                                planner::estimate::AUTO_REPLICATES,
+                            ) {
+                                eprintln!(
+                                    "shares\t{name}\t{label}\t{}\t{}\t{:.3}\t{:.3}\t{}\t{:+.2}",
+                                    plan.pairs.len(),
+                                    interps[i],
+                                    sh.estimate,
+                                    sh.cross_validation,
+                                    sh.validation.map_or("-".into(), |v| format!("{v:.3}")),
+                                    20.0 * (trues[i] / trues[2]).log10()
+                                );
+                            }
+                        }
+                    }
+                }
+                let chosen = planner::estimate::auto_choice(&estimates, planner::estimate::placed_for(&plan))
+                    .interpolation
+                    .clone();
+                let pick = estimates
+                    .iter()
+                    .position(|e| e.interpolation == chosen)
+                    .expect("auto picks a candidate");
+                let db = |i: usize| 20.0 * (trues[i] / best_true.0).log10();
+                let loss = db(pick);
+                let lowest_loss = db(best_est.1);
+                let vs_cubic = 20.0 * (trues[pick] / trues[2]).log10();
                 worst_pick = worst_pick.max(loss);
+                worst_lowest = worst_lowest.max(lowest_loss);
+                worst_vs_cubic = worst_vs_cubic.max(vs_cubic);
                 picks_all += 1;
                 picks_in += usize::from(loss <= 0.3);
+                lowest_in += usize::from(lowest_loss <= 0.3);
                 println!(
-                    "| {name} | {label} | {} | {} | {} ({}) | {loss:.2} | {:.2} |",
+                    "| {name} | {label} | {} | {} | {} ({}) | {loss:.2} | {lowest_loss:.2} | {vs_cubic:+.2} | {:.2} |",
                     plan.pairs.len(),
                     cells.join(" | "),
-                    interps[best_est.1],
+                    interps[pick],
                     interps[best_true.1],
                     est_s
                 );
@@ -128,7 +174,9 @@ fn main() -> Result<()> {
     }
     println!(
         "\nestimate / true between {worst_lo:.2} and {worst_hi:.2} ({cells_in} of {cells_all} cells within 0.67-1.5); \
-         the pick loses at most {worst_pick:.2} dB to the best ({picks_in} of {picks_all} within 0.3 dB)"
+         auto loses at most {worst_pick:.2} dB to the best ({picks_in} of {picks_all} within 0.3 dB) \
+         and at most {worst_vs_cubic:.2} dB to cubic-local; the lowest estimate alone loses at most {worst_lowest:.2} dB \
+         ({lowest_in} within 0.3 dB)"
     );
     if args.validation > 0 {
         println!(

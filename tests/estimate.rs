@@ -76,7 +76,7 @@ fn estimates_are_within_a_factor_1_5_of_the_truth_on_the_glazed_tile() {
 }
 
 #[test]
-fn the_command_picks_the_lowest_estimate_and_refuses_bad_options() {
+fn the_command_picks_by_the_estimates_and_refuses_bad_options() {
     let dir = tempfile::tempdir().unwrap();
     let input = common::shared_file("leather-dark-32.ubo2003.zip");
     let plan = dir.path().join("plan.json");
@@ -104,11 +104,24 @@ fn the_command_picks_the_lowest_estimate_and_refuses_bad_options() {
             .unwrap()
     };
     let (i, b) = (best_of(false), best_of(true));
-    // A basis must beat the best interpolation's estimate by the margin.
+    // A basis must beat the best interpolation's estimate by the margin;
+    // else the interpolation the plan was placed for stays unless a lower
+    // one is lower in 95 % of the resamples.
+    assert_eq!(v["placed_for"], "cubic-local", "{v}");
+    let clear = v["lower_than_placed_for"].as_object().unwrap();
+    for (k, share) in clear {
+        assert!(per[k].as_f64().unwrap() < per["cubic-local"].as_f64().unwrap(), "{v}");
+        assert!((0.0..=1.0).contains(&share.as_f64().unwrap()), "{v}");
+    }
+    let interp = per
+        .iter()
+        .filter(|(k, _)| *k == "cubic-local" || clear.get(*k).is_some_and(|s| s.as_f64().unwrap() >= 0.95))
+        .min_by(|a, b| a.1.as_f64().unwrap().total_cmp(&b.1.as_f64().unwrap()))
+        .unwrap();
     let best = if b.1.as_f64().unwrap() <= 0.8 * i.1.as_f64().unwrap() {
         b
     } else {
-        i
+        interp
     };
     assert_eq!(v["interpolation"], best.0.as_str(), "{v}");
     assert_eq!(v["estimated_rmse"], *best.1);
@@ -300,13 +313,14 @@ fn an_adaptive_plan_stops_at_a_quality_target() {
 
 /// Issue 14's bound on the shared materials, with validation pairs: every
 /// plan of the table at 12 % (hybrid, adaptive, lattice, random) and 64
-/// validation pairs on top (seed 1), cubic and natural: the estimate (the
-/// geometric mean of cross-validation and the validation pairs) is within
-/// 0.67–1.5× of the true unmeasured-pair RMSE
-/// (docs/results/2026-12-17-validation-pairs.md, `estimate_table
-/// --validation 64`).
+/// validation pairs on top (seed 1), linear, natural and cubic-local: the
+/// estimate (the geometric mean of cross-validation and the validation
+/// pairs) is within 0.67–1.5× of the true unmeasured-pair RMSE, and `auto`
+/// picks one within 0.3 dB of the truly best
+/// (docs/results/2026-12-17-validation-pairs.md,
+/// docs/results/2026-12-18-auto-choice.md, `estimate_table --validation 64`).
 #[test]
-fn with_validation_pairs_the_estimate_is_within_1_5_on_every_shared_material() {
+fn with_validation_pairs_the_estimate_is_within_1_5_and_auto_within_0_3_db_on_every_shared_material() {
     let mut worst = (f64::MAX, 0.0f64);
     for f in [
         "glazed-tile-32.ubo2003.zip",
@@ -351,7 +365,9 @@ fn with_validation_pairs_the_estimate_is_within_1_5_on_every_shared_material() {
             let placed = plan.pairs.len();
             let plan = plan.with_validation(&truth.layout, 64, 1).unwrap();
             assert_eq!(plan.pairs.len(), placed + 64);
-            for interp in [Interpolation::CUBIC, Interpolation::Natural] {
+            let mut estimates = Vec::new();
+            let mut trues = Vec::new();
+            for interp in [Interpolation::Linear, Interpolation::Natural, Interpolation::CUBIC] {
                 let (est, true_rmse) = estimate_and_truth(&truth, &plan, interp);
                 assert_eq!(est.validation_pairs, 64);
                 let ratio = est.estimated_rmse / true_rmse;
@@ -365,7 +381,20 @@ fn with_validation_pairs_the_estimate_is_within_1_5_on_every_shared_material() {
                     "{f} {name} {interp}: estimate / truth {ratio:.2}"
                 );
                 worst = (worst.0.min(ratio), worst.1.max(ratio));
+                trues.push((interp.to_string(), true_rmse));
+                estimates.push(est);
             }
+            // auto (the plan's interpolation unless another is clearly
+            // better) within 0.3 dB of the truly best interpolation.
+            let chosen =
+                &planner::estimate::auto_choice(&estimates, planner::estimate::placed_for(&plan)).interpolation;
+            let best = trues.iter().map(|t| t.1).fold(f64::MAX, f64::min);
+            let picked = trues.iter().find(|t| &t.0 == chosen).unwrap().1;
+            let loss = 20.0 * (picked / best).log10();
+            assert!(
+                loss <= 0.3,
+                "{f} {name}: auto picked {chosen}, {loss:.2} dB worse than the best ({trues:?})"
+            );
         }
     }
     println!("estimate / truth between {:.2} and {:.2}", worst.0, worst.1);

@@ -379,7 +379,7 @@ async fn choose_interpolation(
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let best = planner::estimate::auto_choice(&estimates);
+        let best = planner::estimate::auto_choice(&estimates, planner::estimate::placed_for(&plan));
         Ok(AutoChoice {
             interpolation: best.interpolation.parse().map_err(|e| anyhow::anyhow!("{e}"))?,
             estimated_rmse: best.estimated_rmse,

@@ -170,7 +170,7 @@ impl PlannedCrop {
             false => None,
         };
         let estimates = self.estimate(layout, plan, &candidates, clamp, cfg, fit.as_ref())?;
-        let best = auto_choice(&estimates);
+        let best = auto_choice(&estimates, planner::estimate::placed_for(plan));
         Ok(AutoDecision {
             interpolation: best.interpolation.parse()?,
             estimated_rmse: best.estimated_rmse,

@@ -48,7 +48,7 @@ pub fn load(data: &Path, synth: &[(&str, SynthPreset, u64)]) -> Result<Vec<(Stri
     Ok(materials)
 }
 
-/// The estimate tables' arguments: `[--data DIR] [--quick] [--validation K [--validation-seed S] [--validation-within]]`.
+/// The estimate tables' arguments: `[--data DIR] [--quick] [--validation K [--validation-seed S] [--validation-within]] [--shares]`.
 #[allow(dead_code)] // target_table takes --data alone
 pub struct TableArgs {
     /// The data folder (default `../shared/data`).
@@ -62,6 +62,8 @@ pub struct TableArgs {
     /// Take the validation pairs from the plans' count instead of adding
     /// them on top (as `btf plan --validation-pairs` does).
     pub validation_within: bool,
+    /// Print the bootstrap shares `auto` weighs (estimate_table).
+    pub shares: bool,
 }
 
 /// Parses [`TableArgs`] from the command line.
@@ -74,6 +76,7 @@ pub fn table_args() -> Result<TableArgs> {
         validation: 0,
         validation_seed: 1,
         validation_within: false,
+        shares: false,
     };
     while let Some(a) = args.next() {
         match a.as_str() {
@@ -81,6 +84,7 @@ pub fn table_args() -> Result<TableArgs> {
             "--quick" => out.quick = true,
             "--validation" => out.validation = args.next().context("--validation needs a value")?.parse()?,
             "--validation-within" => out.validation_within = true,
+            "--shares" => out.shares = true,
             "--validation-seed" => {
                 out.validation_seed = args.next().context("--validation-seed needs a value")?.parse()?
             }

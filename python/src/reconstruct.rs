@@ -93,8 +93,9 @@ pub struct Reconstruction {
 /// Reconstructs the archive's BTF from the plan's measured images (the
 /// archive needs only those), as `btf reconstruct` does. `interpolation`:
 /// `cubic` (= `cubic-local`, the default), `cubic-global`, `linear`,
-/// `natural`, `basis`, `basis+residual` or `auto` (the one with the lowest
-/// error estimated from the planned images); `outside`: `error` or
+/// `natural`, `basis`, `basis+residual` or `auto` (chosen by the errors
+/// estimated from the planned images, as `btf reconstruct` chooses);
+/// `outside`: `error` or
 /// `nearest`; `clamp`: `local`, `sample-range`, `non-negative` or `none`.
 #[pyfunction]
 #[pyo3(signature = (archive, plan, interpolation = "cubic", outside = "error", clamp = "local"))]

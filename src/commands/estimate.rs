@@ -42,7 +42,9 @@ pub fn run(args: EstimateArgs) -> Result<()> {
     let estimates = crop
         .estimate(archive.layout(), &plan, &candidates, clamp, cfg, fit.as_ref())
         .with_context(context)?;
-    let best = auto_choice(&estimates);
+    let placed_for = planner::estimate::placed_for(&plan);
+    let best = auto_choice(&estimates, placed_for);
+    let shares = planner::estimate::shares_against(&estimates, placed_for);
     let seconds = t0.elapsed().as_secs_f64();
     if args.json {
         let per: serde_json::Map<String, serde_json::Value> = estimates
@@ -55,6 +57,8 @@ pub fn run(args: EstimateArgs) -> Result<()> {
                 "interpolation": best.interpolation,
                 "estimated_rmse": best.estimated_rmse,
                 "per_interpolation": per,
+                "placed_for": placed_for.map(|i| i.to_string()),
+                "lower_than_placed_for": shares.iter().map(|(k, v)| (k.clone(), (*v).into())).collect::<serde_json::Map<String, serde_json::Value>>(),
                 "plain_cv_rmse": estimates.iter().map(|e| (e.interpolation.clone(), e.plain_rmse.into())).collect::<serde_json::Map<String, serde_json::Value>>(),
                 "folds": best.folds,
                 "method": best.method.to_string(),
@@ -74,6 +78,16 @@ pub fn run(args: EstimateArgs) -> Result<()> {
             "{:<12} estimated RMSE of the unmeasured pairs {:.5} (plain cross-validation {:.5})",
             e.interpolation, e.estimated_rmse, e.plain_rmse
         );
+    }
+    if let Some(p) = placed_for.filter(|_| candidates.len() > 1) {
+        for (other, share) in &shares {
+            println!(
+                "{other} is estimated lower than {p}, which the plan was placed for, in {} of the resamples of the held-out pairs \
+                 (auto needs {:.0} %)",
+                share.map_or("(no resample)".to_string(), |s| format!("{:.1} %", 100.0 * s)),
+                100.0 * planner::estimate::AUTO_CONFIDENCE
+            );
+        }
     }
     println!(
         "{}: {} with an estimated RMSE of {:.5}; {}, {} of {} px, {:.2} s",

@@ -97,8 +97,8 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         )
     };
     if let (true, Some(crop)) = (auto, &crop) {
-        // The interpolation with the lowest error estimated from the planned
-        // images themselves.
+        // auto's choice from the errors estimated on the planned images
+        // themselves (planner::estimate::auto_choice).
         let choice = args.interp.apply_auto(crop, archive.layout(), &plan, &mut opts)?;
         estimated = Some(choice.estimated_rmse);
         let mut sorted: Vec<_> = choice.estimates.iter().collect();
@@ -111,8 +111,17 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 .map(|e| (e.interpolation.clone(), e.estimated_rmse))
                 .collect::<std::collections::BTreeMap<_, _>>(),
         )?;
+        let kept = match planner::estimate::placed_for(&plan) {
+            Some(p) if p == opts.interpolation && sorted.first().is_some_and(|e| e.interpolation != p.to_string()) => {
+                format!(
+                    "; kept {p}, which the plan was placed for: no lower estimate was lower in {:.0} % of the resamples",
+                    100.0 * planner::estimate::AUTO_CONFIDENCE
+                )
+            }
+            _ => String::new(),
+        };
         report.say(format!(
-            "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images)",
+            "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images{kept})",
             opts.interpolation,
             sorted
                 .iter()

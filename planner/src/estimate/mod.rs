@@ -45,6 +45,12 @@ use crate::layout::Layout;
 use crate::plan::SamplingPlan;
 use crate::PlanError;
 
+mod auto;
+pub use auto::{
+    auto_candidates, auto_choice, is_material_plan, paired_win_share, paired_win_shares, placed_for, shares_against,
+    WinShares, AUTO_CANDIDATES, AUTO_CONFIDENCE, AUTO_REPLICATES, BASIS_MARGIN,
+};
+
 /// The edge (px) of the central crop an estimate reads from larger images:
 /// the images are seamless textures, so one crop stands for the rest.
 pub const ESTIMATE_EDGE: usize = 64;
@@ -109,6 +115,84 @@ pub struct ErrorEstimate {
     pub held_out: usize,
     /// Pixels predicted (the even subsample).
     pub pixels: usize,
+    /// The per-pair terms behind the figures, for comparing two
+    /// reconstructions on the same held-out pairs (`auto`).
+    #[serde(skip)]
+    pub evidence: EstimateEvidence,
+}
+
+/// The per-pair terms an estimate is computed from. Two reconstructions'
+/// estimates of one plan hold out the same pairs in the same order, so
+/// `auto` can resample the pairs jointly and see how often the order of
+/// the two estimates holds ([`auto_choice`]).
+#[derive(Debug, Clone, Default)]
+pub struct EstimateEvidence {
+    /// Cross-validation: each held-out pair's target (light · n + view),
+    /// mean squared error and calibration weight, in fold order.
+    pub held: Vec<(usize, f64, f64)>,
+    /// The unmeasured pairs' mean calibration weight under the full plan.
+    pub unmeasured_weight: f64,
+    /// The validation pairs' errors, when the plan has some.
+    pub validation: Option<ValidationHoldout>,
+}
+
+impl EstimateEvidence {
+    fn from_parts(cv: &CrossValidation, validation: Option<&ValidationHoldout>) -> Self {
+        let held = (0..cv.held_error.len())
+            .map(|j| (cv.held_target[j], cv.held_error[j], cv.held_weight[j]))
+            .collect();
+        let uw = cv.unmeasured_weight.iter().sum::<f64>() / cv.unmeasured_weight.len().max(1) as f64;
+        Self {
+            held,
+            unmeasured_weight: uw,
+            validation: validation.cloned(),
+        }
+    }
+
+    /// The range-calibrated cross-validation RMSE over the held-out pairs
+    /// at `held` (indices into [`Self::held`], repeats allowed).
+    pub fn cv_over(&self, held: &[usize]) -> f64 {
+        let (e, w) = held
+            .iter()
+            .fold((0.0, 0.0), |(e, w), &j| (e + self.held[j].1, w + self.held[j].2));
+        if w > 0.0 {
+            (e / w * self.unmeasured_weight).sqrt()
+        } else {
+            (e / held.len().max(1) as f64).sqrt()
+        }
+    }
+
+    /// The stratified RMSE of the validation pairs at `validation`
+    /// (indices into their errors, repeats allowed); None without them.
+    pub fn validation_over(&self, validation: &[usize]) -> Option<f64> {
+        self.validation.as_ref().map(|v| {
+            let picked: Vec<(usize, f64)> = validation.iter().map(|&i| v.held[i]).collect();
+            crate::validation::stratified_mean(v.stratum_sizes, &picked).sqrt()
+        })
+    }
+
+    /// The estimate from the held-out pairs at `held` and the validation
+    /// pairs at `validation`: with every index once, the estimate reported.
+    pub fn estimate_over(&self, held: &[usize], validation: &[usize]) -> f64 {
+        let cv = self.cv_over(held);
+        match self.validation_over(validation) {
+            Some(v) => combined_rmse(cv, v),
+            None => cv,
+        }
+    }
+
+    /// Whether `other` holds out the same pairs (same targets, same order,
+    /// same validation pairs' strata), so the two can be resampled jointly.
+    pub fn aligned_with(&self, other: &Self) -> bool {
+        let strata = |e: &Self| {
+            e.validation
+                .as_ref()
+                .map(|v| v.held.iter().map(|h| h.0).collect::<Vec<_>>())
+        };
+        self.held.len() == other.held.len()
+            && self.held.iter().zip(&other.held).all(|(a, b)| a.0 == b.0)
+            && strata(self) == strata(other)
+    }
 }
 
 /// Mean over pixels and channels of the squared range (max − min) of
@@ -266,6 +350,7 @@ pub fn estimate_error_with_basis(
         folds: cfg.folds,
         held_out: cv.held_error.len(),
         pixels: cv.pixels.len(),
+        evidence: EstimateEvidence::from_parts(&cv, holdout.as_ref()),
     })
 }
 
@@ -483,69 +568,6 @@ pub fn validation_holdout(
     }))
 }
 
-/// The reconstructions `auto` chooses between.
-pub const AUTO_CANDIDATES: [Interpolation; 5] = [
-    Interpolation::Linear,
-    Interpolation::Natural,
-    Interpolation::CUBIC,
-    Interpolation::Basis,
-    Interpolation::BasisResidual,
-];
-
-/// Whether a plan was placed for the material (`basis`, `hybrid`,
-/// `adaptive`, `paper`), where `auto` offers the basis reconstructions by
-/// default. A lattice or random plan hits few highlights, and the basis
-/// fills the unseen ones with a library material's and mispredicts them
-/// while the held-out lattice pairs look fine: at 5 % on the glazed tile it
-/// measured 0.115 against linear's 0.093, estimated 0.018
-/// (docs/results/2026-12-16-basis.md).
-pub fn is_material_plan(plan: &crate::SamplingPlan) -> bool {
-    matches!(
-        plan.parameters.get("strategy").and_then(|s| s.as_str()),
-        Some("basis" | "hybrid" | "adaptive" | "paper")
-    )
-}
-
-/// The candidates of `auto`: the interpolations, and the basis
-/// reconstructions when `offer_basis`.
-pub fn auto_candidates(offer_basis: bool) -> Vec<Interpolation> {
-    AUTO_CANDIDATES
-        .iter()
-        .copied()
-        .filter(|i| offer_basis || !i.needs_basis())
-        .collect()
-}
-
-/// A basis reconstruction is chosen over the best interpolation only when
-/// its estimate is at most this share of the interpolation's: the
-/// estimates are within 0.67–1.5× of the truth, so a closer call is not a
-/// reliable order. On a procedural diffuse material (hybrid plan, 12 %) the
-/// basis was estimated 0.965× cubic's and measured 1.15× it.
-pub const BASIS_MARGIN: f64 = 0.8;
-
-/// The estimate `auto` takes: the lowest, except that a basis
-/// reconstruction must beat the best interpolation by [`BASIS_MARGIN`].
-pub fn auto_choice(estimates: &[ErrorEstimate]) -> &ErrorEstimate {
-    let is_basis = |e: &ErrorEstimate| e.interpolation.parse::<Interpolation>().is_ok_and(|i| i.needs_basis());
-    let min = |basis: bool| {
-        estimates
-            .iter()
-            .filter(|e| is_basis(e) == basis)
-            .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))
-    };
-    match (min(false), min(true)) {
-        (Some(i), Some(b)) => {
-            if b.estimated_rmse <= BASIS_MARGIN * i.estimated_rmse {
-                b
-            } else {
-                i
-            }
-        }
-        (Some(e), None) | (None, Some(e)) => e,
-        (None, None) => panic!("auto estimates at least one candidate"),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -668,6 +690,24 @@ mod tests {
         assert!((est.estimated_rmse - (v * est.cv_rmse).sqrt()).abs() < 1e-12);
         assert_eq!(combined_rmse(0.0, 0.2), 0.2);
         assert_eq!(combined_rmse(0.3, 0.0), 0.3);
+        // The evidence kept for `auto` gives back the estimate, and another
+        // interpolation's holds out the same pairs (so they can be
+        // resampled together).
+        let ev = &est.evidence;
+        let (held, val): (Vec<usize>, Vec<usize>) = ((0..ev.held.len()).collect(), (0..120).collect());
+        assert_eq!(ev.estimate_over(&held, &val), est.estimated_rmse);
+        let natural = estimate_error(
+            &layout,
+            &with,
+            &s,
+            pixels,
+            Interpolation::Natural,
+            ValueClamp::Local,
+            cfg,
+        )
+        .unwrap();
+        assert!(ev.aligned_with(&natural.evidence));
+        assert_eq!(natural.evidence.estimate_over(&held, &val), natural.estimated_rmse);
         let truth = field_true_rmse(&layout, &with, &s, pixels, |p, t| ridged(p, t, n));
         for (what, x) in [
             ("validation", v),
