@@ -44,8 +44,8 @@ pub enum Command {
     /// Reconstruct the full BTF from the planned images of an archive (EXR-folder output).
     Reconstruct(ReconstructArgs),
     /// Estimate the reconstruction error of a plan from its measured images alone
-    /// (cross-validation over the measured pairs), and pick the interpolation with the
-    /// lowest estimate.
+    /// (cross-validation over the measured pairs, and its validation pairs), and pick the
+    /// interpolation as auto does.
     Estimate(EstimateArgs),
     /// Compare two 8-bit images (PNG): MSE, PSNR, mean ΔE76 and CIEDE2000 (sRGB D65 → L*a*b*)
     /// and SSIM (Wang et al. 2004, Gaussian 11×11 σ 1.5, per channel, averaged).
@@ -588,8 +588,11 @@ pub struct InterpolationArgs {
     /// fitted per pixel, see --basis) or basis+residual (the basis plus a linear
     /// interpolation of its residual); for `reconstruct`, `render --plan`, `simulate`, `demo`
     /// and `submit` (the coordinator chooses at ingest) also auto: the one of
-    /// linear, natural, cubic-local, basis and basis+residual with the lowest error estimated
-    /// from the planned images (as `btf estimate` reports it).
+    /// linear, natural, cubic-local, basis and basis+residual by the errors estimated from the
+    /// planned images (as `btf estimate` reports it): on a hybrid or adaptive plan the
+    /// interpolation it was placed for unless another is estimated lower in 95 % of the
+    /// bootstrap resamples; else the lowest estimate; a basis where it is estimated at most 0.8×
+    /// the lowest interpolation.
     #[arg(long, default_value = "cubic", value_parser = interpolation_parser(true))]
     pub interpolation: String,
     /// Targets outside the samples' convex hull: error, or nearest (copy the nearest sample).
@@ -777,7 +780,7 @@ pub struct EstimateArgs {
     #[arg(long, short)]
     pub plan: PathBuf,
     /// Interpolation to estimate, or auto: estimate linear, natural, cubic-local, basis
-    /// and basis+residual and report the one with the lowest estimate.
+    /// and basis+residual and report auto's choice (see `reconstruct --interpolation`).
     #[arg(long, default_value = "auto", value_parser = interpolation_parser(true))]
     pub interpolation: String,
     /// Basis file for the basis reconstructions (default: the built-in basis).

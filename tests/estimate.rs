@@ -108,14 +108,16 @@ fn the_command_picks_by_the_estimates_and_refuses_bad_options() {
     // else the interpolation the plan was placed for stays unless a lower
     // one is lower in 95 % of the resamples.
     assert_eq!(v["placed_for"], "cubic-local", "{v}");
-    let clear = v["lower_than_placed_for"].as_object().unwrap();
-    for (k, share) in clear {
+    let lower = v["lower_than_placed_for"].as_object().unwrap();
+    for (k, share) in lower {
         assert!(per[k].as_f64().unwrap() < per["cubic-local"].as_f64().unwrap(), "{v}");
-        assert!((0.0..=1.0).contains(&share.as_f64().unwrap()), "{v}");
+        assert!(share.is_null() || (0.0..=1.0).contains(&share.as_f64().unwrap()), "{v}");
     }
+    // (A lower one without resamples to weigh counts as clear.)
+    let clear = |k: &str| lower.get(k).is_some_and(|s| s.as_f64().is_none_or(|s| s >= 0.95));
     let interp = per
         .iter()
-        .filter(|(k, _)| *k == "cubic-local" || clear.get(*k).is_some_and(|s| s.as_f64().unwrap() >= 0.95))
+        .filter(|(k, _)| *k == "cubic-local" || clear(k))
         .min_by(|a, b| a.1.as_f64().unwrap().total_cmp(&b.1.as_f64().unwrap()))
         .unwrap();
     let best = if b.1.as_f64().unwrap() <= 0.8 * i.1.as_f64().unwrap() {
@@ -490,4 +492,54 @@ fn the_cli_draws_validation_pairs_and_the_estimate_uses_them() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+/// The case the paired test is for: the broad procedural material (seed 3,
+/// 24 px), its hybrid plan at 30 % of the pairs with 64 validation pairs
+/// (as `estimate_table --validation 64`). Natural is estimated a little
+/// below cubic-local, which is truly 0.77 dB better: the lowest estimate
+/// took natural; `auto` keeps the cubic-local the plan was placed for
+/// (docs/results/2026-12-18-auto-choice.md).
+#[test]
+fn auto_keeps_the_plans_interpolation_where_a_lower_estimate_is_within_the_noise() {
+    let synth = (btfeval::MaterialSpec {
+        size: 24,
+        seed: 3,
+        material: btfeval::SynthPreset::Broad,
+        ..btfeval::MaterialSpec::default()
+    })
+    .synthesise()
+    .unwrap();
+    let truth = FullBtf::from_synth(&synth).unwrap();
+    let slices = cut_slices(&truth).unwrap();
+    let n = truth.layout.len();
+    let cfg = PlannerConfig {
+        target_samples: Some((0.3 * (n * n) as f64).round() as usize),
+        ..PlannerConfig::default()
+    };
+    let cfg = btfio::measured::planner_config(&cfg, &truth.layout, &slices).unwrap();
+    let plan = plan_from_slices(&slices, &truth.layout, &cfg)
+        .unwrap()
+        .0
+        .with_validation(&truth.layout, 64, 1)
+        .unwrap();
+    let (mut estimates, mut trues) = (Vec::new(), Vec::new());
+    for interp in [Interpolation::Natural, Interpolation::CUBIC] {
+        let (est, t) = estimate_and_truth(&truth, &plan, interp);
+        estimates.push(est);
+        trues.push(t);
+    }
+    assert!(
+        estimates[0].estimated_rmse < estimates[1].estimated_rmse,
+        "{estimates:?}"
+    );
+    assert!(
+        20.0 * (trues[0] / trues[1]).log10() > 0.3,
+        "cubic-local truly better: {trues:?}"
+    );
+    let share =
+        planner::estimate::paired_win_share(&estimates[0], &estimates[1], planner::estimate::AUTO_REPLICATES).unwrap();
+    assert!(share < planner::estimate::AUTO_CONFIDENCE, "{share}");
+    let chosen = planner::estimate::auto_choice(&estimates, planner::estimate::placed_for(&plan));
+    assert_eq!(chosen.interpolation, "cubic-local");
 }

@@ -134,8 +134,8 @@ impl PlannedCrop {
     }
 }
 
-/// What `auto` chose for a plan: the reconstruction with the lowest
-/// estimated error ([`auto_choice`]), every candidate's estimate, and the
+/// What `auto` chose for a plan: the reconstruction [`auto_choice`] takes
+/// by the estimated errors, every candidate's estimate, and the
 /// basis fit when the candidates held a basis reconstruction.
 pub struct AutoDecision {
     /// The chosen reconstruction.

@@ -44,7 +44,7 @@ pub fn run(args: EstimateArgs) -> Result<()> {
         .with_context(context)?;
     let placed_for = planner::estimate::placed_for(&plan);
     let best = auto_choice(&estimates, placed_for);
-    let shares = planner::estimate::shares_against(&estimates, placed_for);
+    let shares = planner::estimate::lower_than_placed_for(&estimates, placed_for);
     let seconds = t0.elapsed().as_secs_f64();
     if args.json {
         let per: serde_json::Map<String, serde_json::Value> = estimates
@@ -81,10 +81,15 @@ pub fn run(args: EstimateArgs) -> Result<()> {
     }
     if let Some(p) = placed_for.filter(|_| candidates.len() > 1) {
         for (other, share) in &shares {
+            let how = match share {
+                Some(s) => format!(
+                    "in {:.1} % of the resamples of the held-out and validation pairs",
+                    100.0 * s
+                ),
+                None => "with no resamples to weigh (taken as clear)".to_string(),
+            };
             println!(
-                "{other} is estimated lower than {p}, which the plan was placed for, in {} of the resamples of the held-out pairs \
-                 (auto needs {:.0} %)",
-                share.map_or("(no resample)".to_string(), |s| format!("{:.1} %", 100.0 * s)),
+                "{other} is estimated lower than {p}, which the plan was placed for, {how} (auto needs {:.0} %)",
                 100.0 * planner::estimate::AUTO_CONFIDENCE
             );
         }

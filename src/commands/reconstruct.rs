@@ -111,14 +111,26 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 .map(|e| (e.interpolation.clone(), e.estimated_rmse))
                 .collect::<std::collections::BTreeMap<_, _>>(),
         )?;
-        let kept = match planner::estimate::placed_for(&plan) {
-            Some(p) if p == opts.interpolation && sorted.first().is_some_and(|e| e.interpolation != p.to_string()) => {
-                format!(
-                    "; kept {p}, which the plan was placed for: no lower estimate was lower in {:.0} % of the resamples",
-                    100.0 * planner::estimate::AUTO_CONFIDENCE
-                )
+        // Why a lower estimate was not taken, when that is what happened.
+        let placed = planner::estimate::placed_for(&plan);
+        let kept = match placed.filter(|&p| p == opts.interpolation) {
+            Some(p) => {
+                let lower = planner::estimate::lower_than_placed_for(&choice.estimates, Some(p));
+                if lower.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; kept {p}, which the plan was placed for: {} lower in under {:.0} % of the resamples",
+                        lower
+                            .iter()
+                            .map(|(k, s)| format!("{k} ({:.1} %)", 100.0 * s.unwrap_or(1.0)))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        100.0 * planner::estimate::AUTO_CONFIDENCE
+                    )
+                }
             }
-            _ => String::new(),
+            None => String::new(),
         };
         report.say(format!(
             "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images{kept})",

@@ -42,7 +42,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     };
     let plan_s = t.elapsed().as_secs_f64();
     if auto {
-        // As `reconstruct --interpolation auto`: the lowest error estimated from the planned images.
+        // As `reconstruct --interpolation auto`: chosen by the errors estimated from the planned images.
         let crop = btfeval::estimate::PlannedCrop::from_source(&truth, &plan)?;
         let choice = args.interp.apply_auto(&crop, &layout, &plan, &mut opts)?;
         say(

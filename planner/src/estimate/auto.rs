@@ -46,10 +46,12 @@ pub const BASIS_MARGIN: f64 = 0.8;
 
 /// The interpolation a plan was placed for, which `auto` keeps unless
 /// another is clearly better: the one a `hybrid` or `adaptive` plan
-/// records (its greedy placed the pairs where that interpolation errs
-/// most). None for the other plans (a lattice, a random or a `paper` plan
-/// was placed for no interpolation; a `basis` plan for the basis), where
-/// the lowest estimate decides.
+/// records (the hybrid greedy, and the adaptive plan's seed and first
+/// round, placed the pairs where that interpolation errs most on the
+/// slices' models; the adaptive plan's later rounds follow the
+/// measurements). None for the other plans (a lattice, a random or a
+/// `paper` plan was placed for no interpolation; a `basis` plan for the
+/// basis), where the lowest estimate decides.
 pub fn placed_for(plan: &crate::SamplingPlan) -> Option<Interpolation> {
     let p = &plan.parameters;
     if !matches!(p.get("strategy").and_then(|s| s.as_str()), Some("hybrid" | "adaptive")) {
@@ -62,16 +64,19 @@ pub fn placed_for(plan: &crate::SamplingPlan) -> Option<Interpolation> {
 /// Another interpolation replaces the one a plan was placed for
 /// ([`placed_for`]) only when its estimate is the lower one in at least
 /// this share of the bootstrap replicates (held-out and validation pairs
-/// resampled jointly for both): a one-sided 95 % test of "it is better",
-/// instead of trusting any difference. Two estimates a few per cent apart
-/// are not an order: on the estimate table the lowest estimate picked
-/// natural or linear over a cubic-local that was truly 0.4–1.1 dB better
-/// in 5 of the 60 cells of hybrid and adaptive plans, and the test keeps
-/// cubic-local in 4 of them; where natural was truly better by 0.5–3 dB
-/// the test switched in every cell (docs/results/2026-12-18-auto-choice.md).
+/// resampled, the same draw for both): a one-sided 95 % test against the
+/// noise of the held-out pairs, instead of trusting any difference. It does
+/// not see a bias of the estimates: where cross-validation reads one
+/// interpolation too favourably it is sure of that in every resample.
+/// Measured on the estimate table's 60 cells of hybrid and adaptive plans:
+/// the lowest estimate picked natural or linear over a cubic-local that was
+/// truly 0.4–1.1 dB better in 5 of them; the test keeps cubic-local in 4;
+/// where natural or linear was truly better by more than 0.3 dB the test
+/// switched in every cell (docs/results/2026-12-18-auto-choice.md, where
+/// the limits of that measurement are stated).
 pub const AUTO_CONFIDENCE: f64 = 0.95;
 
-/// Bootstrap replicates of [`paired_win_share`].
+/// Bootstrap replicates of [`paired_win_shares`].
 pub const AUTO_REPLICATES: usize = 1000;
 
 /// A splitmix64 stream: the bootstrap must be the same on every run.
@@ -153,15 +158,14 @@ pub fn paired_win_share(a: &ErrorEstimate, b: &ErrorEstimate, replicates: usize)
     paired_win_shares(a, b, replicates).map(|s| s.estimate)
 }
 
-/// For each interpolation estimated lower than `favourite`'s, the share of
-/// the resamples in which it is the lower one ([`paired_win_share`]): what
-/// `auto` weighed against [`AUTO_CONFIDENCE`]. Empty without a favourite
-/// among the estimates.
-pub fn shares_against(estimates: &[ErrorEstimate], favourite: Option<Interpolation>) -> Vec<(String, Option<f64>)> {
-    let Some(name) = favourite.map(|f| f.to_string()) else {
-        return Vec::new();
-    };
-    let Some(fav) = estimates.iter().find(|e| e.interpolation == name) else {
+/// For each interpolation estimated lower than the one the plan was
+/// placed for (`placed`, [`placed_for`]), the share of the resamples in
+/// which it is the lower one ([`paired_win_share`]; None when the two
+/// cannot be resampled together): what `auto` weighed against
+/// [`AUTO_CONFIDENCE`]. Empty when `placed` is not among the estimates or
+/// its estimate is not a number.
+pub fn lower_than_placed_for(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -> Vec<(String, Option<f64>)> {
+    let Some(fav) = placed_estimate(estimates.iter(), placed) else {
         return Vec::new();
     };
     estimates
@@ -172,28 +176,37 @@ pub fn shares_against(estimates: &[ErrorEstimate], favourite: Option<Interpolati
         .collect()
 }
 
+/// The estimate of `placed` among `estimates`, if it is a finite number
+/// (a NaN would win every comparison it is in).
+fn placed_estimate<'a>(
+    mut estimates: impl Iterator<Item = &'a ErrorEstimate>,
+    placed: Option<Interpolation>,
+) -> Option<&'a ErrorEstimate> {
+    let name = placed?.to_string();
+    estimates
+        .find(|e| e.interpolation == name)
+        .filter(|e| e.estimated_rmse.is_finite())
+}
+
 /// The interpolation `auto` takes among the estimates of interpolations:
-/// `favourite` unless one with a lower estimate beats it in
-/// [`AUTO_CONFIDENCE`] of the replicates (the lowest such one); without a
-/// favourite among them, the lowest.
+/// the one the plan was placed for (`placed`) unless one with a lower
+/// estimate beats it in [`AUTO_CONFIDENCE`] of the replicates (then the
+/// lowest such one); without it among them, the lowest.
 fn interpolation_choice<'a>(
     estimates: &[&'a ErrorEstimate],
-    favourite: Option<Interpolation>,
+    placed: Option<Interpolation>,
 ) -> Option<&'a ErrorEstimate> {
     let lowest = estimates
         .iter()
         .copied()
         .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))?;
-    let Some(fav) = favourite.and_then(|f| {
-        let name = f.to_string();
-        estimates.iter().copied().find(|e| e.interpolation == name)
-    }) else {
+    let Some(fav) = placed_estimate(estimates.iter().copied(), placed) else {
         return Some(lowest);
     };
     let mut clear: Vec<&ErrorEstimate> = Vec::new();
     for &e in estimates {
-        if e.estimated_rmse >= fav.estimated_rmse || std::ptr::eq(e, fav) {
-            continue;
+        if e.estimated_rmse.partial_cmp(&fav.estimated_rmse) != Some(std::cmp::Ordering::Less) {
+            continue; // not lower (the plan's own, or not a number)
         }
         match paired_win_share(e, fav, AUTO_REPLICATES) {
             Some(share) if share >= AUTO_CONFIDENCE => clear.push(e),
@@ -217,12 +230,13 @@ fn interpolation_choice<'a>(
     )
 }
 
-/// The estimate `auto` takes for a plan placed for `favourite`
-/// ([`placed_for`]): among the interpolations, the favourite unless
-/// another is clearly better, else the lowest estimate; a basis
-/// reconstruction instead when its estimate is at most [`BASIS_MARGIN`] of
-/// the lowest interpolation's.
-pub fn auto_choice(estimates: &[ErrorEstimate], favourite: Option<Interpolation>) -> &ErrorEstimate {
+/// The estimate `auto` takes for a plan placed for `placed`
+/// ([`placed_for`]): among the interpolations, that one unless another is
+/// clearly better, else the lowest estimate; a basis reconstruction
+/// instead when its estimate is at most [`BASIS_MARGIN`] of the lowest
+/// interpolation's (the basis rule predates the test and compares with
+/// the lowest, not with the one kept).
+pub fn auto_choice(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -> &ErrorEstimate {
     let is_basis = |e: &ErrorEstimate| e.interpolation.parse::<Interpolation>().is_ok_and(|i| i.needs_basis());
     let interps: Vec<&ErrorEstimate> = estimates.iter().filter(|e| !is_basis(e)).collect();
     let lowest_interp = interps
@@ -235,31 +249,52 @@ pub fn auto_choice(estimates: &[ErrorEstimate], favourite: Option<Interpolation>
         .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
     match (lowest_interp, basis) {
         (Some(i), Some(b)) if b.estimated_rmse <= BASIS_MARGIN * i.estimated_rmse => b,
-        (Some(_), _) => interpolation_choice(&interps, favourite).expect("an interpolation among the estimates"),
+        (Some(_), _) => interpolation_choice(&interps, placed).expect("an interpolation among the estimates"),
         (None, Some(b)) => b,
         (None, None) => panic!("auto estimates at least one candidate"),
     }
 }
+
 #[cfg(test)]
 mod tests {
-    use super::super::{EstimateEvidence, EstimateMethod};
+    use super::super::{EstimateEvidence, EstimateMethod, HeldOutPair, ValidationHoldout};
     use super::*;
 
-    /// An estimate whose held-out pairs have errors `errors` (weight 1 each).
-    fn estimate(interpolation: Interpolation, errors: &[f64]) -> ErrorEstimate {
+    /// An estimate from held-out pairs with errors `errors` (weight 1 each)
+    /// and, when given, validation pairs (stratum, error).
+    fn estimate_with(
+        interpolation: Interpolation,
+        errors: &[f64],
+        validation: Option<&[(usize, f64)]>,
+    ) -> ErrorEstimate {
         let evidence = EstimateEvidence {
-            held: errors.iter().enumerate().map(|(t, &e)| (t, e, 1.0)).collect(),
+            held: errors
+                .iter()
+                .enumerate()
+                .map(|(target, &mse)| HeldOutPair {
+                    target,
+                    mse,
+                    weight: 1.0,
+                })
+                .collect(),
             unmeasured_weight: 1.0,
-            validation: None,
+            validation: validation.map(|v| ValidationHoldout {
+                held: v.to_vec(),
+                targets: (0..v.len()).map(|i| 10_000 + i).collect(),
+                stratum_sizes: [100, 400, 3000],
+            }),
         };
-        let all: Vec<usize> = (0..errors.len()).collect();
-        let rmse = evidence.estimate_over(&all, &[]);
+        let (all, val): (Vec<usize>, Vec<usize>) = (
+            (0..errors.len()).collect(),
+            (0..validation.map_or(0, |v| v.len())).collect(),
+        );
+        let rmse = evidence.estimate_over(&all, &val);
         ErrorEstimate {
             interpolation: interpolation.to_string(),
             method: EstimateMethod::CrossValidation,
-            cv_rmse: rmse,
-            validation_rmse: None,
-            validation_pairs: 0,
+            cv_rmse: evidence.cv_over(&all),
+            validation_rmse: evidence.validation_over(&val),
+            validation_pairs: val.len(),
             estimated_rmse: rmse,
             plain_rmse: rmse,
             folds: 10,
@@ -269,47 +304,60 @@ mod tests {
         }
     }
 
-    /// Heavy-tailed held-out errors, as near a highlight: most pairs small,
-    /// a few large.
-    fn heavy_tailed(n: usize, seed: u64) -> Vec<f64> {
+    fn estimate(interpolation: Interpolation, errors: &[f64]) -> ErrorEstimate {
+        estimate_with(interpolation, errors, None)
+    }
+
+    /// Uniform numbers in [0, 1) from a seeded stream.
+    fn uniforms(n: usize, seed: u64) -> Vec<f64> {
         let mut rng = SplitMix(seed);
         (0..n)
-            .map(|_| {
-                let u = (rng.next() >> 11) as f64 / (1u64 << 53) as f64;
-                1e-4 / (1.0 - u * 0.99).powi(2)
-            })
+            .map(|_| (rng.next() >> 11) as f64 / (1u64 << 53) as f64)
             .collect()
+    }
+
+    /// `base` times per-pair factors of mean `ratio` and ±30 % spread,
+    /// rescaled so that the sum is exactly `ratio` × `base`'s.
+    fn jittered(base: &[f64], ratio: f64, seed: u64) -> Vec<f64> {
+        let raw: Vec<f64> = base
+            .iter()
+            .zip(uniforms(base.len(), seed))
+            .map(|(&e, u)| e * (1.0 + 0.6 * (u - 0.5)))
+            .collect();
+        let scale = ratio * base.iter().sum::<f64>() / raw.iter().sum::<f64>();
+        raw.iter().map(|e| e * scale).collect()
     }
 
     #[test]
     fn a_lower_estimate_within_the_noise_keeps_the_plans_interpolation_and_a_clear_one_replaces_it() {
-        let cubic = heavy_tailed(300, 1);
-        // Natural: the same pairs, 3 % lower on average but not on every
-        // pair (a different error on each): not an order.
-        let mut rng = SplitMix(2);
-        let close: Vec<f64> = cubic
-            .iter()
-            .map(|&e| e * (0.97 + 0.6 * ((rng.next() >> 11) as f64 / (1u64 << 53) as f64 - 0.5)))
-            .collect();
+        // 300 held-out pairs; natural 1 % lower in all, with each pair's
+        // error ±30 % apart: the resamples' spread of the ratio is ~1 %,
+        // so natural is lower in about 80 % of them (for any seed).
+        let cubic: Vec<f64> = uniforms(300, 1).iter().map(|u| 1e-4 * (0.5 + u)).collect();
+        let close = jittered(&cubic, 0.99, 2);
         let ests = [
             estimate(Interpolation::Natural, &close),
             estimate(Interpolation::CUBIC, &cubic),
         ];
         assert!(ests[0].estimated_rmse < ests[1].estimated_rmse);
         let share = paired_win_share(&ests[0], &ests[1], AUTO_REPLICATES).unwrap();
-        assert!(share < AUTO_CONFIDENCE, "{share}");
+        assert!((0.55..0.95).contains(&share), "{share}");
         assert_eq!(
             auto_choice(&ests, Some(Interpolation::CUBIC)).interpolation,
             "cubic-local"
         );
+        assert_eq!(
+            lower_than_placed_for(&ests, Some(Interpolation::CUBIC)),
+            vec![("natural".to_string(), Some(share))]
+        );
 
-        // Natural at half the error on every pair: clear.
-        let half: Vec<f64> = cubic.iter().map(|e| 0.5 * e).collect();
+        // Natural 10 % lower with the same spread: clear.
+        let clear = jittered(&cubic, 0.9, 2);
         let ests = [
-            estimate(Interpolation::Natural, &half),
+            estimate(Interpolation::Natural, &clear),
             estimate(Interpolation::CUBIC, &cubic),
         ];
-        assert_eq!(paired_win_share(&ests[0], &ests[1], AUTO_REPLICATES), Some(1.0));
+        assert!(paired_win_share(&ests[0], &ests[1], AUTO_REPLICATES).unwrap() >= AUTO_CONFIDENCE);
         assert_eq!(auto_choice(&ests, Some(Interpolation::CUBIC)).interpolation, "natural");
 
         // Without cubic-local among the candidates, or for a plan placed
@@ -324,6 +372,43 @@ mod tests {
             estimate(Interpolation::CUBIC, &cubic),
         ];
         assert_eq!(auto_choice(&ests, None).interpolation, "natural");
+        // A plan's own estimate that is not a number is no favourite.
+        let ests = [
+            estimate(Interpolation::Natural, &close),
+            estimate(Interpolation::CUBIC, &[f64::NAN; 300]),
+        ];
+        assert_eq!(auto_choice(&ests, Some(Interpolation::CUBIC)).interpolation, "natural");
+        assert!(lower_than_placed_for(&ests, Some(Interpolation::CUBIC)).is_empty());
+    }
+
+    #[test]
+    fn the_validation_pairs_are_resampled_within_their_strata_with_the_held_out_pairs() {
+        // The same held-out errors; natural lower only on the validation
+        // pairs, by half in every one: the estimate and the validation part
+        // are lower in every resample, cross-validation in none.
+        let held: Vec<f64> = uniforms(200, 3).iter().map(|u| 1e-4 * (0.5 + u)).collect();
+        let strata = [0usize, 1, 2];
+        let val: Vec<(usize, f64)> = uniforms(64, 4)
+            .iter()
+            .enumerate()
+            .map(|(i, u)| (strata[i % 3], 1e-4 * (0.5 + u)))
+            .collect();
+        let halved: Vec<(usize, f64)> = val.iter().map(|&(s, e)| (s, 0.5 * e)).collect();
+        let natural = estimate_with(Interpolation::Natural, &held, Some(&halved));
+        let cubic = estimate_with(Interpolation::CUBIC, &held, Some(&val));
+        let shares = paired_win_shares(&natural, &cubic, 200).unwrap();
+        assert_eq!(
+            shares,
+            WinShares {
+                estimate: 1.0,
+                cross_validation: 0.0,
+                validation: Some(1.0)
+            }
+        );
+        // Other validation pairs: not resampled together.
+        let mut other = cubic.clone();
+        other.evidence.validation.as_mut().unwrap().targets[0] += 1;
+        assert_eq!(paired_win_shares(&natural, &other, 200), None);
     }
 
     #[test]
@@ -355,7 +440,7 @@ mod tests {
 
     #[test]
     fn a_clearly_lower_basis_estimate_still_wins() {
-        let cubic = heavy_tailed(200, 3);
+        let cubic: Vec<f64> = uniforms(200, 5).iter().map(|u| 1e-4 * (0.5 + u)).collect();
         let low: Vec<f64> = cubic.iter().map(|e| 0.3 * e).collect();
         let ests = [
             estimate(Interpolation::CUBIC, &cubic),

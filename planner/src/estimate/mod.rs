@@ -47,8 +47,8 @@ use crate::PlanError;
 
 mod auto;
 pub use auto::{
-    auto_candidates, auto_choice, is_material_plan, paired_win_share, paired_win_shares, placed_for, shares_against,
-    WinShares, AUTO_CANDIDATES, AUTO_CONFIDENCE, AUTO_REPLICATES, BASIS_MARGIN,
+    auto_candidates, auto_choice, is_material_plan, lower_than_placed_for, paired_win_share, paired_win_shares,
+    placed_for, WinShares, AUTO_CANDIDATES, AUTO_CONFIDENCE, AUTO_REPLICATES, BASIS_MARGIN,
 };
 
 /// The edge (px) of the central crop an estimate reads from larger images:
@@ -121,15 +121,25 @@ pub struct ErrorEstimate {
     pub evidence: EstimateEvidence,
 }
 
+/// One held-out pair of a cross-validation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldOutPair {
+    /// Its target (light · n + view).
+    pub target: usize,
+    /// Mean squared error of its prediction over pixels and channels.
+    pub mse: f64,
+    /// Its calibration weight under its fold's operator.
+    pub weight: f64,
+}
+
 /// The per-pair terms an estimate is computed from. Two reconstructions'
 /// estimates of one plan hold out the same pairs in the same order, so
 /// `auto` can resample the pairs jointly and see how often the order of
 /// the two estimates holds ([`auto_choice`]).
 #[derive(Debug, Clone, Default)]
 pub struct EstimateEvidence {
-    /// Cross-validation: each held-out pair's target (light · n + view),
-    /// mean squared error and calibration weight, in fold order.
-    pub held: Vec<(usize, f64, f64)>,
+    /// Cross-validation's held-out pairs, in fold order.
+    pub held: Vec<HeldOutPair>,
     /// The unmeasured pairs' mean calibration weight under the full plan.
     pub unmeasured_weight: f64,
     /// The validation pairs' errors, when the plan has some.
@@ -139,7 +149,11 @@ pub struct EstimateEvidence {
 impl EstimateEvidence {
     fn from_parts(cv: &CrossValidation, validation: Option<&ValidationHoldout>) -> Self {
         let held = (0..cv.held_error.len())
-            .map(|j| (cv.held_target[j], cv.held_error[j], cv.held_weight[j]))
+            .map(|j| HeldOutPair {
+                target: cv.held_target[j],
+                mse: cv.held_error[j],
+                weight: cv.held_weight[j],
+            })
             .collect();
         let uw = cv.unmeasured_weight.iter().sum::<f64>() / cv.unmeasured_weight.len().max(1) as f64;
         Self {
@@ -154,7 +168,7 @@ impl EstimateEvidence {
     pub fn cv_over(&self, held: &[usize]) -> f64 {
         let (e, w) = held
             .iter()
-            .fold((0.0, 0.0), |(e, w), &j| (e + self.held[j].1, w + self.held[j].2));
+            .fold((0.0, 0.0), |(e, w), &j| (e + self.held[j].mse, w + self.held[j].weight));
         if w > 0.0 {
             (e / w * self.unmeasured_weight).sqrt()
         } else {
@@ -181,17 +195,16 @@ impl EstimateEvidence {
         }
     }
 
-    /// Whether `other` holds out the same pairs (same targets, same order,
-    /// same validation pairs' strata), so the two can be resampled jointly.
+    /// Whether `other` holds out the same pairs (the same targets in the
+    /// same order, for cross-validation and for the validation pairs), so
+    /// the two can be resampled jointly.
     pub fn aligned_with(&self, other: &Self) -> bool {
-        let strata = |e: &Self| {
-            e.validation
-                .as_ref()
-                .map(|v| v.held.iter().map(|h| h.0).collect::<Vec<_>>())
-        };
+        fn validation(e: &EstimateEvidence) -> Option<&Vec<usize>> {
+            e.validation.as_ref().map(|v| &v.targets)
+        }
         self.held.len() == other.held.len()
-            && self.held.iter().zip(&other.held).all(|(a, b)| a.0 == b.0)
-            && strata(self) == strata(other)
+            && self.held.iter().zip(&other.held).all(|(a, b)| a.target == b.target)
+            && validation(self) == validation(other)
     }
 }
 
@@ -506,6 +519,8 @@ pub struct ValidationHoldout {
     /// (stratum, mean squared error over pixels and channels) of each
     /// validation pair.
     pub held: Vec<(usize, f64)>,
+    /// Each validation pair's target (light · n + view), in the order of `held`.
+    pub targets: Vec<usize>,
     /// How many pairs each stratum holds that the plan without its
     /// validation pairs leaves unmeasured.
     pub stratum_sizes: [usize; crate::validation::STRATA],
@@ -564,6 +579,7 @@ pub fn validation_holdout(
     let stratum_sizes = crate::validation::unmeasured_per_stratum(layout, &measured);
     Ok(Some(ValidationHoldout {
         held: errors,
+        targets: held.iter().map(|&j| plan.pairs[j][0] * n + plan.pairs[j][1]).collect(),
         stratum_sizes,
     }))
 }
