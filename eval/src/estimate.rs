@@ -146,6 +146,10 @@ pub struct AutoDecision {
     pub estimates: Vec<ErrorEstimate>,
     /// The basis fit (when a candidate needed one), for the reconstruction.
     pub basis: Option<planner::basis::BasisFit>,
+    /// The plan's own interpolation, when it was kept over lower estimates:
+    /// it and those estimates with the share of the resamples in which
+    /// each was lower ([`planner::estimate::AutoPick`]).
+    pub kept_over: Option<(Interpolation, planner::estimate::LowerShares)>,
 }
 
 impl PlannedCrop {
@@ -170,12 +174,19 @@ impl PlannedCrop {
             false => None,
         };
         let estimates = self.estimate(layout, plan, &candidates, clamp, cfg, fit.as_ref())?;
-        let best = auto_choice(&estimates, planner::estimate::placed_for(plan));
+        let placed = planner::estimate::placed_for(plan);
+        let pick = planner::estimate::auto_pick(&estimates, placed);
+        let interpolation: Interpolation = pick.chosen.interpolation.parse()?;
+        let estimated_rmse = pick.chosen.estimated_rmse;
+        let kept_over = placed
+            .filter(|&p| p == interpolation && !pick.lower_than_placed_for.is_empty())
+            .map(|p| (p, pick.lower_than_placed_for));
         Ok(AutoDecision {
-            interpolation: best.interpolation.parse()?,
-            estimated_rmse: best.estimated_rmse,
+            interpolation,
+            estimated_rmse,
             basis: fit,
             estimates,
+            kept_over,
         })
     }
 }

@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use anyhow::{ensure, Context, Result};
-use btfeval::estimate::{auto_candidates, auto_choice, PlannedCrop};
+use btfeval::estimate::{auto_candidates, PlannedCrop};
 use btfio::BtfArchive;
 use planner::estimate::EstimateConfig;
 use planner::{Interpolation, ValueClamp};
@@ -43,8 +43,10 @@ pub fn run(args: EstimateArgs) -> Result<()> {
         .estimate(archive.layout(), &plan, &candidates, clamp, cfg, fit.as_ref())
         .with_context(context)?;
     let placed_for = planner::estimate::placed_for(&plan);
-    let best = auto_choice(&estimates, placed_for);
-    let shares = planner::estimate::lower_than_placed_for(&estimates, placed_for);
+    let planner::estimate::AutoPick {
+        chosen: best,
+        lower_than_placed_for: shares,
+    } = planner::estimate::auto_pick(&estimates, placed_for);
     let seconds = t0.elapsed().as_secs_f64();
     if args.json {
         let per: serde_json::Map<String, serde_json::Value> = estimates

@@ -112,26 +112,17 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 .collect::<std::collections::BTreeMap<_, _>>(),
         )?;
         // Why a lower estimate was not taken, when that is what happened.
-        let placed = planner::estimate::placed_for(&plan);
-        let kept = match placed.filter(|&p| p == opts.interpolation) {
-            Some(p) => {
-                let lower = planner::estimate::lower_than_placed_for(&choice.estimates, Some(p));
-                if lower.is_empty() {
-                    String::new()
-                } else {
-                    format!(
-                        "; kept {p}, which the plan was placed for: {} lower in under {:.0} % of the resamples",
-                        lower
-                            .iter()
-                            .map(|(k, s)| format!("{k} ({:.1} %)", 100.0 * s.unwrap_or(1.0)))
-                            .collect::<Vec<_>>()
-                            .join(", "),
-                        100.0 * planner::estimate::AUTO_CONFIDENCE
-                    )
-                }
-            }
-            None => String::new(),
-        };
+        let kept = choice.kept_over.as_ref().map_or(String::new(), |(p, lower)| {
+            format!(
+                "; kept {p}, which the plan was placed for: {} lower in under {:.0} % of the resamples",
+                lower
+                    .iter()
+                    .map(|(k, s)| format!("{k} ({:.1} %)", 100.0 * s.unwrap_or(1.0)))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                100.0 * planner::estimate::AUTO_CONFIDENCE
+            )
+        });
         report.say(format!(
             "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images{kept})",
             opts.interpolation,

@@ -158,13 +158,17 @@ pub fn paired_win_share(a: &ErrorEstimate, b: &ErrorEstimate, replicates: usize)
     paired_win_shares(a, b, replicates).map(|s| s.estimate)
 }
 
+/// Interpolations estimated lower than the plan's own, each with the share
+/// of the resamples in which it is lower (None: not resampled together).
+pub type LowerShares = Vec<(String, Option<f64>)>;
+
 /// For each interpolation estimated lower than the one the plan was
 /// placed for (`placed`, [`placed_for`]), the share of the resamples in
 /// which it is the lower one ([`paired_win_share`]; None when the two
 /// cannot be resampled together): what `auto` weighed against
 /// [`AUTO_CONFIDENCE`]. Empty when `placed` is not among the estimates or
 /// its estimate is not a number.
-pub fn lower_than_placed_for(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -> Vec<(String, Option<f64>)> {
+pub fn lower_than_placed_for(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -> LowerShares {
     let Some(fav) = placed_estimate(estimates.iter(), placed) else {
         return Vec::new();
     };
@@ -190,44 +194,42 @@ fn placed_estimate<'a>(
 
 /// The interpolation `auto` takes among the estimates of interpolations:
 /// the one the plan was placed for (`placed`) unless one with a lower
-/// estimate beats it in [`AUTO_CONFIDENCE`] of the replicates (then the
-/// lowest such one); without it among them, the lowest.
+/// estimate beats it in [`AUTO_CONFIDENCE`] of the resamples (`shares`, from
+/// [`lower_than_placed_for`]; then the lowest such one); without it among
+/// them, the lowest.
 fn interpolation_choice<'a>(
     estimates: &[&'a ErrorEstimate],
     placed: Option<Interpolation>,
+    shares: &[(String, Option<f64>)],
 ) -> Option<&'a ErrorEstimate> {
-    let lowest = estimates
-        .iter()
-        .copied()
-        .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))?;
+    let by_estimate = |a: &&ErrorEstimate, b: &&ErrorEstimate| a.estimated_rmse.total_cmp(&b.estimated_rmse);
+    let lowest = estimates.iter().copied().min_by(by_estimate)?;
     let Some(fav) = placed_estimate(estimates.iter().copied(), placed) else {
         return Some(lowest);
     };
-    let mut clear: Vec<&ErrorEstimate> = Vec::new();
-    for &e in estimates {
-        if e.estimated_rmse.partial_cmp(&fav.estimated_rmse) != Some(std::cmp::Ordering::Less) {
-            continue; // not lower (the plan's own, or not a number)
-        }
-        match paired_win_share(e, fav, AUTO_REPLICATES) {
-            Some(share) if share >= AUTO_CONFIDENCE => clear.push(e),
-            Some(share) => tracing::debug!(
-                "auto: {} estimated {:.5} against {}'s {:.5}, lower in {:.0} % of the resamples: keeping {}",
-                e.interpolation,
-                e.estimated_rmse,
-                fav.interpolation,
-                fav.estimated_rmse,
-                100.0 * share,
-                fav.interpolation
-            ),
-            None => clear.push(e), // no evidence to weigh: the estimate decides
-        }
+    // No share: nothing to weigh, the estimate decides.
+    let clear = shares
+        .iter()
+        .filter(|(_, share)| share.is_none_or(|s| s >= AUTO_CONFIDENCE))
+        .filter_map(|(name, _)| estimates.iter().copied().find(|e| &e.interpolation == name))
+        .min_by(by_estimate);
+    if clear.is_none() && !shares.is_empty() {
+        tracing::debug!(
+            "auto: keeping {}, which the plan was placed for: {shares:?} of the resamples lower",
+            fav.interpolation
+        );
     }
-    Some(
-        clear
-            .into_iter()
-            .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse))
-            .unwrap_or(fav),
-    )
+    Some(clear.unwrap_or(fav))
+}
+
+/// What `auto` took, and the shares it weighed ([`lower_than_placed_for`]).
+#[derive(Debug, Clone)]
+pub struct AutoPick<'a> {
+    /// The estimate taken.
+    pub chosen: &'a ErrorEstimate,
+    /// Each interpolation estimated lower than the plan's own, with the
+    /// share of the resamples in which it is lower.
+    pub lower_than_placed_for: LowerShares,
 }
 
 /// The estimate `auto` takes for a plan placed for `placed`
@@ -236,7 +238,7 @@ fn interpolation_choice<'a>(
 /// instead when its estimate is at most [`BASIS_MARGIN`] of the lowest
 /// interpolation's (the basis rule predates the test and compares with
 /// the lowest, not with the one kept).
-pub fn auto_choice(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -> &ErrorEstimate {
+pub fn auto_pick(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -> AutoPick<'_> {
     let is_basis = |e: &ErrorEstimate| e.interpolation.parse::<Interpolation>().is_ok_and(|i| i.needs_basis());
     let interps: Vec<&ErrorEstimate> = estimates.iter().filter(|e| !is_basis(e)).collect();
     let lowest_interp = interps
@@ -247,12 +249,22 @@ pub fn auto_choice(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -
         .iter()
         .filter(|e| is_basis(e))
         .min_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
-    match (lowest_interp, basis) {
+    let shares = lower_than_placed_for(estimates, placed);
+    let chosen = match (lowest_interp, basis) {
         (Some(i), Some(b)) if b.estimated_rmse <= BASIS_MARGIN * i.estimated_rmse => b,
-        (Some(_), _) => interpolation_choice(&interps, placed).expect("an interpolation among the estimates"),
+        (Some(_), _) => interpolation_choice(&interps, placed, &shares).expect("an interpolation among the estimates"),
         (None, Some(b)) => b,
         (None, None) => panic!("auto estimates at least one candidate"),
+    };
+    AutoPick {
+        chosen,
+        lower_than_placed_for: shares,
     }
+}
+
+/// The estimate of [`auto_pick`].
+pub fn auto_choice(estimates: &[ErrorEstimate], placed: Option<Interpolation>) -> &ErrorEstimate {
+    auto_pick(estimates, placed).chosen
 }
 
 #[cfg(test)]

@@ -47,8 +47,9 @@ use crate::PlanError;
 
 mod auto;
 pub use auto::{
-    auto_candidates, auto_choice, is_material_plan, lower_than_placed_for, paired_win_share, paired_win_shares,
-    placed_for, WinShares, AUTO_CANDIDATES, AUTO_CONFIDENCE, AUTO_REPLICATES, BASIS_MARGIN,
+    auto_candidates, auto_choice, auto_pick, is_material_plan, lower_than_placed_for, paired_win_share,
+    paired_win_shares, placed_for, AutoPick, LowerShares, WinShares, AUTO_CANDIDATES, AUTO_CONFIDENCE, AUTO_REPLICATES,
+    BASIS_MARGIN,
 };
 
 /// The edge (px) of the central crop an estimate reads from larger images:
@@ -155,10 +156,9 @@ impl EstimateEvidence {
                 weight: cv.held_weight[j],
             })
             .collect();
-        let uw = cv.unmeasured_weight.iter().sum::<f64>() / cv.unmeasured_weight.len().max(1) as f64;
         Self {
             held,
-            unmeasured_weight: uw,
+            unmeasured_weight: cv.unmeasured_weight_mean(),
             validation: validation.cloned(),
         }
     }
@@ -169,11 +169,7 @@ impl EstimateEvidence {
         let (e, w) = held
             .iter()
             .fold((0.0, 0.0), |(e, w), &j| (e + self.held[j].mse, w + self.held[j].weight));
-        if w > 0.0 {
-            (e / w * self.unmeasured_weight).sqrt()
-        } else {
-            (e / held.len().max(1) as f64).sqrt()
-        }
+        range_calibrated(e, w, held.len(), self.unmeasured_weight)
     }
 
     /// The stratified RMSE of the validation pairs at `validation`
@@ -344,26 +340,26 @@ pub fn estimate_error_with_basis(
 ) -> Result<ErrorEstimate, PlanError> {
     let cv = cross_validate(layout, plan, samples, pixels, interpolation, clamp, cfg, fit)?;
     let holdout = validation_holdout(layout, plan, samples, pixels, interpolation, clamp, cfg, fit)?;
-    let cv_rmse = cv.calibrated_rmse();
-    let validation_rmse = holdout.as_ref().map(ValidationHoldout::stratified_rmse);
+    let evidence = EstimateEvidence::from_parts(&cv, holdout.as_ref());
+    // Every pair once: the figures `auto`'s resamples vary.
+    let held: Vec<usize> = (0..evidence.held.len()).collect();
+    let validation: Vec<usize> = (0..holdout.as_ref().map_or(0, |h| h.held.len())).collect();
+    let validation_rmse = evidence.validation_over(&validation);
     Ok(ErrorEstimate {
         interpolation: interpolation.to_string(),
         method: match validation_rmse {
             Some(_) => EstimateMethod::CrossValidationAndValidation,
             None => EstimateMethod::CrossValidation,
         },
-        cv_rmse,
+        cv_rmse: evidence.cv_over(&held),
         validation_rmse,
-        validation_pairs: holdout.as_ref().map_or(0, |h| h.held.len()),
-        estimated_rmse: match validation_rmse {
-            Some(v) => combined_rmse(cv_rmse, v),
-            None => cv_rmse,
-        },
+        validation_pairs: validation.len(),
+        estimated_rmse: evidence.estimate_over(&held, &validation),
         plain_rmse: cv.plain_rmse(),
         folds: cfg.folds,
-        held_out: cv.held_error.len(),
+        held_out: held.len(),
         pixels: cv.pixels.len(),
-        evidence: EstimateEvidence::from_parts(&cv, holdout.as_ref()),
+        evidence,
     })
 }
 
@@ -400,13 +396,29 @@ impl CrossValidation {
     /// The range-calibrated estimate of the unmeasured pairs' RMSE (the
     /// module's method).
     pub fn calibrated_rmse(&self) -> f64 {
-        let held_w: f64 = self.held_weight.iter().sum();
-        let unmeasured_w = self.unmeasured_weight.iter().sum::<f64>() / self.unmeasured_weight.len().max(1) as f64;
-        if held_w > 0.0 {
-            (self.held_error.iter().sum::<f64>() / held_w * unmeasured_w).sqrt()
-        } else {
-            self.plain_rmse() // every held-out support is flat: no scale to carry over
-        }
+        range_calibrated(
+            self.held_error.iter().sum(),
+            self.held_weight.iter().sum(),
+            self.held_error.len(),
+            self.unmeasured_weight_mean(),
+        )
+    }
+
+    /// The unmeasured pairs' mean calibration weight.
+    fn unmeasured_weight_mean(&self) -> f64 {
+        self.unmeasured_weight.iter().sum::<f64>() / self.unmeasured_weight.len().max(1) as f64
+    }
+}
+
+/// The range calibration: `√(Σ e_j / Σ w_j · mean_u w_u)` from the held-out
+/// pairs' summed errors and weights (`count` of them) and the unmeasured
+/// pairs' mean weight; the plain RMSE when every held-out support is flat
+/// (no scale to carry over).
+fn range_calibrated(error_sum: f64, weight_sum: f64, count: usize, unmeasured_weight: f64) -> f64 {
+    if weight_sum > 0.0 {
+        (error_sum / weight_sum * unmeasured_weight).sqrt()
+    } else {
+        (error_sum / count.max(1) as f64).sqrt()
     }
 }
 
@@ -524,13 +536,6 @@ pub struct ValidationHoldout {
     /// How many pairs each stratum holds that the plan without its
     /// validation pairs leaves unmeasured.
     pub stratum_sizes: [usize; crate::validation::STRATA],
-}
-
-impl ValidationHoldout {
-    /// The stratified RMSE of the validation pairs.
-    pub fn stratified_rmse(&self) -> f64 {
-        crate::validation::stratified_mean(self.stratum_sizes, &self.held).sqrt()
-    }
 }
 
 /// Predicts the plan's validation pairs from its other pairs (None when
