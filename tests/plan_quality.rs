@@ -212,3 +212,38 @@ fn one_shot_plans_never_lose_to_the_lattice_on_synthetic_kinds() {
         }
     }
 }
+
+#[test]
+fn deep_relief_shadows_are_no_highlight_for_the_one_shot_plan() {
+    // The default material at relief 1.0 (not in the planner table): its
+    // diagonal slice at (75°, 75°) swings with cast shadows, its maximum off
+    // the mirror configuration, and its slices are not what the built-in
+    // basis predicts well. Read as a highlight, that gave the product model
+    // 63 % of the greedy's share and the basis 74 %, and the plan lost
+    // 0.68 dB to the lattice at 1312 pairs; measured now: 0.19 dB
+    // (docs/results/2026-12-18-crossing-contrast.md).
+    let synth = (btfeval::MaterialSpec {
+        size: 24,
+        seed: 15,
+        material: btfeval::SynthPreset::Default,
+        relief: Some(1.0),
+        ..Default::default()
+    })
+    .synthesise()
+    .unwrap();
+    let full = FullBtf::from_synth(&synth).unwrap();
+    let slices = cut_slices(&full).unwrap();
+    let cfg = PlannerConfig {
+        target_samples: Some(1312),
+        ..PlannerConfig::default()
+    };
+    let cfg = btfio::measured::planner_config(&cfg, &full.layout, &slices).unwrap();
+    let p = plan_from_slices(&slices, &full.layout, &cfg).unwrap().0;
+    assert_eq!(p.parameters["model_weight"], 0.0, "{}", p.parameters);
+    let sb = &p.parameters["slice_basis"];
+    assert_eq!(sb["used"], false, "{sb}");
+    assert_eq!(sb["structure_weight"], 0.0, "{sb}");
+    let q = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
+    println!("{q:?}");
+    assert!(q.plan_gain_db > -0.3, "{q:?}");
+}

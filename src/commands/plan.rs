@@ -395,7 +395,13 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                         100.0 * sb["relative_cv_rmse"].as_f64().unwrap_or(f64::NAN),
                         100.0 * sb["product_lattice_error"].as_f64().unwrap_or(f64::NAN),
                         100.0 * sb["structure_weight"].as_f64().unwrap_or(f64::NAN),
-                        if sb["used"] == true { "" } else { " (not used: the contrast's share stands)" }
+                        if sb["used"] == true {
+                            ""
+                        } else if sb["relative_cv_rmse"].as_f64() >= sb["product_lattice_error"].as_f64() {
+                            " (not used: it predicts the slices it did not see worse than that lattice would)"
+                        } else {
+                            " (not used: the contrast's share stands)"
+                        }
                     ),
                 }
             }

@@ -158,17 +158,27 @@ pub fn ring_evidence(slices: &SliceSet, layout: &Layout) -> Vec<RingEvidence> {
 
 /// How much of the material the slices' product model carries: the mean,
 /// over the two measured pairs with θi = θv ((30°, 30°) and (75°, 75°)), of
-/// the diagonal slice's contrast `1 − min / max`. The model is anchored
-/// where the slices cross, at the mirror configurations of those pairs; a
+/// the diagonal slice's contrast at the crossing, `(D_c − min) / max`, with
+/// `D_c` the larger of its two crossing values (k = 0 and k = 12: the
+/// mirror configurations). The model is anchored where the slices cross; a
 /// material whose diagonal slices are nearly flat there (matte, deeply
 /// shadowed, or with its highlight off both slice lines, like the shared
 /// weave's anisotropic X) gives the model nothing a lattice does not
 /// already have, and placement on it only takes samples from the lattice.
+///
+/// Why the crossing and not the slice's maximum (`1 − min / max`, before
+/// 2026-12-18): on deep relief the diagonal at (75°, 75°) swings with cast
+/// shadows, its maximum off the mirror configuration, and read as a
+/// highlight that contrast gave the product model 63 % of the greedy's
+/// share where it lost 0.3–0.7 dB to a lattice
+/// (docs/results/2026-12-18-crossing-contrast.md). Where the peak is at the
+/// crossing (every material of the planner table) the two are the same.
 pub fn model_contrast(slices: &SliceSet) -> f64 {
     let c = |p: &[f64; STEPS]| {
         let (lo, hi) = p.iter().fold((f64::MAX, f64::MIN), |(a, b), &x| (a.min(x), b.max(x)));
-        if hi > 0.0 && hi.is_finite() {
-            (1.0 - lo.max(0.0) / hi).clamp(0.0, 1.0)
+        let crossing = p[0].max(p[STEPS / 2]);
+        if hi > 0.0 && hi.is_finite() && crossing.is_finite() {
+            ((crossing - lo.max(0.0)) / hi).clamp(0.0, 1.0)
         } else {
             0.0
         }
@@ -199,6 +209,23 @@ pub fn model_weight(contrast: f64) -> f64 {
 pub fn structure_weight(lattice_error: f64) -> f64 {
     if lattice_error.is_finite() {
         ((lattice_error - 0.10) / 0.10).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// The greedy share a basis fitted to the slices gets: its
+/// [`structure_weight`], where the fit predicts the slice directions it
+/// did not see (its cross-validated error over the slices' RMS,
+/// `relative_cv`) better than a lattice of the plan's size interpolates
+/// the product model (`lattice_error`, also relative); else 0, since
+/// placing on a model that predicts worse than the lattice it displaces
+/// can only lose to that lattice (the deep-relief default material:
+/// 23 % against 13–17 %, 0.3–0.5 dB lost; the weaves: 15–16 % against
+/// 22–27 %, where the basis is what lifts the plan).
+pub fn basis_share(relative_cv: f64, lattice_error: f64) -> f64 {
+    if relative_cv < lattice_error {
+        structure_weight(lattice_error)
     } else {
         0.0
     }
@@ -344,6 +371,34 @@ mod tests {
             v.extend_from_slice(&diag);
         }
         SliceSet::from_values(&v).unwrap()
+    }
+
+    #[test]
+    fn the_models_contrast_is_read_at_the_crossing_not_at_the_slices_maximum() {
+        // A mirror peak: the crossing is the maximum, 1 − min / max as before.
+        let mirror = profile(0.0, 1.0, 0.25);
+        let (lo, hi) = (mirror.iter().cloned().fold(f64::MAX, f64::min), mirror[0]);
+        assert!((model_contrast(&slices(mirror)) - (1.0 - lo / hi)).abs() < 1e-12);
+        // The same swing with its maximum off the crossing (cast shadows on
+        // deep relief, a retro peak) is no highlight for the product model.
+        let off = profile(6.0, 1.0, 0.25);
+        let c = model_contrast(&slices(off));
+        assert!(c < 0.05, "{c}");
+        assert_eq!(model_weight(c), 0.0);
+        // A flat or zero slice gives nothing (NaN slices are refused by SliceSet).
+        assert_eq!(model_contrast(&slices([0.5; STEPS])), 0.0);
+        assert_eq!(model_contrast(&slices([0.0; STEPS])), 0.0);
+    }
+
+    #[test]
+    fn the_slice_basis_gets_a_share_only_where_it_predicts_better_than_the_lattice() {
+        // The weaves: 16 % held-out error against a lattice missing 22 %.
+        assert_eq!(basis_share(0.16, 0.22), structure_weight(0.22));
+        assert!(basis_share(0.16, 0.22) > 0.9);
+        // The deep-relief default material: 23 % against 17 %.
+        assert_eq!(basis_share(0.23, 0.17), 0.0);
+        assert_eq!(basis_share(f64::NAN, 0.3), 0.0);
+        assert_eq!(basis_share(0.1, f64::NAN), 0.0);
     }
 
     #[test]

@@ -18,6 +18,8 @@ use std::sync::Arc;
 
 use super::budget::lattice;
 use super::greedy::Reference;
+use super::priors::basis_share;
+#[cfg(test)]
 use super::priors::structure_weight;
 use super::slices::{slice_directions, SliceKind, SliceSet};
 use crate::basis::{Basis, RANKS, RIDGES};
@@ -43,7 +45,7 @@ pub struct SliceBasisFit {
     /// the plan's size (NaN from [`fit_slices`] alone).
     pub product_lattice_error: f64,
     /// [`low_contrast_fit`]: the greedy share it gives the basis
-    /// ([`super::priors::structure_weight`]; 0 from [`fit_slices`] alone).
+    /// ([`super::priors::basis_share`]; 0 from [`fit_slices`] alone).
     pub structure_weight: f64,
 }
 
@@ -69,9 +71,9 @@ pub fn beside(values: &[f64], ch: usize, prediction: &[f64]) -> Vec<f64> {
 }
 
 /// [`fit_slices`], with the greedy share the basis gets on a low-contrast
-/// material: [`super::priors::structure_weight`] of the relative error of
-/// interpolating the slices' `product` model (HU order) from a lattice of
-/// `budget` pairs.
+/// material: [`super::priors::basis_share`] of the fit's relative
+/// cross-validated error and of the relative error of interpolating the
+/// slices' `product` model (HU order) from a lattice of `budget` pairs.
 pub fn low_contrast_fit(
     basis: &Arc<Basis>,
     layout: &Layout,
@@ -91,7 +93,7 @@ pub fn low_contrast_fit(
     let sq = reference.error(&lattice(n, budget), interpolation)?;
     let total: f64 = product.iter().map(|v| v * v).sum();
     fit.product_lattice_error = if total > 0.0 { (sq / total).sqrt() } else { 0.0 };
-    fit.structure_weight = structure_weight(fit.product_lattice_error);
+    fit.structure_weight = basis_share(fit.relative_error(), fit.product_lattice_error);
     Ok(fit)
 }
 
@@ -355,23 +357,56 @@ mod tests {
 
     #[test]
     fn low_contrast_slices_with_structure_place_on_the_basis() {
-        // Flat diagonal slices (no contrast at θi = θv), axial slices with a
-        // strong azimuthal swing: the product model shows structure a
-        // lattice misses, the contrast does not trust it.
+        // A material whose value swings with φi + φv: flat on the diagonal
+        // slices (φi + φv = 180°, no contrast at θi = θv), a strong swing on
+        // the axial ones (zero at k = 0 and 12, where they cross the
+        // diagonal). The product model shows structure a lattice misses and
+        // the contrast does not trust it.
         let layout = Layout::ubo2003();
-        let v: Vec<f64> = slice_directions()
-            .iter()
-            .map(|d| match d.kind {
-                SliceKind::Diagonal => 1.0,
-                // Zero at k = 0 and 12, where the axial slice crosses the diagonal.
-                SliceKind::Axial => 1.0 + 4.0 * (d.k as f64 * std::f64::consts::PI / 12.0).sin().powi(8),
+        let n = layout.len();
+        let np = n * n;
+        let swing: Vec<f64> = (0..np)
+            .map(|t| {
+                let (l, v) = (&layout.directions[t / n], &layout.directions[t % n]);
+                ((l.phi_deg + v.phi_deg - 180.0).to_radians() / 2.0).sin().powi(8)
             })
             .collect();
-        let slices = SliceSet::from_values(&v).unwrap();
-        let (basis, _, _) = crate::sampling::measured_model::tests::two_vector_basis(&layout);
+        let truth: Vec<f64> = swing.iter().map(|s| 1.0 + 4.0 * s).collect();
+        let hu = crate::abrdf::AbrdfImage::new(n, n, truth).unwrap();
+        let slices = SliceSet::cut_from_hu(&hu, &layout).unwrap();
+        // A basis that spans it (a constant and the swing) predicts the
+        // slices it did not see: it gets the greedy's share.
+        let flat = vec![1.0 / (np as f64).sqrt(); np];
+        let mean = swing.iter().sum::<f64>() / np as f64;
+        let norm = swing.iter().map(|x| (x - mean).powi(2)).sum::<f64>().sqrt();
+        let spanning = Arc::new(Basis {
+            layout: crate::plan::LayoutSpec::Named("ubo2003".into()),
+            n_pairs: np,
+            k: 2,
+            vectors: (0..np)
+                .flat_map(|t| [flat[t] as f32, ((swing[t] - mean) / norm) as f32])
+                .collect(),
+            singular_values: vec![2.0, 1.0],
+            provenance: serde_json::json!({"name": "test"}),
+        });
+        // One that does not (a constant and isolated peaks) predicts them
+        // worse than a lattice of the plan's size would: no share.
+        let (missing, _, _) = crate::sampling::measured_model::tests::two_vector_basis(&layout);
         let cfg = crate::PlannerConfig {
-            adaptive_basis: Some(crate::SharedBasis(basis)),
+            adaptive_basis: Some(crate::SharedBasis(missing)),
             ..crate::PlannerConfig::default()
+        };
+        let (without, _) = crate::plan_from_slices(&slices, &layout, &cfg).unwrap();
+        let sb = &without.parameters["slice_basis"];
+        assert!(
+            sb["relative_cv_rmse"].as_f64().unwrap() > sb["product_lattice_error"].as_f64().unwrap(),
+            "{sb}"
+        );
+        assert_eq!(sb["structure_weight"], 0.0, "{sb}");
+        assert_eq!(sb["used"], false, "{sb}");
+        let cfg = crate::PlannerConfig {
+            adaptive_basis: Some(crate::SharedBasis(spanning)),
+            ..cfg
         };
         let (plan, _) = crate::plan_from_slices(&slices, &layout, &cfg).unwrap();
         let sb = &plan.parameters["slice_basis"];
@@ -380,7 +415,7 @@ mod tests {
             "{}",
             plan.parameters
         );
-        // Measured: the product model's lattice error 0.24, share 1, contrast weight 0.
+        assert!(sb["relative_cv_rmse"].as_f64().unwrap() < 1e-3, "{sb}");
         assert_eq!(sb["structure_weight"], 1.0, "{sb}");
         assert_eq!(sb["used"], true, "{sb}");
         assert!(plan.parameters["greedy_on"].as_str().unwrap().ends_with("+basis"));
