@@ -9,7 +9,7 @@
 //! share of the ceiling's gain; planning times.
 //!
 //!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]
-//!         [--prior-share 0.6] [--lattice-fraction 0.5] [--trusted-lattice-fraction 0.35]
+//!         [--prior-share 0.6] [--lattice-fraction 0.5] [--trusted-lattice-fraction 0.35] [--lattice-choice true]
 //!         [--interpolation cubic] [--only NAME]
 //!         [--counts 600,700,788] [--archive PATH]... [--greedy-model auto|lobe|slices]
 //!         [--adaptive-model basis|committee] [--low-contrast-model basis|lattice]
@@ -215,6 +215,7 @@ fn main() -> Result<()> {
             "--prior-share" => cfg.prior_share = value()?.parse()?,
             "--lattice-fraction" => cfg.lattice_fraction = value()?.parse()?,
             "--trusted-lattice-fraction" => cfg.trusted_lattice_fraction = value()?.parse()?,
+            "--lattice-choice" => cfg.lattice_choice = value()?.parse()?,
             "--interpolation" => cfg.interpolation = value()?.parse()?,
             "--clamp" => clamp = Some(value()?.parse()?),
             "--compare-interpolations" => compare = true,

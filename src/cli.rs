@@ -455,6 +455,12 @@ pub struct PlanArgs {
     /// product model (0.35 measured better there; 0.5 = the planner before 2026-12-18).
     #[arg(long, default_value_t = 0.35)]
     pub trusted_lattice_fraction: f64,
+    /// Hybrid (not `--scene`): where the slices give the greedy no share (the plan is the
+    /// border, the priors and a lattice), lay the lattice farthest-point first or as the
+    /// uniform plan's regular lattice, whichever interpolates the slices' product model
+    /// better; `false` = always farthest-point (the planner before 2026-12-18)
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub lattice_choice: bool,
     /// Hybrid and adaptive: at most this share of the budget goes to the physical priors
     /// (mirror / retro-reflection neighbourhoods sized from the slices' peak widths); 0 = none.
     #[arg(long, default_value_t = 0.6)]

@@ -220,8 +220,9 @@ fn deep_relief_shadows_are_no_highlight_for_the_one_shot_plan() {
     // the mirror configuration, and its slices are not what the built-in
     // basis predicts well. Read as a highlight, that gave the product model
     // 63 % of the greedy's share and the basis 74 %, and the plan lost
-    // 0.68 dB to the lattice at 1312 pairs; measured now: 0.19 dB
-    // (docs/results/2026-12-18-crossing-contrast.md).
+    // 0.68 dB to the lattice at 1312 pairs. Now the greedy gets nothing, and
+    // of the two lattices the product model prefers the regular one here:
+    // measured +0.03 dB (farthest-point: −0.19 dB), docs/results/2026-12-18-crossing-contrast.md.
     let synth = (btfeval::MaterialSpec {
         size: 24,
         seed: 15,
@@ -233,17 +234,28 @@ fn deep_relief_shadows_are_no_highlight_for_the_one_shot_plan() {
     .unwrap();
     let full = FullBtf::from_synth(&synth).unwrap();
     let slices = cut_slices(&full).unwrap();
-    let cfg = PlannerConfig {
-        target_samples: Some(1312),
-        ..PlannerConfig::default()
+    let plan_with = |lattice_choice: bool| {
+        let cfg = PlannerConfig {
+            target_samples: Some(1312),
+            lattice_choice,
+            ..PlannerConfig::default()
+        };
+        let cfg = btfio::measured::planner_config(&cfg, &full.layout, &slices).unwrap();
+        plan_from_slices(&slices, &full.layout, &cfg).unwrap().0
     };
-    let cfg = btfio::measured::planner_config(&cfg, &full.layout, &slices).unwrap();
-    let p = plan_from_slices(&slices, &full.layout, &cfg).unwrap().0;
+    let p = plan_with(true);
     assert_eq!(p.parameters["model_weight"], 0.0, "{}", p.parameters);
     let sb = &p.parameters["slice_basis"];
     assert_eq!(sb["used"], false, "{sb}");
     assert_eq!(sb["structure_weight"], 0.0, "{sb}");
+    let ll = &p.parameters["lattice_layout"];
+    assert_eq!(ll["chosen"], "regular", "{ll}");
     let q = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
     println!("{q:?}");
-    assert!(q.plan_gain_db > -0.3, "{q:?}");
+    assert!(q.plan_gain_db > -0.2, "{q:?}");
+    // Without the choice: farthest-point, as before, and nothing recorded.
+    let fp = plan_with(false);
+    assert!(fp.parameters["lattice_layout"].is_null(), "{}", fp.parameters);
+    assert_ne!(fp.pairs, p.pairs);
+    assert_eq!(fp.pairs.len(), p.pairs.len());
 }

@@ -43,6 +43,7 @@ pub fn config(args: &PlanArgs) -> Result<PlannerConfig> {
         interpolation: args.interpolation.parse()?,
         lattice_fraction: args.lattice_fraction,
         trusted_lattice_fraction: args.trusted_lattice_fraction,
+        lattice_choice: args.lattice_choice,
         prior_share: args.prior_share,
         greedy_model: args.greedy_model.parse()?,
         low_contrast_model: args.low_contrast_model.parse()?,
@@ -382,6 +383,21 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     fit["ks"].as_f64().unwrap_or(f64::NAN),
                     100.0 * fit["unexplained"].as_f64().unwrap_or(f64::NAN),
                     if fit["trusted"] == true { "trusted" } else { "not trusted" }
+                );
+            }
+            if let Some(ll) = params.get("lattice_layout").filter(|v| !v.is_null()) {
+                // An all-lattice plan: which lattice the product model preferred.
+                println!(
+                    "  no greedy share: lattice laid {} (it interpolates the product model with {:.1} % error; farthest-point {:.1} %, regular {:.1} %)",
+                    ll["chosen"].as_str().unwrap_or("?"),
+                    100.0
+                        * if ll["chosen"] == "regular" {
+                            ll["product_error_regular"].as_f64().unwrap_or(f64::NAN)
+                        } else {
+                            ll["product_error_farthest_point"].as_f64().unwrap_or(f64::NAN)
+                        },
+                    100.0 * ll["product_error_farthest_point"].as_f64().unwrap_or(f64::NAN),
+                    100.0 * ll["product_error_regular"].as_f64().unwrap_or(f64::NAN),
                 );
             }
             if let Some(sb) = params.get("slice_basis").filter(|v| !v.is_null()) {

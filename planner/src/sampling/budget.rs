@@ -108,3 +108,155 @@ pub(crate) fn hybrid_seed(
     }
     (seed.into_iter().take(budget.max(mandatory.len())).collect(), None)
 }
+
+/// `seed` completed to `budget` pairs the uniform plan's way: the densest
+/// regular k×k lattice on the HU image that fits beside it, then
+/// farthest-point fill ([`crate::plan::farthest_fill`]). The alternative to
+/// laying the whole rest farthest-point first, which [`choose_lattice`]
+/// weighs on the slices' product model.
+pub(crate) fn regular_fill(n: usize, seed: &BTreeSet<[usize; 2]>, budget: usize) -> BTreeSet<[usize; 2]> {
+    let budget = budget.min(n * n);
+    let mut set = seed.clone();
+    for k in (2..=n).rev() {
+        let axis = crate::plan::lattice_axis(n, k);
+        let mut s = seed.clone();
+        s.extend(axis.iter().flat_map(|&l| axis.iter().map(move |&v| [l, v])));
+        if s.len() <= budget {
+            set = s;
+            break;
+        }
+    }
+    let count = budget.saturating_sub(set.len());
+    crate::plan::farthest_fill(n, set, count, |_| true)
+}
+
+/// How the lattice of an all-lattice one-shot plan was laid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LatticeLayout {
+    /// Farthest-point first around the border and the priors.
+    FarthestPoint,
+    /// The densest regular lattice that fits, then farthest-point fill.
+    Regular,
+}
+
+/// Where the slices give the greedy nothing (the plan is the border, the
+/// priors and a lattice), which of the two lattices to lay: the one whose
+/// plan interpolates the slices' product model with the lower error.
+///
+/// Why: neither lattice wins everywhere. Against each other they swing by
+/// ±0.3–1.1 dB per pixel with the pair count, as one or the other happens
+/// to line up with the rings of the HU image, and the product model, crude
+/// as it is about highlights, carries those rings. On 8 low-contrast
+/// materials at 5 counts each the farthest-point lattice was chosen only
+/// where it was truly within 0.07 dB of the regular one or better
+/// (docs/results/2026-12-18-crossing-contrast.md). Returns the chosen
+/// plan, its layout and the two errors (farthest-point, regular).
+pub(crate) fn choose_lattice(
+    n: usize,
+    farthest: Vec<[usize; 2]>,
+    seed: &BTreeSet<[usize; 2]>,
+    budget: usize,
+    product: &[f64],
+    interpolation: crate::Interpolation,
+) -> Result<(Vec<[usize; 2]>, LatticeLayout, [f64; 2]), crate::PlanError> {
+    let regular: Vec<[usize; 2]> = regular_fill(n, seed, farthest.len().max(budget.min(n * n)))
+        .into_iter()
+        .collect();
+    let reference = greedy::Reference {
+        n,
+        ch: 1,
+        values: product,
+        weights: None,
+    };
+    let errors = [
+        reference.error(&farthest, interpolation)?,
+        reference.error(&regular, interpolation)?,
+    ];
+    // Ties (and a NaN) keep the farthest-point lattice, the planner before.
+    Ok(if errors[1] < errors[0] {
+        (regular, LatticeLayout::Regular, errors)
+    } else {
+        (farthest, LatticeLayout::FarthestPoint, errors)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Interpolation;
+
+    #[test]
+    fn the_regular_fill_keeps_the_seed_and_lays_the_densest_lattice_that_fits() {
+        let n = 81;
+        let seed: BTreeSet<[usize; 2]> = crate::plan::border_samples(n, n, 40).into_iter().collect();
+        for budget in [300, 788, 1312] {
+            let out = regular_fill(n, &seed, budget);
+            assert_eq!(out.len(), budget);
+            assert!(seed.is_subset(&out));
+            // Some k×k lattice is in it whole, and the next denser one is not.
+            let k = (2..=n)
+                .rev()
+                .find(|&k| {
+                    let axis = crate::plan::lattice_axis(n, k);
+                    axis.iter().all(|&l| axis.iter().all(|&v| out.contains(&[l, v])))
+                })
+                .unwrap();
+            assert!(
+                k * k <= budget && (k + 1) * (k + 1) > budget - seed.len(),
+                "{budget}: k {k}"
+            );
+        }
+        // A budget below the seed adds nothing.
+        assert_eq!(regular_fill(n, &seed, 10), seed);
+    }
+
+    #[test]
+    fn the_lattice_that_interpolates_the_product_model_better_is_laid() {
+        let n = 81;
+        let seed: BTreeSet<[usize; 2]> = crate::plan::border_samples(n, n, 40).into_iter().collect();
+        let budget = 788;
+        let farthest: Vec<[usize; 2]> = crate::plan::farthest_fill(n, seed.clone(), budget - seed.len(), |_| true)
+            .into_iter()
+            .collect();
+        let regular: Vec<[usize; 2]> = regular_fill(n, &seed, budget).into_iter().collect();
+        let err = |v: &[f64], p: &[[usize; 2]]| {
+            greedy::Reference {
+                n,
+                ch: 1,
+                values: v,
+                weights: None,
+            }
+            .error(p, Interpolation::CUBIC)
+            .unwrap()
+        };
+        // Two models: each lattice must lose on one of them for the test to
+        // see both choices.
+        let ripple: Vec<f64> = (0..n * n)
+            .map(|t| 1.0 + 0.5 * ((t / n) as f64 * 0.9).sin() * ((t % n) as f64 * 1.3).cos())
+            .collect();
+        let rows: Vec<f64> = (0..n * n).map(|t| 1.0 + ((t / n) % 3) as f64).collect();
+        let mut seen = BTreeSet::new();
+        for model in [&ripple, &rows] {
+            let (pairs, how, errors) =
+                choose_lattice(n, farthest.clone(), &seed, budget, model, Interpolation::CUBIC).unwrap();
+            assert_eq!(errors, [err(model, &farthest), err(model, &regular)]);
+            let want = if errors[1] < errors[0] {
+                LatticeLayout::Regular
+            } else {
+                LatticeLayout::FarthestPoint
+            };
+            assert_eq!(how, want, "{errors:?}");
+            assert_eq!(
+                pairs,
+                if how == LatticeLayout::Regular {
+                    regular.clone()
+                } else {
+                    farthest.clone()
+                }
+            );
+            seen.insert(format!("{how:?}"));
+        }
+        assert_eq!(seen.len(), 2, "both layouts chosen once: {seen:?}");
+    }
+}

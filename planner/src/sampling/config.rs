@@ -198,6 +198,12 @@ pub struct PlannerConfig {
     /// `lattice_fraction` for the planner as before.
     #[serde(default = "default_trusted_lattice_fraction")]
     pub trusted_lattice_fraction: f64,
+    /// Hybrid without a scene: where the greedy gets no share, lay the
+    /// lattice farthest-point first or regular, whichever interpolates the
+    /// slices' product model better (`budget::choose_lattice`); `false`
+    /// always lays it farthest-point first, as before 2026-12-18.
+    #[serde(default = "default_lattice_choice")]
+    pub lattice_choice: bool,
     /// Border samples.
     pub border: usize,
     /// Hybrid: no elevation-pair block takes more than this many times its
@@ -250,6 +256,10 @@ fn default_trusted_lattice_fraction() -> f64 {
     0.35
 }
 
+fn default_lattice_choice() -> bool {
+    true
+}
+
 impl PlannerConfig {
     /// The lattice fraction at a [`crate::sampling::priors::model_weight`]:
     /// `trusted_lattice_fraction` where the contrast fully trusts the
@@ -294,6 +304,7 @@ impl Default for PlannerConfig {
             interpolation: Interpolation::CUBIC,
             lattice_fraction: 0.5,
             trusted_lattice_fraction: default_trusted_lattice_fraction(),
+            lattice_choice: default_lattice_choice(),
             border: 40,
             max_block_density: 1.5,
             min_fraction: 0.12,

@@ -167,6 +167,9 @@ pub(crate) fn plan_steps(
     let mut models: Option<lobe::GreedyModels> = None;
     // The slice basis of a low-contrast material, or why there is none.
     let mut low_contrast: Option<Result<slice_basis::SliceBasisFit, String>> = None;
+    // How an all-lattice one-shot plan laid its lattice, and the two lattices'
+    // errors on the product model.
+    let mut lattice_layout: Option<(budget::LatticeLayout, [f64; 2])> = None;
     let model_contrast = priors::model_contrast(slices);
     let model_weight = priors::model_weight(model_contrast);
     let pairs = match cfg.method {
@@ -227,6 +230,19 @@ pub(crate) fn plan_steps(
             let greedy_weight = basis_channel.map_or(model_weight, |(_, w)| w);
             let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction_at(model_weight)) * greedy_weight;
             let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
+            // Where the greedy gets nothing the seed is the plan: lay its lattice
+            // the way the product model says interpolates better.
+            let seed = match (&taken, scene) {
+                (Some(p), None) if greedy_weight <= 0.0 && cfg.lattice_choice => {
+                    let mut before: BTreeSet<[usize; 2]> = mandatory.clone();
+                    before.extend(p.mirror.pairs.iter().chain(&p.retro.pairs).copied());
+                    let (pairs, how, errors) =
+                        budget::choose_lattice(n, seed, &before, budget, &approx.hu.values, cfg.interpolation)?;
+                    lattice_layout = Some((how, errors));
+                    pairs
+                }
+                _ => seed,
+            };
             seed_priors = taken;
             lap(&mut report, "hybrid seed (border, specular neighbourhoods, lattice)");
             // The greedy target: the approximate ABRDF from the mean slices, and with
@@ -304,6 +320,17 @@ pub(crate) fn plan_steps(
             "lattice_fraction": cfg.lattice_fraction,
             "trusted_lattice_fraction": cfg.trusted_lattice_fraction,
             "lattice_fraction_used": (cfg.method != Method::Paper && scene.is_none()).then(|| cfg.lattice_fraction_at(model_weight)),
+            "lattice_choice": cfg.lattice_choice,
+            "lattice_layout": lattice_layout.map(|(how, [farthest, regular])| {
+                // Relative to the product model's RMS, as the slice basis's figures.
+                let total: f64 = approx.hu.values.iter().map(|v| v * v).sum();
+                let rel = |e: f64| if total > 0.0 { (e / total).sqrt() } else { 0.0 };
+                serde_json::json!({
+                    "chosen": how,
+                    "product_error_farthest_point": rel(farthest),
+                    "product_error_regular": rel(regular),
+                })
+            }),
             "max_block_density": cfg.max_block_density,
             "min_fraction": cfg.min_fraction,
             "max_fraction": cfg.max_fraction,
