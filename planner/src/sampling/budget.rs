@@ -150,8 +150,7 @@ pub enum LatticeLayout {
 /// as it is about highlights, carries those rings. On 8 low-contrast
 /// materials at 5 counts each the farthest-point lattice was chosen only
 /// where it was truly within 0.07 dB of the regular one or better
-/// (docs/results/2026-12-18-crossing-contrast.md). Returns the chosen
-/// plan, its layout and the two errors (farthest-point, regular).
+/// (docs/results/2026-12-18-crossing-contrast.md).
 pub(crate) fn choose_lattice(
     n: usize,
     farthest: Vec<[usize; 2]>,
@@ -159,7 +158,7 @@ pub(crate) fn choose_lattice(
     budget: usize,
     product: &[f64],
     interpolation: crate::Interpolation,
-) -> Result<(Vec<[usize; 2]>, LatticeLayout, [f64; 2]), crate::PlanError> {
+) -> Result<LatticeChoice, crate::PlanError> {
     let regular: Vec<[usize; 2]> = regular_fill(n, seed, farthest.len().max(budget.min(n * n)))
         .into_iter()
         .collect();
@@ -174,11 +173,24 @@ pub(crate) fn choose_lattice(
         reference.error(&regular, interpolation)?,
     ];
     // Ties (and a NaN) keep the farthest-point lattice, the planner before.
-    Ok(if errors[1] < errors[0] {
-        (regular, LatticeLayout::Regular, errors)
+    let (pairs, layout) = if errors[1] < errors[0] {
+        (regular, LatticeLayout::Regular)
     } else {
-        (farthest, LatticeLayout::FarthestPoint, errors)
-    })
+        (farthest, LatticeLayout::FarthestPoint)
+    };
+    Ok(LatticeChoice { pairs, layout, errors })
+}
+
+/// What [`choose_lattice`] laid.
+#[derive(Debug, Clone)]
+pub(crate) struct LatticeChoice {
+    /// The plan's pairs.
+    pub pairs: Vec<[usize; 2]>,
+    /// How its lattice was laid.
+    pub layout: LatticeLayout,
+    /// The squared errors of interpolating the product model from the
+    /// farthest-point and the regular plan.
+    pub errors: [f64; 2],
 }
 
 #[cfg(test)]
@@ -238,8 +250,11 @@ mod tests {
         let rows: Vec<f64> = (0..n * n).map(|t| 1.0 + ((t / n) % 3) as f64).collect();
         let mut seen = BTreeSet::new();
         for model in [&ripple, &rows] {
-            let (pairs, how, errors) =
-                choose_lattice(n, farthest.clone(), &seed, budget, model, Interpolation::CUBIC).unwrap();
+            let LatticeChoice {
+                pairs,
+                layout: how,
+                errors,
+            } = choose_lattice(n, farthest.clone(), &seed, budget, model, Interpolation::CUBIC).unwrap();
             assert_eq!(errors, [err(model, &farthest), err(model, &regular)]);
             let want = if errors[1] < errors[0] {
                 LatticeLayout::Regular

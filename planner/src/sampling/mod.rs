@@ -236,10 +236,10 @@ pub(crate) fn plan_steps(
                 (Some(p), None) if greedy_weight <= 0.0 && cfg.lattice_choice => {
                     let mut before: BTreeSet<[usize; 2]> = mandatory.clone();
                     before.extend(p.mirror.pairs.iter().chain(&p.retro.pairs).copied());
-                    let (pairs, how, errors) =
+                    let chosen =
                         budget::choose_lattice(n, seed, &before, budget, &approx.hu.values, cfg.interpolation)?;
-                    lattice_layout = Some((how, errors));
-                    pairs
+                    lattice_layout = Some((chosen.layout, chosen.errors));
+                    chosen.pairs
                 }
                 _ => seed,
             };
