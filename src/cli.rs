@@ -459,7 +459,7 @@ pub struct PlanArgs {
     /// border, the priors and a lattice), lay the lattice farthest-point first or as the
     /// uniform plan's regular lattice, whichever interpolates the slices' product model
     /// better; `false` = always farthest-point (the planner before 2026-12-18)
-    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    #[arg(long, default_value_t = true, default_missing_value = "true", num_args = 0..=1, action = clap::ArgAction::Set)]
     pub lattice_choice: bool,
     /// Hybrid and adaptive: at most this share of the budget goes to the physical priors
     /// (mirror / retro-reflection neighbourhoods sized from the slices' peak widths); 0 = none.

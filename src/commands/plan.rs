@@ -413,7 +413,11 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                         100.0 * sb["structure_weight"].as_f64().unwrap_or(f64::NAN),
                         if sb["used"] == true {
                             ""
-                        } else if sb["relative_cv_rmse"].as_f64() >= sb["product_lattice_error"].as_f64() {
+                        } else if !matches!(
+                            (sb["relative_cv_rmse"].as_f64(), sb["product_lattice_error"].as_f64()),
+                            (Some(cv), Some(lattice)) if cv < lattice
+                        ) {
+                            // As `priors::basis_share`: no finite held-out error below the lattice's.
                             " (not used: it predicts the slices it did not see worse than that lattice would)"
                         } else {
                             " (not used: the contrast's share stands)"

@@ -117,7 +117,8 @@ pub(crate) fn hybrid_seed(
 pub(crate) fn regular_fill(n: usize, seed: &BTreeSet<[usize; 2]>, budget: usize) -> BTreeSet<[usize; 2]> {
     let budget = budget.min(n * n);
     let mut set = seed.clone();
-    for k in (2..=n).rev() {
+    // No lattice denser than √budget per axis can fit.
+    for k in (2..=n.min(budget.isqrt())).rev() {
         let axis = crate::plan::lattice_axis(n, k);
         let mut s = seed.clone();
         s.extend(axis.iter().flat_map(|&l| axis.iter().map(move |&v| [l, v])));
@@ -147,21 +148,21 @@ pub enum LatticeLayout {
 /// Why: neither lattice wins everywhere. Against each other they swing by
 /// ±0.3–1.1 dB per pixel with the pair count, as one or the other happens
 /// to line up with the rings of the HU image, and the product model, crude
-/// as it is about highlights, carries those rings. On 8 low-contrast
+/// as it is about highlights, carries those rings. On 6 low-contrast
 /// materials at 5 counts each the farthest-point lattice was chosen only
-/// where it was truly within 0.07 dB of the regular one or better
-/// (docs/results/2026-12-18-crossing-contrast.md).
+/// where it was truly better than the regular one
+/// (docs/results/2026-12-18-crossing-contrast.md). `farthest` is the plan
+/// with its lattice laid farthest-point, `before` what it held before the
+/// lattice (border and priors); the regular plan has as many pairs.
 pub(crate) fn choose_lattice(
     n: usize,
     farthest: Vec<[usize; 2]>,
-    seed: &BTreeSet<[usize; 2]>,
-    budget: usize,
+    before: &BTreeSet<[usize; 2]>,
     product: &[f64],
     interpolation: crate::Interpolation,
 ) -> Result<LatticeChoice, crate::PlanError> {
-    let regular: Vec<[usize; 2]> = regular_fill(n, seed, farthest.len().max(budget.min(n * n)))
-        .into_iter()
-        .collect();
+    let regular: Vec<[usize; 2]> = regular_fill(n, before, farthest.len()).into_iter().collect();
+    debug_assert_eq!(regular.len(), farthest.len().max(before.len()));
     let reference = greedy::Reference {
         n,
         ch: 1,
@@ -254,7 +255,7 @@ mod tests {
                 pairs,
                 layout: how,
                 errors,
-            } = choose_lattice(n, farthest.clone(), &seed, budget, model, Interpolation::CUBIC).unwrap();
+            } = choose_lattice(n, farthest.clone(), &seed, model, Interpolation::CUBIC).unwrap();
             assert_eq!(errors, [err(model, &farthest), err(model, &regular)]);
             let want = if errors[1] < errors[0] {
                 LatticeLayout::Regular

@@ -11,7 +11,9 @@
 //!   measured it falls short: physical priors sized from the slices
 //!   ([`priors`]: mirror / retro-reflection lines with their HU index-grid
 //!   neighbours), a farthest-point lattice over half of the rest (coverage
-//!   where the product model is wrong), and the remainder placed greedily
+//!   where the product model is wrong; where the greedy gets nothing, the
+//!   farthest-point or a regular lattice, whichever interpolates the
+//!   product model better), and the remainder placed greedily
 //!   where the approximate ABRDF is reconstructed worst, with the
 //!   interpolation that will be used — as far as the slices' contrast says
 //!   the model carries anything ([`priors::model_weight`]; else lattice).
@@ -236,8 +238,7 @@ pub(crate) fn plan_steps(
                 (Some(p), None) if greedy_weight <= 0.0 && cfg.lattice_choice => {
                     let mut before: BTreeSet<[usize; 2]> = mandatory.clone();
                     before.extend(p.mirror.pairs.iter().chain(&p.retro.pairs).copied());
-                    let chosen =
-                        budget::choose_lattice(n, seed, &before, budget, &approx.hu.values, cfg.interpolation)?;
+                    let chosen = budget::choose_lattice(n, seed, &before, &approx.hu.values, cfg.interpolation)?;
                     lattice_layout = Some((chosen.layout, chosen.errors));
                     chosen.pairs
                 }
@@ -320,7 +321,7 @@ pub(crate) fn plan_steps(
             "lattice_fraction": cfg.lattice_fraction,
             "trusted_lattice_fraction": cfg.trusted_lattice_fraction,
             "lattice_fraction_used": (cfg.method != Method::Paper && scene.is_none()).then(|| cfg.lattice_fraction_at(model_weight)),
-            "lattice_choice": cfg.lattice_choice,
+            "lattice_choice": (cfg.method == Method::Hybrid && scene.is_none()).then_some(cfg.lattice_choice),
             "lattice_layout": lattice_layout.map(|(how, [farthest, regular])| {
                 // Relative to the product model's RMS, as the slice basis's figures.
                 let total: f64 = approx.hu.values.iter().map(|v| v * v).sum();

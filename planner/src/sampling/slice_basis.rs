@@ -19,8 +19,6 @@ use std::sync::Arc;
 use super::budget::lattice;
 use super::greedy::Reference;
 use super::priors::basis_share;
-#[cfg(test)]
-use super::priors::structure_weight;
 use super::slices::{slice_directions, SliceKind, SliceSet};
 use crate::basis::{Basis, RANKS, RIDGES};
 use crate::interp::Interpolation;
@@ -263,6 +261,7 @@ pub fn fit_slices(basis: &Arc<Basis>, layout: &Layout, slices: &SliceSet) -> Res
 
 #[cfg(test)]
 mod tests {
+    use super::super::priors::structure_weight;
     use super::*;
 
     #[test]
