@@ -1167,13 +1167,24 @@ impl SmallDisk {
         Some(Self(path.to_path_buf()))
     }
 
-    fn remount(&self, opts: &str) {
-        let ok = Command::new("mount")
-            .args(["-o", &format!("remount,{opts}")])
-            .arg(&self.0)
-            .status()
-            .unwrap();
-        assert!(ok.success(), "remount {opts}");
+    /// Remounts with `opts`, retrying for up to 10 s: the kernel refuses a
+    /// read-only remount ("mount point is busy") while a file on the disk is
+    /// open for writing, as a tile being written may be at that instant
+    /// (a flake seen in CI on 2026-12-18). When the disk turns read-only
+    /// does not matter to the scenario, only that it does mid-job.
+    async fn remount(&self, opts: &str) {
+        for attempt in 0.. {
+            let ok = Command::new("mount")
+                .args(["-o", &format!("remount,{opts}")])
+                .arg(&self.0)
+                .status()
+                .unwrap();
+            if ok.success() {
+                return;
+            }
+            assert!(attempt < 100, "remount {opts}: still refused after 10 s");
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
     }
 }
 
@@ -1214,7 +1225,7 @@ async fn a_full_or_read_only_disk_pauses_the_job() {
     }
     let stalled = status(&mut c, &id).await;
     assert!(stalled.tiles_done < stalled.tiles_total, "{stalled:?}");
-    disk.remount("size=400m");
+    disk.remount("size=400m").await;
     let s = wait_until(&mut c, &id, |_| false).await;
     assert_eq!(state_of(&s), JobState::Succeeded, "after the disk was grown: {s:?}");
     assert_matches_reference(
@@ -1225,9 +1236,9 @@ async fn a_full_or_read_only_disk_pauses_the_job() {
     let store = dir.path().join("disk/ro").display().to_string();
     let id = submit(&mut c, request(&store)).await.unwrap();
     wait_until(&mut c, &id, |s| s.tiles_done >= 2).await;
-    disk.remount("ro");
+    disk.remount("ro").await;
     tokio::time::sleep(Duration::from_secs(8)).await;
-    disk.remount("rw");
+    disk.remount("rw").await;
     let s = wait_until(&mut c, &id, |_| false).await;
     assert_eq!(state_of(&s), JobState::Succeeded, "after 8 s read-only: {s:?}");
     assert_matches_reference(
