@@ -403,25 +403,39 @@ fn masked_lattice(
     let n = layout.len();
     let border = border_samples(n, n, 40);
     let target = target.clamp(border.len().min(n * n), n * n);
-    let mut set: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+    let seed: BTreeSet<[usize; 2]> = border.iter().copied().collect();
+    let set = lattice_then_farthest(n, &seed, target, keep);
+    (set.into_iter().collect(), border, target)
+}
+
+/// `seed` completed to `target` pairs: the densest regular k×k lattice of
+/// the HU image (its points where `keep` holds) that fits beside it, then
+/// farthest-point fill among the kept pairs. The uniform plan (the border
+/// as seed) and the one-shot plan's regular lattice
+/// (`sampling::budget::regular_fill`) are both this.
+pub fn lattice_then_farthest(
+    n: usize,
+    seed: &BTreeSet<[usize; 2]>,
+    target: usize,
+    keep: impl Fn([usize; 2]) -> bool,
+) -> BTreeSet<[usize; 2]> {
+    let target = target.min(n * n);
+    let mut set = seed.clone();
     for k in (2..=n).rev() {
         let axis = lattice_axis(n, k);
-        let mut s: BTreeSet<[usize; 2]> = border.iter().copied().collect();
-        for &l in &axis {
-            for &v in &axis {
-                if keep([l, v]) {
-                    s.insert([l, v]);
-                }
-            }
-        }
+        let mut s = seed.clone();
+        s.extend(
+            axis.iter()
+                .flat_map(|&l| axis.iter().map(move |&v| [l, v]))
+                .filter(|&p| keep(p)),
+        );
         if s.len() <= target {
             set = s;
             break;
         }
     }
     let count = target.saturating_sub(set.len());
-    let set = farthest_fill(n, set, count, &keep);
-    (set.into_iter().collect(), border, target)
+    farthest_fill(n, set, count, &keep)
 }
 
 /// Adds up to `count` pairs of the `n × n` HU image to `set`, among those

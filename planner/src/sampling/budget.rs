@@ -115,20 +115,7 @@ pub(crate) fn hybrid_seed(
 /// laying the whole rest farthest-point first, which [`choose_lattice`]
 /// weighs on the slices' product model.
 pub(crate) fn regular_fill(n: usize, seed: &BTreeSet<[usize; 2]>, budget: usize) -> BTreeSet<[usize; 2]> {
-    let budget = budget.min(n * n);
-    let mut set = seed.clone();
-    // No lattice denser than √budget per axis can fit.
-    for k in (2..=n.min(budget.isqrt())).rev() {
-        let axis = crate::plan::lattice_axis(n, k);
-        let mut s = seed.clone();
-        s.extend(axis.iter().flat_map(|&l| axis.iter().map(move |&v| [l, v])));
-        if s.len() <= budget {
-            set = s;
-            break;
-        }
-    }
-    let count = budget.saturating_sub(set.len());
-    crate::plan::farthest_fill(n, set, count, |_| true)
+    crate::plan::lattice_then_farthest(n, seed, budget, |_| true)
 }
 
 /// How the lattice of an all-lattice one-shot plan was laid.
