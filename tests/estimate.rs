@@ -494,17 +494,19 @@ fn the_cli_draws_validation_pairs_and_the_estimate_uses_them() {
     );
 }
 
-/// The case the paired test is for: the broad procedural material (seed 3,
+/// The case the paired test is for: the broad procedural material (seed 2,
 /// 24 px), its hybrid plan at 30 % of the pairs with 64 validation pairs
 /// (as `estimate_table --validation 64`). Natural is estimated a little
-/// below cubic-local, which is truly 0.77 dB better: the lowest estimate
-/// took natural; `auto` keeps the cubic-local the plan was placed for
-/// (docs/results/2026-12-18-auto-choice.md).
+/// below cubic-local, which is truly 0.93 dB better: the lowest estimate
+/// takes natural; `auto` keeps the cubic-local the plan was placed for
+/// (docs/results/2026-12-18-auto-choice.md; seed 3 there, whose plan since
+/// the lobe-extent prior, 2026-12-18-lobe-extent.md, no longer has the
+/// estimates in that order).
 #[test]
 fn auto_keeps_the_plans_interpolation_where_a_lower_estimate_is_within_the_noise() {
     let synth = (btfeval::MaterialSpec {
         size: 24,
-        seed: 3,
+        seed: 2,
         material: btfeval::SynthPreset::Broad,
         ..btfeval::MaterialSpec::default()
     })

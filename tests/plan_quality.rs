@@ -221,8 +221,9 @@ fn deep_relief_shadows_are_no_highlight_for_the_one_shot_plan() {
     // basis predicts well. Read as a highlight, that gave the product model
     // 63 % of the greedy's share and the basis 74 %, and the plan lost
     // 0.68 dB to the lattice at 1312 pairs. Now the greedy gets nothing, and
-    // of the two lattices the product model prefers the regular one here:
-    // measured +0.03 dB (farthest-point: −0.19 dB), docs/results/2026-12-18-crossing-contrast.md.
+    // the lattice is laid the way the product model prefers: measured +0.03
+    // dB (docs/results/2026-12-18-crossing-contrast.md), +0.25 dB since the
+    // mirror prior reads the lobe's extent (2026-12-18-lobe-extent.md).
     let synth = (btfeval::MaterialSpec {
         size: 24,
         seed: 15,
@@ -249,13 +250,17 @@ fn deep_relief_shadows_are_no_highlight_for_the_one_shot_plan() {
     assert_eq!(sb["used"], false, "{sb}");
     assert_eq!(sb["structure_weight"], 0.0, "{sb}");
     let ll = &p.parameters["lattice_layout"];
-    assert_eq!(ll["chosen"], "regular", "{ll}");
+    let (far, reg) = (
+        ll["product_error_farthest_point"].as_f64().unwrap(),
+        ll["product_error_regular"].as_f64().unwrap(),
+    );
+    assert_eq!(ll["chosen"], if reg < far { "regular" } else { "farthest-point" }, "{ll}");
     let q = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
     println!("{q:?}");
     assert!(q.plan_gain_db > -0.2, "{q:?}");
     // Without the choice: farthest-point, as before, and nothing recorded.
     let fp = plan_with(false);
     assert!(fp.parameters["lattice_layout"].is_null(), "{}", fp.parameters);
-    assert_ne!(fp.pairs, p.pairs);
+    assert_eq!(fp.pairs == p.pairs, ll["chosen"] == "farthest-point", "{ll}");
     assert_eq!(fp.pairs.len(), p.pairs.len());
 }

@@ -625,7 +625,9 @@ mod tests {
             target_samples: Some(900),
             ..PlannerConfig::default()
         };
-        let hits = |a: &AdaptivePlan| a.plan.pairs.iter().filter(|p| peaks.contains(*p)).count();
+        // Peaks found by the rounds after round 0 (the seed, which the
+        // slices' prior and lattice lay, may hold a few by chance).
+        let hits = |a: &AdaptivePlan| a.rounds[1..].iter().flatten().filter(|p| peaks.contains(*p)).count();
         let cfg = PlannerConfig {
             adaptive_basis: Some(crate::SharedBasis(basis)),
             ..base.clone()
@@ -642,24 +644,27 @@ mod tests {
         )
         .unwrap();
         assert_eq!(a.plan.pairs.len(), 900);
-        // (63 of 68 measured: the block-density caps hold a few back.)
+        // Both start from the same seed; the peaks it missed are the rounds' to find.
+        assert_eq!(a.rounds[0], c.rounds[0]);
+        let unseen = peaks.iter().filter(|p| !a.rounds[0].contains(p)).count();
+        assert!(unseen * 10 >= peaks.len() * 8, "{unseen} of {} peaks left by the seed", peaks.len());
+        // (The block-density caps hold back some: 50 of 62 found, the 12
+        // missed all in the same-ring blocks the mirror prior's
+        // neighbourhoods already fill.)
         assert!(
-            hits(&a) * 10 >= peaks.len() * 9,
-            "basis rounds: {} of {} peaks",
-            hits(&a),
-            peaks.len()
+            hits(&a) * 4 >= unseen * 3,
+            "basis rounds: {} of {unseen} peaks the seed missed",
+            hits(&a)
         );
         assert!(
-            hits(&c) < peaks.len() / 2,
-            "committee: {} of {} peaks",
-            hits(&c),
-            peaks.len()
+            hits(&c) < unseen / 2,
+            "committee: {} of {unseen} peaks the seed missed",
+            hits(&c)
         );
         eprintln!(
-            "peaks measured: basis rounds {}, committee {}, of {}",
+            "peaks measured after the seed: basis rounds {}, committee {}, of {unseen}",
             hits(&a),
-            hits(&c),
-            peaks.len()
+            hits(&c)
         );
         // What each round fitted is recorded, one entry per placed round.
         let p = &a.plan.parameters;

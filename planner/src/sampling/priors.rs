@@ -11,9 +11,14 @@
 //!   of the two the material has, its full width at half maximum
 //!   ([`super::specular::peak_width_deg`]) how wide it is, and peak /
 //!   median how much it matters;
-//! * widths and prominences are measured at (30°, 30°) and (75°, 75°) and
-//!   interpolated linearly in θ per ring (clamped outside), as the
-//!   specular detection does.
+//! * widths and prominences are measured at (30°, 30°) and (75°, 75°);
+//!   prominence is interpolated linearly in θ per ring (clamped outside),
+//!   the width is carried to each ring's elevation as the lobe's angular
+//!   extent ([`lobe_extent`], the half-vector's tilt for a mirror peak),
+//!   an unresolved reading bounded by the other one (since 2026-12-18: before,
+//!   the widths were interpolated in θ as the specular detection does, and
+//!   the grazing slice, which cannot resolve a lobe, made every lobe look
+//!   narrow on the high rings).
 //!
 //! A prior is a set of HU pairs: the mirror (or retro) pairs of a ring with
 //! their index-grid neighbours out to a half-width `h` (a (2h+1)² square:
@@ -22,19 +27,32 @@
 //! comes from the peak's width in view-index steps of that ring: one
 //! diagonal-slice step changes the mutual azimuth by 30°, one view index of
 //! a ring with azimuth step `s` by `s`, so the peak's half-width is
-//! `FWHM / s` indices. A ring gets the prior only where its peak is
-//! narrower than [`MAX_HALF_WIDTH`] indices each side (wider peaks are
+//! `FWHM / s` indices. A ring gets the prior only where its peak is at
+//! most [`MAX_PEAK_HALF_WIDTH_IDX`] indices each side (wider peaks are
 //! resolved by a lattice) and stands out of the slice (peak ≥ 2 × median).
 //! Rings are taken sharpest-and-most-prominent first until the prior's
 //! share of the budget is spent; a ring is taken whole or not at all (a
 //! partial line leaves gaps the pre-interpolation has to bridge anyway).
 
-use super::slices::{SliceSet, STEPS};
-use super::specular::{peak_width_deg, specular_lines};
+use super::slices::{SliceSet, ELEVATIONS, STEPS};
+use super::specular::{peak_width_deg, specular_lines, NARROW_FWHM_DEG};
 use crate::layout::Layout;
 
 /// Widest prior neighbourhood: 2 index steps each side of the line.
 pub const MAX_HALF_WIDTH: usize = 2;
+
+/// Widest peak a ring's prior is laid for: 1.5 view-index steps each side
+/// of the mirror (or retro) pair. A wider peak spans three or more steps, so
+/// a lattice of the default budget (12 %: one sample per ~2.9 index steps
+/// each way) lands in it, and the greedy places where the model says it is
+/// worst; a dense neighbourhood there takes pairs from both for nothing.
+/// Measured with the width read from the lobe's extent ([`ring_evidence`]):
+/// 2.5 (what the neighbourhood cap alone allowed) lost up to 2.5 dB against
+/// no prior on the broad synthetic materials; 1.0 dropped the rough
+/// (α 0.04) and ×3 anisotropic materials by up to 2.4 dB; 1.25 and 1.5
+/// were within ±0.9 dB of each other in every cell
+/// (docs/results/2026-12-18-lobe-extent.md).
+pub const MAX_PEAK_HALF_WIDTH_IDX: f64 = 1.5;
 
 /// Peak / median of the diagonal slice above which a peak stands out.
 pub const MIN_PROMINENCE: f64 = 2.0;
@@ -102,7 +120,9 @@ pub struct RingEvidence {
     pub theta_deg: f64,
     /// Peak site, taken from the nearer of the two measured diagonal slices.
     pub site: PeakSite,
-    /// Peak FWHM, degrees of slice step, interpolated between the two diagonal slices.
+    /// Peak half-width in mutual azimuth at this ring's elevation, degrees
+    /// (numerically the FWHM in degrees of slice step, as [`SlicePeak`]
+    /// gives it at the measured elevations): from the lobe's extent.
     pub fwhm_deg: f64,
     /// Peak prominence (max / median), interpolated between the two diagonal slices.
     pub prominence: f64,
@@ -117,24 +137,111 @@ impl RingEvidence {
         if self.site != site || self.prominence.is_nan() || self.prominence < MIN_PROMINENCE {
             return None;
         }
+        if !(self.half_width_idx <= MAX_PEAK_HALF_WIDTH_IDX) {
+            return None; // a lattice resolves it (or the width is unknown)
+        }
         let h = self.half_width_idx.round().max(1.0);
         (h <= MAX_HALF_WIDTH as f64).then_some(h as usize)
     }
 }
 
-/// Per ring of the layout: the interpolated peak evidence of the
-/// diagonal slices at (30°, 30°) and (75°, 75°).
+/// The two measured diagonal slices' elevations: ELEVATIONS[0] = (30, 30)
+/// and ELEVATIONS[3] = (75, 75).
+const DIAGONAL_THETA_DEG: [f64; 2] = [ELEVATIONS[0].0, ELEVATIONS[3].0];
+
+/// A peak's angular extent, the same at every elevation for one lobe, from
+/// its half-width `half_width_deg` in mutual azimuth measured at elevation
+/// `theta_deg` (light and view both there). For a mirror peak it is
+/// tan θh at the half maximum, θh the half-vector's tilt from the normal:
+/// with the view `Δ` off the mirror azimuth, tan θh = tan θ · sin(Δ/2).
+/// For a retro peak it is sin(γ/2), γ the angle between light and view:
+/// sin(γ/2) = sin θ · sin(Δ/2). None elsewhere.
+pub fn lobe_extent(site: PeakSite, theta_deg: f64, half_width_deg: f64) -> Option<f64> {
+    let s = (0.5 * half_width_deg.clamp(0.0, 180.0)).to_radians().sin();
+    let t = theta_deg.to_radians();
+    match site {
+        PeakSite::Mirror => Some(t.tan() * s),
+        PeakSite::Retro => Some(t.sin() * s),
+        PeakSite::Elsewhere => None,
+    }
+}
+
+/// The half-width in mutual azimuth (degrees, at most 180) at elevation
+/// `theta_deg` of a lobe of angular extent `extent` ([`lobe_extent`]).
+pub fn half_width_at(site: PeakSite, theta_deg: f64, extent: f64) -> f64 {
+    let t = theta_deg.to_radians();
+    let scale = match site {
+        PeakSite::Mirror => t.tan(),
+        PeakSite::Retro => t.sin(),
+        PeakSite::Elsewhere => return 180.0,
+    };
+    if scale <= 0.0 || !extent.is_finite() || extent >= scale {
+        return 180.0; // the lobe covers every azimuth of this elevation
+    }
+    2.0 * (extent.max(0.0) / scale).asin().to_degrees()
+}
+
+/// A diagonal-slice peak narrower than this (FWHM, degrees of slice step)
+/// is not resolved: the slice says only that the lobe is at most that wide
+/// there. Three steps, the specular detection's "narrow"
+/// ([`super::specular::NARROW_FWHM_DEG`]): below it the half-maximum
+/// crossings fall within a step or so of the peak, where the linear
+/// interpolation between samples sets the width more than the lobe does.
+/// (At two steps, 30°, the broad deep-relief material's 34.6° grazing
+/// reading counted as a measurement and its 75° ring lost the prior that
+/// gained it 0.3–0.5 dB.)
+pub const RESOLVED_FWHM_DEG: f64 = NARROW_FWHM_DEG;
+
+/// The lobe's extent ([`lobe_extent`]) at the fraction `t` of the way from
+/// the (30°, 30°) to the (75°, 75°) slice, from the slices peaking at
+/// `site`: each resolved reading stands for its elevation, an unresolved
+/// one for at most that (the other slice's extent where it is narrower),
+/// linear in `t` between. ∞ when neither slice peaks at `site`.
+fn ring_extent(peaks: &[SlicePeak; 2], site: PeakSite, t: f64) -> f64 {
+    let read = |i: usize| {
+        let p = &peaks[i];
+        (p.site == site)
+            .then(|| lobe_extent(site, DIAGONAL_THETA_DEG[i], p.fwhm_deg))
+            .flatten()
+            .filter(|e| e.is_finite())
+            .map(|e| (e, p.fwhm_deg >= RESOLVED_FWHM_DEG))
+    };
+    match (read(0), read(1)) {
+        (Some((a, ra)), Some((b, rb))) => {
+            let a = if ra { a } else { a.min(b) };
+            let b = if rb { b } else { b.min(a) };
+            (1.0 - t) * a + t * b
+        }
+        (Some((e, _)), None) | (None, Some((e, _))) => e,
+        (None, None) => f64::INFINITY,
+    }
+}
+
+/// Per ring of the layout: the peak evidence of the diagonal slices at
+/// (30°, 30°) and (75°, 75°).
+///
+/// The half-width of a ring's peak comes from the lobe's angular extent
+/// ([`lobe_extent`]), not from interpolating the two slices' widths in θ:
+/// one slice step turns the half-vector by about tan θ · 15°, 4° at 30° and
+/// 28° at 75°, so the grazing slice cannot tell a sharp lobe (glazed tile,
+/// FWHM 15°) from a broad one (α = 0.3: 15.6°), both under one step, while
+/// the 30° slice tells them apart (20.5° against 49.8°). Undersampling
+/// only widens a measured peak, so an unresolved reading
+/// ([`RESOLVED_FWHM_DEG`]) is bounded by the other slice's extent
+/// ([`ring_extent`]); the extent is mapped back to the ring's elevation.
+/// Prominence is interpolated linearly in θ between the two slices
+/// (clamped outside); a ring takes the nearer slice's site.
 pub fn ring_evidence(slices: &SliceSet, layout: &Layout) -> Vec<RingEvidence> {
-    // ELEVATIONS[0] = (30, 30), ELEVATIONS[3] = (75, 75).
-    let (p30, p75) = (slice_peak(&slices.diagonal[0]), slice_peak(&slices.diagonal[3]));
+    let peaks = [slice_peak(&slices.diagonal[0]), slice_peak(&slices.diagonal[3])];
+    let [lo, hi] = DIAGONAL_THETA_DEG;
     layout
         .rings
         .as_deref()
         .unwrap_or(&[])
         .iter()
         .map(|r| {
-            let t = ((r.theta_deg.clamp(30.0, 75.0) - 30.0) / 45.0).clamp(0.0, 1.0);
-            let fwhm_deg = (1.0 - t) * p30.fwhm_deg + t * p75.fwhm_deg;
+            let t = ((r.theta_deg.clamp(lo, hi) - lo) / (hi - lo)).clamp(0.0, 1.0);
+            let (p30, p75) = (&peaks[0], &peaks[1]);
             // Between the two measurements a ring takes the nearer one's site.
             let site = if t < 0.5 { p30.site } else { p75.site };
             let prominence = if p30.prominence.is_finite() && p75.prominence.is_finite() {
@@ -143,6 +250,12 @@ pub fn ring_evidence(slices: &SliceSet, layout: &Layout) -> Vec<RingEvidence> {
                 p30.prominence
             } else {
                 p75.prominence
+            };
+            let extent = ring_extent(&peaks, site, t);
+            let fwhm_deg = if extent.is_finite() {
+                half_width_at(site, r.theta_deg, extent)
+            } else {
+                (1.0 - t) * p30.fwhm_deg + t * p75.fwhm_deg
             };
             let step = 360.0 / r.len.max(1) as f64;
             RingEvidence {
@@ -437,11 +550,14 @@ mod tests {
     #[test]
     fn broad_or_faint_peaks_get_no_prior_and_a_cap_takes_whole_rings() {
         let l = Layout::ubo2003();
-        // FWHM ≈ 141° of slice step: 9 view indices each side on the 75° ring
-        // (a lattice resolves it), 2.4 on the 15° ring and under one at the pole.
+        // FWHM ≈ 141° of slice step at both elevations: 9 view indices each
+        // side on the 75° ring and 4.7 on the 30° one (a lattice resolves
+        // it), a lobe covering every azimuth of the 15° ring, and the pole's
+        // single pair.
         let broad = ring_evidence(&slices(profile(0.0, 4.0, 0.02)), &l);
         let p = prior(&l, &broad, PeakSite::Mirror, usize::MAX, &BTreeSet::new());
-        assert_eq!(p.rings, vec![(0, 1), (1, 2)], "only the coarse rings: {:?}", p.rings);
+        assert_eq!(p.rings, vec![(0, 1)], "only the pole: {:?}", p.rings);
+        assert!(broad[5].half_width_idx > 8.0 && broad[1].fwhm_deg == 180.0, "{broad:?}");
         let faint = ring_evidence(&slices(profile(0.0, 0.5, 5.0)), &l);
         assert!(faint.iter().all(|e| e.prominence < MIN_PROMINENCE));
         assert!(prior(&l, &faint, PeakSite::Mirror, usize::MAX, &BTreeSet::new())
@@ -456,6 +572,78 @@ mod tests {
                 .iter()
                 .all(|&(a, b)| capped.pairs.binary_search(&[a, b]).is_ok()));
         }
+    }
+
+    /// Slices whose diagonals are `d30` at (30°, 30°) and `d75` at (75°, 75°).
+    fn slices_at(d30: [f64; STEPS], d75: [f64; STEPS]) -> SliceSet {
+        let mut v = Vec::new();
+        for diag in [d30, d30, d75, d75] {
+            v.extend_from_slice(&[0.3; STEPS]);
+            v.extend_from_slice(&diag);
+        }
+        SliceSet::from_values(&v).unwrap()
+    }
+
+    #[test]
+    fn the_lobe_extent_carries_a_width_to_every_elevation() {
+        for site in [PeakSite::Mirror, PeakSite::Retro] {
+            for theta in [15.0, 30.0, 60.0, 75.0] {
+                for w in [5.0, 30.0, 90.0, 170.0] {
+                    let e = lobe_extent(site, theta, w).unwrap();
+                    assert!((half_width_at(site, theta, e) - w).abs() < 1e-9, "{site:?} {theta} {w}");
+                }
+            }
+        }
+        // One mirror lobe (tan θh = 0.243, GGX α ≈ 0.3) is 50° wide in azimuth
+        // at 30° and 7.5° at 75°: under one step of the grazing slice.
+        let e = lobe_extent(PeakSite::Mirror, 30.0, 49.8).unwrap();
+        assert!((e - 0.243).abs() < 1e-3, "{e}");
+        assert!((half_width_at(PeakSite::Mirror, 75.0, e) - 7.47).abs() < 0.05);
+        // Wider than the elevation allows: every azimuth.
+        assert_eq!(half_width_at(PeakSite::Mirror, 15.0, 0.5), 180.0);
+        assert_eq!(half_width_at(PeakSite::Mirror, 0.0, 0.1), 180.0);
+        assert!(lobe_extent(PeakSite::Elsewhere, 30.0, 10.0).is_none());
+    }
+
+    #[test]
+    fn the_grazing_slice_does_not_make_a_broad_lobe_narrow() {
+        let l = Layout::ubo2003();
+        // Resolved and broad at 30° (FWHM ≈ 50°), under one step at 75° (≈ 15°):
+        // one rough lobe, as the broad synthetic materials show it.
+        let (d30, d75) = (profile(0.0, 1.4, 0.02), profile(0.0, 0.4, 0.02));
+        let (p30, p75) = (slice_peak(&d30), slice_peak(&d75));
+        assert!(
+            p30.fwhm_deg > RESOLVED_FWHM_DEG && p75.fwhm_deg < RESOLVED_FWHM_DEG,
+            "{p30:?} {p75:?}"
+        );
+        let ev = ring_evidence(&slices_at(d30, d75), &l);
+        let e = lobe_extent(PeakSite::Mirror, 30.0, p30.fwhm_deg).unwrap();
+        for r in &ev[2..] {
+            // Every ring from 30° up reads the 30° slice's lobe, not a width
+            // interpolated towards the grazing slice's unresolved one.
+            assert!(
+                (r.fwhm_deg - half_width_at(PeakSite::Mirror, r.theta_deg, e)).abs() < 1e-9,
+                "{r:?}"
+            );
+        }
+        // The 30° ring's peak is over 1.5 view indices each side (a lattice
+        // resolves it), the 75° ring's under one (it gets the neighbourhood).
+        assert!(ev[2].half_width_idx > MAX_PEAK_HALF_WIDTH_IDX && ev[2].prior_half_width(PeakSite::Mirror).is_none());
+        assert_eq!(ev[5].prior_half_width(PeakSite::Mirror), Some(1));
+        let p = prior(&l, &ev, PeakSite::Mirror, usize::MAX, &BTreeSet::new());
+        assert!(
+            p.rings.contains(&(5, 1)) && !p.rings.iter().any(|r| r.0 == 2),
+            "{:?}",
+            p.rings
+        );
+        // Interpolating the two widths in θ (before 2026-12-18) gave the 45°
+        // ring 1.9 indices each side, a 5×5 neighbourhood on every mirror pair.
+        let interpolated = (2.0 * p30.fwhm_deg + p75.fwhm_deg) / 3.0 / 20.0;
+        assert!(
+            interpolated.round() == 2.0 && ev[3].half_width_idx < 1.5,
+            "{interpolated} {:?}",
+            ev[3]
+        );
     }
 
     #[test]
