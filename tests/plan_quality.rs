@@ -254,7 +254,11 @@ fn deep_relief_shadows_are_no_highlight_for_the_one_shot_plan() {
         ll["product_error_farthest_point"].as_f64().unwrap(),
         ll["product_error_regular"].as_f64().unwrap(),
     );
-    assert_eq!(ll["chosen"], if reg < far { "regular" } else { "farthest-point" }, "{ll}");
+    assert_eq!(
+        ll["chosen"],
+        if reg < far { "regular" } else { "farthest-point" },
+        "{ll}"
+    );
     let q = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
     println!("{q:?}");
     assert!(q.plan_gain_db > -0.2, "{q:?}");

@@ -350,10 +350,16 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 "  candidates {}, after filtering {}, threshold scale {:.3}",
                 r.candidates, r.after_filter, r.threshold_scale
             );
-            for (theta, fwhm, narrow) in &r.ring_peaks {
+            for (i, (theta, fwhm, narrow)) in r.ring_peaks.iter().enumerate() {
+                let lobe = r.ring_prior_half_width_idx.get(i).copied().unwrap_or(f64::NAN);
                 println!(
-                    "  ring θ={theta:>4}°: diagonal peak FWHM {fwhm:6.1}°{}",
-                    if *narrow { " (narrow)" } else { "" }
+                    "  ring θ={theta:>4}°: diagonal peak FWHM {fwhm:6.1}°{}; lobe {lobe:5.2} view steps each side{}",
+                    if *narrow { " (narrow)" } else { "" },
+                    if lobe <= planner::sampling::priors::MAX_PEAK_HALF_WIDTH_IDX {
+                        ""
+                    } else {
+                        " (a lattice resolves it)"
+                    }
                 );
             }
             let params = &plan.parameters;

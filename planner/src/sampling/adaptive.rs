@@ -647,7 +647,11 @@ mod tests {
         // Both start from the same seed; the peaks it missed are the rounds' to find.
         assert_eq!(a.rounds[0], c.rounds[0]);
         let unseen = peaks.iter().filter(|p| !a.rounds[0].contains(p)).count();
-        assert!(unseen * 10 >= peaks.len() * 8, "{unseen} of {} peaks left by the seed", peaks.len());
+        assert!(
+            unseen * 10 >= peaks.len() * 8,
+            "{unseen} of {} peaks left by the seed",
+            peaks.len()
+        );
         // (The block-density caps hold back some: 50 of 62 found, the 12
         // missed all in the same-ring blocks the mirror prior's
         // neighbourhoods already fill.)

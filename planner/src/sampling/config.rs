@@ -332,8 +332,13 @@ pub struct PlanReport {
     pub after_filter: usize,
     /// Factor applied to τ1 and τ2 (1 unless `paper` searched for a target count).
     pub threshold_scale: f64,
-    /// (θ of ring, diagonal-peak FWHM in degrees, narrow).
+    /// (θ of ring, diagonal-peak FWHM in degrees, narrow): the specular
+    /// detection's widths, interpolated in θ between the two slices.
     pub ring_peaks: Vec<(f64, f64, bool)>,
+    /// Per ring, the prior's reading of its peak: the lobe's half-width in
+    /// view-index steps ([`super::priors::ring_evidence`]); the prior is laid
+    /// only where it is at most [`super::priors::MAX_PEAK_HALF_WIDTH_IDX`].
+    pub ring_prior_half_width_idx: Vec<f64>,
     /// Robinson–Ren refinement (paper only): (error before, error after, samples moved).
     pub refinement: Option<(f64, f64, usize)>,
     /// Pairs in the plan.

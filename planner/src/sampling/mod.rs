@@ -155,6 +155,10 @@ pub(crate) fn plan_steps(
     lap(&mut report, "filtering + union/snap/border");
 
     report.ring_peaks = specular::ring_peaks(slices, layout);
+    report.ring_prior_half_width_idx = priors::ring_evidence(slices, layout)
+        .iter()
+        .map(|e| e.half_width_idx)
+        .collect();
     let narrow: Vec<usize> = report
         .ring_peaks
         .iter()
@@ -348,6 +352,8 @@ pub(crate) fn plan_steps(
             "narrow_fwhm_deg": specular::NARROW_FWHM_DEG,
             "narrow_rings": &narrow,
             "ring_peak_fwhm_deg": report.ring_peaks.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),
+            // Rounded: the plan file is read by people and diffed across versions.
+            "ring_prior_half_width_idx": report.ring_prior_half_width_idx.iter().map(|w| (w * 1e3).round() / 1e3).collect::<Vec<_>>(),
             "prior_share": cfg.prior_share,
             "model_contrast": model_contrast,
             "model_weight": (cfg.method == Method::Hybrid && scene.is_none()).then_some(model_weight),
