@@ -129,6 +129,37 @@ fn adaptive_plans_reach_half_the_ceiling_on_both_materials() {
 }
 
 #[test]
+fn the_slice_basis_trims_the_adaptive_seeds_lattice_on_the_weave() {
+    // The weave's slices do not trust the product model (contrast 0.45), but
+    // the basis fitted to them predicts the slice directions it did not see
+    // better than a lattice interpolates and takes 82 % of the one-shot
+    // greedy's share at 1968 pairs: round 0's lattice moves from half of the
+    // rest towards the trusted 0.35, and the basis rounds place the rest.
+    // Measured 79 % → 89 % of the ceiling (docs/results/2026-12-18-lobe-extent.md).
+    let full = load("weave-gold-32.ubo2003.zip");
+    let slices = cut_slices(&full).unwrap();
+    let run = |trusted: f64| {
+        let cfg = PlannerConfig {
+            target_samples: Some(1968),
+            trusted_lattice_fraction: trusted,
+            ..PlannerConfig::default()
+        };
+        let a = btfeval::simulate::adaptive_from_truth(&slices, &full, &cfg).unwrap();
+        assert!(a.complete());
+        let used = a.plan.parameters["lattice_fraction_used"].as_f64().unwrap();
+        (used, plan_quality(&full, &a.plan, Interpolation::CUBIC).unwrap())
+    };
+    let (used, q) = run(0.35);
+    assert!(used > 0.35 && used < 0.4, "{used}");
+    // As before: a trusted fraction of 0.5 leaves round 0's lattice at half.
+    let (old_used, old) = run(0.5);
+    assert_eq!(old_used, 0.5);
+    println!("now {q:?}\nbefore {old:?}");
+    assert!(q.share_of_ceiling >= 0.85, "{q:?}");
+    assert!(q.plan_rmse < old.plan_rmse, "{q:?} vs {old:?}");
+}
+
+#[test]
 fn basis_rounds_find_the_weave_highlights_the_committee_misses() {
     // The weave's highlights run off both slice lines: the slices' models
     // miss them, and the committee's disagreement cannot see a peak no

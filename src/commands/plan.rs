@@ -431,6 +431,14 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     ),
                 }
             }
+            if params["strategy"] == "adaptive" {
+                if let Some(f) = params.get("lattice_fraction_used").and_then(|v| v.as_f64()) {
+                    println!(
+                        "  round 0: lattice over {:.0} % of what the border and priors leave",
+                        100.0 * f
+                    );
+                }
+            }
             for (key, what) in [("greedy_on", "greedy placed on"), ("round1_model", "round 1 placed on")] {
                 if let Some(on) = params.get(key).and_then(|v| v.as_str()) {
                     println!("  {what}: {on}");

@@ -274,6 +274,26 @@ impl PlannerConfig {
             self.lattice_fraction
         }
     }
+
+    /// The adaptive seed's (round 0's) lattice fraction: from
+    /// [`Self::lattice_fraction_at`] towards the trusted one as far as the
+    /// basis fitted to the slices takes the greedy's share (`basis_share`,
+    /// 0–1: it predicts the slice directions it did not see better than a
+    /// lattice interpolates, and shows structure a lattice misses). Round
+    /// 0's lattice is the hedge against a model no measurement has checked;
+    /// the later rounds place on a basis refitted to what was measured,
+    /// which the slices' own basis fit vouches for. The one-shot plan keeps
+    /// [`Self::lattice_fraction_at`]: nothing checks its placement after the
+    /// slices (docs/results/2026-12-18-lobe-extent.md).
+    pub fn adaptive_lattice_fraction(&self, model_weight: f64, basis_share: f64) -> f64 {
+        let own = self.lattice_fraction_at(model_weight);
+        let w = if basis_share.is_finite() {
+            basis_share.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        own + (self.trusted_lattice_fraction.min(own) - own) * w
+    }
 }
 
 fn default_prior_share() -> f64 {
@@ -348,6 +368,22 @@ pub struct PlanReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_adaptive_seeds_lattice_follows_the_slice_basis_share() {
+        let cfg = PlannerConfig::default();
+        assert_eq!(cfg.adaptive_lattice_fraction(0.0, 0.0), 0.5);
+        assert_eq!(cfg.adaptive_lattice_fraction(1.0, 0.0), 0.35);
+        assert!((cfg.adaptive_lattice_fraction(0.0, 1.0) - 0.35).abs() < 1e-12);
+        assert!((cfg.adaptive_lattice_fraction(0.1, 0.82) - (0.5 - 0.15 * 0.82)).abs() < 1e-12);
+        assert_eq!(cfg.adaptive_lattice_fraction(0.0, f64::NAN), 0.5);
+        // A trusted fraction above the lattice fraction never widens round 0's lattice.
+        let wide = PlannerConfig {
+            trusted_lattice_fraction: 0.7,
+            ..cfg
+        };
+        assert_eq!(wide.adaptive_lattice_fraction(0.0, 1.0), 0.5);
+    }
 
     #[test]
     fn the_trusted_lattice_fraction_applies_only_where_the_contrast_fully_trusts_the_model() {

@@ -178,6 +178,35 @@ pub(crate) fn plan_steps(
     let mut lattice_layout: Option<(budget::LatticeLayout, [f64; 2])> = None;
     let model_contrast = priors::model_contrast(slices);
     let model_weight = priors::model_weight(model_contrast);
+    // Where the contrast does not trust the product model, a basis fitted to
+    // the slices may take the greedy's share instead (`LowContrastModel`), and
+    // where it takes all of it the adaptive seed is laid as for a trusted model.
+    if matches!(cfg.method, Method::Hybrid | Method::Adaptive) {
+        low_contrast = match (cfg.low_contrast_model, scene, &cfg.adaptive_basis) {
+            (LowContrastModel::Basis, None, Some(b)) if model_weight < 1.0 => {
+                let budget = hybrid_budget(cfg, union.len(), n, border.len());
+                Some(
+                    slice_basis::low_contrast_fit(&b.0, layout, slices, &approx.hu.values, budget, cfg.interpolation)
+                        .map_err(|e| e.to_string()),
+                )
+            }
+            (LowContrastModel::Basis, None, None) if model_weight < 1.0 => {
+                Some(Err("no basis in the configuration".to_string()))
+            }
+            _ => None,
+        };
+        if low_contrast.is_some() {
+            lap(&mut report, "basis fitted to the slices (low contrast)");
+        }
+    }
+    let basis_share = match &low_contrast {
+        Some(Ok(fit)) if fit.used(model_weight) => fit.structure_weight,
+        _ => 0.0,
+    };
+    let lattice_fraction = match cfg.method {
+        Method::Adaptive => cfg.adaptive_lattice_fraction(model_weight, basis_share),
+        _ => cfg.lattice_fraction_at(model_weight),
+    };
     let pairs = match cfg.method {
         Method::Paper => {
             let r = refine::robinson_ren(&union, &mandatory, &approx.hu, cfg.refine_m)?;
@@ -196,7 +225,7 @@ pub(crate) fn plan_steps(
                 slices,
                 &narrow,
                 scene,
-                cfg.lattice_fraction_at(model_weight),
+                lattice_fraction,
             );
             seed_priors = taken;
             seed
@@ -214,27 +243,14 @@ pub(crate) fn plan_steps(
             // say their model carries nothing a lattice lacks. (With the lobe's
             // model at a weight of 1 instead, nothing changed: every material the
             // lobe explains has a contrast above 0.7.)
-            // Where the contrast does not trust the product model, a basis fitted to
-            // the slices may take the greedy's share instead (`LowContrastModel`).
-            low_contrast = match (cfg.low_contrast_model, scene, &cfg.adaptive_basis) {
-                (LowContrastModel::Basis, None, Some(b)) if model_weight < 1.0 => Some(
-                    slice_basis::low_contrast_fit(&b.0, layout, slices, &approx.hu.values, budget, cfg.interpolation)
-                        .map_err(|e| e.to_string()),
-                ),
-                (LowContrastModel::Basis, None, None) if model_weight < 1.0 => {
-                    Some(Err("no basis in the configuration".to_string()))
-                }
-                _ => None,
-            };
+            // (The slice basis, where the contrast does not trust the product
+            // model, was fitted above.)
             let basis_channel = match &low_contrast {
                 Some(Ok(fit)) if fit.used(model_weight) => Some((fit.prediction.as_slice(), fit.structure_weight)),
                 _ => None,
             };
-            if low_contrast.is_some() {
-                lap(&mut report, "basis fitted to the slices (low contrast)");
-            }
             let greedy_weight = basis_channel.map_or(model_weight, |(_, w)| w);
-            let lattice_share = 1.0 - (1.0 - cfg.lattice_fraction_at(model_weight)) * greedy_weight;
+            let lattice_share = 1.0 - (1.0 - lattice_fraction) * greedy_weight;
             let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
             // Where the greedy gets nothing the seed is the plan: lay its lattice
             // the way the product model says interpolates better.
@@ -324,7 +340,7 @@ pub(crate) fn plan_steps(
             "interpolation": cfg.interpolation.to_string(),
             "lattice_fraction": cfg.lattice_fraction,
             "trusted_lattice_fraction": cfg.trusted_lattice_fraction,
-            "lattice_fraction_used": (cfg.method != Method::Paper && scene.is_none()).then(|| cfg.lattice_fraction_at(model_weight)),
+            "lattice_fraction_used": (cfg.method != Method::Paper && scene.is_none()).then_some(lattice_fraction),
             "lattice_choice": (cfg.method == Method::Hybrid && scene.is_none()).then_some(cfg.lattice_choice),
             "lattice_layout": lattice_layout.map(|(how, [farthest, regular])| {
                 // Relative to the product model's RMS, as the slice basis's figures.
@@ -365,7 +381,7 @@ pub(crate) fn plan_steps(
                 Some(Ok(fit)) if fit.used(model_weight) => format!("{}+basis", m.label()),
                 _ => m.label().to_string(),
             }),
-            "low_contrast_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.low_contrast_model.to_string()),
+            "low_contrast_model": (matches!(cfg.method, Method::Hybrid | Method::Adaptive) && scene.is_none()).then(|| cfg.low_contrast_model.to_string()),
             "slice_basis": low_contrast.as_ref().map(|r| match r {
                 Ok(fit) => {
                     let mut v = fit.summary();

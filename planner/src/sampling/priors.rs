@@ -137,7 +137,7 @@ impl RingEvidence {
         if self.site != site || self.prominence.is_nan() || self.prominence < MIN_PROMINENCE {
             return None;
         }
-        if !(self.half_width_idx <= MAX_PEAK_HALF_WIDTH_IDX) {
+        if self.half_width_idx.is_nan() || self.half_width_idx > MAX_PEAK_HALF_WIDTH_IDX {
             return None; // a lattice resolves it (or the width is unknown)
         }
         let h = self.half_width_idx.round().max(1.0);
