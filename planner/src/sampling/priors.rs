@@ -228,7 +228,7 @@ fn ring_extent(peaks: &[SlicePeak; 2], site: PeakSite, t: f64) -> f64 {
 /// the 30° slice tells them apart (20.5° against 49.8°). Undersampling
 /// only widens a measured peak, so an unresolved reading
 /// ([`RESOLVED_FWHM_DEG`]) is bounded by the other slice's extent
-/// ([`ring_extent`]); the extent is mapped back to the ring's elevation.
+/// (`ring_extent`); the extent is mapped back to the ring's elevation.
 /// Prominence is interpolated linearly in θ between the two slices
 /// (clamped outside); a ring takes the nearer slice's site.
 pub fn ring_evidence(slices: &SliceSet, layout: &Layout) -> Vec<RingEvidence> {
