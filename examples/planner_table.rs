@@ -360,12 +360,15 @@ fn main() -> Result<()> {
             format!("{:.0} % ({})", w.0, w.1)
         }
     };
+    let loss = if worst_loss.1.is_empty() {
+        "none (no material)".to_string() // e.g. --only matching nothing
+    } else {
+        format!("{:+.2} dB ({})", worst_loss.0, worst_loss.1)
+    };
     println!(
-        "\nwhere the ceiling gains ≥ 1 dB: worst hybrid share {}, worst adaptive share {}; everywhere: worst hybrid gain {:+.2} dB ({})",
+        "\nwhere the ceiling gains ≥ 1 dB: worst hybrid share {}, worst adaptive share {}; everywhere: worst hybrid gain {loss}",
         worst(&worst_hybrid),
         worst(&worst_adaptive),
-        worst_loss.0,
-        worst_loss.1
     );
     Ok(())
 }

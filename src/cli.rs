@@ -475,6 +475,8 @@ pub struct PlanArgs {
     /// not trust their product model (e.g. a highlight off both slice lines): `basis` (the
     /// built-in learned basis fitted to the slices, as far as the product model shows
     /// structure a lattice misses; learned and cached on first use) or `lattice` (as before).
+    /// Adaptive with `--adaptive-model basis`: with `basis`, round 0's lattice shrinks from
+    /// --lattice-fraction towards --trusted-lattice-fraction by that basis's share.
     #[arg(long, default_value = "basis", value_parser = ["basis", "lattice"])]
     pub low_contrast_model: String,
     /// Hybrid: cap on any elevation-pair block's sample density, in multiples of a uniform
@@ -528,7 +530,7 @@ pub struct PlanArgs {
     #[arg(long, default_value = "cubic", value_parser = interpolation_parser(false))]
     pub interpolation: String,
     /// Basis file for --strategy basis, for the adaptive rounds of --adaptive-model basis and
-    /// for the hybrid plan's fit to low-contrast slices (default: the built-in basis).
+    /// for the fit to low-contrast slices (hybrid, and adaptive round 0; default: the built-in basis).
     #[arg(long)]
     pub basis: Option<PathBuf>,
     /// Adaptive: what the rounds after round 0 place on: `basis` (a learned basis refitted

@@ -355,7 +355,9 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 println!(
                     "  ring θ={theta:>4}°: diagonal peak FWHM {fwhm:6.1}°{}; lobe {lobe:5.2} view steps each side{}",
                     if *narrow { " (narrow)" } else { "" },
-                    if lobe <= planner::sampling::priors::MAX_PEAK_HALF_WIDTH_IDX {
+                    if lobe.is_nan() {
+                        " (unknown: no prior)"
+                    } else if lobe <= planner::sampling::priors::MAX_PEAK_HALF_WIDTH_IDX {
                         ""
                     } else {
                         " (a lattice resolves it)"
@@ -411,12 +413,17 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 match sb.get("fallback").and_then(|v| v.as_str()) {
                     Some(why) => println!("  low slice contrast, no slice basis: {why}"),
                     None => println!(
-                        "  low slice contrast: basis fitted to the slices (rank {}, ridge {:.0e}, cross-validated error {:.1} % of the slices' RMS); a lattice misses {:.1} % of the product model, so the basis gets {:.0} % of the greedy's share{}",
+                        "  low slice contrast: basis fitted to the slices (rank {}, ridge {:.0e}, cross-validated error {:.1} % of the slices' RMS); a lattice misses {:.1} % of the product model, so the basis gets {:.0} % of {}{}",
                         sb["rank"],
                         sb["ridge"].as_f64().unwrap_or(f64::NAN),
                         100.0 * sb["relative_cv_rmse"].as_f64().unwrap_or(f64::NAN),
                         100.0 * sb["product_lattice_error"].as_f64().unwrap_or(f64::NAN),
                         100.0 * sb["structure_weight"].as_f64().unwrap_or(f64::NAN),
+                        if params["strategy"] == "adaptive" {
+                            "the one-shot greedy's share (round 0's lattice shrinks by as much)"
+                        } else {
+                            "the greedy's share"
+                        },
                         if sb["used"] == true {
                             ""
                         } else if !matches!(

@@ -85,7 +85,9 @@ impl fmt::Display for GreedyModel {
 }
 
 /// What the one-shot (hybrid) plan does where the slices' contrast does not
-/// trust the product model ([`crate::sampling::priors::model_weight`] < 1).
+/// trust the product model ([`crate::sampling::priors::model_weight`] < 1);
+/// with `basis`, the adaptive plan with basis rounds also trims its round-0
+/// lattice by the slice basis's share ([`PlannerConfig::adaptive_lattice_fraction`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum LowContrastModel {
@@ -189,7 +191,8 @@ pub struct PlannerConfig {
     /// Share of the hybrid budget (after the border and the priors) laid
     /// out as a lattice where the slices' contrast does not trust their
     /// product model ([`crate::sampling::priors::model_weight`] 0); the
-    /// adaptive plan's round 0 likewise.
+    /// adaptive plan's round 0 likewise (less where the slice basis takes a
+    /// share, [`PlannerConfig::adaptive_lattice_fraction`]).
     pub lattice_fraction: f64,
     /// The same share where the contrast fully trusts the model (model
     /// weight 1, [`PlannerConfig::lattice_fraction_at`]). 0.35 measured better than
@@ -241,7 +244,8 @@ pub struct PlannerConfig {
     #[serde(default)]
     pub adaptive_model: AdaptiveModel,
     /// Hybrid (no scene): what takes the greedy's share where the slices'
-    /// contrast does not trust the product model.
+    /// contrast does not trust the product model; adaptive with basis
+    /// rounds: whether the slice basis trims round 0's lattice.
     #[serde(default)]
     pub low_contrast_model: LowContrastModel,
     /// The learned basis of the planner's models: refitted each round with

@@ -180,8 +180,10 @@ pub(crate) fn plan_steps(
     let model_weight = priors::model_weight(model_contrast);
     // Where the contrast does not trust the product model, a basis fitted to
     // the slices may take the greedy's share instead (`LowContrastModel`), and
-    // where it takes all of it the adaptive seed is laid as for a trusted model.
-    if matches!(cfg.method, Method::Hybrid | Method::Adaptive) {
+    // as far as it does, the adaptive seed whose rounds refit a basis is laid
+    // as for a trusted model (`PlannerConfig::adaptive_lattice_fraction`).
+    let basis_rounds = cfg.method == Method::Adaptive && cfg.adaptive_model == AdaptiveModel::Basis;
+    if cfg.method == Method::Hybrid || basis_rounds {
         low_contrast = match (cfg.low_contrast_model, scene, &cfg.adaptive_basis) {
             (LowContrastModel::Basis, None, Some(b)) if model_weight < 1.0 => {
                 let budget = hybrid_budget(cfg, union.len(), n, border.len());
@@ -372,7 +374,7 @@ pub(crate) fn plan_steps(
             "ring_prior_half_width_idx": report.ring_prior_half_width_idx.iter().map(|w| (w * 1e3).round() / 1e3).collect::<Vec<_>>(),
             "prior_share": cfg.prior_share,
             "model_contrast": model_contrast,
-            "model_weight": (cfg.method == Method::Hybrid && scene.is_none()).then_some(model_weight),
+            "model_weight": (matches!(cfg.method, Method::Hybrid | Method::Adaptive) && scene.is_none()).then_some(model_weight),
             "mirror_prior": seed_priors.as_ref().map(|p| p.mirror.summary()),
             "retro_prior": seed_priors.as_ref().map(|p| p.retro.summary()),
             "greedy_model": (cfg.method == Method::Hybrid && scene.is_none()).then(|| cfg.greedy_model.to_string()),
@@ -381,7 +383,7 @@ pub(crate) fn plan_steps(
                 Some(Ok(fit)) if fit.used(model_weight) => format!("{}+basis", m.label()),
                 _ => m.label().to_string(),
             }),
-            "low_contrast_model": (matches!(cfg.method, Method::Hybrid | Method::Adaptive) && scene.is_none()).then(|| cfg.low_contrast_model.to_string()),
+            "low_contrast_model": (cfg.method == Method::Hybrid || basis_rounds).then(|| cfg.low_contrast_model.to_string()).filter(|_| scene.is_none()),
             "slice_basis": low_contrast.as_ref().map(|r| match r {
                 Ok(fit) => {
                     let mut v = fit.summary();

@@ -21,15 +21,17 @@
 //!   narrow on the high rings).
 //!
 //! A prior is a set of HU pairs: the mirror (or retro) pairs of a ring with
-//! their index-grid neighbours out to a half-width `h` (a (2h+1)² square:
-//! interpolation runs on the index grid, so the neighbours are what keeps
-//! a sampled peak from leaking across large triangles). The half-width
-//! comes from the peak's width in view-index steps of that ring: one
+//! their index-grid neighbours one step each side (a 3×3 square:
+//! interpolation runs on the index grid, so the neighbours are what keeps a
+//! sampled peak from leaking across large triangles). Whether a ring gets
+//! it comes from the peak's width in view-index steps of that ring: one
 //! diagonal-slice step changes the mutual azimuth by 30°, one view index of
-//! a ring with azimuth step `s` by `s`, so the peak's half-width is
-//! `FWHM / s` indices. A ring gets the prior only where its peak is at
-//! most [`MAX_PEAK_HALF_WIDTH_IDX`] indices each side (wider peaks are
-//! resolved by a lattice) and stands out of the slice (peak ≥ 2 × median).
+//! a ring with azimuth step `s` by `s`, so a peak whose half-width in mutual
+//! azimuth at the ring's elevation is `Δ` (numerically the FWHM in degrees
+//! of slice step) spans `Δ / s` indices each side. A ring gets the prior
+//! only where that is at most [`MAX_PEAK_HALF_WIDTH_IDX`] (wider peaks are
+//! resolved by the lattice and the greedy) and its peak stands out of the
+//! slice (peak ≥ 2 × median).
 //! Rings are taken sharpest-and-most-prominent first until the prior's
 //! share of the budget is spent; a ring is taken whole or not at all (a
 //! partial line leaves gaps the pre-interpolation has to bridge anyway).
@@ -38,14 +40,15 @@ use super::slices::{SliceSet, ELEVATIONS, STEPS};
 use super::specular::{peak_width_deg, specular_lines, NARROW_FWHM_DEG};
 use crate::layout::Layout;
 
-/// Widest prior neighbourhood: 2 index steps each side of the line.
-pub const MAX_HALF_WIDTH: usize = 2;
-
 /// Widest peak a ring's prior is laid for: 1.5 view-index steps each side
-/// of the mirror (or retro) pair. A wider peak spans three or more steps, so
-/// a lattice of the default budget (12 %: one sample per ~2.9 index steps
-/// each way) lands in it, and the greedy places where the model says it is
-/// worst; a dense neighbourhood there takes pairs from both for nothing.
+/// of the mirror (or retro) pair. A wider peak spans three or more steps,
+/// where the plan's lattice and greedy see it (the default budget, 12 %, is
+/// one pair per ~2.9 index steps each way; the lattice alone, about half of
+/// what border and priors leave, one per ~4); a dense neighbourhood there
+/// takes pairs from both for nothing. Every prior neighbourhood is 3×3 (a
+/// half-width of one step): a peak this narrow lies within one step of its
+/// line. (Before 2026-12-18 peaks up to 2.5 steps each side were taken, with
+/// 5×5 neighbourhoods from 1.5.)
 /// Measured with the width read from the lobe's extent ([`ring_evidence`]):
 /// 2.5 (what the neighbourhood cap alone allowed) lost up to 2.5 dB against
 /// no prior on the broad synthetic materials; 1.0 dropped the rough
@@ -140,8 +143,7 @@ impl RingEvidence {
         if self.half_width_idx.is_nan() || self.half_width_idx > MAX_PEAK_HALF_WIDTH_IDX {
             return None; // a lattice resolves it (or the width is unknown)
         }
-        let h = self.half_width_idx.round().max(1.0);
-        (h <= MAX_HALF_WIDTH as f64).then_some(h as usize)
+        Some(1)
     }
 }
 
@@ -222,10 +224,12 @@ fn ring_extent(peaks: &[SlicePeak; 2], site: PeakSite, t: f64) -> f64 {
 ///
 /// The half-width of a ring's peak comes from the lobe's angular extent
 /// ([`lobe_extent`]), not from interpolating the two slices' widths in θ:
-/// one slice step turns the half-vector by about tan θ · 15°, 4° at 30° and
-/// 28° at 75°, so the grazing slice cannot tell a sharp lobe (glazed tile,
-/// FWHM 15°) from a broad one (α = 0.3: 15.6°), both under one step, while
-/// the 30° slice tells them apart (20.5° against 49.8°). Undersampling
+/// one slice step (30° of mutual azimuth) turns the half-vector by
+/// atan(tan θ · sin 15°), 8.5° at 30° and 44° at 75°, so the grazing slice
+/// cannot tell a sharp lobe (glazed tile, FWHM 15°) from a broad one
+/// (α = 0.3: 15.6°), both under one step, while the 30° slice tells them
+/// apart (20.5° against 49.8°). Rings above the grazing slice read its
+/// elevation (the mapping grows without bound towards 90°). Undersampling
 /// only widens a measured peak, so an unresolved reading
 /// ([`RESOLVED_FWHM_DEG`]) is bounded by the other slice's extent
 /// (`ring_extent`); the extent is mapped back to the ring's elevation.
@@ -253,7 +257,7 @@ pub fn ring_evidence(slices: &SliceSet, layout: &Layout) -> Vec<RingEvidence> {
             };
             let extent = ring_extent(&peaks, site, t);
             let fwhm_deg = if extent.is_finite() {
-                half_width_at(site, r.theta_deg, extent)
+                half_width_at(site, r.theta_deg.min(hi), extent)
             } else {
                 (1.0 - t) * p30.fwhm_deg + t * p75.fwhm_deg
             };
