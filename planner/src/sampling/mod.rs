@@ -182,16 +182,15 @@ pub(crate) fn plan_steps(
     // the slices may take the greedy's share instead (`LowContrastModel`), and
     // as far as it does, the adaptive seed whose rounds refit a basis is laid
     // as for a trusted model (`PlannerConfig::adaptive_lattice_fraction`).
+    // The hybrid and adaptive budget (the paper's method has its own count).
+    let budget = hybrid_budget(cfg, union.len(), n, border.len());
     let basis_rounds = cfg.method == Method::Adaptive && cfg.adaptive_model == AdaptiveModel::Basis;
     if cfg.method == Method::Hybrid || basis_rounds {
         low_contrast = match (cfg.low_contrast_model, scene, &cfg.adaptive_basis) {
-            (LowContrastModel::Basis, None, Some(b)) if model_weight < 1.0 => {
-                let budget = hybrid_budget(cfg, union.len(), n, border.len());
-                Some(
-                    slice_basis::low_contrast_fit(&b.0, layout, slices, &approx.hu.values, budget, cfg.interpolation)
-                        .map_err(|e| e.to_string()),
-                )
-            }
+            (LowContrastModel::Basis, None, Some(b)) if model_weight < 1.0 => Some(
+                slice_basis::low_contrast_fit(&b.0, layout, slices, &approx.hu.values, budget, cfg.interpolation)
+                    .map_err(|e| e.to_string()),
+            ),
             (LowContrastModel::Basis, None, None) if model_weight < 1.0 => {
                 Some(Err("no basis in the configuration".to_string()))
             }
@@ -201,12 +200,13 @@ pub(crate) fn plan_steps(
             lap(&mut report, "basis fitted to the slices (low contrast)");
         }
     }
-    let basis_share = match &low_contrast {
-        Some(Ok(fit)) if fit.used(model_weight) => fit.structure_weight,
-        _ => 0.0,
+    // The slice basis where it takes the greedy's share: (its prediction, its share).
+    let basis_channel = match &low_contrast {
+        Some(Ok(fit)) if fit.used(model_weight) => Some((fit.prediction.as_slice(), fit.structure_weight)),
+        _ => None,
     };
     let lattice_fraction = match cfg.method {
-        Method::Adaptive => cfg.adaptive_lattice_fraction(model_weight, basis_share),
+        Method::Adaptive => cfg.adaptive_lattice_fraction(model_weight, basis_channel.map_or(0.0, |(_, w)| w)),
         _ => cfg.lattice_fraction_at(model_weight),
     };
     let pairs = match cfg.method {
@@ -218,7 +218,6 @@ pub(crate) fn plan_steps(
         }
         // The adaptive planner measures the seed first and goes on from there.
         Method::Adaptive => {
-            let budget = hybrid_budget(cfg, union.len(), n, border.len());
             let (seed, taken) = hybrid_seed(
                 layout,
                 cfg,
@@ -233,7 +232,6 @@ pub(crate) fn plan_steps(
             seed
         }
         Method::Hybrid => {
-            let budget = hybrid_budget(cfg, union.len(), n, border.len());
             // The greedy's model: with `auto`, the lobe fitted to the slices where it
             // explains them (it extrapolates by geometry where the product model
             // smears) together with the product model, else the product model.
@@ -247,10 +245,6 @@ pub(crate) fn plan_steps(
             // lobe explains has a contrast above 0.7.)
             // (The slice basis, where the contrast does not trust the product
             // model, was fitted above.)
-            let basis_channel = match &low_contrast {
-                Some(Ok(fit)) if fit.used(model_weight) => Some((fit.prediction.as_slice(), fit.structure_weight)),
-                _ => None,
-            };
             let greedy_weight = basis_channel.map_or(model_weight, |(_, w)| w);
             let lattice_share = 1.0 - (1.0 - lattice_fraction) * greedy_weight;
             let (seed, taken) = hybrid_seed(layout, cfg, budget, &mandatory, slices, &narrow, scene, lattice_share);
@@ -383,7 +377,7 @@ pub(crate) fn plan_steps(
                 Some(Ok(fit)) if fit.used(model_weight) => format!("{}+basis", m.label()),
                 _ => m.label().to_string(),
             }),
-            "low_contrast_model": (cfg.method == Method::Hybrid || basis_rounds).then(|| cfg.low_contrast_model.to_string()).filter(|_| scene.is_none()),
+            "low_contrast_model": ((cfg.method == Method::Hybrid || basis_rounds) && scene.is_none()).then(|| cfg.low_contrast_model.to_string()),
             "slice_basis": low_contrast.as_ref().map(|r| match r {
                 Ok(fit) => {
                     let mut v = fit.summary();

@@ -160,10 +160,16 @@ const DIAGONAL_THETA_DEG: [f64; 2] = [ELEVATIONS[0].0, ELEVATIONS[3].0];
 /// sin(γ/2) = sin θ · sin(Δ/2). None elsewhere.
 pub fn lobe_extent(site: PeakSite, theta_deg: f64, half_width_deg: f64) -> Option<f64> {
     let s = (0.5 * half_width_deg.clamp(0.0, 180.0)).to_radians().sin();
+    extent_scale(site, theta_deg).map(|scale| scale * s)
+}
+
+/// The factor between sin(Δ/2) and a lobe's extent at elevation
+/// `theta_deg`: tan θ for a mirror peak, sin θ for a retro one.
+fn extent_scale(site: PeakSite, theta_deg: f64) -> Option<f64> {
     let t = theta_deg.to_radians();
     match site {
-        PeakSite::Mirror => Some(t.tan() * s),
-        PeakSite::Retro => Some(t.sin() * s),
+        PeakSite::Mirror => Some(t.tan()),
+        PeakSite::Retro => Some(t.sin()),
         PeakSite::Elsewhere => None,
     }
 }
@@ -171,11 +177,8 @@ pub fn lobe_extent(site: PeakSite, theta_deg: f64, half_width_deg: f64) -> Optio
 /// The half-width in mutual azimuth (degrees, at most 180) at elevation
 /// `theta_deg` of a lobe of angular extent `extent` ([`lobe_extent`]).
 pub fn half_width_at(site: PeakSite, theta_deg: f64, extent: f64) -> f64 {
-    let t = theta_deg.to_radians();
-    let scale = match site {
-        PeakSite::Mirror => t.tan(),
-        PeakSite::Retro => t.sin(),
-        PeakSite::Elsewhere => return 180.0,
+    let Some(scale) = extent_scale(site, theta_deg) else {
+        return 180.0;
     };
     if scale <= 0.0 || !extent.is_finite() || extent >= scale {
         return 180.0; // the lobe covers every azimuth of this elevation
@@ -237,6 +240,7 @@ fn ring_extent(peaks: &[SlicePeak; 2], site: PeakSite, t: f64) -> f64 {
 /// (clamped outside); a ring takes the nearer slice's site.
 pub fn ring_evidence(slices: &SliceSet, layout: &Layout) -> Vec<RingEvidence> {
     let peaks = [slice_peak(&slices.diagonal[0]), slice_peak(&slices.diagonal[3])];
+    let [p30, p75] = &peaks;
     let [lo, hi] = DIAGONAL_THETA_DEG;
     layout
         .rings
@@ -245,7 +249,6 @@ pub fn ring_evidence(slices: &SliceSet, layout: &Layout) -> Vec<RingEvidence> {
         .iter()
         .map(|r| {
             let t = ((r.theta_deg.clamp(lo, hi) - lo) / (hi - lo)).clamp(0.0, 1.0);
-            let (p30, p75) = (&peaks[0], &peaks[1]);
             // Between the two measurements a ring takes the nearer one's site.
             let site = if t < 0.5 { p30.site } else { p75.site };
             let prominence = if p30.prominence.is_finite() && p75.prominence.is_finite() {
