@@ -351,17 +351,26 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                 r.candidates, r.after_filter, r.threshold_scale
             );
             for (i, (theta, fwhm, narrow)) in r.ring_peaks.iter().enumerate() {
-                let lobe = r.ring_prior_half_width_idx.get(i).copied().unwrap_or(f64::NAN);
-                println!(
-                    "  ring θ={theta:>4}°: diagonal peak FWHM {fwhm:6.1}°{}; lobe {lobe:5.2} view steps each side{}",
-                    if *narrow { " (narrow)" } else { "" },
-                    if lobe.is_nan() {
-                        " (unknown: no prior)"
-                    } else if lobe <= planner::sampling::priors::MAX_PEAK_HALF_WIDTH_IDX {
-                        ""
-                    } else {
-                        " (a lattice resolves it)"
+                use planner::sampling::priors::{PeakSite, MAX_PEAK_HALF_WIDTH_IDX, MIN_PROMINENCE};
+                let ev = r.ring_evidence.get(i);
+                let lobe = ev.map_or(f64::NAN, |e| e.half_width_idx);
+                let why = match ev {
+                    None => String::new(),
+                    Some(e) if e.site != PeakSite::Mirror && e.site != PeakSite::Retro => {
+                        "; no prior (the slice peaks neither at mirror nor at retro)".into()
                     }
+                    Some(e) if !(e.prominence >= MIN_PROMINENCE) => {
+                        format!("; no prior (peak/median {:.2} < {MIN_PROMINENCE}: faint)", e.prominence)
+                    }
+                    Some(e) if e.half_width_idx.is_nan() => "; no prior (width unknown)".into(),
+                    Some(e) if e.half_width_idx > MAX_PEAK_HALF_WIDTH_IDX => {
+                        "; no prior (a lattice resolves it)".into()
+                    }
+                    Some(e) => format!("; {} prior (peak/median {:.2})", site_name(e.site), e.prominence),
+                };
+                println!(
+                    "  ring θ={theta:>4}°: diagonal peak FWHM {fwhm:6.1}°{}; lobe {lobe:5.2} view steps each side{why}",
+                    if *narrow { " (narrow)" } else { "" },
                 );
             }
             let params = &plan.parameters;
@@ -537,4 +546,13 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+/// How `-v` names a prior by its peak site.
+fn site_name(site: planner::sampling::priors::PeakSite) -> &'static str {
+    match site {
+        planner::sampling::priors::PeakSite::Mirror => "mirror",
+        planner::sampling::priors::PeakSite::Retro => "retro-reflection",
+        planner::sampling::priors::PeakSite::Elsewhere => "no",
+    }
 }

@@ -359,10 +359,12 @@ pub struct PlanReport {
     /// (θ of ring, diagonal-peak FWHM in degrees, narrow): the specular
     /// detection's widths, interpolated in θ between the two slices.
     pub ring_peaks: Vec<(f64, f64, bool)>,
-    /// Per ring, the prior's reading of its peak: the lobe's half-width in
-    /// view-index steps ([`super::priors::ring_evidence`]); the prior is laid
-    /// only where it is at most [`super::priors::MAX_PEAK_HALF_WIDTH_IDX`].
-    pub ring_prior_half_width_idx: Vec<f64>,
+    /// Per ring, the prior's reading of its peak
+    /// ([`super::priors::ring_evidence`]): site, prominence and the lobe's
+    /// half-width in view-index steps; the prior is laid only where the peak
+    /// stands out ([`super::priors::MIN_PROMINENCE`]) and is at most
+    /// [`super::priors::MAX_PEAK_HALF_WIDTH_IDX`] wide.
+    pub ring_evidence: Vec<super::priors::RingEvidence>,
     /// Robinson–Ren refinement (paper only): (error before, error after, samples moved).
     pub refinement: Option<(f64, f64, usize)>,
     /// Pairs in the plan.

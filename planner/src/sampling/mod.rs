@@ -155,10 +155,7 @@ pub(crate) fn plan_steps(
     lap(&mut report, "filtering + union/snap/border");
 
     report.ring_peaks = specular::ring_peaks(slices, layout);
-    report.ring_prior_half_width_idx = priors::ring_evidence(slices, layout)
-        .iter()
-        .map(|e| e.half_width_idx)
-        .collect();
+    report.ring_evidence = priors::ring_evidence(slices, layout);
     let narrow: Vec<usize> = report
         .ring_peaks
         .iter()
@@ -365,7 +362,7 @@ pub(crate) fn plan_steps(
             "narrow_rings": &narrow,
             "ring_peak_fwhm_deg": report.ring_peaks.iter().map(|r| [r.0, r.1]).collect::<Vec<_>>(),
             // Rounded: the plan file is read by people and diffed across versions.
-            "ring_prior_half_width_idx": report.ring_prior_half_width_idx.iter().map(|w| (w * 1e3).round() / 1e3).collect::<Vec<_>>(),
+            "ring_prior_half_width_idx": report.ring_evidence.iter().map(|e| (e.half_width_idx * 1e3).round() / 1e3).collect::<Vec<_>>(),
             "prior_share": cfg.prior_share,
             "model_contrast": model_contrast,
             "model_weight": (matches!(cfg.method, Method::Hybrid | Method::Adaptive) && scene.is_none()).then_some(model_weight),
