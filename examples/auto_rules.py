@@ -10,6 +10,10 @@ estimate, the truth and both parts over the truth. Each rule picks an
 interpolation per cell; printed: cells within 0.3 dB of the truly best (of
 all), the worst loss, and the misses. Also the median ratio natural /
 cubic-local of each part over the true ratio (its bias between the two).
+Last, per material: auto against cubic-local (dB of RMSE over the
+unmeasured pairs, negative where auto is lower), mean, best and worst of
+its cells, the measure behind `auto` as the default
+(docs/results/2026-12-18-auto-default.md).
 """
 import math
 import re
@@ -85,6 +89,12 @@ def main():
     )
     print(f"median (natural / cubic-local) over the true ratio: cross-validation {bias('cv'):.3f}, "
           f"validation {bias('val'):.3f}")
+    print("per material, auto against cubic-local (dB; negative: auto lower): cells, mean, best, worst")
+    materials = {}
+    for mat, _, _, c in table:
+        materials.setdefault(mat, []).append(c[3]["vs_cubic"])
+    for mat, v in materials.items():
+        print(f"    {mat}: {len(v)}, {statistics.mean(v):+.2f}, {min(v):+.2f}, {max(v):+.2f}")
 
 
 if __name__ == "__main__":

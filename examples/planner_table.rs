@@ -12,7 +12,7 @@
 //!         [--prior-share 0.6] [--lattice-fraction 0.5] [--trusted-lattice-fraction 0.35] [--lattice-choice true]
 //!         [--interpolation cubic] [--only NAME]
 //!         [--counts 600,700,788] [--archive PATH]... [--greedy-model auto|lobe|slices]
-//!         [--adaptive-model basis|committee] [--low-contrast-model basis|lattice]
+//!         [--adaptive-model basis|committee] [--low-contrast-model basis|lattice] [--auto]
 //!
 //! `--quick`: the planner's own count only; `--only NAME`: the materials
 //! whose name contains NAME; `--counts`: these pair counts instead of the
@@ -21,6 +21,12 @@
 //! the built-in list (e.g. a material rendered with ../shared/tools). Prints a Markdown table and,
 //! last, a summary line with the worst cells. Shares of a ceiling under
 //! 1 dB are left out (—): there only the loss to the lattice counts.
+//! `--auto`: every plan (lattice, hybrid, adaptive) is reconstructed with
+//! `--interpolation auto`'s choice (the default reconstruction since
+//! 2026-12-18: chosen from the plan's own samples on the 64² crop, basis
+//! reconstructions weighed on material plans), and the ceiling is the best
+//! of the greedy oracle plans placed for cubic-local, linear and natural,
+//! each scored with its own interpolation.
 //! `SLICE_STATS=1` also prints each material's slice contrasts on stderr;
 //! `MODEL_STATS=1` each material's slice models against the truth and what
 //! the one-shot plan chose (`model_contrast`, `greedy_on`, `slice_basis`).
@@ -29,7 +35,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btfeval::evaluate::{ceiling_plan, plan_error};
+use btfeval::evaluate::{auto_plan_error, ceiling_plan, plan_error, CEILING_INTERPOLATIONS};
 use btfeval::reconstruct::ReconstructOptions;
 use btfeval::simulate::adaptive_from_truth;
 use btfeval::{MaterialSpec, SynthPreset};
@@ -207,6 +213,7 @@ fn main() -> Result<()> {
     let mut only: Option<String> = None;
     let mut counts_given: Option<Vec<usize>> = None;
     let mut extra: Vec<PathBuf> = Vec::new();
+    let mut auto = false;
     while let Some(a) = args.next() {
         let mut value = || args.next().with_context(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -225,6 +232,7 @@ fn main() -> Result<()> {
             "--low-contrast-model" => cfg.low_contrast_model = value()?.parse()?,
             "--adaptive-rounds" => cfg.adaptive_rounds = value()?.parse()?,
             "--archive" => extra.push(PathBuf::from(value()?)),
+            "--auto" => auto = true,
             "--counts" => {
                 counts_given = Some(
                     value()?
@@ -248,8 +256,10 @@ fn main() -> Result<()> {
         return compare_interpolations(&data, only.as_deref(), &cfg);
     }
     println!(
-        "interpolation {interp}, prior share {}, lattice fraction {}\n",
-        cfg.prior_share, cfg.lattice_fraction
+        "interpolation {}, prior share {}, lattice fraction {}\n",
+        if auto { "auto".to_string() } else { interp.to_string() },
+        cfg.prior_share,
+        cfg.lattice_fraction
     );
     println!("| material | pairs | lattice RMSE | ceiling dB | hybrid dB (share) | adaptive dB (share) | plan s (hybrid / adaptive) |");
     println!("|---|---|---|---|---|---|---|");
@@ -316,9 +326,26 @@ fn main() -> Result<()> {
             let t = Instant::now();
             let adaptive = adaptive_from_truth(&slices, &m.truth, &c)?.plan;
             let adaptive_s = t.elapsed().as_secs_f64();
-            let rmse = |p: &SamplingPlan| plan_error(&m.truth, p, &opts).map(|e| e.rmse);
+            let rmse = |p: &SamplingPlan| -> Result<f64> {
+                Ok(match auto {
+                    true => auto_plan_error(&m.truth, p, &opts)?.0,
+                    false => plan_error(&m.truth, p, &opts)?.rmse,
+                })
+            };
             let floor = rmse(&SamplingPlan::uniform(&m.truth.layout, count))?;
-            let ceiling = rmse(&ceiling_plan(&m.truth, count, interp)?)?;
+            let ceiling = if auto {
+                let mut best = f64::INFINITY;
+                for i in CEILING_INTERPOLATIONS {
+                    let o = ReconstructOptions {
+                        interpolation: i,
+                        ..opts.clone()
+                    };
+                    best = best.min(plan_error(&m.truth, &ceiling_plan(&m.truth, count, i)?, &o)?.rmse);
+                }
+                best
+            } else {
+                rmse(&ceiling_plan(&m.truth, count, interp)?)?
+            };
             let db = |x: f64| 20.0 * (floor / x).log10();
             let (h, a) = (db(rmse(&hybrid)?), db(rmse(&adaptive)?));
             // A share of a ceiling under 1 dB says nothing (the greedy ceiling can

@@ -600,8 +600,10 @@ pub struct InterpolationArgs {
     /// planned images (as `btf estimate` reports it): on a hybrid or adaptive plan the
     /// interpolation it was placed for unless another is estimated lower in 95 % of the
     /// bootstrap resamples; else the lowest estimate; a basis where it is estimated at most 0.8×
-    /// the lowest interpolation.
-    #[arg(long, default_value = "cubic", value_parser = interpolation_parser(true))]
+    /// the lowest interpolation. Default auto: 0.4–1.6 dB better than cubic-local on average
+    /// on eight of ten materials, within 0.02 dB on the other two, worst cell 0.22 dB
+    /// (docs/results/2026-12-18-auto-default.md); `cubic` for the fixed Clough–Tocher.
+    #[arg(long, default_value = "auto", value_parser = interpolation_parser(true))]
     pub interpolation: String,
     /// Targets outside the samples' convex hull: error, or nearest (copy the nearest sample).
     #[arg(long, default_value = "error", value_parser = outside_parser())]

@@ -931,7 +931,12 @@ fn reconstruct_json_is_the_last_stdout_line_and_text_goes_to_stderr() {
         let stdout = String::from_utf8(o.stdout).unwrap();
         assert_eq!(stdout.lines().count(), 1, "only the JSON on stdout: {stdout}");
         let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
-        assert_eq!(v["interpolation"], "cubic-local");
+        // The default, auto: its choice, and every candidate's estimate
+        // (the reported estimate is the choice's).
+        let chosen = v["interpolation"].as_str().unwrap().to_string();
+        let per = v["auto_estimates"].as_object().expect("auto's estimates");
+        assert!(per.len() >= 3 && per.contains_key(&chosen), "{v}");
+        assert_eq!(per[&chosen].as_f64(), v["estimated_rmse"].as_f64(), "{v}");
         assert_eq!(v["measured_pairs"], 800);
         assert_eq!(v["images"], 6561);
         assert_eq!(v["workers"], workers.parse::<u64>().unwrap());

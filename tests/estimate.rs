@@ -190,7 +190,8 @@ fn reconstruct_and_simulate_report_the_estimate_beside_the_truth() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8(o.stdout).unwrap();
     assert!(
-        text.contains("estimated RMSE of the unmeasured pairs with cubic"),
+        // auto (the default) says what it chose, then the choice's estimate.
+        text.contains("auto: ") && text.contains("estimated RMSE of the unmeasured pairs with "),
         "{text}"
     );
     let ratio: f64 = text

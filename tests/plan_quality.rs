@@ -186,6 +186,39 @@ fn basis_rounds_find_the_weave_highlights_the_committee_misses() {
 }
 
 #[test]
+fn one_shot_weave_plans_reach_half_the_ceiling_under_the_default_reconstruction() {
+    // The HDR weave's one-shot plan reached 38–47 % of the ceiling with
+    // cubic-local, which overshoots between its clustered pairs; the default
+    // reconstruction (`auto`) picks natural neighbour there from the planned
+    // images, and with the slice basis taking the greedy's share the lattice
+    // shrinks to the trusted fraction (measured 63 / 57 % at 920 / 1968
+    // pairs, 87 % for weave-gold-32 at 1058; docs/results/2026-12-18-auto-default.md).
+    for (name, counts) in [
+        ("weave-gold-16.exr.zip", &[None, Some(1968)][..]),
+        ("weave-gold-32.ubo2003.zip", &[None][..]),
+    ] {
+        let full = load(name);
+        let slices = cut_slices(&full).unwrap();
+        for &count in counts {
+            let cfg = PlannerConfig {
+                target_samples: count,
+                ..PlannerConfig::default()
+            };
+            let cfg = btfio::measured::planner_config(&cfg, &full.layout, &slices).unwrap();
+            let p = plan_from_slices(&slices, &full.layout, &cfg).unwrap().0;
+            // The slice basis takes (nearly) all of the greedy's share, so
+            // the lattice is (nearly) the trusted 0.35 (0.354 at 1968 pairs).
+            let used = p.parameters["lattice_fraction_used"].as_f64().unwrap();
+            assert!((0.35..0.4).contains(&(used + 1e-12)), "{name}: {}", p.parameters);
+            let q = btfeval::evaluate::plan_quality_auto(&full, &p).unwrap();
+            println!("{name}: {q:?}");
+            assert!(q.ceiling_gain_db >= 1.0, "{name}: {q:?}");
+            assert!(q.share_of_ceiling >= 0.5, "{name}: {q:?}");
+        }
+    }
+}
+
+#[test]
 fn glazed_tile_priors_reach_half_the_ceiling_one_shot() {
     // A sharp isotropic highlight: the mirror prior sized from the slices
     // carries the plan (measured 78 % / 71 %, cubic / linear; before the

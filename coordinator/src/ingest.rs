@@ -364,6 +364,16 @@ async fn choose_interpolation(
     let (layout, plan, crop) = (layout.clone(), plan.clone(), crop.clone());
     tokio::task::spawn_blocking(move || -> Result<AutoChoice> {
         let (rect, samples) = crop.as_ref().as_ref().map_err(|e| anyhow::anyhow!("{e:#}"))?;
+        let cfg = planner::estimate::EstimateConfig::default();
+        if let Some(why) = planner::estimate::not_cross_validated(&layout, &plan, cfg) {
+            // As `btf reconstruct`: the plan's own interpolation, no estimate.
+            tracing::warn!("auto: no estimate ({why}); the plan's own interpolation");
+            return Ok(AutoChoice {
+                interpolation: planner::estimate::placed_for(&plan).unwrap_or(planner::Interpolation::CUBIC),
+                estimated_rmse: f64::NAN,
+                estimates: Default::default(),
+            });
+        }
         let estimates = candidates
             .iter()
             .map(|&i| {
@@ -466,8 +476,8 @@ pub async fn ingest(
         }
     }
     let estimated_rmse = match &auto {
-        // auto has estimated its choice already.
-        Some(a) => Some(a.estimated_rmse),
+        // auto has estimated its choice already (or found the plan unestimable).
+        Some(a) => a.estimated_rmse.is_finite().then_some(a.estimated_rmse),
         None if spec.skip_estimate => None,
         None => {
             let (layout, plan, settings) = (layout.clone(), plan.clone(), settings.clone());

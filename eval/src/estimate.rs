@@ -150,6 +150,25 @@ pub struct AutoDecision {
     /// it and those estimates with the share of the resamples in which
     /// each was lower ([`planner::estimate::AutoPick`]).
     pub kept_over: Option<(Interpolation, planner::estimate::LowerShares)>,
+    /// Why nothing was estimated, when the plan cannot be cross-validated
+    /// (too few pairs, or every pair measured): `interpolation` is then the
+    /// plan's own (cubic-local unless it records another), `estimated_rmse`
+    /// NaN and `estimates` empty.
+    pub unestimated: Option<String>,
+}
+
+impl AutoDecision {
+    /// One line for the user: `auto: <choice> (estimated RMSE of the
+    /// unmeasured pairs E)`, or why nothing could be estimated.
+    pub fn summary(&self) -> String {
+        match &self.unestimated {
+            Some(why) => format!("auto: {} (no estimate: {why})", self.interpolation),
+            None => format!(
+                "auto: {} (estimated RMSE of the unmeasured pairs {:.5}, from the planned images)",
+                self.interpolation, self.estimated_rmse
+            ),
+        }
+    }
 }
 
 impl PlannedCrop {
@@ -168,6 +187,16 @@ impl PlannedCrop {
         basis: Option<&std::path::Path>,
         overrides: (Option<usize>, Option<f64>),
     ) -> Result<AutoDecision> {
+        if let Some(why) = planner::estimate::not_cross_validated(layout, plan, cfg) {
+            return Ok(AutoDecision {
+                interpolation: planner::estimate::placed_for(plan).unwrap_or(Interpolation::CUBIC),
+                estimated_rmse: f64::NAN,
+                basis: None,
+                estimates: Vec::new(),
+                kept_over: None,
+                unestimated: Some(why),
+            });
+        }
         let candidates = auto_candidates(plan, with_basis);
         let fit = match candidates.iter().any(|i| i.needs_basis()) {
             true => Some(self.fit(layout, plan, basis, overrides)?),
@@ -187,6 +216,7 @@ impl PlannedCrop {
             basis: fit,
             estimates,
             kept_over,
+            unestimated: None,
         })
     }
 }

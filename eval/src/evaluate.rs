@@ -88,9 +88,66 @@ pub fn plan_quality(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation)
     let floor = plan_error(truth, &SamplingPlan::uniform(&truth.layout, count), &opts)?.rmse;
     let ceiling = plan_error(truth, &ceiling_plan(truth, count, interp)?, &opts)?.rmse;
     let ours = plan_error(truth, plan, &opts)?.rmse;
+    Ok(quality(interp.to_string(), count, floor, ceiling, ours))
+}
+
+/// The per-pixel RMSE of `plan` reconstructed as `--interpolation auto`
+/// (the default) reconstructs it: the choice made from the plan's own
+/// samples over the estimate crop ([`crate::estimate::PlannedCrop`], the
+/// basis reconstructions weighed on material plans), with `opts`' clamp and
+/// extrapolation. Returns the RMSE and the choice.
+pub fn auto_plan_error(
+    truth: &FullBtf,
+    plan: &SamplingPlan,
+    opts: &ReconstructOptions,
+) -> Result<(f64, Interpolation)> {
+    let choice = crate::estimate::PlannedCrop::from_source(truth, plan)?.choose_auto(
+        &truth.layout,
+        plan,
+        crate::estimate::AutoBasis::MaterialPlans,
+        opts.clamp,
+        planner::estimate::EstimateConfig::default(),
+        None,
+        (None, None),
+    )?;
+    let o = ReconstructOptions {
+        interpolation: choice.interpolation,
+        basis: choice.basis.filter(|_| choice.interpolation.needs_basis()),
+        ..opts.clone()
+    };
+    Ok((plan_error(truth, plan, &o)?.rmse, choice.interpolation))
+}
+
+/// The interpolations whose oracle plans [`plan_quality_auto`]'s ceiling
+/// takes the best of.
+pub const CEILING_INTERPOLATIONS: [Interpolation; 3] =
+    [Interpolation::CUBIC, Interpolation::Linear, Interpolation::Natural];
+
+/// Scores `plan` under the default reconstruction (`auto`,
+/// [`auto_plan_error`]) against a lattice of the same size reconstructed
+/// the same way, and a ceiling: the best of the greedy oracle plans placed
+/// for each of [`CEILING_INTERPOLATIONS`], each with its own interpolation.
+/// `interpolation` reads `auto (<plan's choice>)`.
+pub fn plan_quality_auto(truth: &FullBtf, plan: &SamplingPlan) -> Result<PlanQuality> {
+    let count = plan.pairs.len();
+    let opts = ReconstructOptions::default();
+    let (floor, _) = auto_plan_error(truth, &SamplingPlan::uniform(&truth.layout, count), &opts)?;
+    let mut ceiling = f64::INFINITY;
+    for interpolation in CEILING_INTERPOLATIONS {
+        let o = ReconstructOptions {
+            interpolation,
+            ..opts.clone()
+        };
+        ceiling = ceiling.min(plan_error(truth, &ceiling_plan(truth, count, interpolation)?, &o)?.rmse);
+    }
+    let (ours, chosen) = auto_plan_error(truth, plan, &opts)?;
+    Ok(quality(format!("auto ({chosen})"), count, floor, ceiling, ours))
+}
+
+fn quality(interpolation: String, count: usize, floor: f64, ceiling: f64, ours: f64) -> PlanQuality {
     let db = |x: f64| 20.0 * (floor / x).log10();
-    Ok(PlanQuality {
-        interpolation: interp.to_string(),
+    PlanQuality {
+        interpolation,
         samples: count,
         floor_rmse: floor,
         ceiling_rmse: ceiling,
@@ -102,5 +159,5 @@ pub fn plan_quality(truth: &FullBtf, plan: &SamplingPlan, interp: Interpolation)
         } else {
             f64::NAN
         },
-    })
+    }
 }

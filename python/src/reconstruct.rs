@@ -92,13 +92,13 @@ pub struct Reconstruction {
 
 /// Reconstructs the archive's BTF from the plan's measured images (the
 /// archive needs only those), as `btf reconstruct` does. `interpolation`:
-/// `cubic` (= `cubic-local`, the default), `cubic-global`, `linear`,
-/// `natural`, `basis`, `basis+residual` or `auto` (chosen by the errors
-/// estimated from the planned images, as `btf reconstruct` chooses);
+/// `auto` (the default: chosen by the errors estimated from the planned
+/// images, as `btf reconstruct` chooses), `cubic` (= `cubic-local`),
+/// `cubic-global`, `linear`, `natural`, `basis` or `basis+residual`;
 /// `outside`: `error` or
 /// `nearest`; `clamp`: `local`, `sample-range`, `non-negative` or `none`.
 #[pyfunction]
-#[pyo3(signature = (archive, plan, interpolation = "cubic", outside = "error", clamp = "local"))]
+#[pyo3(signature = (archive, plan, interpolation = "auto", outside = "error", clamp = "local"))]
 pub fn reconstruct(
     py: Python<'_>,
     archive: &Archive,
@@ -277,7 +277,7 @@ impl Reconstruction {
 /// plan's samples with `interpolation`. Returns `{light: (size, size, 3)
 /// float32 linear image}`.
 #[pyfunction]
-#[pyo3(signature = (archive, plan = None, size = 256, interpolation = "cubic"))]
+#[pyo3(signature = (archive, plan = None, size = 256, interpolation = "auto"))]
 pub fn render<'py>(
     py: Python<'py>,
     archive: &Archive,

@@ -84,9 +84,10 @@ def test_plan_round_trip_and_directions(archive, hybrid, tmp_path):
 
 def test_reconstruction_matches_cli(archive, glazed, hybrid, cli, tmp_path):
     hybrid.save(tmp_path / "plan.json")
-    cli.run("reconstruct", "--input", glazed, "--plan", tmp_path / "plan.json", "--output", tmp_path / "cli")
+    out = cli.json_out("reconstruct", "--input", glazed, "--plan", tmp_path / "plan.json", "--output", tmp_path / "cli", "--json")
+    # Both default to auto, and choose alike from the planned images.
     r = btfkit.reconstruct(archive, hybrid)
-    assert r.interpolation == "cubic-local"
+    assert r.interpolation == out["interpolation"] != "auto"
     assert r.save(tmp_path / "py") == 6561
     ours, theirs = btfkit.open(tmp_path / "py"), btfkit.open(tmp_path / "cli")
     for light, view in [(0, 0), (10, 20), (44, 44), (80, 3)]:

@@ -130,6 +130,10 @@ pub fn run(args: &BenchArgs) -> Result<()> {
                 "--output".into(),
                 out.into(),
                 "--no-estimate".into(),
+                // The I/O path at a fixed interpolation: auto (the default)
+                // adds its choice on the 64² px estimate crop, a fixed cost.
+                "--interpolation".into(),
+                "cubic-local".into(),
                 "--compression".into(),
                 c.into(),
             ]

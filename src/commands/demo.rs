@@ -71,10 +71,7 @@ pub fn run(args: DemoArgs) -> Result<()> {
         // As `reconstruct --interpolation auto`: chosen from the planned images of the archive.
         let crop = btfeval::estimate::PlannedCrop::read(&BtfArchive::open(&archive_path, None)?, &plan)?;
         let choice = args.interp.apply_auto(&crop, &synth.layout, &plan, &mut opts)?;
-        eprintln!(
-            "   auto: {} (estimated RMSE of the unmeasured pairs {:.5}, from the planned images)",
-            choice.interpolation, choice.estimated_rmse
-        );
+        eprintln!("   {}", choice.summary());
     }
     let out_dir = args.workdir.join("reconstructed");
     let t = Instant::now();

@@ -359,7 +359,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     Some(e) if e.site != PeakSite::Mirror && e.site != PeakSite::Retro => {
                         "; no prior (the slice peaks neither at mirror nor at retro)".into()
                     }
-                    Some(e) if !(e.prominence >= MIN_PROMINENCE) => {
+                    Some(e) if e.prominence.is_nan() || e.prominence < MIN_PROMINENCE => {
                         format!("; no prior (peak/median {:.2} < {MIN_PROMINENCE}: faint)", e.prominence)
                     }
                     Some(e) if e.half_width_idx.is_nan() => "; no prior (width unknown)".into(),
@@ -431,7 +431,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                         if params["strategy"] == "adaptive" {
                             "the one-shot greedy's share (round 0's lattice shrinks by as much)"
                         } else {
-                            "the greedy's share"
+                            "the greedy's share (the lattice shrinks by as much)"
                         },
                         if sb["used"] == true {
                             ""
@@ -447,13 +447,16 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     ),
                 }
             }
-            if params["strategy"] == "adaptive" {
-                if let Some(f) = params.get("lattice_fraction_used").and_then(|v| v.as_f64()) {
-                    println!(
-                        "  round 0: lattice over {:.0} % of what the border and priors leave",
-                        100.0 * f
-                    );
-                }
+            if let Some(f) = params.get("lattice_fraction_used").and_then(|v| v.as_f64()) {
+                println!(
+                    "  {}lattice over {:.0} % of what the border and priors leave",
+                    if params["strategy"] == "adaptive" {
+                        "round 0: "
+                    } else {
+                        ""
+                    },
+                    100.0 * f
+                );
             }
             for (key, what) in [("greedy_on", "greedy placed on"), ("round1_model", "round 1 placed on")] {
                 if let Some(on) = params.get(key).and_then(|v| v.as_str()) {

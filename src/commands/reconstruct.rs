@@ -87,6 +87,8 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         }
     };
     let mut estimated: Option<f64> = None;
+    // auto found the plan impossible to cross-validate (and said why).
+    let mut unestimable = false;
     // The basis fit, chosen on the crop unless --basis-rank/--basis-ridge fix it.
     let fit = |crop: &PlannedCrop| {
         crop.fit(
@@ -100,7 +102,7 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
         // auto's choice from the errors estimated on the planned images
         // themselves (planner::estimate::auto_choice).
         let choice = args.interp.apply_auto(crop, archive.layout(), &plan, &mut opts)?;
-        estimated = Some(choice.estimated_rmse);
+        estimated = choice.estimated_rmse.is_finite().then_some(choice.estimated_rmse);
         let mut sorted: Vec<_> = choice.estimates.iter().collect();
         sorted.sort_by(|a, b| a.estimated_rmse.total_cmp(&b.estimated_rmse));
         report.set(
@@ -123,22 +125,27 @@ pub fn run(args: ReconstructArgs) -> Result<()> {
                 100.0 * planner::estimate::AUTO_CONFIDENCE
             )
         });
-        report.say(format!(
-            "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images{kept})",
-            opts.interpolation,
-            sorted
-                .iter()
-                .map(|e| format!("{} {:.5}", e.interpolation, e.estimated_rmse))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ));
+        if choice.unestimated.is_some() {
+            unestimable = true;
+            report.say(choice.summary());
+        } else {
+            report.say(format!(
+                "auto: {} (estimated RMSE of the unmeasured pairs {}, from the planned images{kept})",
+                opts.interpolation,
+                sorted
+                    .iter()
+                    .map(|e| format!("{} {:.5}", e.interpolation, e.estimated_rmse))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
     } else if let (true, Some(crop)) = (opts.interpolation.needs_basis(), &crop) {
         opts.basis = Some(fit(crop)?);
     }
     if let Some(f) = opts.basis.as_ref().filter(|_| opts.interpolation.needs_basis()) {
         report.say(btfeval::basis::describe(f));
     }
-    if let (None, false, Some(crop)) = (estimated, args.no_estimate, &crop) {
+    if let (None, false, false, Some(crop)) = (estimated, args.no_estimate, unestimable, &crop) {
         // Best effort: a plan the estimate cannot judge (every pair, or
         // too few to hold out) is still reconstructed.
         match crop.estimate(

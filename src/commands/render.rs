@@ -18,7 +18,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
     let t = Instant::now();
     let (renders, what) = match &args.plan {
         None => {
-            let full = FullBtf::load(&archive, args.interp.options()?.memory_limit)?;
+            let full = FullBtf::load(&archive, args.interp.memory_bytes(12.0)?)?;
             let mut lookup: &FullBtf = &full;
             let r: Vec<_> = (0..4)
                 .map(|i| render(&mut lookup as &mut dyn BtfLookup, &dirs, args.size, i))
@@ -37,10 +37,7 @@ pub fn run(args: RenderArgs) -> Result<()> {
                 // As `reconstruct --interpolation auto`.
                 let crop = btfeval::estimate::PlannedCrop::read(&archive, &plan)?;
                 let choice = args.interp.apply_auto(&crop, &layout, &plan, &mut opts)?;
-                println!(
-                    "auto: {} (estimated RMSE of the unmeasured pairs {:.5})",
-                    choice.interpolation, choice.estimated_rmse
-                );
+                println!("{}", choice.summary());
             } else if opts.interpolation.needs_basis() {
                 opts.basis = Some(btfeval::estimate::PlannedCrop::read(&archive, &plan)?.fit(
                     &layout,

@@ -45,13 +45,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         // As `reconstruct --interpolation auto`: chosen by the errors estimated from the planned images.
         let crop = btfeval::estimate::PlannedCrop::from_source(&truth, &plan)?;
         let choice = args.interp.apply_auto(&crop, &layout, &plan, &mut opts)?;
-        say(
-            args.json,
-            &format!(
-                "auto: {} (estimated RMSE of the unmeasured pairs {:.5}, from the planned images)",
-                choice.interpolation, choice.estimated_rmse
-            ),
-        );
+        say(args.json, &choice.summary());
     } else if opts.interpolation.needs_basis() {
         // The fit from the planned images alone, as `reconstruct` chooses it.
         opts.basis = Some(basis_fit_from_truth(

@@ -422,6 +422,24 @@ fn range_calibrated(error_sum: f64, weight_sum: f64, count: usize, unmeasured_we
     }
 }
 
+/// Why `plan` cannot be cross-validated over `layout` with `cfg`'s folds
+/// (fewer pairs outside the border than folds, or every pair measured),
+/// or None when it can. `auto` then keeps the plan's own interpolation.
+pub fn not_cross_validated(layout: &Layout, plan: &SamplingPlan, cfg: EstimateConfig) -> Option<String> {
+    let n = layout.len();
+    let ns = plan.pairs.len();
+    let mandatory: std::collections::BTreeSet<[usize; 2]> = plan.mandatory.iter().copied().collect();
+    let candidates = plan.pairs.iter().filter(|p| !mandatory.contains(*p)).count();
+    (candidates < cfg.folds.max(2) || ns >= n * n).then(|| {
+        format!(
+            "{candidates} measured pairs outside the border ({ns} in all of {}): too few to hold out {} folds, \
+             or nothing left unmeasured",
+            n * n,
+            cfg.folds
+        )
+    })
+}
+
 /// Holds out `cfg.folds` interleaved folds of the measured pairs (the
 /// border stays) and records, pair by pair, the held-out error and every
 /// calibration weight.
@@ -444,18 +462,11 @@ pub fn cross_validate(
             "cross-validation needs at least 2 folds".into(),
         ));
     }
+    if let Some(why) = not_cross_validated(layout, plan, cfg) {
+        return Err(PlanError::InvalidArgument(why));
+    }
     let mandatory: std::collections::BTreeSet<[usize; 2]> = plan.mandatory.iter().copied().collect();
     let candidates: Vec<usize> = (0..ns).filter(|&i| !mandatory.contains(&plan.pairs[i])).collect();
-    if candidates.len() < cfg.folds || ns >= n * n {
-        return Err(PlanError::InvalidArgument(format!(
-            "{} measured pairs outside the border ({} in all of {}): too few to hold out {} folds, \
-             or nothing left unmeasured",
-            candidates.len(),
-            ns,
-            n * n,
-            cfg.folds
-        )));
-    }
     let picked = predicted_pixels(pixels, cfg);
 
     let measured: std::collections::HashSet<[usize; 2]> = plan.pairs.iter().copied().collect();

@@ -13,7 +13,7 @@
 //! Rounds (the budget is the hybrid planner's):
 //! 0. the hybrid seed: border, the physical priors sized from the slices
 //!    (mirror / retro neighbourhoods, [`super::priors`]), and a lattice over
-//!    `adaptive_lattice_fraction` of the rest (0.35 where the slices'
+//!    `lattice_fraction_for` of the rest (0.35 where the slices'
 //!    contrast fully trusts their model, else 0.5, towards 0.35 as far as a
 //!    basis fitted to the slices takes the one-shot greedy's share);
 //! 1. trust `w = max(0, ρ)²`, ρ the correlation between a model and the

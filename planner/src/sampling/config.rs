@@ -86,8 +86,9 @@ impl fmt::Display for GreedyModel {
 
 /// What the one-shot (hybrid) plan does where the slices' contrast does not
 /// trust the product model ([`crate::sampling::priors::model_weight`] < 1);
-/// with `basis`, the adaptive plan with basis rounds also trims its round-0
-/// lattice by the slice basis's share ([`PlannerConfig::adaptive_lattice_fraction`]).
+/// with `basis`, the one-shot plan and the adaptive plan with basis rounds
+/// also trim their lattice by the slice basis's share
+/// ([`PlannerConfig::lattice_fraction_for`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum LowContrastModel {
@@ -191,8 +192,8 @@ pub struct PlannerConfig {
     /// Share of the hybrid budget (after the border and the priors) laid
     /// out as a lattice where the slices' contrast does not trust their
     /// product model ([`crate::sampling::priors::model_weight`] 0); the
-    /// adaptive plan's round 0 likewise (less where the slice basis takes a
-    /// share, [`PlannerConfig::adaptive_lattice_fraction`]).
+    /// adaptive plan's round 0 likewise (both less where the slice basis
+    /// takes a share, [`PlannerConfig::lattice_fraction_for`]).
     pub lattice_fraction: f64,
     /// The same share where the contrast fully trusts the model (model
     /// weight 1, [`PlannerConfig::lattice_fraction_at`]). 0.35 measured better than
@@ -279,17 +280,19 @@ impl PlannerConfig {
         }
     }
 
-    /// The adaptive seed's (round 0's) lattice fraction: from
-    /// [`Self::lattice_fraction_at`] towards the trusted one as far as the
-    /// basis fitted to the slices takes the greedy's share (`basis_share`,
-    /// 0–1: it predicts the slice directions it did not see better than a
-    /// lattice interpolates, and shows structure a lattice misses). Round
-    /// 0's lattice is the hedge against a model no measurement has checked;
-    /// the later rounds place on a basis refitted to what was measured,
-    /// which the slices' own basis fit vouches for. The one-shot plan keeps
-    /// [`Self::lattice_fraction_at`]: nothing checks its placement after the
-    /// slices (docs/results/2026-12-18-lobe-extent.md).
-    pub fn adaptive_lattice_fraction(&self, model_weight: f64, basis_share: f64) -> f64 {
+    /// The lattice fraction of the one-shot plan and of the adaptive seed
+    /// (round 0): from [`Self::lattice_fraction_at`] towards the trusted one
+    /// as far as the basis fitted to the slices takes the greedy's share
+    /// (`basis_share`, 0–1: it predicts the slice directions it did not see
+    /// better than a lattice interpolates, and shows structure a lattice
+    /// misses). The lattice hedges against the model the greedy places on;
+    /// a basis that predicts what the slices withheld is a model the slices
+    /// trust, as the product model is at weight 1. Adaptive since
+    /// 2026-12-18 (afternoon); the one-shot plan since the default
+    /// reconstruction became `auto` (evening), under which the two weaves'
+    /// one-shot plans gained 0.10–0.34 dB (under cubic-local −0.06 to
+    /// +0.2 dB; docs/results/2026-12-18-auto-default.md, lobe-extent.md §2).
+    pub fn lattice_fraction_for(&self, model_weight: f64, basis_share: f64) -> f64 {
         let own = self.lattice_fraction_at(model_weight);
         let w = if basis_share.is_finite() {
             basis_share.clamp(0.0, 1.0)
@@ -376,19 +379,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_adaptive_seeds_lattice_follows_the_slice_basis_share() {
+    fn the_lattice_follows_the_slice_basis_share() {
         let cfg = PlannerConfig::default();
-        assert_eq!(cfg.adaptive_lattice_fraction(0.0, 0.0), 0.5);
-        assert_eq!(cfg.adaptive_lattice_fraction(1.0, 0.0), 0.35);
-        assert!((cfg.adaptive_lattice_fraction(0.0, 1.0) - 0.35).abs() < 1e-12);
-        assert!((cfg.adaptive_lattice_fraction(0.1, 0.82) - (0.5 - 0.15 * 0.82)).abs() < 1e-12);
-        assert_eq!(cfg.adaptive_lattice_fraction(0.0, f64::NAN), 0.5);
-        // A trusted fraction above the lattice fraction never widens round 0's lattice.
+        assert_eq!(cfg.lattice_fraction_for(0.0, 0.0), 0.5);
+        assert_eq!(cfg.lattice_fraction_for(1.0, 0.0), 0.35);
+        assert!((cfg.lattice_fraction_for(0.0, 1.0) - 0.35).abs() < 1e-12);
+        assert!((cfg.lattice_fraction_for(0.1, 0.82) - (0.5 - 0.15 * 0.82)).abs() < 1e-12);
+        assert_eq!(cfg.lattice_fraction_for(0.0, f64::NAN), 0.5);
+        // A trusted fraction above the lattice fraction never widens the lattice.
         let wide = PlannerConfig {
             trusted_lattice_fraction: 0.7,
             ..cfg
         };
-        assert_eq!(wide.adaptive_lattice_fraction(0.0, 1.0), 0.5);
+        assert_eq!(wide.lattice_fraction_for(0.0, 1.0), 0.5);
     }
 
     #[test]

@@ -177,8 +177,9 @@ pub(crate) fn plan_steps(
     let model_weight = priors::model_weight(model_contrast);
     // Where the contrast does not trust the product model, a basis fitted to
     // the slices may take the greedy's share instead (`LowContrastModel`), and
-    // as far as it does, the adaptive seed whose rounds refit a basis is laid
-    // as for a trusted model (`PlannerConfig::adaptive_lattice_fraction`).
+    // as far as it does, the one-shot plan and the adaptive seed (whose
+    // rounds refit a basis) lay their lattice as for a trusted model
+    // (`PlannerConfig::lattice_fraction_for`).
     // The hybrid and adaptive budget (the paper's method has its own count).
     let budget = hybrid_budget(cfg, union.len(), n, border.len());
     let basis_rounds = cfg.method == Method::Adaptive && cfg.adaptive_model == AdaptiveModel::Basis;
@@ -202,10 +203,7 @@ pub(crate) fn plan_steps(
         Some(Ok(fit)) if fit.used(model_weight) => Some((fit.prediction.as_slice(), fit.structure_weight)),
         _ => None,
     };
-    let lattice_fraction = match cfg.method {
-        Method::Adaptive => cfg.adaptive_lattice_fraction(model_weight, basis_channel.map_or(0.0, |(_, w)| w)),
-        _ => cfg.lattice_fraction_at(model_weight),
-    };
+    let lattice_fraction = cfg.lattice_fraction_for(model_weight, basis_channel.map_or(0.0, |(_, w)| w));
     let pairs = match cfg.method {
         Method::Paper => {
             let r = refine::robinson_ren(&union, &mandatory, &approx.hu, cfg.refine_m)?;
