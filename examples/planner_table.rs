@@ -5,7 +5,8 @@
 //! RMSE over every pair of a lattice of the same size (floor), a greedy
 //! plan that knows the true mean ABRDF (ceiling), the one-shot `hybrid`
 //! plan and the `adaptive` plan (rounds measured from the archive), all
-//! with the default interpolation; gains in dB over the lattice and as a
+//! with cubic-local (or `--interpolation`; `--auto` for the default
+//! reconstruction, below); gains in dB over the lattice and as a
 //! share of the ceiling's gain; planning times.
 //!
 //!     cargo run --release --example planner_table -- [--data ../shared/data] [--quick]

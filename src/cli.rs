@@ -601,7 +601,7 @@ pub struct InterpolationArgs {
     /// interpolation it was placed for unless another is estimated lower in 95 % of the
     /// bootstrap resamples; else the lowest estimate; a basis where it is estimated at most 0.8×
     /// the lowest interpolation. Default auto: 0.4–1.6 dB better than cubic-local on average
-    /// on eight of ten materials, within 0.02 dB on the other two, worst cell 0.22 dB
+    /// on nine of ten materials, 0.03 dB worse on the diffuse one, worst cell 0.22 dB
     /// (docs/results/2026-12-18-auto-default.md); `cubic` for the fixed Clough–Tocher.
     #[arg(long, default_value = "auto", value_parser = interpolation_parser(true))]
     pub interpolation: String,
@@ -687,7 +687,7 @@ pub struct ReconstructArgs {
     #[arg(long, value_parser = tile_compression_parser())]
     pub compression: Option<btfio::codec::ExrCompression>,
     /// Skip the error estimate printed after the reconstruction (cross-validated from the
-    /// planned images; about a second).
+    /// planned images; about a second); `--interpolation auto` (the default) estimates anyway.
     #[arg(long)]
     pub no_estimate: bool,
     /// Print one JSON object as the last line of stdout (interpolation, estimate, timings,

@@ -56,8 +56,9 @@ fn weave_hybrid_plan_is_not_worse_than_the_lattice() {
     let lin = plan_quality(&full, &p, Interpolation::Linear).unwrap();
     println!("{lin:?}");
     assert!(lin.plan_gain_db > 0.0, "{lin:?}");
-    // Measured +0.58 dB for cubic against a +0.85 dB ceiling (+0.14 dB
-    // before the slice basis, docs/results/2026-12-18-slice-basis.md).
+    // Measured +0.68 dB for cubic against a +0.85 dB ceiling (+0.58 with
+    // the lattice at 0.5, +0.14 dB before the slice basis,
+    // docs/results/2026-12-18-slice-basis.md, 2026-12-18-auto-default.md).
     let cub = plan_quality(&full, &p, Interpolation::CUBIC).unwrap();
     println!("{cub:?}");
     assert!(cub.plan_gain_db > 0.3, "{cub:?}");
@@ -75,7 +76,8 @@ fn one_shot_plan_places_the_weave_on_the_basis_fitted_to_its_slices() {
     // model, yet that model shows structure a lattice misses: a learned basis
     // fitted to the slices takes the greedy's share (docs/results/
     // 2026-12-18-slice-basis.md: 68 % of the ceiling at 1312 pairs, cubic,
-    // against 13 % with the lattice taking the share).
+    // against 13 % with the lattice taking the share; 63 % since the
+    // lattice follows the basis's share, 2026-12-18-auto-default.md).
     let full = load("weave-gold-32.ubo2003.zip");
     let slices = cut_slices(&full).unwrap();
     let at = |low_contrast_model| {
@@ -191,7 +193,7 @@ fn one_shot_weave_plans_reach_half_the_ceiling_under_the_default_reconstruction(
     // cubic-local, which overshoots between its clustered pairs; the default
     // reconstruction (`auto`) picks natural neighbour there from the planned
     // images, and with the slice basis taking the greedy's share the lattice
-    // shrinks to the trusted fraction (measured 63 / 57 % at 920 / 1968
+    // shrinks to the trusted fraction (measured 63 / 58 % at 920 / 1968
     // pairs, 87 % for weave-gold-32 at 1058; docs/results/2026-12-18-auto-default.md).
     for (name, counts) in [
         ("weave-gold-16.exr.zip", &[None, Some(1968)][..]),

@@ -431,7 +431,7 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                         if params["strategy"] == "adaptive" {
                             "the one-shot greedy's share (round 0's lattice shrinks by as much)"
                         } else {
-                            "the greedy's share (the lattice shrinks by as much)"
+                            "the greedy's share (the lattice fraction moves towards the trusted one by as much)"
                         },
                         if sb["used"] == true {
                             ""
@@ -447,16 +447,15 @@ pub fn run(args: PlanArgs, verbose: bool) -> Result<()> {
                     ),
                 }
             }
-            if let Some(f) = params.get("lattice_fraction_used").and_then(|v| v.as_f64()) {
-                println!(
-                    "  {}lattice over {:.0} % of what the border and priors leave",
-                    if params["strategy"] == "adaptive" {
-                        "round 0: "
-                    } else {
-                        ""
-                    },
-                    100.0 * f
-                );
+            // The one-shot plan lays 1 − (1 − f) · (the greedy's weight), so only
+            // round 0's fraction is the lattice share itself.
+            if params["strategy"] == "adaptive" {
+                if let Some(f) = params.get("lattice_fraction_used").and_then(|v| v.as_f64()) {
+                    println!(
+                        "  round 0: lattice over {:.0} % of what the border and priors leave",
+                        100.0 * f
+                    );
+                }
             }
             for (key, what) in [("greedy_on", "greedy placed on"), ("round1_model", "round 1 placed on")] {
                 if let Some(on) = params.get(key).and_then(|v| v.as_str()) {

@@ -22,11 +22,11 @@ rm -rf out-*.zip store
 echo "| size | step | seconds | peak RSS MiB |"
 echo "|---|---|---|---|"
 measure "reconstruct, in memory (--max-memory-gib 64)" \
-  "$btf" reconstruct -i "s$size.zip" -p plan.json -o out-memory.zip --no-estimate --max-memory-gib 64
+  "$btf" reconstruct -i "s$size.zip" -p plan.json -o out-memory.zip --no-estimate --interpolation cubic-local --max-memory-gib 64
 measure "reconstruct, default (streamed above 0.5 GiB)" \
-  "$btf" reconstruct -i "s$size.zip" -p plan.json -o out-streamed.zip --no-estimate
+  "$btf" reconstruct -i "s$size.zip" -p plan.json -o out-streamed.zip --no-estimate --interpolation cubic-local
 measure "reconstruct --workers 2 (tiles + streamed export)" \
-  "$btf" reconstruct -i "s$size.zip" -p plan.json -o out-workers.zip --no-estimate --workers 2 --store store
+  "$btf" reconstruct -i "s$size.zip" -p plan.json -o out-workers.zip --no-estimate --interpolation cubic-local --workers 2 --store store
 measure "export alone (from the workers' store)" \
   "$btf" export --from store -o out-export.zip
 cmp out-memory.zip out-streamed.zip

@@ -46,7 +46,7 @@ timed synth "$btf" synth --size "$size" --rings "$rings" --only-plan plan.json -
 row "synth --only-plan ($pairs planned pairs at ${size}²)" "$secs" "$(python3 -c "print(f'{$(size_of in)/1e9:.2f}')")" "$rss" "-"
 
 # The single process first: its output size is what the disk is timed on.
-timed single "$btf" reconstruct -i in -p plan.json -o out.zip --no-estimate --compression none
+timed single "$btf" reconstruct -i in -p plan.json -o out.zip --no-estimate --interpolation cubic-local --compression none
 single_s=$secs single_rss=$rss
 bytes=$(size_of out.zip)
 single_digest=$(digest out.zip)
@@ -67,7 +67,7 @@ if [ "$free" -lt "$need" ]; then
     row "dd of the same bytes (fdatasync)" "$dd_s" "$gb" "-" "1.00"
     exit 0
 fi
-timed workers "$btf" reconstruct -i in -p plan.json -o out.zip --no-estimate --compression none \
+timed workers "$btf" reconstruct -i in -p plan.json -o out.zip --no-estimate --interpolation cubic-local --compression none \
     --workers 2 --store store --tile-compression none
 row "reconstruct --workers 2 (tiles, store, export)" "$secs" "$gb" "$rss" "$(ratio "$secs")"
 workers_digest=$(digest out.zip)

@@ -290,8 +290,8 @@ impl PlannerConfig {
     /// trust, as the product model is at weight 1. Adaptive since
     /// 2026-12-18 (afternoon); the one-shot plan since the default
     /// reconstruction became `auto` (evening), under which the two weaves'
-    /// one-shot plans gained 0.10–0.34 dB (under cubic-local −0.06 to
-    /// +0.2 dB; docs/results/2026-12-18-auto-default.md, lobe-extent.md §2).
+    /// one-shot plans gained 0.10–0.38 dB (under cubic-local −0.06 to
+    /// +0.24 dB; docs/results/2026-12-18-auto-default.md, lobe-extent.md §2).
     pub fn lattice_fraction_for(&self, model_weight: f64, basis_share: f64) -> f64 {
         let own = self.lattice_fraction_at(model_weight);
         let w = if basis_share.is_finite() {
