@@ -36,7 +36,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use btfeval::evaluate::{auto_plan_error, ceiling_plan, plan_error, CEILING_INTERPOLATIONS};
+use btfeval::evaluate::{auto_plan_error, best_ceiling_rmse, ceiling_plan, plan_error};
 use btfeval::reconstruct::ReconstructOptions;
 use btfeval::simulate::adaptive_from_truth;
 use btfeval::{MaterialSpec, SynthPreset};
@@ -335,15 +335,7 @@ fn main() -> Result<()> {
             };
             let floor = rmse(&SamplingPlan::uniform(&m.truth.layout, count))?;
             let ceiling = if auto {
-                let mut best = f64::INFINITY;
-                for i in CEILING_INTERPOLATIONS {
-                    let o = ReconstructOptions {
-                        interpolation: i,
-                        ..opts.clone()
-                    };
-                    best = best.min(plan_error(&m.truth, &ceiling_plan(&m.truth, count, i)?, &o)?.rmse);
-                }
-                best
+                best_ceiling_rmse(&m.truth, count, &opts)?
             } else {
                 rmse(&ceiling_plan(&m.truth, count, interp)?)?
             };

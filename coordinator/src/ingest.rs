@@ -369,7 +369,7 @@ async fn choose_interpolation(
             // As `btf reconstruct`: the plan's own interpolation, no estimate.
             tracing::warn!("auto: no estimate ({why}); the plan's own interpolation");
             return Ok(AutoChoice {
-                interpolation: planner::estimate::placed_for(&plan).unwrap_or(planner::Interpolation::CUBIC),
+                interpolation: planner::estimate::unestimated_choice(&plan),
                 estimated_rmse: f64::NAN,
                 estimates: Default::default(),
             });

@@ -189,7 +189,7 @@ impl PlannedCrop {
     ) -> Result<AutoDecision> {
         if let Some(why) = planner::estimate::not_cross_validated(layout, plan, cfg) {
             return Ok(AutoDecision {
-                interpolation: planner::estimate::placed_for(plan).unwrap_or(Interpolation::CUBIC),
+                interpolation: planner::estimate::unestimated_choice(plan),
                 estimated_rmse: f64::NAN,
                 basis: None,
                 estimates: Vec::new(),

@@ -132,16 +132,24 @@ pub fn plan_quality_auto(truth: &FullBtf, plan: &SamplingPlan) -> Result<PlanQua
     let count = plan.pairs.len();
     let opts = ReconstructOptions::default();
     let (floor, _) = auto_plan_error(truth, &SamplingPlan::uniform(&truth.layout, count), &opts)?;
-    let mut ceiling = f64::INFINITY;
+    let ceiling = best_ceiling_rmse(truth, count, &opts)?;
+    let (ours, chosen) = auto_plan_error(truth, plan, &opts)?;
+    Ok(quality(format!("auto ({chosen})"), count, floor, ceiling, ours))
+}
+
+/// The lowest RMSE of the greedy oracle plans of `count` pairs placed for
+/// each of [`CEILING_INTERPOLATIONS`], each reconstructed with its own
+/// interpolation (and `opts`' other settings): the ceiling under `auto`.
+pub fn best_ceiling_rmse(truth: &FullBtf, count: usize, opts: &ReconstructOptions) -> Result<f64> {
+    let mut best = f64::INFINITY;
     for interpolation in CEILING_INTERPOLATIONS {
         let o = ReconstructOptions {
             interpolation,
             ..opts.clone()
         };
-        ceiling = ceiling.min(plan_error(truth, &ceiling_plan(truth, count, interpolation)?, &o)?.rmse);
+        best = best.min(plan_error(truth, &ceiling_plan(truth, count, interpolation)?, &o)?.rmse);
     }
-    let (ours, chosen) = auto_plan_error(truth, plan, &opts)?;
-    Ok(quality(format!("auto ({chosen})"), count, floor, ceiling, ours))
+    Ok(best)
 }
 
 fn quality(interpolation: String, count: usize, floor: f64, ceiling: f64, ours: f64) -> PlanQuality {

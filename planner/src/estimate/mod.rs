@@ -422,9 +422,16 @@ fn range_calibrated(error_sum: f64, weight_sum: f64, count: usize, unmeasured_we
     }
 }
 
+/// What `auto` reconstructs with when the plan cannot be cross-validated
+/// ([`not_cross_validated`]): the interpolation the plan was placed for,
+/// else cubic-local.
+pub fn unestimated_choice(plan: &SamplingPlan) -> Interpolation {
+    placed_for(plan).unwrap_or(Interpolation::CUBIC)
+}
+
 /// Why `plan` cannot be cross-validated over `layout` with `cfg`'s folds
 /// (fewer pairs outside the border than folds, or every pair measured),
-/// or None when it can. `auto` then keeps the plan's own interpolation.
+/// or None when it can. `auto` then keeps [`unestimated_choice`].
 pub fn not_cross_validated(layout: &Layout, plan: &SamplingPlan, cfg: EstimateConfig) -> Option<String> {
     let n = layout.len();
     let ns = plan.pairs.len();
